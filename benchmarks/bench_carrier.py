@@ -1,0 +1,74 @@
+"""Carrier build cost against the bare kNN query, measured in one run.
+
+``app:impl`` reports ≈2 s on one core for 25k nodes, D = 29, k = 12 (kNN 0.8 s, dual
+filter 1.2 s, Dijkstra < 0.1 s), i.e. 2.5× the kNN query. Target here: full build
+≤ 1.5× the bare kNN query (cKDTree, k + 1 neighbours, workers=-1, same points), and a
+build-time scaling exponent ≤ 1.15 over P = 6,250 … 100,000.
+
+Run:  python benchmarks/bench_carrier.py
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from synthetic import synthetic_trajectories  # noqa: E402
+
+from topogates import build_carrier  # noqa: E402
+
+
+def best_of(fn, repeat=3):
+    ts = []
+    out = None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts), out
+
+
+def bench(P, k=12, repeat=3):
+    trajs = synthetic_trajectories(P + 200, seed=1)
+    n = sum(len(t) for t in trajs)
+    c = build_carrier(trajs, k=k, max_nodes=P)
+    coords = c.coords
+
+    def bare():
+        tree = cKDTree(coords)
+        return tree.query(coords, k=k + 1, workers=-1)
+
+    t_knn, _ = best_of(bare, repeat)
+    t_build, c = best_of(lambda: build_carrier(trajs, k=k, max_nodes=P), repeat)
+    return dict(P=c.n_nodes, n_states=n, knn=t_knn, build=t_build, ratio=t_build / t_knn,
+                stages=c.filter_stats.seconds, stats=c.filter_stats)
+
+
+def main():
+    r = bench(25000)
+    s = r["stages"]
+    print(f"P={r['P']} D=29 k=12 (from {r['n_states']} states)")
+    print(f"  bare kNN query (cKDTree build+query, workers=-1): {r['knn']:.3f} s")
+    print(f"  build_carrier total:                             {r['build']:.3f} s")
+    print(f"  ratio build / bare kNN:                          {r['ratio']:.2f}  (target <= 1.5)")
+    print("  stages: " + ", ".join(f"{k} {v:.3f}s" for k, v in s.items()))
+    st = r["stats"]
+    print(f"  filter: {st.candidates} candidates, {st.deleted} deleted, "
+          f"{st.probes_certified} probes certified, {st.probes_queried} queried")
+    Ps = [6250, 12500, 25000, 50000, 100000]
+    times = []
+    for P in Ps:
+        rr = bench(P, repeat=1 if P > 50000 else 2)
+        times.append(rr["build"])
+        print(f"  P={rr['P']:>6}: build {rr['build']:.3f} s, kNN {rr['knn']:.3f} s, ratio {rr['ratio']:.2f}")
+    slope = np.polyfit(np.log(Ps), np.log(times), 1)[0]
+    print(f"  build-time scaling exponent over P=6,250..100,000: {slope:.3f}  (target <= 1.15)")
+
+
+if __name__ == "__main__":
+    main()

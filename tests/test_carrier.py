@@ -1,0 +1,220 @@
+"""Carrier: η, d_η, kNN + dual filter, radial coordinate — each against an independent oracle."""
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from topogates import build_carrier, d_eta, radial_coordinate, rectitude, transport_weights
+from topogates.carrier import XY_PROBES, dual_filter, knn_candidates
+from topogates.envs.walled import grid_geodesic, two_rooms
+
+
+def _walk(rng, n_traj=12, T=30, D=4):
+    out = []
+    for _ in range(n_traj):
+        steps = rng.normal(size=(T, D)) * 0.1 + np.r_[0.2, 0.1, np.zeros(D - 2)]
+        out.append(np.cumsum(steps, axis=0))
+    return out
+
+
+# ---------------------------------------------------------------- η and d_η
+def test_rectitude_matches_plain_loop():
+    rng = np.random.default_rng(0)
+    trajs = _walk(rng)
+    net = np.zeros(4)
+    tv = np.zeros(4)
+    for tr in trajs:
+        for d in range(4):
+            net[d] += abs(tr[-1, d] - tr[0, d])
+            tv[d] += sum(abs(tr[t + 1, d] - tr[t, d]) for t in range(len(tr) - 1))
+    np.testing.assert_allclose(rectitude(trajs), net / tv, rtol=1e-12)
+
+
+def test_rectitude_frozen_dimension_is_zero_and_straight_line_is_one():
+    line = np.column_stack([np.linspace(0, 1, 10), np.full(10, 3.0)])
+    eta = rectitude([line])
+    assert eta[0] == pytest.approx(1.0) and eta[1] == 0.0
+
+
+def test_d_eta_is_weighted_euclidean():
+    rng = np.random.default_rng(1)
+    x, y, w = rng.normal(size=(5, 3)), rng.normal(size=(5, 3)), rng.uniform(0, 1, 3)
+    np.testing.assert_allclose(d_eta(x, y, w), np.sqrt((((x - y) * w) ** 2).sum(1)))
+
+
+def test_transport_weights_sigma():
+    assert transport_weights(np.array([0.25]), 0.5)[0] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="sigma"):
+        transport_weights(np.array([0.25]), 0.0)
+
+
+# ---------------------------------------------------------------- radial coordinate
+@pytest.fixture(scope="module")
+def rooms_carrier():
+    dom = two_rooms()
+    trajs = dom.trajectories(np.random.default_rng(3), 40)
+    return dom, trajs, build_carrier(trajs)
+
+
+def test_radial_matches_networkx(rooms_carrier):
+    _, _, c = rooms_carrier
+    u, v, w = c.edges()
+    G = nx.Graph()
+    G.add_nodes_from(range(c.n_nodes))
+    G.add_weighted_edges_from(zip(u.tolist(), v.tolist(), w.tolist()))
+    ref = nx.multi_source_dijkstra_path_length(G, set(c.goal_nodes.tolist()))
+    ref = np.array([ref[i] for i in range(c.n_nodes)])
+    np.testing.assert_allclose(c.radial, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_parent_pointers_are_a_shortest_path_tree(rooms_carrier):
+    _, _, c = rooms_carrier
+    goal = np.zeros(c.n_nodes, bool)
+    goal[c.goal_nodes] = True
+    assert np.all(c.parent[goal] == -1) and np.all(c.radial[goal] == 0)
+    u = np.flatnonzero(~goal)
+    p = c.parent[u]
+    assert np.all(p >= 0)
+    w = np.asarray(c.graph[u, p]).ravel()
+    assert np.all(w > 0), "parent must be a graph neighbour"
+    np.testing.assert_allclose(c.radial[u], c.radial[p] + w, rtol=1e-12)  # certificate
+    assert np.all(c.radial[p] < c.radial[u])
+
+
+def test_terminal_states_are_goal_nodes_and_subsample_keeps_them():
+    rng = np.random.default_rng(4)
+    trajs = _walk(rng, n_traj=30, T=40)
+    c = build_carrier(trajs, max_nodes=300, seed=7)
+    assert c.n_nodes == 300
+    ends = {(i, len(t) - 1) for i, t in enumerate(trajs)}
+    got = {(int(i), int(t)) for i, t in zip(c.traj_id[c.goal_nodes], c.time_index[c.goal_nodes])}
+    assert ends == got
+    c2 = build_carrier(trajs, max_nodes=300, seed=7)
+    assert np.array_equal(c.states, c2.states) and np.array_equal(c.radial, c2.radial)
+    c3 = build_carrier(trajs, max_nodes=300, seed=8)
+    assert not np.array_equal(c.states, c3.states)
+
+
+def test_duplicate_states_are_merged_and_weights_positive():
+    rng = np.random.default_rng(5)
+    trajs = _walk(rng, n_traj=6, T=20)
+    trajs.append(trajs[0].copy())          # an exact duplicate trajectory
+    c = build_carrier(trajs, k=4)
+    assert c.filter_stats.merged_duplicates == 20
+    assert np.all(c.graph.data > 0)
+
+
+def test_allow_disconnected_radial_is_inf():
+    import scipy.sparse as sp
+    g = sp.csr_matrix(np.array([[0, 1.0, 0], [1.0, 0, 0], [0, 0, 0]]))
+    r, p = radial_coordinate(g, [0], allow_disconnected=True)
+    assert r[0] == 0 and r[1] == 1 and np.isinf(r[2]) and p[2] == -1
+    with pytest.raises(ValueError, match="allow_disconnected"):
+        radial_coordinate(g, [0])
+
+
+# ---------------------------------------------------------------- dual filter
+def _brute_filter(coords, xy, a, b, k, ratio):
+    """Plain oracle: R_k by sorting all distances, every probe evaluated, no certificates."""
+    def rk_samples(space):
+        d = np.linalg.norm(space[:, None] - space[None], axis=2)
+        return np.sort(d, axis=1)[:, k]            # column 0 is the point itself
+
+    def rk_probe(space, z):
+        d = np.linalg.norm(z[:, None] - space[None], axis=2)
+        return np.sort(d, axis=1)[:, k - 1]
+
+    keep = np.ones(a.size, bool)
+    R = rk_samples(coords)
+    z = 0.5 * (coords[a] + coords[b])
+    keep &= rk_probe(coords, z) <= ratio * 0.5 * (R[a] + R[b])
+    Rx = rk_samples(xy)
+    for t in XY_PROBES:
+        z = xy[a] + t * (xy[b] - xy[a])
+        keep &= rk_probe(xy, z) <= ratio * 0.5 * (Rx[a] + Rx[b])
+    return keep
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), k=st.integers(1, 8), ratio=st.floats(0.6, 3.0))
+def test_filter_equals_brute_force(seed, k, ratio):
+    rng = np.random.default_rng(seed)
+    coords = rng.normal(size=(60, 4)) * rng.uniform(0.2, 2.0, 4)
+    xy = coords[:, :2]
+    a, b, length, kd = knn_candidates(coords, k)
+    keep, stats = dual_filter(coords, xy, a, b, kd, k=k, ratio=ratio, length=length)
+    np.testing.assert_array_equal(keep, _brute_filter(coords, xy, a, b, k, ratio))
+    keep2, _ = dual_filter(coords, xy, a, b, kd, k=k, ratio=ratio, length=length, use_grid=False)
+    np.testing.assert_array_equal(keep, keep2)
+    assert stats["probes_certified"] + stats["probes_queried"] == 4 * a.size
+
+
+def test_knn_candidates_are_symmetrised_knn():
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(40, 3))
+    a, b, length, _ = knn_candidates(X, 3)
+    d = np.linalg.norm(X[:, None] - X[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    nn = np.argsort(d, axis=1)[:, :3]
+    ref = {(min(i, j), max(i, j)) for i in range(40) for j in nn[i]}
+    assert set(zip(a.tolist(), b.tolist())) == ref
+    np.testing.assert_allclose(length, d[a, b])
+
+
+def test_midpoint_probe_never_deletes_at_ratio_ge_1p5():
+    """The d_η midpoint probe provably passes every kNN candidate when ratio >= 1.5
+    (documented in dual_filter): R_k(z) <= l/2 + min(R_a, R_b) and l <= max(R_a, R_b)."""
+    rng = np.random.default_rng(9)
+    X = rng.standard_cauchy(size=(300, 3))
+    a, b, length, kd = knn_candidates(X, 5)
+    _, st_ = dual_filter(X, X[:, :2], a, b, kd, k=5, ratio=1.5, length=length)
+    assert st_["deleted_midpoint"] == 0
+
+
+def test_walled_domain_no_edge_crosses_a_wall_and_connected(rooms_carrier):
+    dom, _, c = rooms_carrier
+    u, v, _ = c.edges()
+    assert not dom.crosses_wall(c.xy[u], c.xy[v]).any()
+    assert np.all(np.isfinite(c.radial))
+
+
+def test_radial_tracks_free_space_geodesic(rooms_carrier):
+    """T2-style sanity: graph radial ∝ free-space geodesic to the goal (xy weight ≈ η̃_x)."""
+    dom, _, c = rooms_carrier
+    _, _, _, lookup = grid_geodesic(dom, c.xy[c.goal_nodes], h=0.05)
+    dm = lookup(c.xy)
+    far = dm > 1.0
+    corr = np.corrcoef(c.radial[far], dm[far])[0, 1]
+    assert corr > 0.95
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("bad, match", [
+    ([], "empty"),
+    ([np.zeros((1, 3))], "at least 2 states"),
+    ([np.array([[0, 0, np.nan], [1, 1, 1.0]])], "NaN"),
+    ([np.zeros((3, 3)), np.zeros((3, 4))], "mismatched dimensions"),
+    ([np.zeros(3)], "2-D"),
+])
+def test_bad_trajectories(bad, match):
+    with pytest.raises(ValueError, match=match):
+        build_carrier(bad)
+
+
+def test_bad_arguments():
+    rng = np.random.default_rng(10)
+    trajs = _walk(rng, n_traj=2, T=4)
+    with pytest.raises(ValueError, match="k: must be smaller"):
+        build_carrier(trajs, k=8)
+    with pytest.raises(ValueError, match="xy_dims"):
+        build_carrier(trajs, xy_dims=(0, 7))
+    with pytest.raises(ValueError, match="xy_dims"):
+        build_carrier(trajs, xy_dims=(1, 1))
+    with pytest.raises(ValueError, match="k: expected an integer"):
+        build_carrier(trajs, k=2.5)
+    with pytest.raises(ValueError, match="ratio"):
+        build_carrier(trajs, k=2, ratio=-1)
+    with pytest.raises(ValueError, match="max_nodes"):
+        build_carrier(trajs, k=2, max_nodes=1)
