@@ -42,6 +42,7 @@ import re
 import sys
 import time
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -503,8 +504,8 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
         c = claim_or_id
     else:
         if registry is None:
-            import theorems  # noqa: F401  (fills the global registry)
-            registry = REGISTRY
+            from theorems import load_claims
+            registry = load_claims()
         c = registry[claim_or_id]
     ctx = ctx if ctx is not None else Context()
     params = inspect.signature(c.func).parameters
@@ -521,28 +522,45 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
                       details={"unresolved": unresolved})
         return Result(c, Verdict.FAIL, ev, time.perf_counter() - t0,
                       error="unresolved code path: " + unresolved[0])
-    try:
-        ev = c.func(ctx, **overrides)
-    except SkipClaim as exc:
-        ev = Evidence.skip(str(exc) or "skipped")
-        return Result(c, Verdict.SKIP, ev, time.perf_counter() - t0)
-    except Exception as exc:  # noqa: BLE001 - reported, never swallowed
-        summary = _traceback_summary(exc)
-        ev = Evidence(passed=False, measured=None, tried="raised",
-                      explanation=f"check raised {type(exc).__name__}: {exc}",
-                      details=summary)
-        return Result(c, Verdict.FAIL, ev, time.perf_counter() - t0,
-                      error=f"{type(exc).__name__}: {exc}",
-                      harness_error=_is_harness_exception(exc))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            ev = c.func(ctx, **overrides)
+            exc_info: BaseException | None = None
+        except SkipClaim as exc:
+            ev, exc_info = Evidence.skip(str(exc) or "skipped"), None
+        except Exception as exc:  # noqa: BLE001 - reported, never swallowed
+            ev, exc_info = None, exc
     seconds = time.perf_counter() - t0
+    warned = _warning_summary(caught)
+    if exc_info is not None:
+        summary = _traceback_summary(exc_info)
+        if warned:
+            summary["warnings"] = warned
+        ev = Evidence(passed=False, measured=None, tried="raised",
+                      explanation=f"check raised {type(exc_info).__name__}: {exc_info}",
+                      details=summary)
+        return Result(c, Verdict.FAIL, ev, seconds,
+                      error=f"{type(exc_info).__name__}: {exc_info}",
+                      harness_error=_is_harness_exception(exc_info))
     if not isinstance(ev, Evidence):
         bad = Evidence(passed=False, measured=None, tried="malformed",
                        explanation=f"check returned {type(ev).__name__}, not Evidence")
         return Result(c, Verdict.FAIL, bad, seconds, error=bad.explanation)
+    if warned and isinstance(ev.details, dict):  # recorded, not printed over the progress
+        ev = dataclasses.replace(ev, details={**ev.details, "warnings": warned})
     problems = _evidence_problems(ev)
     if problems:
         return Result(c, Verdict.FAIL, ev, seconds, error="malformed evidence: " + "; ".join(problems))
     return Result(c, derive_verdict(ev), ev, seconds)
+
+
+def _warning_summary(caught: list, limit: int = 10) -> list[str]:
+    """Distinct warnings raised during a check: 'file:line Category: message'."""
+    seen: dict[str, None] = {}
+    for w in caught:
+        seen.setdefault(f"{Path(w.filename).name}:{w.lineno} {w.category.__name__}: {w.message}")
+    return list(seen)[:limit]
 
 
 def resolve_code_path(path: str) -> tuple[Any, str | None]:

@@ -104,4 +104,10 @@ def d_eta(x: np.ndarray, y: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """
     w = np.asarray(weights, dtype=np.float64)
     diff = (np.asarray(x, dtype=np.float64) - np.asarray(y, dtype=np.float64)) * w
-    return np.sqrt(np.einsum("...d,...d->...", diff, diff))
+    # scaled 2-norm: squaring tiny components (η̃ ~ 1e-200) would underflow to 0 and
+    # make d_η(x, y) = 0 for x ≠ y (found by T1.deta.metric); scaling by max |diff| keeps
+    # positive definiteness in floating point.
+    m = np.max(np.abs(diff), axis=-1, initial=0.0)
+    safe = np.where(m > 0, m, 1.0)
+    q = diff / safe[..., None]
+    return m * np.sqrt(np.einsum("...d,...d->...", q, q))

@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-__all__ = ["WalledDomain", "two_rooms", "segment_crosses", "grid_geodesic"]
+__all__ = ["WalledDomain", "two_rooms", "vertical_walls", "segment_crosses", "grid_geodesic", "visibility_geodesic"]
 
 
 def segment_crosses(p: np.ndarray, q: np.ndarray, rect, *, n: int = 64) -> np.ndarray:
@@ -40,6 +40,23 @@ def segment_crosses(p: np.ndarray, q: np.ndarray, rect, *, n: int = 64) -> np.nd
         t0 = np.maximum(t0, tmin)
         t1 = np.minimum(t1, tmax)
     return ok & (t0 <= t1)
+
+
+def _clip_interval(p, q, rect):
+    """Liang–Barsky parameters [t0, t1] of the chord p→q inside ``rect`` (t0 > t1: miss)."""
+    x0, y0, x1, y1 = rect
+    d = q - p
+    t0 = np.zeros(len(p))
+    t1 = np.ones(len(p))
+    for axis, lo, hi in ((0, x0, x1), (1, y0, y1)):
+        di, pi = d[:, axis], p[:, axis]
+        par = np.abs(di) < 1e-15
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (lo - pi) / di, (hi - pi) / di
+        t0 = np.maximum(t0, np.where(par, np.where((pi < lo) | (pi > hi), np.inf, -np.inf),
+                                     np.minimum(ta, tb)))
+        t1 = np.minimum(t1, np.where(par, np.inf, np.maximum(ta, tb)))
+    return t0, t1
 
 
 @dataclass(frozen=True)
@@ -71,6 +88,35 @@ class WalledDomain:
             ok &= ~((pts[:, 0] >= x0 - margin) & (pts[:, 0] <= x1 + margin) &
                     (pts[:, 1] >= y0 - margin) & (pts[:, 1] <= y1 + margin))
         return ok
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` i.i.d. points uniform on the free space F (rejection sampling; the
+        sampling model of ``asm:sampling``/``asm:wall`` with ρ = 1/area(F))."""
+        out = np.empty((0, 2))
+        while len(out) < n:
+            m = max(64, int(1.3 * (n - len(out))) + 16)
+            cand = rng.uniform([0.0, 0.0], [self.width, self.height], size=(m, 2))
+            out = np.vstack([out, cand[self.free(cand)]])
+        return out[:n]
+
+    @property
+    def free_area(self) -> float:
+        """Area of F (walls are disjoint rectangles inside the box)."""
+        walls = sum((min(x1, self.width) - max(x0, 0)) * (min(y1, self.height) - max(y0, 0))
+                    for x0, y0, x1, y1 in self.walls)
+        return float(self.width * self.height - walls)
+
+    def crossing_length(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(N,) length of the longest intersection of chord p→q with a single wall slab
+        (the ``lem:filter`` (iii) crossing interval |I|; 0 where the chord misses)."""
+        p = np.atleast_2d(np.asarray(p, float))
+        q = np.atleast_2d(np.asarray(q, float))
+        best = np.zeros(len(p))
+        L = np.linalg.norm(q - p, axis=1)
+        for rect in self.walls:
+            t0, t1 = _clip_interval(p, q, rect)
+            best = np.maximum(best, np.clip(t1 - t0, 0.0, None) * L)
+        return best
 
     def crosses_wall(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(N,) bool: the chord p→q meets some wall slab."""
@@ -126,6 +172,22 @@ class WalledDomain:
             v[-1] = v[-2]
             out.append(np.hstack([xy, v]))
         return out
+
+
+def vertical_walls(width: float, height: float, walls) -> WalledDomain:
+    """Box with vertical wall slabs, each given as (x_left, wall_width, door_y, door_width):
+    the slab [x_left, x_left + wall_width] × [0, height] minus the door interval.
+    Start box at the left edge, goal near the right edge (for trajectory use)."""
+    rects = []
+    for x, w, dy, dw in walls:
+        lo, hi = dy - dw / 2, dy + dw / 2
+        if lo > 0:
+            rects.append((x, 0.0, x + w, lo))
+        if hi < height:
+            rects.append((x, hi, x + w, height))
+    return WalledDomain(width=width, height=height, walls=tuple(rects),
+                        start_box=(0.1, 0.1, 0.5, height - 0.1), goal=(width - 0.5, height / 2),
+                        goal_radius=0.4)
 
 
 def two_rooms(door_width: float = 0.6, wall_width: float = 0.4, room: float = 4.0,
@@ -186,3 +248,38 @@ def grid_geodesic(domain: WalledDomain, sources_xy: np.ndarray, h: float = 0.05,
         return field_[free_idx[jq]] + dq
 
     return field_.reshape(ny, nx), xs, ys, lookup
+
+
+def visibility_geodesic(domain: WalledDomain, source, points, *, eps: float = 1e-9) -> np.ndarray:
+    """Exact free-space geodesic distance from ``source`` to each of ``points``.
+
+    With axis-aligned rectangular walls a shortest path is a polyline through wall
+    corners, so the distance is a Dijkstra over the visibility graph of
+    {source, reachable corners} followed by one visible hop to each point. Corners are
+    moved outward by ``eps`` so that grazing a corner counts as free. Returns +inf for
+    points that see neither the source nor any reachable corner.
+    """
+    src = np.asarray(source, float).reshape(1, 2)
+    pts = np.atleast_2d(np.asarray(points, float))
+    corners = []
+    for x0, y0, x1, y1 in domain.walls:
+        for cx, cy, sx, sy in ((x0, y0, -1, -1), (x0, y1, -1, 1), (x1, y0, 1, -1), (x1, y1, 1, 1)):
+            corners.append((cx + sx * eps, cy + sy * eps))
+    corners = np.asarray(corners, float).reshape(-1, 2)
+    corners = corners[domain.free(corners)] if len(corners) else corners
+    nodes = np.vstack([src, corners])
+    n = len(nodes)
+    ii, jj = np.triu_indices(n, 1)
+    vis = ~domain.crosses_wall(nodes[ii], nodes[jj]) if ii.size else np.zeros(0, bool)
+    w = np.linalg.norm(nodes[ii] - nodes[jj], axis=1)
+    g = sp.coo_matrix((np.r_[w[vis], w[vis]], (np.r_[ii[vis], jj[vis]], np.r_[jj[vis], ii[vis]])),
+                      shape=(n, n)).tocsr()
+    D = dijkstra(g, indices=0)
+    out = np.full(len(pts), np.inf)
+    for c in range(n):
+        if not np.isfinite(D[c]):
+            continue
+        seen = ~domain.crosses_wall(pts, np.repeat(nodes[c:c + 1], len(pts), axis=0))
+        cand = np.linalg.norm(pts - nodes[c], axis=1) + D[c]
+        out = np.where(seen & (cand < out), cand, out)
+    return out

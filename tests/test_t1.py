@@ -1,0 +1,141 @@
+"""Every T1 check is shown to FAIL on a deliberately wrong implementation (STYLE.md §8)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+import theorems
+from theorems.claims import Context, Verdict, run_claim
+from topogates.carrier import radial_coordinate
+
+CLAIMS = theorems.load_claims()
+
+
+@pytest.fixture
+def ctx(tmp_path):
+    return Context(seed=0, mode="quick", max_examples=60, registry_dir=tmp_path, cache_dir=tmp_path,
+                   quiet=True)
+
+
+def _fails(cid, ctx, **broken):
+    r = run_claim(CLAIMS[cid], ctx, **broken)
+    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
+    assert r.evidence.counterexample is not None or r.error
+    return r
+
+
+# ---------------------------------------------------------------- broken implementations
+def signed_rectitude(trajs):
+    """Net displacement without the absolute value: can be negative."""
+    num = sum(t[-1] - t[0] for t in trajs)
+    den = sum(np.abs(np.diff(t, axis=0)).sum(0) for t in trajs)
+    return np.where(den > 0, num / np.where(den > 0, den, 1), 0.0)
+
+
+def weights_sigma_one(eta, sigma=1.0):
+    return np.asarray(eta, float) ** sigma
+
+
+def squared_d_eta(x, y, w):
+    d = (np.asarray(x) - np.asarray(y)) * w
+    return (d * d).sum(-1)          # no square root: the triangle inequality breaks
+
+
+def unweighted_d_eta(x, y, w):
+    return np.linalg.norm(np.asarray(x) - np.asarray(y), axis=-1)
+
+
+def directed_knn_graph(trajs, k):
+    """kNN relation kept directed (no symmetrisation): d_G is not symmetric."""
+    X = np.concatenate(trajs)
+    d, idx = cKDTree(X).query(X, k=k + 1)
+    rows = np.repeat(np.arange(len(X)), k)
+    g = sp.csr_matrix((d[:, 1:].ravel() + 1e-12, (rows, idx[:, 1:].ravel())), shape=(len(X),) * 2)
+    goals = np.cumsum([len(t) for t in trajs]) - 1
+    return g, goals
+
+
+def hop_count_radial(graph, goal_nodes, allow_disconnected=False):
+    """Unweighted BFS depth × the largest edge weight: violates the edge Lipschitz form."""
+    hops = dijkstra(graph.astype(bool).astype(float), indices=goal_nodes, min_only=True)
+    _, parent = radial_coordinate(graph, goal_nodes, allow_disconnected=True)
+    return hops * graph.data.max(), parent
+
+
+def shuffled_parent_radial(graph, goal_nodes, allow_disconnected=False):
+    """Correct r, but every parent pointer replaced by the first graph neighbour."""
+    r, parent = radial_coordinate(graph, goal_nodes, allow_disconnected=True)
+    g = sp.csr_matrix(graph)
+    bad = parent.copy()
+    for u in range(g.shape[0]):
+        if parent[u] >= 0:
+            bad[u] = g.indices[g.indptr[u]]
+    return r, bad
+
+
+def single_source_radial(graph, goal_nodes, allow_disconnected=False):
+    """Distance to the first goal node only (other goal nodes get r > 0)."""
+    return radial_coordinate(graph, np.asarray(goal_nodes)[:1], allow_disconnected=True)
+
+
+def squared_potential(z):
+    return (z * z).sum(-1)
+
+
+def squared_isometry_loss(psi_x, radial, u, v, w, lam=1.0):
+    import torch
+    lr = torch.mean((torch.linalg.vector_norm(psi_x, dim=-1) - radial) ** 2)
+    li = torch.mean((((psi_x[u] - psi_x[v]) ** 2).sum(-1) - w) ** 2)
+    return lr + li, lr, li
+
+
+# ---------------------------------------------------------------- the negative tests
+def test_eta_range_fails_on_signed_rectitude(ctx):
+    _fails("T1.eta.range", ctx, rectitude=signed_rectitude)
+
+
+def test_eta_range_fails_on_sigma_one(ctx):
+    _fails("T1.eta.range", ctx, transport_weights=weights_sigma_one)
+
+
+def test_deta_metric_fails_without_sqrt(ctx):
+    _fails("T1.deta.metric", ctx, d_eta=squared_d_eta)
+
+
+def test_deta_bilipschitz_fails_without_weights(ctx):
+    _fails("T1.deta.bilipschitz", ctx, d_eta=unweighted_d_eta)
+
+
+def test_t1a_fails_on_directed_graph(ctx):
+    _fails("T1.a.metric", ctx, build_graph=directed_knn_graph)
+
+
+def test_t1b_fails_on_hop_count_radial(ctx):
+    _fails("T1.b.lipschitz", ctx, radial=hop_count_radial)
+
+
+def test_t1c_fails_on_shuffled_parents(ctx):
+    _fails("T1.c.characteristic", ctx, radial=shuffled_parent_radial)
+
+
+def test_unique_min_fails_on_single_source(ctx):
+    _fails("T1.cor.unique_min", ctx, radial=single_source_radial)
+
+
+def test_latent_eikonal_fails_on_squared_norm(ctx):
+    pytest.importorskip("torch")
+    _fails("T1.lem.latent_eikonal", ctx, potential=squared_potential)
+
+
+def test_compat_fails_on_squared_isometry(ctx):
+    pytest.importorskip("torch")
+    _fails("T1.cor.compat", ctx, loss=squared_isometry_loss)
+
+
+def test_d_eta_no_underflow_counterexample():
+    """The counterexample T1.deta.metric found (subnormal weights): d_η must stay > 0."""
+    from topogates.metric import d_eta
+    assert d_eta(np.array([0.0]), np.array([1.0]), np.array([7.48e-291])) > 0
