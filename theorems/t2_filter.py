@@ -1,0 +1,588 @@
+"""T2 — filter soundness and geodesic consistency (``thm:t2``, ``lem:filter``,
+``cor:label``, ``asm:wall``, ``app:regime``).
+
+Setting of ``lem:filter``: i.i.d. samples of a uniform density on the free space F of
+a walled planar domain (``asm:wall``), optionally times a box of q nuisance
+dimensions (the "fiber" of ``sec:method-setup``: long d_η-kNN chords in xy are what
+the xy probes exist for). d_η = Euclidean here: by ``lem:deta`` (iii) a constant
+weighting is a linear change of coordinates, which maps a walled domain to another
+walled domain, and the strategy already draws domains of many shapes.
+
+Ground truth (walls, exact visibility-graph geodesics) is used by the checks only;
+the filter and the graph never see it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from hypothesis import strategies as st
+from scipy import stats
+from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.spatial import cKDTree
+
+from theorems.claims import Evidence, claim, within
+from theorems.oracles import brute_force_filter
+from theorems.properties import run_property
+from theorems.store import RegistryPayload, arrays_sha256, read_registry, registry_writer
+from topogates.carrier import XY_PROBES, build_carrier, dual_filter, knn_candidates, radial_coordinate
+from topogates.envs.walled import two_rooms, vertical_walls, visibility_geodesic
+
+K, RATIO = 12, 2.5          # the paper's operating point (def:graph)
+BOX = (8.0, 4.0)            # width, height of the synthetic domains
+
+
+# ------------------------------------------------------------------ instances
+@dataclass(frozen=True)
+class T2Case:
+    """One synthetic ``lem:filter`` instance; everything derives from these fields."""
+    wall_x: tuple            # left x of each vertical wall slab
+    wall_width: float        # slab width w (= w_min)
+    door_y: tuple            # door centre per wall
+    door_width: float
+    n_nuisance: int          # q fiber dimensions, uniform on [0, nuisance_scale]^q
+    nuisance_scale: float
+    P: int                   # number of samples
+    seed: int
+
+    def domain(self):
+        return vertical_walls(BOX[0], BOX[1], [(x, self.wall_width, y, self.door_width)
+                                              for x, y in zip(self.wall_x, self.door_y)])
+
+    def data(self):
+        """(domain, xy (P, 2), X (P, 2 + q)) — seeded, deterministic."""
+        dom = self.domain()
+        rng = np.random.default_rng(self.seed)
+        xy = dom.sample(rng, self.P)
+        fib = rng.uniform(0.0, self.nuisance_scale, size=(self.P, self.n_nuisance))
+        return dom, xy, np.hstack([xy, fib])
+
+
+@st.composite
+def t2_cases(draw, max_P: int = 1500):
+    n_walls = draw(st.integers(1, 2))
+    w = draw(st.sampled_from([0.2, 0.4, 0.7, 1.0]))
+    xs = (3.0,) if n_walls == 1 else (2.0, 5.0)
+    doors = tuple(draw(st.floats(0.8, 3.2)) for _ in xs)
+    q = draw(st.sampled_from([0, 0, 2, 4]))
+    return T2Case(wall_x=xs, wall_width=w, door_y=doors,
+                  door_width=draw(st.sampled_from([0.4, 0.8])), n_nuisance=q,
+                  nuisance_scale=draw(st.sampled_from([1.0, 3.0])) if q else 0.0,
+                  P=draw(st.integers(200, max_P)), seed=draw(st.integers(0, 2**31 - 1)))
+
+
+def _case_json(c: T2Case) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(c).items()}
+
+
+def _case_from_json(d: dict) -> T2Case:
+    return T2Case(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+
+
+def audit_case(case: T2Case, *, k=K, ratio=RATIO, filter_fn=dual_filter):
+    """Candidates, filter decisions and the exact wall geometry of one instance.
+
+    crossing: the xy chord meets a slab in an interval |I| ≥ w_min (``lem:filter`` (iii));
+    short crossing: additionally ℓ_xy ≤ 2 w_min (the lemma's hypothesis).
+    """
+    dom, xy, X = case.data()
+    a, b, length, kd = knn_candidates(X, k)
+    keep, _ = filter_fn(X, xy, a, b, kd, k=k, ratio=ratio, length=length)
+    lxy = np.linalg.norm(xy[b] - xy[a], axis=1)
+    cross = dom.crossing_length(xy[a], xy[b]) >= dom.w_min * (1 - 1e-9)
+    short = cross & (lxy <= 2 * dom.w_min)
+    free = ~dom.crosses_wall(xy[a], xy[b])
+    return dict(dom=dom, xy=xy, X=X, a=a, b=b, length=length, keep=keep, lxy=lxy,
+                crossing=cross, short_crossing=short, free=free)
+
+
+def _probe_ratios_tree(X, xy, a, b, k):
+    """R_k(z)/d_end by plain tree queries of every probe (no certificates)."""
+    tX, txy = cKDTree(X), cKDTree(xy)
+    RX = tX.query(X, k=k + 1)[0][:, k]
+    Rxy = txy.query(xy, k=k + 1)[0][:, k]
+    rk = lambda t, z: (t.query(z, k=k)[0] if k == 1 else t.query(z, k=k)[0][:, k - 1])
+    mid = rk(tX, 0.5 * (X[a] + X[b])) / (0.5 * (RX[a] + RX[b]))
+    pr = np.column_stack([rk(txy, xy[a] + t * (xy[b] - xy[a])) for t in XY_PROBES])
+    return mid, pr / (0.5 * (Rxy[a] + Rxy[b]))[:, None], Rxy
+
+
+def _dist_to_free(dom, pts):
+    """Distance from points inside a wall rectangle to the free space (sides on the box
+    boundary do not border F); 0 for points in F."""
+    out = np.zeros(len(pts))
+    for x0, y0, x1, y1 in dom.walls:
+        inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+        if not inside.any():
+            continue
+        p = pts[inside]
+        cands = [p[:, 0] - x0 if x0 > 0 else np.full(len(p), np.inf),
+                 x1 - p[:, 0] if x1 < dom.width else np.full(len(p), np.inf),
+                 p[:, 1] - y0 if y0 > 0 else np.full(len(p), np.inf),
+                 y1 - p[:, 1] if y1 < dom.height else np.full(len(p), np.inf)]
+        out[inside] = np.maximum(out[inside], np.min(cands, axis=0))
+    return out
+
+
+def _ball_volume(d):
+    return math.pi ** (d / 2) / math.gamma(d / 2 + 1)
+
+
+def delta_P(case: T2Case, k=K):
+    """The locality scale of ``lem:filter`` (i) with the proof's own constant:
+    2^{-d} ω_d (δ_P/2)^d ρ_min P ≥ 4k  ⇔  δ_P = 2 (4k 2^d / (ω_d ρ_min P))^{1/d},
+    d = 2 + q, ρ_min = 1 / vol(F × [0, s]^q)."""
+    dom = case.domain()
+    d = 2 + case.n_nuisance
+    vol = dom.free_area * (case.nuisance_scale ** case.n_nuisance if case.n_nuisance else 1.0)
+    return 2.0 * (4 * k * 2 ** d * vol / (_ball_volume(d) * case.P)) ** (1.0 / d)
+
+
+def _sweep_cases(ctx, Ps):
+    """Fixed sweep (seeds from ctx): two wall widths × three fiber settings × P grid."""
+    out = []
+    for w in (0.4, 1.0):
+        for q, s in ((0, 0.0), (2, 1.0), (4, 3.0)):
+            for P in Ps:
+                seed = ctx.seed_for(f"T2.sweep:{w}:{q}:{s}:{P}")
+                out.append(T2Case((3.0,), w, (2.0,), 0.6, q, s, P, seed))
+    return out
+
+
+# ------------------------------------------------------------------ (i) locality
+@claim("T2.filter.locality", kind="E", paper="lem:filter (i)",
+       statement="all candidate kNN edges have length ≤ δ_P (synthetic walled domains, growing P)",
+       code=("topogates.carrier.knn_candidates",))
+def locality(ctx, *, knn=knn_candidates):
+    Ps = (250, 500, 1000, 2000) if ctx.quick else (250, 500, 1000, 2000, 4000, 8000)
+    rows, worst = [], 0.0
+    for case in _sweep_cases(ctx, Ps):
+        _, _, X = case.data()
+        _, _, length, _ = knn(X, K)
+        dP = delta_P(case)
+        worst = max(worst, float(length.max() / dP))
+        rows.append(dict(w=case.wall_width, q=case.n_nuisance, P=case.P,
+                         max_len=float(length.max()), delta_P=dP))
+    # the rate: max length ∝ P^{-1/d} (fit per fiber setting)
+    slopes = {}
+    for q in sorted({r["q"] for r in rows}):
+        sel = [r for r in rows if r["q"] == q]
+        slopes[f"q={q} (d={2 + q})"] = {
+            "fitted": float(np.polyfit(np.log([r["P"] for r in sel]),
+                                       np.log([r["max_len"] for r in sel]), 1)[0]),
+            "-1/d": -1.0 / (2 + q)}
+    return Evidence(passed=worst <= 1.0, measured={"max(max_len/δ_P)": round(worst, 4),
+                                                   "log-log slope": slopes},
+                    tried=f"{len(rows)} instances (2 walls × 3 fibers × P={list(Ps)})",
+                    details={"rows": rows})
+
+
+# ------------------------------------------------------------------ (ii) fidelity
+@claim("T2.filter.fidelity", kind="P/E", paper="lem:filter (ii) (eq:ratio)",
+       statement="every candidate edge whose chord lies in free space is kept; its probe ratio R_k(z)/d_end ≤ 2+o(1) < 2.5",
+       code=("topogates.carrier.dual_filter",))
+def fidelity(ctx, *, filter_fn=dual_filter):
+    seen = {"free": 0, "max_ratio": 0.0}
+
+    def prop(case):
+        A = audit_case(case, filter_fn=filter_fn)
+        mid, pr, _ = _probe_ratios_tree(A["X"], A["xy"], A["a"], A["b"], K)
+        f = A["free"]
+        mr = float(max(mid[f].max(initial=0), pr[f].max(initial=0)))
+        seen["free"] += int(f.sum())
+        seen["max_ratio"] = max(seen["max_ratio"], mr)
+        dropped = int((f & ~A["keep"]).sum())
+        return dropped == 0 and mr < RATIO, {"free candidates": int(f.sum()), "deleted": dropped,
+                                             "max probe ratio": mr}
+    out = run_property(t2_cases(), prop, ctx=ctx, tag="T2.filter.fidelity")
+    return Evidence(passed=out.passed,
+                    measured={"max probe ratio on free chords": round(seen["max_ratio"], 4),
+                              "free candidates checked": seen["free"]} if out.passed else out.message,
+                    reference=2.0, tolerance={"atol": 0.5},
+                    agrees=seen["max_ratio"] <= 2.5 if out.passed else None,
+                    tried=out.tried if not out.passed else f"{out.n_examples} domains",
+                    counterexample=out.counterexample)
+
+
+# ------------------------------------------------------------------ (iii) soundness
+def _short_crossing_survivors(case, filter_fn=dual_filter):
+    A = audit_case(case, filter_fn=filter_fn)
+    surv = np.flatnonzero(A["short_crossing"] & A["keep"])
+    return A, surv
+
+
+SOUNDNESS_EXPLANATION = (
+    "At the operating point k = 12, ratio 2.5, a kNN candidate whose xy chord crosses a wall "
+    "slab (|I| ≥ w_min, ℓ ≤ 2 w_min) passes all three xy probes: the probe inside the slab "
+    "sees R_k(p*) ≈ its depth + the local spacing, which is within 2.5 × d_end because "
+    "d_end is of the order of the chord itself. The proof's margin needs δ_P < w_min/40, a "
+    "density at which such chords cannot be kNN candidates at all (they need ℓ ≥ w_min > δ_P), "
+    "and its probability budget O(P^{1−c_k/16}) exceeds 1 at k = 12 (c_k = k/ln P < 16).")
+
+
+def search_soundness_counterexample(ctx, filter_fn=dual_filter, max_examples=None):
+    """Let hypothesis look for a surviving short wall-crossing candidate."""
+    def prop(case):
+        A, surv = _short_crossing_survivors(case, filter_fn)
+        return surv.size == 0, {"short crossings": int(A["short_crossing"].sum()),
+                                "survivors": int(surv.size)}
+    return run_property(t2_cases(), prop, ctx=ctx, max_examples=max_examples,
+                        tag="T2.filter.soundness")
+
+
+def confirm_soundness_counterexample(pin: dict, filter_fn=dual_filter):
+    """Re-check a pinned counterexample: the edge is a candidate, its chord crosses a
+    slab with |I| ≥ w_min and ℓ ≤ 2 w_min (exact Liang–Barsky geometry), and it survives
+    both our filter and the brute-force oracle filter."""
+    case = _case_from_json(pin["case"])
+    A = audit_case(case, filter_fn=filter_fn)
+    a, b = int(pin["edge"][0]), int(pin["edge"][1])
+    hit = np.flatnonzero((A["a"] == a) & (A["b"] == b))
+    if hit.size != 1:
+        return False, "pinned edge is no longer a kNN candidate"
+    e = int(hit[0])
+    oracle = brute_force_filter(A["X"], A["xy"], A["a"][e:e + 1], A["b"][e:e + 1], K, RATIO)[0]
+    ok = bool(A["short_crossing"][e] and A["keep"][e] and oracle)
+    why = ("crossing candidate survives (ours and oracle)" if ok else
+           f"crossing={bool(A['short_crossing'][e])} kept={bool(A['keep'][e])} oracle={bool(oracle)}")
+    return ok, why
+
+
+@registry_writer("t2_filter", description="pinned lem:filter (iii) counterexample + sweep counts")
+def write_t2_filter(ctx):
+    from theorems.claims import Context
+    fixed = Context(seed=20260819, mode="regenerate", max_examples=200, quiet=True,
+                    registry_dir=ctx.registry_dir, cache_dir=ctx.cache_dir)
+    out = search_soundness_counterexample(fixed)
+    pin = None
+    if not out.passed:
+        case = out.raw_counterexample
+        A, surv = _short_crossing_survivors(case)
+        e = int(surv[0])
+        pin = dict(case=_case_json(case), edge=[int(A["a"][e]), int(A["b"][e])],
+                   xy=[A["xy"][A["a"][e]].tolist(), A["xy"][A["b"][e]].tolist()],
+                   chord_length=float(A["lxy"][e]), w_min=float(A["dom"].w_min))
+    dout = search_depth_counterexample(fixed)
+    dpin = None
+    if not dout.passed:
+        case = dout.raw_counterexample
+        A, rows = depth_audit(case)
+        r = next(r for r in rows if r["geometry_ok"] and not r["rk_ge_h"])
+        dpin = dict(case=_case_json(case), edge=r["edge"], h=r["h"], R_k=r["R_k"],
+                    w_min=r["w_min"], dist_to_free=r["dist_to_free"])
+    sweep = []
+    for case in _sweep_cases(fixed, (500, 1000, 2000, 4000)):
+        A = audit_case(case)
+        sweep.append(dict(case=_case_json(case), candidates=int(A["a"].size),
+                          short_crossing=int(A["short_crossing"].sum()),
+                          survived=int((A["short_crossing"] & A["keep"]).sum())))
+    return RegistryPayload(values=dict(counterexample=pin, depth_counterexample=dpin, sweep=sweep),
+                           config=dict(k=K, ratio=RATIO, box=list(BOX), search_seed=20260819,
+                                       max_examples=200),
+                           seeds=[20260819], tolerances={})
+
+
+@claim("T2.filter.soundness", kind="P/E", paper="lem:filter (iii)",
+       statement="every candidate edge whose chord crosses a wall slab (length ≤ 2 w_min) is deleted by the xy three-probe test",
+       code=("topogates.carrier.dual_filter",), registry="t2_filter")
+def soundness(ctx, *, filter_fn=dual_filter):
+    doc = read_registry("t2_filter", registry_dir=ctx.registry_dir)
+    pin = doc.values.get("counterexample")
+    sweep = doc.values.get("sweep", [])
+    counts = dict(short_crossings=sum(r["short_crossing"] for r in sweep),
+                  survived=sum(r["survived"] for r in sweep))
+    live = search_soundness_counterexample(ctx, filter_fn)
+    if pin is None:
+        # nothing pinned: the statement held on the frozen search; the live search must agree
+        return Evidence(passed=live.passed, measured={"sweep": counts}, tried=live.tried,
+                        counterexample=live.counterexample)
+    ok, why = confirm_soundness_counterexample(pin, filter_fn)
+    if not ok:
+        # a pinned counterexample that stops refuting is a FAIL (regression or changed filter)
+        return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
+                        tried="1 pinned counterexample", counterexample=pin)
+    return Evidence(passed=False, refuted=True, counterexample=pin, explanation=SOUNDNESS_EXPLANATION,
+                    measured={"sweep: short crossings / survived": f"{counts['short_crossings']}/{counts['survived']}",
+                              "live search": "found survivors" if not live.passed else "none found"},
+                    tried=f"pinned counterexample re-checked (ours + brute-force oracle); "
+                          f"{len(sweep)} sweep instances; live search {live.tried}",
+                    details={"sweep": sweep, "oracle": "theorems.oracles.brute_force_filter"})
+
+
+def _complete_crossings(A):
+    """Short candidates whose xy chord crosses one wall piece completely: it enters and
+    leaves through the two long faces x = x0 and x = x1 of a vertical slab piece (the
+    geometry the proof of (iii) treats), with |I| ≥ w_min and ℓ ≤ 2 w_min.
+    Returns [(edge index, (x0, y0, x1, y1))]."""
+    dom, xy, a, b = A["dom"], A["xy"], A["a"], A["b"]
+    out = []
+    for e in np.flatnonzero(A["short_crossing"]):
+        p, q = xy[a[e]], xy[b[e]]
+        if abs(q[0] - p[0]) < 1e-12:
+            continue
+        for x0, y0, x1, y1 in dom.walls:
+            if not (min(p[0], q[0]) < x0 and max(p[0], q[0]) > x1):
+                continue
+            y_at = lambda x: p[1] + (x - p[0]) * (q[1] - p[1]) / (q[0] - p[0])
+            if y0 <= y_at(x0) <= y1 and y0 <= y_at(x1) <= y1:
+                out.append((int(e), (x0, y0, x1, y1)))
+    return out
+
+
+def depth_audit(case, filter_fn=dual_filter, probes=XY_PROBES):
+    """The proof's deterministic chain on every complete short crossing:
+    (a) eq:depth — the deepest probe's perpendicular depth h(p*) ≥ w_min/8 (geometry);
+    (b) "data do not enter the walls, R_k(p*) ≥ h(p*)";
+    (c) margin regime d_end < w_min/20 ⇒ deleted."""
+    A = audit_case(case, filter_fn=filter_fn)
+    xy, dom = A["xy"], A["dom"]
+    tree = cKDTree(xy)
+    Rend = tree.query(xy, k=K + 1)[0][:, K]
+    rows = []
+    for e, (x0, y0, x1, y1) in _complete_crossings(A):
+        a, b = A["a"][e], A["b"][e]
+        pts = np.array([xy[a] + t * (xy[b] - xy[a]) for t in probes])
+        inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x1)
+        h = np.where(inside, np.minimum(pts[:, 0] - x0, x1 - pts[:, 0]), 0.0)
+        j = int(np.argmax(h))
+        rk = float(tree.query(pts[j], k=K)[0][K - 1])
+        dend = 0.5 * (Rend[a] + Rend[b])
+        rows.append(dict(edge=[int(a), int(b)], h=float(h[j]), R_k=rk, w_min=dom.w_min,
+                         geometry_ok=bool(h[j] >= dom.w_min / 8 - 1e-12),
+                         rk_ge_h=bool(rk >= h[j] - 1e-12),
+                         margin=bool(dend < dom.w_min / 20), kept=bool(A["keep"][e]),
+                         dist_to_free=float(_dist_to_free(dom, pts[j:j + 1])[0])))
+    return A, rows
+
+
+DEPTH_EXPLANATION = (
+    "The proof of lem:filter (iii) bounds R_k(p*) below by the probe's perpendicular "
+    "penetration depth h(p*) ≥ w_min/8 because 'data do not enter the walls'. That holds for "
+    "an infinite slab; a slab of a maze ends at a door, and a chord that crosses the slab "
+    "completely just beside the door has its deepest probe within a few hundredths of the door "
+    "opening, where samples are: R_k(p*) < h(p*) (and < w_min/8), so the ratio test cannot fire.")
+
+
+def search_depth_counterexample(ctx, filter_fn=dual_filter, max_examples=None, max_P=8000):
+    """R_k(p*) < h(p*) needs samples within h of the probe, i.e. dense data beside a door:
+    the search draws P up to 8000."""
+    def prop(case):
+        _, rows = depth_audit(case, filter_fn)
+        bad = [r for r in rows if r["geometry_ok"] and not r["rk_ge_h"]]
+        return not bad, {"complete crossings": len(rows), "R_k < h": len(bad)}
+    return run_property(t2_cases(max_P=max_P), prop, ctx=ctx, max_examples=max_examples,
+                        tag="T2.filter.soundness.depth")
+
+
+def confirm_depth_counterexample(pin: dict, filter_fn=dual_filter):
+    """Re-check: the pinned edge is a complete short crossing, its deepest probe has
+    h ≥ w_min/8 (eq:depth holds) but R_k(p*) < h, with R_k recomputed by brute force."""
+    case = _case_from_json(pin["case"])
+    A, rows = depth_audit(case, filter_fn)
+    hit = [r for r in rows if r["edge"] == list(pin["edge"])]
+    if not hit:
+        return False, "pinned edge is no longer a complete short crossing candidate"
+    r = hit[0]
+    xy = A["xy"]
+    a, b = pin["edge"]
+    probes = np.array([xy[a] + t * (xy[b] - xy[a]) for t in XY_PROBES])
+    d = np.sort(np.linalg.norm(probes[:, None, :] - xy[None], axis=2), axis=1)[:, K - 1]  # oracle
+    ok = r["geometry_ok"] and not r["rk_ge_h"] and float(d.min()) < r["h"]
+    return ok, ("R_k(p*) < h(p*) confirmed by brute force" if ok else f"not reproduced: {r}")
+
+
+@claim("T2.filter.soundness.depth", kind="P/E", paper="lem:filter (iii) proof (eq:depth)",
+       statement="on every complete short crossing the deepest probe has h(p*) ≥ w_min/8 and R_k(p*) ≥ h(p*) ('data do not enter the walls')",
+       code=("topogates.carrier.dual_filter",), registry="t2_filter", depends=("T2.filter.soundness",))
+def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
+    """The proof's deterministic step, encoded as the proof states it. The geometric half
+    (eq:depth) must hold on every crossing we see — if it ever fails, that is a FAIL
+    (our geometry or the paper's); the 'R_k(p*) ≥ h(p*)' half is checked against a pinned
+    counterexample at a slab end (door)."""
+    doc = read_registry("t2_filter", registry_dir=ctx.registry_dir)
+    geo = {"complete crossings": 0, "eq:depth violated": 0, "R_k < h": 0, "margin regime": 0,
+           "margin regime kept": 0}
+
+    def prop(case):
+        _, rows = depth_audit(case, filter_fn, probes)
+        for r in rows:
+            geo["complete crossings"] += 1
+            geo["eq:depth violated"] += not r["geometry_ok"]
+            geo["R_k < h"] += not r["rk_ge_h"]
+            geo["margin regime"] += r["margin"]
+            geo["margin regime kept"] += r["margin"] and r["kept"]
+        bad = [r for r in rows if not r["geometry_ok"] or (r["margin"] and r["kept"])]
+        return not bad, {"violations": bad[:3]}
+    out = run_property(t2_cases(), prop, ctx=ctx, tag="T2.filter.soundness.depth/geometry")
+    if not out.passed:
+        return Evidence(passed=False, measured=out.message, tried=out.tried,
+                        counterexample=out.counterexample)
+    pin = doc.values.get("depth_counterexample")
+    if pin is None:
+        return Evidence(passed=geo["R_k < h"] == 0, measured=geo, tried=out.tried)
+    ok, why = confirm_depth_counterexample(pin, filter_fn)
+    if not ok:
+        return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
+                        tried="1 pinned counterexample", counterexample=pin)
+    return Evidence(passed=False, refuted=True, counterexample=pin, explanation=DEPTH_EXPLANATION,
+                    measured=geo, tried=f"{out.n_examples} domains (eq:depth held on all); pinned "
+                                        f"counterexample re-checked by brute force")
+
+
+# ------------------------------------------------------------------ consistency and labels
+def _consistency_rows(ctx, Ps, seeds, graph_fn=None):
+    """ε(P) of eq:t2 and of eq:t2-label on the two-room domain (pure xy, q = 0)."""
+    dom = two_rooms()
+    goal = np.asarray(dom.goal)
+    rows = []
+    for P in Ps:
+        for s in seeds:
+            rng = np.random.default_rng(ctx.seed_for(f"T2.consistency:{P}:{s}"))
+            xy = dom.sample(rng, P)
+            if graph_fn is None:
+                a, b, length, kd = knn_candidates(xy, K)
+                keep, _ = dual_filter(xy, xy, a, b, kd, k=K, ratio=RATIO, length=length)
+                import scipy.sparse as sp
+                g = sp.coo_matrix((np.r_[length[keep], length[keep]],
+                                   (np.r_[a[keep], b[keep]], np.r_[b[keep], a[keep]])),
+                                  shape=(P, P)).tocsr()
+            else:
+                g = graph_fn(xy)
+            # (eq:t2) pairs: 6 source nodes, every other node; exact geodesic by visibility
+            src = rng.choice(P, size=6, replace=False)
+            dG = dijkstra(g, indices=src)
+            eps = 0.0
+            for i, s_ in enumerate(src):
+                dM = visibility_geodesic(dom, xy[s_], xy)
+                m = (dM >= 1.0) & np.isfinite(dG[i])
+                eps = max(eps, float(np.max(np.abs(dG[i][m] / dM[m] - 1.0))))
+            # (eq:t2-label) goal region: disc of radius goal_radius around the goal point
+            inG = np.linalg.norm(xy - goal, axis=1) <= dom.goal_radius
+            r, _ = radial_coordinate(g, np.flatnonzero(inG), allow_disconnected=True)
+            dMG = np.maximum(visibility_geodesic(dom, goal, xy) - dom.goal_radius, 0.0)
+            far = (dMG >= 1.0) & np.isfinite(r)
+            eps_label = float(np.max(np.abs(r[far] - dMG[far]) / dMG[far]))
+            resid = float(np.max(np.abs(r[np.isfinite(r)] - dMG[np.isfinite(r)])))
+            ncomp = connected_components(g, directed=False)[0]
+            rows.append(dict(P=P, seed=s, eps=eps, eps_label=eps_label, label_abs=resid,
+                             components=int(ncomp)))
+    return rows
+
+
+def _rate(rows, key):
+    P = np.array([r["P"] for r in rows], float)
+    e = np.array([r[key] for r in rows], float)
+    res = stats.linregress(np.log(P), np.log(e))
+    return res.slope, res.slope + 1.96 * res.stderr
+
+
+def _consistency_evidence(ctx, key, graph_fn):
+    Ps = (500, 1000, 2000, 4000) if ctx.quick else (500, 1000, 2000, 4000, 8000, 16000)
+    rows = _consistency_rows(ctx, Ps, seeds=(0, 1, 2), graph_fn=graph_fn)
+    slope, upper = _rate(rows, key)
+    by_P = {int(P): round(float(np.mean([r[key] for r in rows if r["P"] == P])), 4) for P in Ps}
+    first, last = by_P[Ps[0]], by_P[Ps[-1]]
+    # the statement: ε shrinks as P grows — the fitted rate's 95% upper limit is below 0
+    passed = bool(upper < 0 and last < first)
+    return Evidence(passed=passed, measured={f"mean {key} by P": by_P, "rate (log-log slope)": round(slope, 3),
+                                             "slope 95% upper": round(upper, 3)},
+                    tried=f"{len(rows)} graphs (P={list(Ps)} × 3 seeds), pairs with d_M ≥ 1",
+                    details={"rows": rows})
+
+
+@claim("T2.consistency", kind="E", paper="thm:t2 (eq:t2)",
+       statement="(1−ε) d_M ≤ d_G ≤ (1+ε) d_M with ε shrinking as P grows (true geodesics from exact free-space geometry)",
+       code=("topogates.carrier.knn_candidates", "topogates.carrier.dual_filter"),
+       depends=("T2.filter.locality", "T2.filter.fidelity", "T2.filter.soundness"))
+def consistency(ctx, *, graph_fn=None):
+    return _consistency_evidence(ctx, "eps", graph_fn)
+
+
+@claim("T2.label", kind="E", paper="cor:label (eq:t2-label)",
+       statement="|r_P(u) − d_M(u,G)| ≤ ε d_M(u,G) + o(1)",
+       code=("topogates.carrier.radial_coordinate",), depends=("T2.consistency",))
+def label(ctx, *, graph_fn=None):
+    return _consistency_evidence(ctx, "eps_label", graph_fn)
+
+
+# ------------------------------------------------------------------ operating point
+def clopper_pearson_upper(x: int, n: int, level: float = 0.95) -> float:
+    """One-sided Clopper–Pearson upper bound (scipy.stats.beta); 1 − (1−level)^{1/n} at x = 0."""
+    return float(stats.beta.ppf(level, x + 1, n - x)) if x < n else 1.0
+
+
+def filter_budget(P: float, k: int = K) -> dict:
+    """c_k = k / ln P, the budget P^{1−c_k/16}, and the smallest k making it < 1."""
+    ck = k / math.log(P)
+    return dict(c_k=ck, exponent=1 - ck / 16, budget=P ** (1 - ck / 16),
+                k_nonvacuous=int(math.floor(16 * math.log(P))) + 1)
+
+
+# paper inputs and printed outputs (rem:t5-numeric, app:regime); printed digits fix the tolerance
+PAPER_T2 = dict(P=6e4, k=12, deleted=0, edges=420292,
+                printed=dict(cp95=7.1e-6, c_k=1.091, exponent=0.932, budget=2.8e4, k_nonvacuous=178))
+# half a unit in the last printed digit; k is an integer and must match exactly
+operating_point_tol = {"cp95": {"atol": 5e-8}, "c_k": {"atol": 5e-4}, "exponent": {"atol": 5e-4},
+                       "budget": {"atol": 5e2}, "k_nonvacuous": {"atol": 0}}
+
+
+def _operating_point_carriers():
+    """The project's own carriers at the operating point (seeded)."""
+    dom = two_rooms()
+    out = {}
+    trajs = dom.trajectories(np.random.default_rng(7), 200)
+    out["two_rooms_200traj"] = trajs
+    from theorems.strategies import make_walk_trajectories
+    out["random_walks_60traj"] = make_walk_trajectories(11, 60, 80, 6)
+    return out
+
+
+@registry_writer("t2_operating_point", description="deleted edges, connectivity, CP bounds on the project's carriers")
+def write_t2_operating_point(ctx):
+    values, hashes = {}, {}
+    for name, trajs in _operating_point_carriers().items():
+        c = build_carrier(trajs, k=K, ratio=RATIO, allow_disconnected=True)
+        fs = c.filter_stats
+        ncomp = connected_components(c.graph, directed=False)[0]
+        values[name] = dict(P=c.n_nodes, candidates=fs.candidates, deleted=fs.deleted,
+                            deleted_midpoint=fs.deleted_midpoint, deleted_xy=fs.deleted_xy,
+                            components=int(ncomp), reaches_goal=bool(np.all(np.isfinite(c.radial))),
+                            cp95=clopper_pearson_upper(fs.deleted, fs.candidates),
+                            **filter_budget(c.n_nodes))
+        hashes[name] = arrays_sha256({"states": c.states})
+    return RegistryPayload(values=values, config=dict(k=K, ratio=RATIO, carriers=sorted(values)),
+                           seeds=[7, 11], data_sha256=hashes,
+                           tolerances={"*.cp95": {"atol": 0.0, "rtol": 1e-9},
+                                       "*.c_k": {"atol": 0.0, "rtol": 1e-12},
+                                       "*.exponent": {"atol": 0.0, "rtol": 1e-12},
+                                       "*.budget": {"atol": 0.0, "rtol": 1e-9}})
+
+
+@claim("T2.operating_point", kind="R/A", paper="lem:filter, rem:t5-numeric, app:regime",
+       statement="deleted-edge count and connectivity on the project's graphs; CP95 bound for a zero count; c_k = k/ln P; budget P^{1−c_k/16}; k needed for non-vacuity",
+       code=("topogates.carrier.build_carrier",), registry="t2_operating_point",
+       reference=PAPER_T2["printed"], tolerance=operating_point_tol,
+       tolerance_reason="half a unit in the last printed digit")
+def operating_point(ctx):
+    from theorems.store import check_against_registry
+    cmp = check_against_registry("t2_operating_point", ctx)
+    ours = {n: {k: v for k, v in d.items() if k in ("P", "candidates", "deleted", "components", "cp95", "c_k", "k_nonvacuous")}
+            for n, d in cmp.frozen.values.items()}
+    # the paper's arithmetic from its own inputs
+    re = dict(cp95=clopper_pearson_upper(PAPER_T2["deleted"], PAPER_T2["edges"]),
+              **{k: v for k, v in filter_budget(PAPER_T2["P"], PAPER_T2["k"]).items() if k != "c_k"},
+              c_k=filter_budget(PAPER_T2["P"], PAPER_T2["k"])["c_k"])
+    per = {k: within(re[k], PAPER_T2["printed"][k], operating_point_tol[k]) for k in PAPER_T2["printed"]}
+    connected_ok = all(d["reaches_goal"] for d in cmp.frozen.values.values())
+    passed = cmp.diff.ok and cmp.config_matches and connected_ok
+    return Evidence(passed=passed,
+                    measured={"ours": ours, "paper arithmetic recomputed": {k: (round(v, 9) if isinstance(v, float) else v) for k, v in re.items()},
+                              "registry": cmp.diff.summary()},
+                    reference=PAPER_T2["printed"], tolerance=operating_point_tol,
+                    agrees=all(per.values()),
+                    tried=f"{len(ours)} carriers recomputed against the frozen registry; paper arithmetic from P=6e4, k=12, 0/420292",
+                    details={"paper_agreement": per,
+                             "note": "k_nonvacuous: smallest k with c_k > 16, i.e. k > 16 ln P = "
+                                     f"{16 * math.log(PAPER_T2['P']):.2f} at P = 6e4"})
+
