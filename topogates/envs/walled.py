@@ -195,6 +195,8 @@ def two_rooms(door_width: float = 0.6, wall_width: float = 0.4, room: float = 4.
     """Two square rooms side by side joined by one door in the separating wall slab.
 
     Start box: the far half of the left room; goal: the far side of the right room.
+    Trajectories head for the door centre, then for the goal, so the only place all of
+    them must pass is the door.
     """
     door_y = room / 2 if door_y is None else door_y
     xw0, xw1 = room, room + wall_width
@@ -204,7 +206,7 @@ def two_rooms(door_width: float = 0.6, wall_width: float = 0.4, room: float = 4.
     return WalledDomain(width=width, height=room, walls=walls,
                         start_box=(0.2, 0.2, room / 2, room - 0.2),
                         goal=(width - 0.6, room / 2), goal_radius=0.4,
-                        routes=(((xw0 - 0.5, door_y), (xw1 + 0.5, door_y)),))
+                        routes=((((xw0 + xw1) / 2, door_y),),))
 
 
 def grid_geodesic(domain: WalledDomain, sources_xy: np.ndarray, h: float = 0.05,
