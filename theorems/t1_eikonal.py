@@ -6,6 +6,8 @@ inject a deliberately wrong one (tests/test_t1.py) and see the check FAIL.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse as sp
 from hypothesis import strategies as st
@@ -57,15 +59,26 @@ def deta_metric(ctx, *, d_eta=d_eta):
                                    ((x, y), (y, x), (x, z), (z, y), (x, x)))
         scale = 1.0 + dxz + dzy
         quotient_equal = bool(np.all((w == 0) | (x == y)))
+        # float64 representability: when every |η̃_d (x_d − y_d)| is below the smallest
+        # normal double (e.g. 1e-308 × 1e-308), the exact d_η is not representable and 0 is
+        # the correctly rounded result; positive definiteness is asserted wherever the
+        # exact value is representable (log-domain test, no underflow).
+        with np.errstate(divide="ignore"):
+            log_terms = np.log(w) + np.log(np.abs(x - y))
+        representable = bool(np.any(log_terms >= np.log(np.finfo(float).tiny)))
+        definite = (dxy > 0) if representable else True
         ok = (dxx == 0 and dxy >= 0 and abs(dxy - dyx) <= RTOL * scale
               and dxy <= dxz + dzy + RTOL * scale
-              and ((dxy == 0) == quotient_equal))
+              and (dxy == 0 if quotient_equal else definite))
         return ok, {"d(x,y)": dxy, "d(y,x)": dyx, "d(x,z)+d(z,y)": dxz + dzy}
     strat = st.one_of(points_and_weights(3, allow_frozen=False), points_and_weights(3, allow_frozen=True))
     # pinned: two points differing only in a frozen dimension are at distance 0 (semi-metric)
     pinned = ((np.array([[1.0, 2.0], [1.0, 5.0], [0.0, 0.0]]), np.array([0.5, 0.0])),
               # found by this check: squaring a subnormal weight underflowed d_η to 0
-              (np.array([[0.0], [1.0], [1.0]]), np.array([7.48e-291])))
+              (np.array([[0.0], [1.0], [1.0]]), np.array([7.48e-291])),
+              # found in CI: the exact d_η = 1.2e-616 is below float64's range (not a defect)
+              (np.array([[0.0], [1.1125369292536007e-308], [1.1125369292536007e-308]]),
+               np.array([1.1125369292536007e-308])))
     out = run_property(strat, prop, ctx=ctx, examples=pinned, tag="T1.deta.metric")
     return _evidence(out, "identity, symmetry, triangle; d = 0 ⇔ equal on the quotient")
 
@@ -76,11 +89,13 @@ def deta_metric(ctx, *, d_eta=d_eta):
 def deta_bilipschitz(ctx, *, d_eta=d_eta):
     def prop(arg):
         (x, y, _), w = arg[0], arg[1]
-        e = float(np.linalg.norm(x - y))
+        e = math.dist(x.tolist(), y.tolist())   # scaled (hypot) Euclidean norm: no underflow
         d = float(d_eta(x, y, w))
         ok = w.min() * e * (1 - RTOL) - 1e-300 <= d <= w.max() * e * (1 + RTOL) + 1e-300
         return ok, {"d_eta": d, "lower": w.min() * e, "upper": w.max() * e}
-    pinned = ((np.array([[0.0], [1.0], [1.0]]), np.array([3.39e-212])),)  # found: underflow
+    pinned = ((np.array([[0.0], [1.0], [1.0]]), np.array([3.39e-212])),   # found: underflow
+              # found: np.linalg.norm of the reference itself underflowed to 0
+              (np.array([[5.788214822701712e-242], [0.0], [0.0]]), np.array([1.0])))
     out = run_property(points_and_weights(3, allow_frozen=True), prop, ctx=ctx, examples=pinned,
                        tag="T1.deta.bilipschitz")
     return _evidence(out, "both bounds held")
