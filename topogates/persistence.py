@@ -349,7 +349,8 @@ def kneedle(lifetimes) -> Knee:
     2. normalize, :math:`x_i = i/(n-1)`,
        :math:`y_i = (\ell_{(i)} - \ell_{(0)})/(\ell_{(n-1)} - \ell_{(0)})`;
     3. the knee is the point farthest from the diagonal chord,
-       :math:`i^* = \arg\max_i |x_i - y_i|` (ties: smallest ``i``);
+       :math:`i^* = \arg\max_i |x_i - y_i|` (ties, within ``KNEE_ATOL`` so that an
+       exact tie is not decided by rounding: smallest ``i``);
     4. τ sits at the **upper edge of the gap** and coincides with the smallest
        survivor under the inclusive rule ``pers >= τ`` (``lem:elbow``, caption of
        ``fig:t3-filtration``): if the knee lies below the chord
@@ -426,7 +427,10 @@ def kneedle(lifetimes) -> Knee:
     x = np.arange(n) / (n - 1)
     y = (s - s[0]) / span
     dev = x - y
-    i_star = int(np.argmax(np.abs(dev)))       # first occurrence: smallest i on ties
+    # smallest i among the points within KNEE_ATOL of the farthest: a tie in exact
+    # arithmetic (common with rounded persistences) must not be decided by rounding
+    ad = np.abs(dev)
+    i_star = int(np.flatnonzero(ad >= ad.max() - KNEE_ATOL)[0])
     if abs(dev[i_star]) <= KNEE_ATOL:
         return Knee(tau=float("inf"), knee_index=None, gap=None, sorted=srt, side="none")
     if dev[i_star] > 0:
