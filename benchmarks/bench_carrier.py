@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from synthetic import synthetic_trajectories  # noqa: E402
 
-from topogates import build_carrier  # noqa: E402
+from topogates import build_carrier, shell_edges, shell_profile  # noqa: E402
 
 
 def best_of(fn, repeat=3):
@@ -60,6 +60,14 @@ def main():
     st = r["stats"]
     print(f"  filter: {st.candidates} candidates, {st.deleted} deleted, "
           f"{st.probes_certified} probes certified, {st.probes_queried} queried")
+    # 64-shell MVEE profile of the same 25k-node carrier (app:impl: shells are measured in
+    # the low-dimensional effective space, never in the ambient one; both are timed)
+    c = build_carrier(synthetic_trajectories(25200, seed=1), max_nodes=25000)
+    edges = shell_edges(c.radial, 64)
+    for name, X in (("4-D (η̃-weighted x, y, vx, vy)", c.coords[:, :4]), ("29-D (all η̃-weighted dims)", c.coords)):
+        t = time.perf_counter()
+        shell_profile(c.radial, X, edges, measure="mvee", min_pts=8)
+        print(f"  MVEE profile, 64 shells, {name}: {time.perf_counter() - t:.3f} s")
     Ps = [6250, 12500, 25000, 50000, 100000]
     times = []
     for P in Ps:

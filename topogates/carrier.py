@@ -150,10 +150,15 @@ def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     i = np.repeat(np.arange(P, dtype=np.int64), k)
     j = idx[:, 1:].reshape(-1).astype(np.int64)
     lo, hi = np.minimum(i, j), np.maximum(i, j)
-    # each undirected pair once; its length is read from the query (no recomputation)
-    key, first = np.unique(lo * P + hi, return_index=True)
+    # each undirected pair once; its length is read from the query (no recomputation;
+    # both directions of a pair carry the same distance). An unstable sort is enough.
+    keys = lo * P + hi
+    order = np.argsort(keys, kind="quicksort")
+    ks = keys[order]
+    first = np.r_[True, ks[1:] != ks[:-1]]
+    key = ks[first]
     a, b = key // P, key % P
-    length = dist[:, 1:].reshape(-1)[first]
+    length = dist[:, 1:].reshape(-1)[order[first]]
     return a, b, length, dist
 
 
