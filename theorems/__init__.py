@@ -34,6 +34,9 @@ THEOREM_MODULES: tuple[str, ...] = (
     "theorems.t4_rank",
     "theorems.t5_cascade",
     "theorems.t6_wasserstein",
+    "audits.paper_arithmetic",
+    "theorems.t3_e1",
+    "theorems.t3_h1",
 )
 
 _state: dict[str, Any] = {"loaded": None, "loading": False}
