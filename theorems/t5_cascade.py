@@ -1,0 +1,1604 @@
+"""T5 — cascade convergence on live MuJoCo PointMaze, the δ-closure and T1's descent
+(``thm:t5``, ``lem:advance``, ``lem:martingale``, ``def:anchorfail``, ``rem:t5-numeric``,
+``rem:t5bench``, ``sec:delta-closure``, ``prop:threestate``, ``rem:delta-closure``,
+``rem:statlyap``, ``fig:planner-audit``).
+
+Pipeline (the data layer; every array cached once through ``ctx.cached``, keyed by the
+full config)::
+
+    OracleConfig per (maze, task) ──generate_many──▶ D⁺  (cache "pointmaze_dplus")
+    D⁺[:, dims] ──build_carrier (k=12, σ=½, ratio 2.5, ≤4·10⁴ nodes)──▶ carrier
+    carrier ──Planner.from_carrier(ℓ = UNITS.lookahead)──▶ planner
+    planner × α-paired episode seeds ──rollout_batch (process pool)──▶ rollouts
+                                                         (cache "pointmaze_rollouts")
+
+Conditions (α-paired: episode e of seed group g of a task has the same reset noise in
+every condition):
+
+* ``position`` — the carrier and the anchor metric on (x, y). OGBench's PointMaze, on
+  which the paper reports "100 ± 0", observes positions only (its point env returns
+  ``qpos``; velocities are zeroed every step), so this is the paper's setting; every
+  paper number is compared on this condition (:data:`PRIMARY`).
+* ``state`` — the carrier and the anchor metric on this simulator's full observation
+  (x, y, vx, vy), ``def:planner`` read literally. It exposes the known pitfall (an agent at
+  rest anchors to a moving node whose ℓ-ahead waypoint is at its own position): reported,
+  with its stall counts, never patched.
+
+Experiment sizes: :data:`FULL` (the registries, ``verify.py --regenerate``): 3 mazes × 5
+tasks × 3 seed groups × 20 episodes per condition. :data:`LIVE` (``verify.py --all``):
+medium, 5 tasks, seed group 0, episodes 0–9 — a subset of FULL, compared with the frozen
+registry's per-episode records for the same episodes. ``--quick`` reads the LIVE cache
+and SKIPs when it is absent (no MuJoCo).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy import stats
+
+from theorems.claims import Evidence, SkipClaim, claim, printed_tolerance, within
+from theorems.store import (RegistryPayload, arrays_sha256, compare, config_hash,
+                            read_registry, registry_writer)
+from theorems.t2_filter import clopper_pearson_upper
+from topogates.carrier import build_carrier
+from topogates.envs.oracle import OracleConfig, generate_many, split_trajectories
+from topogates.envs.pointmaze import (HORIZONS, MAZES, UNITS, MazeGeometry,
+                                      episode_seed, run_jobs, task_cells)
+from topogates.planner import (Planner, PlannerConfig, increments, lookahead_waypoints,
+                               magnitude_prior, nonincrease_rate, rollout_batch,
+                               stall_events, three_state, voronoi_pairs)
+
+CONDITIONS = {"position": (0, 1), "state": (0, 1, 2, 3)}   # observation dims per condition
+PRIMARY = "position"
+CARRIER_KW = dict(k=12, sigma=0.5, ratio=2.5, max_nodes=40000, seed=0)  # def:graph
+ALPHA = 0.05                 # confidence level of eq:t5 (a choice: the paper's α is generic)
+TOL = UNITS.delta_tol        # 0.05 OGBench units → 0.0125 (sec:delta-closure)
+CLOSURE_BAND = 1.25          # "1.0×-level agreement": |log ratio| ≤ log 1.25 (see T5.delta.closure)
+_MAZE_ORDER = tuple(MAZES)
+_COND_ORDER = tuple(CONDITIONS)
+
+
+# =========================================================================== experiment
+@dataclass(frozen=True)
+class Experiment:
+    """Which rollouts to run; every field but ``workers`` enters the cache keys."""
+
+    mazes: tuple = ("medium", "large", "giant")
+    tasks: tuple = (1, 2, 3, 4, 5)
+    seeds: tuple = (0, 1, 2)            # evaluation seed groups
+    episodes: int = 20                  # episodes per seed group (≥ 50 per task in FULL)
+    conditions: tuple = ("position", "state")
+    n_success: int = 200                # |D⁺| per task
+    data_seed: int = 0                  # D⁺ generation seed
+    horizon: tuple = ()                 # ((maze, steps), ...) overrides of HORIZONS
+    workers: int | None = field(default=None, compare=False)   # process-pool size only
+
+    def __post_init__(self):
+        for m in self.mazes:
+            if m not in MAZES:
+                raise ValueError(f"mazes: unknown maze {m!r}")
+        for t in self.tasks:
+            task_cells(self.mazes[0], t)
+        for c in self.conditions:
+            if c not in CONDITIONS:
+                raise ValueError(f"conditions: unknown condition {c!r}; known {sorted(CONDITIONS)}")
+        if self.episodes < 1 or not self.seeds:
+            raise ValueError("episodes must be >= 1 and seeds non-empty")
+
+    def steps(self, maze: str) -> int:
+        return int(dict(self.horizon).get(maze, HORIZONS[maze]))
+
+    def oracle(self, maze: str, task: int) -> OracleConfig:
+        return OracleConfig(maze=maze, task=task, n_success=self.n_success, seed=self.data_seed,
+                            horizon=self.steps(maze))
+
+    def planner(self, cond: str) -> PlannerConfig:
+        return PlannerConfig(state_dims=CONDITIONS[cond])
+
+    def cells(self):
+        return [(m, t) for m in self.mazes for t in self.tasks]
+
+    def key(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("workers")
+        d["horizon"] = {m: self.steps(m) for m in self.mazes}
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+    def episode_keys(self):
+        """(seed group, episode) in the order every per-episode list is stored."""
+        return [(s, e) for s in self.seeds for e in range(self.episodes)]
+
+
+FULL = Experiment()
+LIVE = Experiment(mazes=("medium",), seeds=(0,), episodes=10)
+
+
+def _tkey(cond: str, maze: str, task: int) -> str:
+    return f"{cond}/{maze}/{task}"
+
+
+# =========================================================================== data layer
+class _Miss(Exception):
+    pass
+
+
+def _probe(ctx, name, config):
+    """CachedData if cached, else None (never computes, logs nothing)."""
+    from theorems.store import cached_arrays
+
+    def miss():
+        raise _Miss
+    try:
+        return cached_arrays(name, config, miss, cache_dir=ctx.cache_dir, log=None)
+    except _Miss:
+        return None
+
+
+def _refuse(name, config, ctx):
+    raise SkipClaim(f"--quick reads cached data only and {name} (config {config_hash(config)[:12]}) "
+                    f"is not in {ctx.cache_dir}; run `python verify.py --all` once (no MuJoCo in --quick)")
+
+
+@dataclass
+class Run:
+    """Everything one experiment produced (see the module docstring)."""
+
+    exp: Experiment
+    dplus: dict            # (maze, task) -> D⁺ arrays (topogates.envs.oracle layout)
+    dplus_sha: dict        # "maze/task" -> content hash
+    carriers: dict         # (maze, task, cond) -> Carrier
+    planners: dict         # (maze, task, cond) -> Planner
+    episodes: dict         # (maze, task, cond) -> list of episode dicts (in episode_keys order)
+    rollout_sha: str
+    rollouts_reproduced: bool | None = None   # fresh rollouts == cached ones (None: no cache)
+
+
+def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
+    out, sha, missing = {}, {}, []
+    for maze, task in exp.cells():
+        cfg = exp.oracle(maze, task)
+        hit = _probe(ctx, "pointmaze_dplus", cfg.as_dict())
+        if hit is None:
+            if not allow_compute:
+                _refuse("pointmaze_dplus", cfg.as_dict(), ctx)
+            missing.append(cfg)
+        else:
+            out[(maze, task)], sha[f"{maze}/{task}"] = hit.arrays, hit.sha256
+    if missing:
+        ctx.log(f"generating D⁺ for {len(missing)} task(s) with the OGBench-style oracle")
+        from theorems.store import cached_arrays
+        for cfg, arrays in zip(missing, generate_many(missing, workers=exp.workers, log=ctx.log)):
+            cd = cached_arrays("pointmaze_dplus", cfg.as_dict(), lambda a=arrays: a, cache_dir=ctx.cache_dir)
+            out[(cfg.maze, cfg.task)], sha[f"{cfg.maze}/{cfg.task}"] = cd.arrays, cd.sha256
+    return out, sha
+
+
+_FS_FIELDS = ("candidates", "deleted_midpoint", "deleted_xy", "deleted", "probes_certified",
+              "probes_queried", "merged_duplicates")
+
+
+def _carrier_arrays(c) -> dict:
+    g = c.graph.tocsr()
+    return dict(states=c.states, eta=c.eta, weights=c.weights, g_data=g.data, g_indices=g.indices,
+                g_indptr=g.indptr, goal_nodes=c.goal_nodes, radial=c.radial, parent=c.parent,
+                traj_id=c.traj_id, time_index=c.time_index, knn_radius=c.knn_radius,
+                filter_stats=np.array([getattr(c.filter_stats, f) for f in _FS_FIELDS], dtype=np.int64))
+
+
+def _carrier_from_arrays(a: dict, xy_dims=(0, 1)):
+    import scipy.sparse as sp
+    from topogates.carrier import Carrier, FilterStats
+    P = a["states"].shape[0]
+    g = sp.csr_matrix((a["g_data"], a["g_indices"], a["g_indptr"]), shape=(P, P))
+    fs = FilterStats(**{f: int(v) for f, v in zip(_FS_FIELDS, a["filter_stats"])})
+    return Carrier(states=a["states"], xy=a["states"][:, list(xy_dims)].copy(), eta=a["eta"],
+                   weights=a["weights"], graph=g, goal_nodes=a["goal_nodes"], radial=a["radial"],
+                   parent=a["parent"], traj_id=a["traj_id"], time_index=a["time_index"],
+                   knn_radius=a["knn_radius"], filter_stats=fs, config=dict(CARRIER_KW))
+
+
+def build_carriers(dplus: dict, exp: Experiment, ctx=None, dplus_sha: dict | None = None,
+                   builder=build_carrier) -> dict:
+    """``build_carrier`` on each D⁺ projected to each condition's dims (``def:graph``:
+    k = 12, σ = 1/2, ratio 2.5, ≤ 4·10⁴ nodes). With ``ctx`` the carriers go through the
+    data cache ("pointmaze_carrier", keyed by the D⁺ content hash, dims and parameters);
+    the build is deterministic, so cached and rebuilt carriers are identical."""
+    out = {}
+    for (maze, task), d in dplus.items():
+        for cond in exp.conditions:
+            dims = list(CONDITIONS[cond])
+
+            def make(d=d, dims=dims):
+                trajs = split_trajectories(d["states"], d["lengths"])
+                return _carrier_arrays(builder([t[:, dims] for t in trajs], **CARRIER_KW))
+            if ctx is None:
+                out[(maze, task, cond)] = _carrier_from_arrays(make())
+                continue
+            from theorems.store import cached_arrays
+            key = dict(data=dplus_sha[f"{maze}/{task}"], dims=dims, carrier=CARRIER_KW,
+                       builder=f"{builder.__module__}.{builder.__qualname__}")
+            cd = cached_arrays("pointmaze_carrier", key, make, cache_dir=ctx.cache_dir)
+            out[(maze, task, cond)] = _carrier_from_arrays(cd.arrays)
+    return out
+
+
+def _pack(exp, episodes) -> dict:
+    rows, states, anchors, wps = [], [], [], []
+    for (maze, task, cond), eps in episodes.items():
+        for (s, e), ep in zip(exp.episode_keys(), eps):
+            n = len(ep["states"])
+            rows.append((_MAZE_ORDER.index(maze), task, _COND_ORDER.index(cond), s, e,
+                         int(ep["success"]), n, ep["goal"][0], ep["goal"][1]))
+            states.append(ep["states"])
+            anchors.append(ep["anchor"])
+            wps.append(np.r_[ep["waypoint"], -2])
+    R = np.array(rows, dtype=float).reshape(-1, 9)
+    return dict(ep_int=R[:, :7].astype(np.int64), ep_goal=R[:, 7:9],
+                states=np.concatenate(states), anchor=np.concatenate(anchors).astype(np.int64),
+                waypoint=np.concatenate(wps).astype(np.int64))
+
+
+def _unpack(exp, arrays) -> dict:
+    out: dict = {}
+    off = 0
+    for row, goal in zip(arrays["ep_int"], arrays["ep_goal"]):
+        mi, task, ci, s, e, succ, n = (int(v) for v in row)
+        key = (_MAZE_ORDER[mi], task, _COND_ORDER[ci])
+        out.setdefault(key, []).append(dict(
+            states=arrays["states"][off:off + n], anchor=arrays["anchor"][off:off + n],
+            waypoint=arrays["waypoint"][off:off + n - 1], success=bool(succ), goal=goal,
+            seed=s, episode=e))
+        off += n
+    return out
+
+
+def _rollout_jobs(exp, planners):
+    jobs, owner = [], []
+    for maze, task in exp.cells():
+        start, goal = task_cells(maze, task)
+        for cond in exp.conditions:
+            pl = planners[(maze, task, cond)]
+            for s in exp.seeds:
+                seeds = [episode_seed("eval", s, maze, task, e) for e in range(exp.episodes)]
+                jobs.append((pl.arrays(), pl.config.as_dict(), maze, start, goal, seeds,
+                             exp.steps(maze)))
+                owner.append((maze, task, cond))
+    return jobs, owner
+
+
+def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
+             waypoints=lookahead_waypoints, tasks: tuple | None = None) -> Run:
+    """D⁺ → carriers → planners → rollouts. ``fresh``: run the rollouts now even when
+    cached, and record whether they reproduce the cached ones bit for bit. ``tasks``:
+    keep only these tasks of the (cached) experiment downstream (``--quick``)."""
+    dplus, dsha = load_dplus(ctx, exp, allow_compute=allow_compute)
+    if tasks is not None:
+        dplus = {k: v for k, v in dplus.items() if k[1] in tasks}
+    carriers = build_carriers(dplus, exp, ctx, dsha)
+    planners = {k: Planner.from_carrier(c, exp.planner(k[2]), waypoints=waypoints)
+                for k, c in carriers.items()}
+    rcfg = dict(experiment=exp.key(), data=dsha, carrier=CARRIER_KW,
+                planner={c: exp.planner(c).as_dict() for c in exp.conditions},
+                waypoints=f"{waypoints.__module__}.{waypoints.__qualname__}",
+                units=UNITS.as_dict())
+
+    def compute():
+        jobs, owner = _rollout_jobs(exp, planners)
+        import time
+        t0 = time.perf_counter()
+        res = run_jobs(rollout_batch, jobs, workers=exp.workers)
+        eps: dict = {}
+        for key, batch in zip(owner, res):
+            eps.setdefault(key, []).extend(batch)
+        n = sum(len(ep["states"]) - 1 for b in res for ep in b)
+        dt = time.perf_counter() - t0
+        ctx.log(f"rollouts: {sum(len(b) for b in res)} episodes, {n} env steps in {dt:.1f}s "
+                f"= {n / max(dt, 1e-9):,.0f} steps/s (planner + MuJoCo, {len(jobs)} jobs)")
+        return _pack(exp, eps)
+
+    reproduced = None
+    if fresh:
+        if not allow_compute:
+            raise ValueError("fresh rollouts need allow_compute=True")
+        arrays = compute()
+        cached = _probe(ctx, "pointmaze_rollouts", rcfg)
+        if cached is None:
+            from theorems.store import cached_arrays
+            cd = cached_arrays("pointmaze_rollouts", rcfg, lambda: arrays, cache_dir=ctx.cache_dir)
+        else:
+            reproduced = cached.sha256 == arrays_sha256(arrays)
+            cd = cached
+            if not reproduced:
+                ctx.log("fresh rollouts differ from the cached ones (non-determinism?)")
+        arrays_used = arrays
+        sha = arrays_sha256(arrays)
+    else:
+        cd = ctx.cached("pointmaze_rollouts", rcfg,
+                        compute if allow_compute else (lambda: _refuse("pointmaze_rollouts", rcfg, ctx)))
+        arrays_used, sha = cd.arrays, cd.sha256
+    episodes = _unpack(exp, arrays_used)
+    if tasks is not None:
+        exp = dataclasses.replace(exp, tasks=tuple(t for t in exp.tasks if t in tasks))
+        episodes = {k: v for k, v in episodes.items() if k[1] in tasks}
+    return Run(exp=exp, dplus=dplus, dplus_sha=dsha, carriers=carriers, planners=planners,
+               episodes=episodes, rollout_sha=sha, rollouts_reproduced=reproduced)
+
+
+QUICK_TASKS = 2     # --quick: the first two tasks of the cached live set (no MuJoCo)
+
+
+def _live(ctx, experiment, *, fresh=False, **kw) -> Run:
+    exp = experiment or LIVE
+    if ctx.quick:
+        return load_run(ctx, exp, allow_compute=False, tasks=exp.tasks[:QUICK_TASKS], **kw)
+    return load_run(ctx, exp, allow_compute=True, fresh=fresh, **kw)
+
+
+# =========================================================================== per-episode metrics
+def episode_metrics(radial: np.ndarray, ep: dict, *, increments=increments) -> dict:
+    """Per-rollout readings: success, steps, r(q(s_0)), the three-state counts, the
+    non-increase rate, the relapse-tail count #(Δ > tol), net progress per step, stalls,
+    docking."""
+    d = increments(radial, ep["anchor"])
+    T = int(d.size)
+    r = np.asarray(radial, float)
+    r0 = float(r[ep["anchor"][0]])
+    ts = three_state(d)
+    ev, _ = stall_events(ep["states"][:, :2])
+    return dict(success=int(ep["success"]), steps=T, r0=r0,
+                nonincrease=nonincrease_rate(d) if T else 1.0,
+                net_rate=float(-d.sum() / T) if T else 0.0,   # = (r(q(s_0)) − r(q(s_T))) / T
+                plateau=ts["plateau"], forward=ts["forward"], bounce=ts["bounce"],
+                tail=int(np.sum(d > TOL)), stall_events=int(ev),
+                docked=int(np.any(ep["waypoint"] == -1)))
+
+
+def _episode_table(run: Run, cond: str, maze: str, task: int, **kw) -> dict:
+    """Per-episode lists (in exp.episode_keys order) for one task and condition."""
+    c = run.carriers[(maze, task, cond)]
+    rows = [episode_metrics(c.radial, ep, **kw) for ep in run.episodes[(maze, task, cond)]]
+    keys = run.exp.episode_keys()
+    out = {"seed": [k[0] for k in keys], "episode": [k[1] for k in keys]}
+    for name in rows[0]:
+        out[name] = [r[name] for r in rows]
+    return out
+
+
+def _select(table: dict, keys) -> dict:
+    """Restrict a per-episode table to the (seed, episode) ``keys`` (in that order)."""
+    pos = {(s, e): i for i, (s, e) in enumerate(zip(table["seed"], table["episode"]))}
+    missing = [k for k in keys if tuple(k) not in pos]
+    if missing:
+        raise ValueError(f"episodes {missing[:3]} are not in the frozen registry")
+    idx = [pos[tuple(k)] for k in keys]
+    return {k: [v[i] for i in idx] for k, v in table.items()}
+
+
+def _median(x):
+    x = np.asarray(x, float)
+    return float(np.median(x)) if x.size else None
+
+
+def task_summary(table: dict, seeds, horizon: int) -> dict:
+    """SR (%) and its std over seed groups, descent and progress readings, stalls."""
+    succ = np.asarray(table["success"], float)
+    sd = np.asarray(table["seed"])
+    per_seed = [float(100 * succ[sd == s].mean()) for s in seeds]
+    ok = succ == 1
+    net = np.asarray(table["net_rate"], float)
+    docked = np.asarray(table["docked"]) == 1
+    eps_term = float(np.mean(~ok[docked])) if docked.any() else 0.0
+    pi_hat = float(np.median(net))
+    r0 = float(np.median(table["r0"]))
+    h_req = r0 / pi_hat if pi_hat > 0 else math.inf
+    return dict(n=int(succ.size), sr=float(100 * succ.mean()), sr_std=float(np.std(per_seed)),
+                per_seed=per_seed,
+                steps_success=_median(np.asarray(table["steps"])[ok]),
+                descent_success=_median(np.asarray(table["nonincrease"])[ok]),
+                descent_all=_median(table["nonincrease"]),
+                net_rate_success=_median(net[ok]), net_rate_all=pi_hat,
+                stall_events=int(np.sum(table["stall_events"])),
+                stalled_episodes=int(np.sum(np.asarray(table["stall_events"]) > 0)),
+                stalled_success=int(np.sum((np.asarray(table["stall_events"]) > 0) & ok)),
+                docked=int(docked.sum()), eps_term=eps_term,
+                premise=bool(pi_hat > 0 and h_req <= horizon),
+                horizon_needed=float(h_req) if math.isfinite(h_req) else None)
+
+
+# =========================================================================== carrier audit
+def carrier_audit(carrier, geom: MazeGeometry) -> dict:
+    """Deleted edges, connectivity and the planning-failure event of ``thm:t5`` (ii):
+    graph edges (and shortest-path-tree edges) whose xy chord crosses a wall cell (exact
+    geometry, ground truth), with one-sided CP95 bounds (``rem:t5-numeric``)."""
+    from scipy.sparse.csgraph import connected_components
+    u, v, _ = carrier.edges()
+    cross = geom.segment_crosses_wall(carrier.xy[u], carrier.xy[v])
+    child = np.flatnonzero(carrier.parent >= 0)
+    tcross = geom.segment_crosses_wall(carrier.xy[child], carrier.xy[carrier.parent[child]])
+    fs = carrier.filter_stats
+    return dict(P=carrier.n_nodes, edges=int(u.size), candidates=fs.candidates, deleted=fs.deleted,
+                components=int(connected_components(carrier.graph, directed=False)[0]),
+                reaches_goal=bool(np.all(np.isfinite(carrier.radial))),
+                wall_crossing_edges=int(cross.sum()), wall_crossing_tree_edges=int(tcross.sum()),
+                cp95_crossing=clopper_pearson_upper(int(cross.sum()), int(u.size)),
+                cp95_deleted=clopper_pearson_upper(fs.deleted, fs.candidates),
+                eps_plan=float(tcross.any()),
+                weights=[float(w) for w in carrier.weights])
+
+
+def decomposition(summary: dict, audit: dict, alpha: float = ALPHA) -> dict:
+    """``eq:t5``: SR ≥ 1 − ε_plan − 2α − ε_term with measured ε_plan (a wall-crossing edge on
+    the shortest-path tree: planning failure, decided once per graph) and ε_term (failure
+    rate among episodes that reached terminal docking). The theorem assumes π̄ > 0 and a
+    horizon H ≥ (R(s_0) − R_term)/π̄: ``premise`` = median net progress per step > 0 and
+    median r(q(s_0)) / that rate ≤ the horizon; where it fails the bound does not apply."""
+    bound = 1.0 - audit["eps_plan"] - 2 * alpha - summary["eps_term"]
+    sr = summary["sr"] / 100.0
+    return dict(eps_plan=audit["eps_plan"], alpha=alpha, eps_term=summary["eps_term"],
+                bound=bound, sr=sr, premise=summary["premise"],
+                holds=bool(sr >= bound - 1e-12) if summary["premise"] else None)
+
+
+def _pool(summaries: list[dict], seeds) -> dict:
+    """Mean over tasks of SR; std over seed groups of the task-averaged SR."""
+    if not summaries:
+        return {}
+    per_seed = np.mean([s["per_seed"] for s in summaries], axis=0)
+    return dict(sr=float(np.mean([s["sr"] for s in summaries])), sr_std=float(np.std(per_seed)),
+                per_seed=[float(x) for x in per_seed], tasks=len(summaries),
+                stall_events=int(sum(s["stall_events"] for s in summaries)),
+                stalled_episodes=int(sum(s["stalled_episodes"] for s in summaries)))
+
+
+def success_values(run: Run, **kw) -> dict:
+    """The ``pointmaze_success`` registry values from a run (also used on the live run)."""
+    exp = run.exp
+    geoms = {m: MazeGeometry.of(m) for m in exp.mazes}
+    episodes, tasks, carriers, decomp = {}, {}, {}, {}
+    for cond in exp.conditions:
+        for maze, task in exp.cells():
+            k = _tkey(cond, maze, task)
+            episodes[k] = _episode_table(run, cond, maze, task, **kw)
+            tasks[k] = task_summary(episodes[k], exp.seeds, exp.steps(maze))
+            carriers[k] = carrier_audit(run.carriers[(maze, task, cond)], geoms[maze])
+            decomp[k] = decomposition(tasks[k], carriers[k])
+    mazes = {f"{c}/{m}": _pool([tasks[_tkey(c, m, t)] for t in exp.tasks], exp.seeds)
+             for c in exp.conditions for m in exp.mazes}
+    overall = {c: _pool([tasks[_tkey(c, m, t)] for m, t in exp.cells()], exp.seeds)
+               for c in exp.conditions}
+    data = {f"{m}/{t}": dict(trajectories=int(d["lengths"].size),
+                             attempts=int(d["attempts"][0]), timeouts=int(d["failures"][0]),
+                             env_steps=int(d["env_steps"][0]),
+                             mean_length=float(d["lengths"].mean()),
+                             detour_share=float(d["detour"].mean()))
+            for (m, t), d in run.dplus.items()}
+    return dict(units=UNITS.as_dict(), alpha=ALPHA, data=data, carriers=carriers,
+                episodes=episodes, tasks=tasks, decomposition=decomp, mazes=mazes, overall=overall)
+
+
+SUCCESS_TOLERANCES = {
+    # live (10 episodes) vs frozen per-episode records of the same episodes: one episode
+    # may flip across machines (MuJoCo floating point), nothing else moves much
+    "tasks.*.sr": {"atol": 10.0}, "tasks.*.per_seed[*]": {"atol": 10.0},
+    "tasks.*.sr_std": {"atol": 10.0},
+    "tasks.*.steps_success": {"rtol": 0.05}, "tasks.*.descent_success": {"atol": 0.02},
+    "tasks.*.descent_all": {"atol": 0.02}, "tasks.*.net_rate_success": {"rtol": 0.05},
+    "tasks.*.net_rate_all": {"rtol": 0.05, "atol": 1e-4},
+    "tasks.*.stall_events": {"atol": 2}, "tasks.*.stalled_episodes": {"atol": 1},
+    "tasks.*.stalled_success": {"atol": 1}, "tasks.*.docked": {"atol": 1},
+    "tasks.*.eps_term": {"atol": 0.1}, "tasks.*.horizon_needed": {"rtol": 0.1},
+}
+
+FROZEN_SEEDS = dict(data_seed=FULL.data_seed, eval_seed_groups=list(FULL.seeds),
+                    carrier_seed=CARRIER_KW["seed"])
+
+
+def _payload(values, run: Run, tolerances) -> RegistryPayload:
+    return RegistryPayload(values=values,
+                           config=dict(experiment=run.exp.key(), carrier=CARRIER_KW,
+                                       planner={c: run.exp.planner(c).as_dict() for c in run.exp.conditions},
+                                       units=UNITS.as_dict(), alpha=ALPHA),
+                           seeds=FROZEN_SEEDS,
+                           data_sha256={**{f"dplus/{k}": v for k, v in run.dplus_sha.items()},
+                                        "rollouts": run.rollout_sha},
+                           tolerances=_full_tol(tolerances))
+
+
+def _full_tol(tol: dict) -> dict:
+    """Registry tolerances carry both atol and rtol (envelope schema)."""
+    return {k: {"atol": float(v.get("atol", 0.0)), "rtol": float(v.get("rtol", 0.0))} for k, v in tol.items()}
+
+
+@registry_writer("pointmaze_success", description="T5.success / T1.empirical.descent: planner rollouts on OGBench PointMaze")
+def write_pointmaze_success(ctx):
+    run = load_run(ctx, FULL, allow_compute=True)
+    return _payload(success_values(run), run, SUCCESS_TOLERANCES)
+
+
+# =========================================================================== live vs frozen
+def _frozen_exp(doc) -> Experiment:
+    e = dict(doc.provenance["config"]["experiment"])
+    e["horizon"] = tuple(sorted(e.get("horizon", {}).items()))
+    return Experiment(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in e.items()})
+
+
+def _check_subset(live: Experiment, frozen: Experiment) -> str | None:
+    probs = []
+    for f in ("n_success", "data_seed"):
+        if getattr(live, f) != getattr(frozen, f):
+            probs.append(f"{f}: live {getattr(live, f)} vs frozen {getattr(frozen, f)}")
+    for f in ("mazes", "tasks", "seeds", "conditions"):
+        extra = set(getattr(live, f)) - set(getattr(frozen, f))
+        if extra:
+            probs.append(f"{f} {sorted(extra)} not in the frozen experiment")
+    if live.episodes > frozen.episodes:
+        probs.append(f"episodes: live {live.episodes} > frozen {frozen.episodes}")
+    for m in live.mazes:
+        if live.steps(m) != frozen.steps(m):
+            probs.append(f"horizon[{m}]: live {live.steps(m)} vs frozen {frozen.steps(m)}")
+    return "; ".join(probs) or None
+
+
+def _live_vs_frozen(frozen_doc, live_tables: dict, summarize: Callable[[dict, str], dict],
+                    live_exp: Experiment):
+    """Compare summaries of the live per-episode tables with summaries of the frozen
+    per-episode records of the same episodes, under the frozen tolerances."""
+    keys = live_exp.episode_keys()
+    exp_doc, act_doc, exact = {}, {}, {}
+    for k, table in live_tables.items():
+        frozen_t = _select(frozen_doc.values["episodes"][k], keys)
+        exp_doc[k] = summarize(frozen_t, k)
+        act_doc[k] = summarize(table, k)
+        exact[k] = sum(1 for i in range(len(keys))
+                       if all(frozen_t[n][i] == table[n][i] for n in table))
+    diff = compare({"tasks": exp_doc}, {"tasks": act_doc}, frozen_doc.tolerances)
+    return diff, exact
+
+
+def _carrier_pool(rows: list[dict]) -> str:
+    cand = sum(r["candidates"] for r in rows)
+    dele = sum(r["deleted"] for r in rows)
+    cross = sum(r["wall_crossing_edges"] for r in rows)
+    edges = sum(r["edges"] for r in rows)
+    return (f"{len(rows)} graphs: deleted {dele}/{cand} (CP95 {clopper_pearson_upper(dele, cand):.2g}), "
+            f"max components {max(r['components'] for r in rows)}, wall-crossing edges {cross}/{edges} "
+            f"(CP95 {clopper_pearson_upper(cross, edges):.2g})")
+
+
+# =========================================================================== T5.success
+PAPER_SR = {"sr": 100.0, "sr_std": 0.0}
+PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the last digit
+
+
+@claim("T5.success", kind="E", paper="thm:t5 (eq:t5), fig:planner-audit (a), rem:t5bench",
+       statement="planner success on PointMaze medium/large/giant (paper: pure planner 100±0) and SR ≥ 1−ε_plan−2α−ε_term",
+       code=("topogates.planner.Planner", "topogates.planner.lookahead_waypoints",
+             "topogates.planner.rollout", "topogates.envs.pointmaze.PointMaze",
+             "topogates.envs.oracle.generate_many"),
+       registry="pointmaze_success", reference=PAPER_SR, tolerance=PAPER_SR_TOL,
+       tolerance_reason="'100 ± 0' printed as integers: half a unit in the last digit; compared per maze on the position condition (OGBench's observation)",
+       depends=("T5.lem.advance", "T5.lem.martingale", "T5.p_anchor"))
+def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
+    frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
+    fexp = _frozen_exp(frozen)
+    live_exp = experiment or LIVE
+    bad = _check_subset(live_exp, fexp)
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment is not a subset of the frozen one: {bad}",
+                        tried="nothing compared")
+    run = _live(ctx, live_exp, fresh=True, waypoints=waypoints)
+    live = success_values(run)
+    horizon = {m: live_exp.steps(m) for m in live_exp.mazes}
+    diff, exact = _live_vs_frozen(
+        frozen, live["episodes"],
+        lambda t, k: {n: v for n, v in task_summary(t, live_exp.seeds, horizon[k.split("/")[1]]).items()
+                      if n != "n"}, live_exp)
+    fv = frozen.values
+    # eq:t5 on the frozen full set and on the live set
+    viol = {k: d for k, d in {**fv["decomposition"], **{f"live:{k}": v for k, v in live["decomposition"].items()}}.items()
+            if d["holds"] is False}
+    na = sorted(k for k, d in fv["decomposition"].items() if d["holds"] is None)
+    per_maze = {m: {"sr": fv["mazes"][f"{PRIMARY}/{m}"]["sr"], "sr_std": fv["mazes"][f"{PRIMARY}/{m}"]["sr_std"]}
+                for m in fexp.mazes}
+    agrees = all(within(v, PAPER_SR, PAPER_SR_TOL) for v in per_maze.values())
+    state_maze = {m: round(fv["mazes"][f"state/{m}"]["sr"], 1) for m in fexp.mazes if f"state/{m}" in fv["mazes"]}
+    measured = {
+        "frozen full set, position (SR % ± std over seed groups)": {m: f"{v['sr']:.1f} ± {v['sr_std']:.1f}" for m, v in per_maze.items()},
+        "frozen full set, state (x,y,vx,vy) SR %": state_maze,
+        "live": {k: round(v["sr"], 1) for k, v in live["tasks"].items()},
+        "live vs frozen": diff.summary().split("\n")[0],
+        "eq:t5 bound": ("holds on every task where its premise holds" if not viol else f"violated: {sorted(viol)}")
+                       + (f"; premise (π̄>0 within the horizon) fails on {len(na)} task(s): {na}" if na else ""),
+        "stalls (frozen, episodes with a stall)": {c: fv["overall"][c]["stalled_episodes"] for c in fexp.conditions},
+        "carriers (T2 operating point)": {c: _carrier_pool([v for k, v in fv["carriers"].items() if k.startswith(c + "/")])
+                                          for c in fexp.conditions},
+    }
+    passed = bool(diff.ok and not viol and run.rollouts_reproduced is not False)
+    return Evidence(
+        passed=passed, measured=measured, reference=PAPER_SR, tolerance=PAPER_SR_TOL, agrees=agrees,
+        tried=(f"live {len(live['tasks'])} task×condition cells × {len(live_exp.episode_keys())} α-paired episodes "
+               f"vs frozen {len(fv['tasks'])} cells × {len(fexp.episode_keys())} episodes"),
+        explanation=("Paper reference compared on the position condition (OGBench's PointMaze observes "
+                     "positions only). The state condition (def:planner with this simulator's velocities in "
+                     "d_η) stalls: an agent at rest anchors to a moving node whose ℓ-ahead waypoint lies at "
+                     "its own position."),
+        details={"per_task": {k: {n: v[n] for n in ("sr", "sr_std", "stalled_episodes", "docked", "eps_term", "premise")}
+                              for k, v in fv["tasks"].items()},
+                 "decomposition": fv["decomposition"], "carriers (T2 operating point on PointMaze)": fv["carriers"],
+                 "data": fv["data"], "live_exact_episode_matches": exact,
+                 "live_rollouts_reproduce_cache": run.rollouts_reproduced,
+                 "diff": diff.to_json(), "units": UNITS.as_dict()})
+
+
+# =========================================================================== T1.empirical.descent
+PAPER_DESCENT = 0.951
+
+
+@claim("T1.empirical.descent", kind="E", paper="rem:statlyap, fig:mechanism (b)",
+       statement="along live rollouts, stepwise non-increase rate of r(q(s_t)) (paper: median 95.1%, 21 rollouts, AntMaze-giant)",
+       code=("topogates.planner.increments", "topogates.planner.nonincrease_rate"),
+       registry="pointmaze_success", reference=PAPER_DESCENT, tolerance=printed_tolerance("0.951"),
+       tolerance_reason="printed digits (95.1%); the paper's rollouts are AntMaze-giant, ours PointMaze",
+       depends=("T1.c.characteristic",))
+def t1_descent(ctx, *, experiment=None, increments=increments):
+    """Statement checked: the statistical Lyapunov reading of ``rem:statlyap`` (ii) —
+    negative drift: on every successful rollout the mean increment is < 0 and the median
+    stepwise non-increase rate is ≥ 1/2 — plus agreement of the live readings with the
+    frozen registry. The paper's 95.1% is a reference."""
+    frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
+    live_exp = experiment or LIVE
+    bad = _check_subset(live_exp, _frozen_exp(frozen))
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}",
+                        tried="nothing compared")
+    run = _live(ctx, live_exp)
+    tables = {_tkey(c, m, t): _episode_table(run, c, m, t, increments=increments)
+              for c in run.exp.conditions for m, t in run.exp.cells()}
+
+    def summ(t, k):
+        return {"descent_success": task_summary(t, live_exp.seeds, 1)["descent_success"],
+                "descent_all": task_summary(t, live_exp.seeds, 1)["descent_all"]}
+    diff, _ = _live_vs_frozen(frozen, tables, summ, live_exp)
+    drift_bad = []
+    for k, t in tables.items():
+        for i, ok in enumerate(t["success"]):
+            if ok and not t["net_rate"][i] > 0:       # mean Δ = −net_rate
+                drift_bad.append((k, t["seed"][i], t["episode"][i]))
+    rates = [r for k, t in tables.items() if k.startswith(PRIMARY)
+             for r, ok in zip(t["nonincrease"], t["success"]) if ok]
+    med = _median(rates)
+    fz = frozen.values["tasks"]
+    frozen_rates = {c: _median([r for k, t in frozen.values["episodes"].items() if k.startswith(c)
+                                for r, ok in zip(t["nonincrease"], t["success"]) if ok])
+                    for c in _frozen_exp(frozen).conditions}
+    frozen_all = {c: _median([r for k, t in frozen.values["episodes"].items() if k.startswith(c)
+                              for r in t["nonincrease"]]) for c in _frozen_exp(frozen).conditions}
+    passed = bool(diff.ok and not drift_bad and med is not None and med >= 0.5)
+    return Evidence(
+        passed=passed,
+        measured={"live median non-increase (position, successful)": med,
+                  "frozen median, successful rollouts": frozen_rates,
+                  "frozen median, all rollouts": frozen_all,
+                  "successful rollouts without net descent": len(drift_bad),
+                  "live vs frozen": diff.summary().split("\n")[0]},
+        reference=PAPER_DESCENT, tolerance=printed_tolerance("0.951"),
+        agrees=(within(frozen_rates[PRIMARY], PAPER_DESCENT, printed_tolerance("0.951"))
+                if frozen_rates.get(PRIMARY) is not None else None),
+        tried=f"{len(rates)} live successful rollouts; frozen: {sum(v['n'] for v in fz.values())} rollouts",
+        counterexample=drift_bad[:5] or None,
+        details={"diff": diff.to_json(), "per_task_frozen": {k: v["descent_success"] for k, v in fz.items()}})
+
+
+# =========================================================================== δ-closure
+def _ep_deltas(run: Run, maze, task, cond, increments=increments):
+    c = run.carriers[(maze, task, cond)]
+    return [np.asarray(increments(c.radial, ep["anchor"]), float) for ep in run.episodes[(maze, task, cond)]]
+
+
+def bounce_audit(carrier, geom: MazeGeometry, ep: dict, delta: np.ndarray) -> dict:
+    """Conditional decomposition of the bounce events of one rollout (``rem:delta-closure``):
+    graph-adjacent switch (q_t, q_{t+1}) an edge of G; near-wall (s_{t+1} within ω of a
+    wall); wall-crossing anchor failure E_{t+1} (``def:anchorfail``: near-wall and the
+    segment s_{t+1} → x_{q(s_{t+1})} crosses a wall cell)."""
+    b = np.flatnonzero(delta > 0)
+    q0, q1 = ep["anchor"][b], ep["anchor"][b + 1]
+    s1 = ep["states"][b + 1, :2]
+    adj = np.asarray(carrier.graph[q0, q1]).ravel() > 0 if b.size else np.zeros(0, bool)
+    near = geom.distance_to_wall(s1) < UNITS.omega if b.size else np.zeros(0, bool)
+    cross = geom.segment_crosses_wall(s1, carrier.xy[q1]) if b.size else np.zeros(0, bool)
+    return dict(bounce=int(b.size), adjacent=int(adj.sum()), near_wall=int(near.sum()),
+                near_wall_tail=int(np.sum(near & (delta[b] > TOL))),
+                adjacent_tail=int(np.sum(adj & (delta[b] > TOL))),
+                wallcross=int(np.sum(near & cross)), crossing_any=int(cross.sum()))
+
+
+def _rival_predictions(D: np.ndarray, p_bounce: float, prior_knn: float) -> dict:
+    """The comparison models of ``rem:delta-closure`` at the same threshold:
+    symmetric Gaussian fitted to Δ (negative drift + symmetric fluctuation), the plateau
+    atom + a skew-normal fitted to the non-zero increments, and the full-kNN-edge prior."""
+    out = {}
+    if D.size >= 2 and D.std() > 0:
+        out["gaussian"] = float(stats.norm.sf(TOL, loc=D.mean(), scale=D.std(ddof=1)))
+    else:
+        out["gaussian"] = None
+    nz = D[D != 0]
+    if nz.size >= 3 and nz.std() > 0:
+        a, loc, scale = stats.skewnorm.fit(nz)
+        out["skew_mixture"] = float(nz.size / D.size * stats.skewnorm.sf(TOL, a, loc, scale))
+    else:
+        out["skew_mixture"] = None
+    out["knn_edge_prior"] = float(p_bounce * prior_knn)
+    return out
+
+
+def closure_values(run: Run, *, cond: str = PRIMARY, increments=increments,
+                   pairs_fn=voronoi_pairs) -> dict:
+    """The ``delta_closure`` registry values: per task (successful rollouts), pooled per
+    maze and over everything (step-weighted), per-episode counts for live comparison."""
+    exp = run.exp
+    geoms = {m: MazeGeometry.of(m) for m in exp.mazes}
+    cells, episodes = {}, {}
+    for maze, task in exp.cells():
+        k = _tkey(cond, maze, task)
+        c = run.carriers[(maze, task, cond)]
+        deltas = _ep_deltas(run, maze, task, cond, increments)
+        eps = run.episodes[(maze, task, cond)]
+        pairs = pairs_fn(c.xy)
+        pkey = np.sort(pairs[:, 0] * c.n_nodes + pairs[:, 1])
+
+        def switches(ep):
+            a0, a1 = ep["anchor"][:-1], ep["anchor"][1:]
+            sw = a0 != a1
+            lo, hi = np.minimum(a0[sw], a1[sw]), np.maximum(a0[sw], a1[sw])
+            key = lo * c.n_nodes + hi
+            pos = np.clip(np.searchsorted(pkey, key), 0, max(pkey.size - 1, 0))
+            return dict(switches=int(sw.sum()), switch_delaunay=int(np.sum(pkey[pos] == key)) if pkey.size else 0)
+        rows = [dict(**three_state(d), tail=int(np.sum(d > TOL)), **switches(ep),
+                     **{f"b_{kk}": vv for kk, vv in bounce_audit(c, geoms[maze], ep, d).items()})
+                for ep, d in zip(eps, deltas)]
+        table = {"seed": [ep["seed"] for ep in eps], "episode": [ep["episode"] for ep in eps],
+                 "success": [int(ep["success"]) for ep in eps]}
+        for name in rows[0]:
+            if name != "b_bounce":
+                table[name] = [r[name] for r in rows]
+        episodes[k] = table
+        u, v, _ = c.edges()
+        prior_v = magnitude_prior(c.radial, pairs, TOL)
+        prior_k = magnitude_prior(c.radial, np.column_stack([u, v]), TOL)
+        ok = [i for i, ep in enumerate(eps) if ep["success"]]
+        D = np.concatenate([deltas[i] for i in ok]) if ok else np.zeros(0)
+        cells[k] = dict(prior_voronoi=prior_v, prior_knn=prior_k, voronoi_pairs=int(len(pairs)),
+                        graph_edges=int(u.size), skewness=float(stats.skew(D)) if D.size > 2 else None,
+                        **closure_summary(table, prior_v, prior_k),
+                        rivals=_rival_predictions(D, float(np.mean(D > 0)) if D.size else 0.0, prior_k))
+    pooled = {m: pool_closure([cells[_tkey(cond, m, t)] for t in exp.tasks]) for m in exp.mazes}
+    pooled["all"] = pool_closure(list(cells.values()))
+    return dict(tol=TOL, condition=cond, cells=cells, pooled=pooled, episodes=episodes)
+
+
+def closure_summary(table: dict, prior_v: float, prior_k: float) -> dict:
+    """Count-based δ-closure readings of the successful episodes of one task."""
+    ok = np.asarray(table["success"]) == 1
+    g = {n: np.asarray(table[n])[ok] for n in ("n", "plateau", "forward", "bounce", "tail", "switches", "switch_delaunay",
+                                               "b_adjacent", "b_near_wall", "b_near_wall_tail",
+                                               "b_adjacent_tail", "b_wallcross", "b_crossing_any")}
+    n = int(g["n"].sum())
+    if n == 0:
+        return dict(steps=0, rollouts=0, p_bounce=None, delta_emp=None, delta_pred=None, ratio=None,
+                    switch_delaunay_share=None, shares=None, per_traj=None, bounces={})
+    p_b = float(g["bounce"].sum() / n)
+    d_emp = float(g["tail"].sum() / n)
+    d_pred = p_b * prior_v
+    per = [float(b / m * prior_v / (t / m)) for b, t, m in zip(g["bounce"], g["tail"], g["n"]) if t > 0 and m > 0]
+    nb = int(g["bounce"].sum())
+    nsw = int(g["switches"].sum())
+    return dict(steps=n, rollouts=int(ok.sum()), p_bounce=p_b, delta_emp=d_emp, delta_pred=d_pred,
+                ratio=(d_pred / d_emp) if d_emp > 0 else None,
+                switch_delaunay_share=float(g["switch_delaunay"].sum() / nsw) if nsw else None,
+                shares={s: float(g[s].sum() / n) for s in ("plateau", "forward", "bounce")},
+                per_traj=dict(n=len(per), undefined=int(ok.sum()) - len(per),
+                              median=_median(per), q25=float(np.percentile(per, 25)) if per else None,
+                              q75=float(np.percentile(per, 75)) if per else None),
+                bounces=dict(n=nb, adjacent_share=float(g["b_adjacent"].sum() / nb) if nb else None,
+                             near_wall_share=float(g["b_near_wall"].sum() / nb) if nb else None,
+                             tail_given_bounce=float(g["tail"].sum() / nb) if nb else None,
+                             wallcross=int(g["b_wallcross"].sum()), crossing_any=int(g["b_crossing_any"].sum())))
+
+
+def pool_closure(cells: list[dict]) -> dict:
+    """Step-weighted pooling: δ_emp = Σ tail / Σ n, δ_pred = Σ n_t p_bounce,t prior_t / Σ n,
+    each rival likewise (the mixture prediction for the pooled steps)."""
+    cells = [c for c in cells if c.get("steps")]
+    n = sum(c["steps"] for c in cells)
+    if n == 0:
+        return dict(steps=0)
+    w = lambda key: sum(c["steps"] * c[key] for c in cells) / n
+    d_emp, d_pred = w("delta_emp"), w("delta_pred")
+    rivals = {}
+    for name in ("gaussian", "skew_mixture", "knn_edge_prior"):
+        vals = [(c["steps"], c["rivals"][name]) for c in cells if c["rivals"][name] is not None]
+        rivals[name] = sum(a * b for a, b in vals) / sum(a for a, _ in vals) if vals else None
+    ratios = {name: (v / d_emp if (v is not None and d_emp > 0) else None) for name, v in rivals.items()}
+    per = [c["per_traj"]["median"] for c in cells if c["per_traj"] and c["per_traj"]["median"] is not None]
+    return dict(steps=n, rollouts=sum(c["rollouts"] for c in cells), p_bounce=w("p_bounce"),
+                prior_voronoi=w("prior_voronoi"), prior_knn=w("prior_knn"),
+                delta_emp=d_emp, delta_pred=d_pred, ratio=d_pred / d_emp if d_emp > 0 else None,
+                shares={s: sum(c["steps"] * c["shares"][s] for c in cells) / n
+                        for s in ("plateau", "forward", "bounce")},
+                rivals=rivals, rival_ratios=ratios,
+                bounces=dict(n=sum(c["bounces"]["n"] for c in cells),
+                             wallcross=sum(c["bounces"]["wallcross"] for c in cells),
+                             crossing_any=sum(c["bounces"]["crossing_any"] for c in cells)),
+                switch_delaunay_share=(sum(c["switch_delaunay_share"] * c["steps"] for c in cells if c["switch_delaunay_share"] is not None)
+                                       / max(1, sum(c["steps"] for c in cells if c["switch_delaunay_share"] is not None))),
+                per_task_traj_median=_median(per))
+
+
+CLOSURE_TOLERANCES = {
+    "tasks.*.p_bounce": {"atol": 0.01}, "tasks.*.delta_emp": {"atol": 0.01},
+    "tasks.*.delta_pred": {"atol": 0.01}, "tasks.*.ratio": {"rtol": 0.15},
+    "tasks.*.shares.*": {"atol": 0.02}, "tasks.*.per_traj.median": {"rtol": 0.15},
+    "tasks.*.per_traj.q25": {"rtol": 0.2}, "tasks.*.per_traj.q75": {"rtol": 0.2},
+    "tasks.*.per_traj.n": {"atol": 1}, "tasks.*.per_traj.undefined": {"atol": 1},
+    "tasks.*.steps": {"rtol": 0.05}, "tasks.*.rollouts": {"atol": 1},
+    "tasks.*.bounces.n": {"rtol": 0.15, "atol": 3}, "tasks.*.bounces.*_share": {"atol": 0.1},
+    "tasks.*.bounces.tail_given_bounce": {"atol": 0.1}, "tasks.*.bounces.wallcross": {"atol": 1},
+    "tasks.*.bounces.crossing_any": {"atol": 2}, "tasks.*.switch_delaunay_share": {"atol": 0.05},
+}
+
+
+@registry_writer("delta_closure", description="δ-closure on PointMaze rollouts: three-state split, Voronoi prior, rivals")
+def write_delta_closure(ctx):
+    run = load_run(ctx, FULL, allow_compute=True)
+    return _payload(closure_values(run), run, CLOSURE_TOLERANCES)
+
+
+def _closure_live(ctx, experiment, **kw):
+    """(frozen doc, live values, live-vs-frozen diff) for the δ claims."""
+    frozen = read_registry("delta_closure", registry_dir=ctx.registry_dir)
+    live_exp = experiment or LIVE
+    bad = _check_subset(live_exp, _frozen_exp(frozen))
+    if bad:
+        return frozen, None, bad
+    run = _live(ctx, live_exp)
+    live = closure_values(run, **kw)
+    keys = live_exp.episode_keys()
+    exp_doc = {k: closure_summary(_select(frozen.values["episodes"][k], keys),
+                                  frozen.values["cells"][k]["prior_voronoi"], frozen.values["cells"][k]["prior_knn"])
+               for k in live["episodes"]}
+    act_doc = {k: closure_summary(live["episodes"][k], live["cells"][k]["prior_voronoi"], live["cells"][k]["prior_knn"])
+               for k in live["episodes"]}
+    prior_diff = compare({k: {"prior_voronoi": frozen.values["cells"][k]["prior_voronoi"],
+                              "prior_knn": frozen.values["cells"][k]["prior_knn"]} for k in live["cells"]},
+                         {k: {"prior_voronoi": v["prior_voronoi"], "prior_knn": v["prior_knn"]}
+                          for k, v in live["cells"].items()},
+                         {"*.prior_*": {"atol": 0.01, "rtol": 0.0}})
+    diff = compare({"tasks": exp_doc}, {"tasks": act_doc}, frozen.tolerances)
+    return frozen, dict(values=live, diff=diff, prior_diff=prior_diff, run=run), None
+
+
+def _verdict_fields(frozen_ok: bool, reproducible: bool, recheck_ok: bool, pin: dict, explanation: str) -> dict:
+    """PASS / REFUTED / FAIL for an empirical statement decided on the frozen full set.
+
+    The live rollouts must reproduce the frozen per-episode records of their episodes
+    (else FAIL: a regression of ours, not a finding). A false statement is REFUTED only
+    when its pinned numbers re-check: recomputed from the frozen per-episode records and
+    the live-rebuilt carriers' priors, they contradict the statement again."""
+    if not reproducible:
+        return dict(passed=False, explanation="live rollouts do not reproduce the frozen records (regression or "
+                                              "non-determinism): " + explanation)
+    if frozen_ok:
+        return dict(passed=True)
+    if recheck_ok:
+        return dict(passed=False, refuted=True, counterexample=pin, explanation=explanation)
+    return dict(passed=False, explanation="the pinned counterexample does not re-check: " + explanation)
+
+
+def _recheck_pooled(frozen) -> dict:
+    """The pooled δ-closure readings recomputed from the frozen per-episode counts and the
+    stored graph priors (the arithmetic behind every pinned δ counterexample)."""
+    fv = frozen.values
+    cells = {}
+    for k, cell in fv["cells"].items():
+        c = closure_summary(fv["episodes"][k], cell["prior_voronoi"], cell["prior_knn"])
+        c["prior_voronoi"], c["prior_knn"], c["rivals"] = cell["prior_voronoi"], cell["prior_knn"], cell["rivals"]
+        cells[k] = c
+    return pool_closure(list(cells.values()))
+
+
+PAPER_SHARES = {"plateau": 0.378, "forward": 0.545, "bounce": 0.077}
+
+
+@claim("T5.delta.threestate", kind="E", paper="prop:threestate (i)-(iii)",
+       statement="increments Δ_t = r(q(s_{t+1}))−r(q(s_t)) split into plateau (=0) / forward (<0) / bounce (>0); exhaustive; paper shares 37.8/54.5/7.7 %",
+       code=("topogates.planner.increments", "topogates.planner.three_state", "topogates.planner.Planner.anchor"),
+       registry="delta_closure", reference=PAPER_SHARES,
+       tolerance={"atol": printed_tolerance("37.8")["atol"] / 100, "rtol": 0.0},
+       tolerance_reason="printed digits of the shares (%); the paper's rollouts are AntMaze-giant")
+def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_check=None):
+    """Statement: the split is exhaustive and the plateau is an atom — Δ_t = 0 exactly
+    when the anchor does not switch (or switches between nodes of equal r, e.g. two goal
+    nodes). Certificates: the stored anchors are re-derived by brute-force d_η nearest
+    node on a sample of steps, and Δ is recomputed from them."""
+    frozen, live, bad = _closure_live(ctx, experiment, increments=increments)
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    run = live["run"]
+    rng = ctx.rng("T5.delta.threestate")
+    problems, checked, atom_mismatch, nonexh = [], 0, 0, 0
+    for (maze, task, cond), eps in run.episodes.items():
+        if cond != PRIMARY:
+            continue
+        c = run.carriers[(maze, task, cond)]
+        pl = run.planners[(maze, task, cond)]
+        for ep in eps:
+            d = np.asarray(increments(c.radial, ep["anchor"]), float)
+            ts = three_state(d)
+            if ts["plateau"] + ts["forward"] + ts["bounce"] != ts["n"] or ts["n"] != len(ep["anchor"]) - 1:
+                nonexh += 1
+            same = ep["anchor"][1:] == ep["anchor"][:-1]
+            eq_r = c.radial[ep["anchor"][1:]] == c.radial[ep["anchor"][:-1]]
+            atom_mismatch += int(np.sum((d == 0) != (same | eq_r)))
+            pick = rng.choice(len(ep["anchor"]), size=min(20, len(ep["anchor"])), replace=False)
+            obs = ep["states"][pick][:, list(pl.config.state_dims)] * pl.weights
+            dist = np.linalg.norm(c.coords[None, :, :] - obs[:, None, :], axis=2)   # brute force
+            best = dist.min(axis=1)
+            got = dist[np.arange(len(pick)), ep["anchor"][pick]]
+            checked += len(pick)
+            bad_anchor = np.flatnonzero(got > best * (1 + 1e-12) + 1e-15)
+            if bad_anchor.size:
+                problems.append(dict(cell=_tkey(cond, maze, task), episode=ep["episode"],
+                                     step=int(pick[bad_anchor[0]]), stored_distance=float(got[bad_anchor[0]]),
+                                     nearest_distance=float(best[bad_anchor[0]])))
+    pooled = frozen.values["pooled"]["all"]
+    shares = pooled["shares"]
+    tol = {"atol": printed_tolerance("37.8")["atol"] / 100, "rtol": 0.0}
+    passed = bool(nonexh == 0 and atom_mismatch == 0 and not problems and live["diff"].ok and live["prior_diff"].ok)
+    return Evidence(
+        passed=passed,
+        measured={"frozen shares (successful, pooled)": {k: round(v, 4) for k, v in shares.items()},
+                  "non-exhaustive rollouts": nonexh, "plateau-atom mismatches": atom_mismatch,
+                  "anchors re-derived by brute force": f"{checked - len(problems)}/{checked}",
+                  "skewness (per task, frozen)": {k: (round(v["skewness"], 2) if v["skewness"] is not None else None)
+                                                  for k, v in frozen.values["cells"].items()},
+                  "live vs frozen": live["diff"].summary().split("\n")[0]},
+        reference=PAPER_SHARES, tolerance=tol, agrees=within(shares, PAPER_SHARES, tol),
+        tried=f"live {sum(len(v['seed']) for v in live['values']['episodes'].values())} rollouts; frozen {pooled['steps']} steps of {pooled['rollouts']} successful rollouts",
+        counterexample=problems[:3] or None,
+        details={"per_task_frozen": {k: v["shares"] for k, v in frozen.values["cells"].items()},
+                 "diff": live["diff"].to_json()})
+
+
+PAPER_CLOSURE = {"p_bounce": 0.0772, "prior_voronoi": 0.662, "delta_pred": 0.0511, "delta_emp": 0.0483, "ratio": 1.06}
+PAPER_CLOSURE_TOL = {k: printed_tolerance(s) for k, s in
+                     dict(p_bounce="0.0772", prior_voronoi="0.662", delta_pred="0.0511", delta_emp="0.0483", ratio="1.06").items()}
+
+
+def _band(ratio) -> bool:
+    return ratio is not None and abs(math.log(ratio)) <= math.log(CLOSURE_BAND)
+
+
+@claim("T5.delta.closure", kind="E", paper="prop:threestate (eq:delta-factor), rem:delta-closure",
+       statement="δ_pred = p_bounce × P_Voronoi(|Δdist|>0.05) (Delaunay dual of planar node coords) vs δ_emp = P(Δ_t>0.05); paper 0.0772×0.662=0.0511 vs 0.0483, ratio 1.06",
+       code=("topogates.planner.voronoi_pairs", "topogates.planner.magnitude_prior", "topogates.planner.increments"),
+       registry="delta_closure", reference=PAPER_CLOSURE, tolerance=PAPER_CLOSURE_TOL,
+       tolerance_reason="half a unit in the last printed digit; tol 0.05 → 0.0125 (×1/4, OGBench cells)",
+       depends=("T5.delta.threestate",))
+def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
+    """Statement: δ_pred agrees with δ_emp at the "1.0×-level" — declared in advance as
+    |log(δ_pred/δ_emp)| ≤ log 1.25 (the paper accepts 1.06× and calls 1.37× a rejection)
+    on the pooled successful rollouts of the frozen full set — and the live rollouts
+    reproduce the frozen per-episode counts. Also the paper's own product 0.0772 × 0.662."""
+    frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    pooled = frozen.values["pooled"]
+    allp = pooled["all"]
+    live_ratio = {k: v["ratio"] for k, v in live["values"]["cells"].items()}
+    paper_product = 0.0772 * 0.662
+    arithmetic_ok = within(paper_product, 0.0511, printed_tolerance("0.0511")) and \
+        within(0.0511 / 0.0483, 1.06, printed_tolerance("1.06"))
+    ours = {k: allp[k] for k in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio")}
+    lv = live["values"]["pooled"]["all"]
+    pin = dict(frozen_pooled=ours, frozen_switch_delaunay_share=allp.get("switch_delaunay_share"),
+               live_pooled={k: lv.get(k) for k in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio")},
+               band=CLOSURE_BAND, tol=TOL)
+    expl = (f"δ_pred/δ_emp = {allp['ratio']:.2f} (live {lv.get('ratio') or float('nan'):.2f}), outside the 1.25× band: "
+            f"the proof's premise that q(s_t), q(s_{{t+1}}) are Voronoi-adjacent fails here — only "
+            f"{100 * (allp.get('switch_delaunay_share') or 0):.0f}% of anchor switches join Delaunay neighbours "
+            f"(the point moves several node spacings per control step), so bounce magnitudes are not distributed "
+            f"like adjacent-pair |Δr|") if allp.get("ratio") else "no relapse-tail steps"
+    re = _recheck_pooled(frozen)
+    recheck = re.get("ratio") is not None and within(re["ratio"], allp["ratio"], {"rtol": 1e-9}) and not _band(re["ratio"])
+    v = _verdict_fields(_band(allp["ratio"]), live["diff"].ok and live["prior_diff"].ok and arithmetic_ok,
+                        bool(recheck), pin, expl)
+    return Evidence(
+        **v,
+        measured={"frozen pooled (all tasks)": {k: (round(v_, 4) if v_ is not None else None) for k, v_ in ours.items()},
+                  "per maze ratio": {m: (round(x["ratio"], 3) if x.get("ratio") else None) for m, x in pooled.items() if m != "all"},
+                  "anchor switches between Delaunay neighbours": allp.get("switch_delaunay_share"),
+                  "live ratio": {k: (round(x, 3) if x else None) for k, x in live_ratio.items()},
+                  "live pooled ratio (in band?)": [lv.get("ratio"), _band(lv.get("ratio"))],
+                  "paper arithmetic 0.0772×0.662": round(paper_product, 5),
+                  "live vs frozen": live["diff"].summary().split("\n")[0]},
+        reference=PAPER_CLOSURE, tolerance=PAPER_CLOSURE_TOL, agrees=within(ours, PAPER_CLOSURE, PAPER_CLOSURE_TOL),
+        tried=f"frozen {allp['steps']} steps, {allp['rollouts']} successful rollouts; live {len(live_ratio)} tasks re-checked",
+        details={"band": CLOSURE_BAND, "cells": {k: {n: x[n] for n in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio", "switch_delaunay_share")}
+                                                  for k, x in frozen.values["cells"].items()},
+                 "diff": live["diff"].to_json(), "prior_diff": live["prior_diff"].to_json()})
+
+
+PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, "three_state": 1.06}
+
+
+@claim("T5.delta.rivals", kind="E", paper="rem:delta-closure (structural falsification), rem:statlyap",
+       statement="the three-state model beats the symmetric-Gaussian, skewed-mixture and full-kNN-edge-prior models (paper 3.62× / 1.37× / 1.14× vs 1.06×)",
+       code=("topogates.planner.voronoi_pairs", "topogates.planner.magnitude_prior"),
+       registry="delta_closure", reference=PAPER_RIVALS,
+       tolerance={k: printed_tolerance(s) for k, s in dict(gaussian="3.62", skew_mixture="1.37", knn_edge_prior="1.14", three_state="1.06").items()},
+       tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
+def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
+    """Statement: |log ratio| of the three-state (Voronoi) prediction is smaller than that
+    of every rival, on the frozen pooled set and on the live set (pooled)."""
+    frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+
+    def verdict(p):
+        r3 = p["ratio"]
+        rr = p["rival_ratios"]
+        losers = [n for n, r in rr.items() if r is not None and r3 is not None and abs(math.log(r)) <= abs(math.log(r3))]
+        return r3 is not None and not losers, losers
+    fz = frozen.values["pooled"]["all"]
+    lv = live["values"]["pooled"]["all"]
+    ok_f, lose_f = verdict(fz)
+    ok_l, lose_l = verdict(lv) if lv.get("steps") else (False, ["no live steps"])
+    ours = {**{k: v for k, v in fz["rival_ratios"].items()}, "three_state": fz["ratio"]}
+    tol = {k: printed_tolerance(s) for k, s in dict(gaussian="3.62", skew_mixture="1.37", knn_edge_prior="1.14", three_state="1.06").items()}
+    pin = dict(frozen_ratios=ours, live_ratios={**lv.get("rival_ratios", {}), "three_state": lv.get("ratio")},
+               not_beaten_frozen=lose_f, not_beaten_live=lose_l)
+    expl = (f"the three-state (Voronoi) prediction is not the closest model: {', '.join(lose_f)} "
+            f"{'is' if len(lose_f) == 1 else 'are'} at least as close to δ_emp (frozen), {', '.join(lose_l)} (live)")
+    re = _recheck_pooled(frozen)
+    v = _verdict_fields(ok_f, live["diff"].ok,
+                        re.get("ratio") is not None and fz["ratio"] is not None and not verdict(re)[0]
+                        and within(re["ratio"], fz["ratio"], {"rtol": 1e-9}), pin, expl)
+    return Evidence(
+        **v,
+        measured={"frozen predicted δ (δ_emp = " + f"{fz['delta_emp']:.4g})": {**{k: (round(x, 5) if x is not None else None) for k, x in fz["rivals"].items()},
+                                                                           "three_state": round(fz["delta_pred"], 5)},
+                  "frozen ratios to δ_emp": {k: (round(x, 3) if x is not None else None) for k, x in ours.items()},
+                  "live ratios": {**{k: (round(x, 3) if x is not None else None) for k, x in lv.get("rival_ratios", {}).items()},
+                                  "three_state": round(lv["ratio"], 3) if lv.get("ratio") else None},
+                  "models not beaten (frozen / live)": [lose_f, lose_l]},
+        reference=PAPER_RIVALS, tolerance=tol,
+        agrees=all(ours[k] is not None and within(ours[k], PAPER_RIVALS[k], tol[k]) for k in PAPER_RIVALS),
+        tried=f"4 models on {fz['steps']} frozen steps and {lv.get('steps', 0)} live steps",
+        details={"per_maze": {m: x.get("rival_ratios") for m, x in frozen.values["pooled"].items()}})
+
+
+PAPER_PER_TRAJ = {"median": 1.09, "q25": 0.97, "q75": 1.12}
+
+
+@claim("T5.delta.per_traj", kind="E", paper="rem:delta-closure (per-trajectory statistics)",
+       statement="per-trajectory prediction/measurement ratio (paper median 1.09, IQR 0.97–1.12, n=21)",
+       code=("topogates.planner.increments", "topogates.planner.magnitude_prior"),
+       registry="delta_closure", reference=PAPER_PER_TRAJ,
+       tolerance={k: printed_tolerance(s) for k, s in dict(median="1.09", q25="0.97", q75="1.12").items()},
+       tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
+def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
+    """Statement: the agreement is not an accident of individual trajectories — the median
+    per-trajectory ratio p_bounce,i · prior / δ_emp,i lies in the same 1.25× band, on every
+    maze of the frozen set (trajectories with δ_emp,i = 0 have no ratio and are counted)."""
+    frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    # per-trajectory ratios of all successful rollouts of a maze, each with its task's prior
+    def ratios(doc_eps, cells, keys):
+        out = []
+        for k in keys:
+            t, pv = doc_eps[k], cells[k]["prior_voronoi"]
+            for ok, b, tl, n in zip(t["success"], t["bounce"], t["tail"], t["n"]):
+                if ok and tl > 0:
+                    out.append(b * pv / tl)
+        return out
+    fv = frozen.values
+    per_maze = {}
+    for m in _frozen_exp(frozen).mazes:
+        r = ratios(fv["episodes"], fv["cells"], [k for k in fv["cells"] if k.split("/")[1] == m])
+        per_maze[m] = dict(n=len(r), median=_median(r), q25=float(np.percentile(r, 25)) if r else None,
+                           q75=float(np.percentile(r, 75)) if r else None)
+    allr = ratios(fv["episodes"], fv["cells"], list(fv["cells"]))
+    ours = dict(median=_median(allr), q25=float(np.percentile(allr, 25)) if allr else None,
+                q75=float(np.percentile(allr, 75)) if allr else None)
+    tol = {k: printed_tolerance(s) for k, s in dict(median="1.09", q25="0.97", q75="1.12").items()}
+    lvals = live["values"]
+    live_r = ratios(lvals["episodes"], lvals["cells"], list(lvals["cells"]))
+    live_med = _median(live_r)
+    pin = dict(frozen_per_maze=per_maze, frozen_all=ours, live_median=live_med, live_n=len(live_r), band=CLOSURE_BAND)
+    bad_m = [m for m, x in per_maze.items() if not _band(x["median"])]
+    expl = (f"per-trajectory δ_pred/δ_emp has median {ours['median']:.2f} (mazes outside the 1.25× band: {bad_m}; "
+            f"live {live_med if live_med is None else round(live_med, 2)}): the closure fails trajectory by trajectory, "
+            f"not only in the pool") if ours["median"] is not None else "no trajectory with δ_emp > 0"
+    # per_maze was recomputed from the frozen per-episode records above: that is the re-check
+    v = _verdict_fields(not bad_m, live["diff"].ok, bool(bad_m), pin, expl)
+    return Evidence(
+        **v,
+        measured={"frozen, all successful rollouts": {k: round(x, 3) for k, x in ours.items() if x is not None},
+                  "per maze": {m: {k: (round(x, 3) if isinstance(x, float) else x) for k, x in d.items()} for m, d in per_maze.items()},
+                  "live median (in band?)": [live_med, _band(live_med)], "live n": len(live_r)},
+        reference=PAPER_PER_TRAJ, tolerance=tol,
+        agrees=all(ours[k] is not None for k in ours) and within(ours, PAPER_PER_TRAJ, tol),
+        tried=f"{len(allr)} frozen trajectories with δ_emp,i > 0; {len(live_r)} live",
+        details={"band": CLOSURE_BAND})
+
+
+@claim("T5.delta.wallcross", kind="E", paper="rem:delta-closure (conditional decomposition), def:anchorfail",
+       statement="wall-crossing anchor failures among bounces (paper 0)",
+       code=("topogates.envs.pointmaze.MazeGeometry.segment_crosses_wall", "topogates.envs.pointmaze.MazeGeometry.distance_to_wall"),
+       registry="delta_closure", reference=0, tolerance={"atol": 0, "rtol": 0},
+       tolerance_reason="a count", depends=("T5.delta.threestate",))
+def delta_wallcross(ctx, *, experiment=None, crosses=None):
+    """Statement: count of bounce steps whose new anchor is a wall-crossing anchor failure
+    (``def:anchorfail``, ω = 0.25). Certificate: on every live bounce the exact
+    Liang–Barsky crossing test agrees with an independent dense-sampling oracle (points
+    every 1e-3 along the segment tested for wall-cell membership)."""
+    frozen, live, bad = _closure_live(ctx, experiment)
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    run = live["run"]
+    disagree, n_seg = [], 0
+    for (maze, task, cond), eps in run.episodes.items():
+        if cond != PRIMARY:
+            continue
+        geom = MazeGeometry.of(maze)
+        fn = crosses or geom.segment_crosses_wall
+        c = run.carriers[(maze, task, cond)]
+        for ep, d in zip(eps, _ep_deltas(run, maze, task, cond)):
+            b = np.flatnonzero(d > 0)
+            if not b.size:
+                continue
+            p, q = ep["states"][b + 1, :2], c.xy[ep["anchor"][b + 1]]
+            ours = np.asarray(fn(p, q), bool)
+            oracle = _dense_crossing_oracle(geom, p, q)
+            n_seg += len(b)
+            for i in np.flatnonzero(ours != oracle):
+                disagree.append(dict(cell=_tkey(cond, maze, task), episode=ep["episode"], step=int(b[i]) + 1,
+                                     ours=bool(ours[i]), oracle=bool(oracle[i])))
+    for maze in {k[0] for k in run.episodes}:
+        geom = MazeGeometry.of(maze)
+        disagree += [dict(maze=maze, battery=b) for b in crossing_battery(geom, crosses or geom.segment_crosses_wall)[:3]]
+    fz = frozen.values["pooled"]["all"]["bounces"]
+    per_maze = {m: v["bounces"] for m, v in frozen.values["pooled"].items() if m != "all" and v.get("bounces")}
+    passed = bool(not disagree and live["diff"].ok)
+    return Evidence(
+        passed=passed,
+        measured={"frozen wall-crossing anchor failures among bounces": f"{fz['wallcross']}/{fz['n']}",
+                  "bounce anchors across a wall (any distance)": fz["crossing_any"],
+                  "per maze": per_maze, "live crossing test vs dense oracle": f"{n_seg - len(disagree)}/{n_seg} agree"},
+        reference=0, tolerance={"atol": 0, "rtol": 0}, agrees=fz["wallcross"] == 0,
+        tried=f"{fz['n']} frozen bounce events; {n_seg} live bounce segments re-checked",
+        counterexample=disagree[:3] or None)
+
+
+def crossing_battery(geom: MazeGeometry, fn) -> list[dict]:
+    """Known answers for a crossing test: chords between the centres of 4-adjacent free
+    cells miss every wall; chords from a free cell's centre through a wall cell's centre to
+    the cell beyond meet it. Returns the cases ``fn`` gets wrong."""
+    H, W = geom.shape
+    p, q, want = [], [], []
+    for i, j in geom.free_cells().tolist():
+        for di, dj in ((0, 1), (1, 0)):
+            if geom.is_free_cell((i + di, j + dj)):
+                p.append((i, j)); q.append((i + di, j + dj)); want.append(False)
+            elif 0 <= i + 2 * di < H and 0 <= j + 2 * dj < W:
+                p.append((i, j)); q.append((i + 2 * di, j + 2 * dj)); want.append(True)
+    P, Q = geom.cell_center(np.array(p)), geom.cell_center(np.array(q))
+    got = np.asarray(fn(P, Q), bool)
+    return [dict(p=P[k].tolist(), q=Q[k].tolist(), expected=want[k]) for k in np.flatnonzero(got != np.array(want))]
+
+
+def _dense_crossing_oracle(geom: MazeGeometry, p: np.ndarray, q: np.ndarray, step: float = 1e-3) -> np.ndarray:
+    """Independent oracle: sample each segment every ``step`` and test the samples for
+    membership in a (closed) wall cell by the cell index. Exact up to grazes < step."""
+    out = np.zeros(len(p), dtype=bool)
+    for i in range(len(p)):
+        L = float(np.linalg.norm(q[i] - p[i]))
+        t = np.linspace(0.0, 1.0, max(2, int(L / step) + 2))
+        pts = p[i] + t[:, None] * (q[i] - p[i])
+        c = geom.cell_of(pts)
+        out[i] = bool(np.any(geom.maze_map[c[:, 0], c[:, 1]] == 1))
+    return out
+
+
+# =========================================================================== anchoring, progress, lem:advance
+GRID_H = 0.05                # grid spacing of the ground-truth geodesic field (η̃-weighted units)
+GRID_RTOL = 0.0277           # 16-neighbour grid metric: path lengths ≤ (1/cos 13.3°) × true
+
+
+class ManifoldMetric:
+    """Ground truth of ``def:planner``'s manifold side on one maze and carrier: the
+    η̃_xy-weighted free plane (d_η restricted to xy, ``thm:t2``: M = M_xy), its geodesic
+    d_M and R(s) = d_M(s, G) with G = the xy positions of the carrier's goal nodes.
+
+    R comes from a 16-neighbour grid field (:func:`topogates.envs.walled.grid_geodesic`,
+    spacing ``GRID_H``; R ≤ R_grid ≤ (1 + GRID_RTOL) R + 2h). Pair distances d_M(a, b) are
+    exact: the weighted chord when it misses every wall, else the shortest path through
+    the free wall corners (visibility graph; walls are axis-aligned squares)."""
+
+    def __init__(self, geom: MazeGeometry, weights_xy, goal_xy, h: float = GRID_H):
+        from scipy.sparse.csgraph import dijkstra
+        from topogates.envs.walled import grid_geodesic
+        self.geom = geom
+        self.dom, self.tr = geom.domain(weights_xy)
+        self.h = h
+        _, _, _, self._lookup = grid_geodesic(self.dom, self.tr(np.atleast_2d(goal_xy)), h=h)
+        eps = 1e-7
+        cs = []
+        for x0, y0, x1, y1 in self.dom.walls:
+            cs += [(x0 - eps, y0 - eps), (x0 - eps, y1 + eps), (x1 + eps, y0 - eps), (x1 + eps, y1 + eps)]
+        cs = np.unique(np.round(np.asarray(cs), 12), axis=0)
+        inside = (cs[:, 0] > 0) & (cs[:, 0] < self.dom.width) & (cs[:, 1] > 0) & (cs[:, 1] < self.dom.height)
+        cs = cs[inside]
+        self.corners = cs[self.dom.free(cs)]
+        n = len(self.corners)
+        ii, jj = np.triu_indices(n, 1)
+        vis = ~self.dom.crosses_wall(self.corners[ii], self.corners[jj])
+        w = np.linalg.norm(self.corners[ii] - self.corners[jj], axis=1)
+        import scipy.sparse as sp
+        g = sp.coo_matrix((np.r_[w[vis], w[vis]], (np.r_[ii[vis], jj[vis]], np.r_[jj[vis], ii[vis]])), shape=(n, n))
+        self.D = dijkstra(g.tocsr(), directed=False)
+
+    def R(self, xy) -> np.ndarray:
+        return self._lookup(self.tr(np.atleast_2d(xy)))
+
+    def _visible(self, a, b):
+        """Chords a → b (domain coordinates) that miss every wall."""
+        return ~self.dom.crosses_wall(a, b)
+
+    def dist(self, a_xy, b_xy) -> np.ndarray:
+        """Exact d_M between env-xy point pairs (N, 2), (N, 2)."""
+        a, b = self.tr(np.atleast_2d(a_xy)), self.tr(np.atleast_2d(b_xy))
+        out = np.linalg.norm(a - b, axis=1)
+        blocked = np.flatnonzero(self.geom.segment_crosses_wall(np.atleast_2d(a_xy), np.atleast_2d(b_xy)))
+        C = self.corners
+        for lo in range(0, blocked.size, 256):
+            k = blocked[lo:lo + 256]
+            m = len(C)
+            A = np.linalg.norm(a[k, None, :] - C[None], axis=2)
+            B = np.linalg.norm(b[k, None, :] - C[None], axis=2)
+            va = self._visible(np.repeat(a[k], m, axis=0), np.tile(C, (len(k), 1))).reshape(len(k), m)
+            vb = self._visible(np.repeat(b[k], m, axis=0), np.tile(C, (len(k), 1))).reshape(len(k), m)
+            A = np.where(va, A, np.inf)
+            B = np.where(vb, B, np.inf)
+            via = np.min(self.D[None, :, :] + B[:, None, :], axis=2)       # (k, m): corner i → b
+            out[k] = np.min(A + via, axis=1)
+        return out
+
+
+def advance_terms(carrier, geom: MazeGeometry, ep: dict, ell: float, metric: ManifoldMetric,
+                  eps_t2: float) -> dict:
+    """Each term of ``eq:advance`` per non-docking step t of one rollout:
+    R(s_t), R(s_{t+1}), δ_t = d_M(s_{t+1}, w_t), κ_t = d_M(s_t, q(s_t)), the waypoint
+    drop r(q) − r(w) (≥ ℓ by construction), π_t = ℓ − δ_t − κ_t − 2ε_T2, and the slack of
+    R(s_{t+1}) ≤ R(s_t) − π_t allowed by the grid field's error (GRID_RTOL, 2h per R)."""
+    w = ep["waypoint"]
+    t = np.flatnonzero(w >= 0)
+    q = ep["anchor"][t]
+    xy = ep["states"][:, :2]
+    R0, R1 = metric.R(xy[t]), metric.R(xy[t + 1])
+    delta = metric.dist(xy[t + 1], carrier.xy[w[t]])
+    kappa = metric.dist(xy[t], carrier.xy[q])
+    drop = carrier.radial[q] - carrier.radial[w[t]]
+    pi = ell - delta - kappa - 2 * eps_t2
+    slack = GRID_RTOL * (R0 + R1) + 4 * metric.h * math.sqrt(2)
+    lhs, rhs = R1, R0 - pi
+    return dict(steps=int(t.size), drop_short=int(np.sum(drop < ell * (1 - 1e-12))),
+                violations=int(np.sum(lhs > rhs + slack)), pi=pi, delta=delta, kappa=kappa,
+                margin=(rhs - lhs))
+
+
+def anchoring_values(run: Run, *, cond: str = PRIMARY, with_advance: bool = True) -> dict:
+    """The ``anchoring`` registry values: per planning step the anchoring-failure event
+    of ``def:anchorfail`` (near-wall band ω and the segment s_t → x_{q(s_t)} across a wall
+    cell), per task and pooled with CP95 bounds; forward-step r-drops; ``eq:advance``
+    terms per step (position condition)."""
+    exp = run.exp
+    cells, episodes, advance = {}, {}, {}
+    for maze, task in exp.cells():
+        geom = MazeGeometry.of(maze)
+        k = _tkey(cond, maze, task)
+        c = run.carriers[(maze, task, cond)]
+        eps = run.episodes[(maze, task, cond)]
+        table = {n: [] for n in ("seed", "episode", "success", "steps", "near_wall", "crossing", "failures",
+                                 "fwd_drop_median")}
+        for ep in eps:
+            T = len(ep["waypoint"])
+            xy = ep["states"][:T, :2]
+            near = geom.distance_to_wall(xy) < UNITS.omega
+            cross = geom.segment_crosses_wall(xy, c.xy[ep["anchor"][:T]])
+            d = increments(c.radial, ep["anchor"])
+            fwd = -d[d < 0]
+            for n, v in (("seed", ep["seed"]), ("episode", ep["episode"]), ("success", int(ep["success"])),
+                         ("steps", T), ("near_wall", int(near.sum())), ("crossing", int(cross.sum())),
+                         ("failures", int(np.sum(near & cross))),
+                         ("fwd_drop_median", float(np.median(fwd)) if fwd.size else 0.0)):
+                table[n].append(v)
+        episodes[k] = table
+        cells[k] = anchor_summary(table)
+        if with_advance:
+            gxy = c.xy[c.goal_nodes]
+            metric = ManifoldMetric(geom, c.weights[:2], gxy)
+            eps_t2 = float(np.max(np.abs(c.radial - metric.R(c.xy))))
+            rows = [advance_terms(c, geom, ep, run.planners[(maze, task, cond)].config.lookahead, metric, eps_t2)
+                    for ep in eps]
+            cat = lambda n: np.concatenate([r[n] for r in rows]) if rows else np.zeros(0)
+            pi, margin = cat("pi"), cat("margin")
+            advance[k] = dict(steps=int(sum(r["steps"] for r in rows)), eps_t2=eps_t2,
+                              drop_short=int(sum(r["drop_short"] for r in rows)),
+                              violations=int(sum(r["violations"] for r in rows)),
+                              ell=run.planners[(maze, task, cond)].config.lookahead,
+                              median_delta=_median(cat("delta")), median_kappa=_median(cat("kappa")),
+                              median_pi=_median(pi), share_pi_positive=float(np.mean(pi > 0)) if pi.size else None,
+                              min_margin=float(margin.min()) if margin.size else None)
+    pooled = anchor_summary({n: sum((t[n] for t in episodes.values()), []) for n in next(iter(episodes.values()))})
+    per_maze = {m: anchor_summary({n: sum((episodes[_tkey(cond, m, t)][n] for t in exp.tasks), [])
+                                   for n in next(iter(episodes.values()))}) for m in exp.mazes}
+    return dict(omega=UNITS.omega, condition=cond, cells=cells, mazes=per_maze, pooled=pooled,
+                episodes=episodes, advance=advance)
+
+
+def anchor_summary(table: dict, cp=clopper_pearson_upper) -> dict:
+    n = int(np.sum(table["steps"]))
+    f = int(np.sum(table["failures"]))
+    near = int(np.sum(table["near_wall"]))
+    return dict(steps=n, near_wall=near, near_wall_share=near / n if n else None,
+                crossing=int(np.sum(table["crossing"])), failures=f,
+                failures_given_near=f"{f}/{near}", cp95=cp(f, n) if n else None)
+
+
+ANCHOR_TOLERANCES = {"tasks.*.steps": {"rtol": 0.05}, "tasks.*.near_wall": {"rtol": 0.1, "atol": 5},
+                     "tasks.*.near_wall_share": {"atol": 0.02}, "tasks.*.crossing": {"atol": 2},
+                     "tasks.*.failures": {"atol": 2}, "tasks.*.cp95": {"rtol": 0.2},
+                     "tasks.*.failures_given_near": {"atol": 0}}
+
+
+@registry_writer("anchoring", description="anchoring failures (def:anchorfail), forward drops and eq:advance terms on PointMaze")
+def write_anchoring(ctx):
+    run = load_run(ctx, FULL, allow_compute=True)
+    return _payload(anchoring_values(run), run, ANCHOR_TOLERANCES)
+
+
+PAPER_ANCHOR = dict(failures=0, steps=48029, near_wall_share=0.239, near_wall=11494, cp95=6.2e-5)
+
+
+@claim("T5.p_anchor", kind="E/A", paper="def:anchorfail, rem:t5-numeric",
+       statement="anchoring-failure count over all planning steps and its Clopper–Pearson 95% bound (paper 0/48029 → 6.2e-5)",
+       code=("topogates.envs.pointmaze.MazeGeometry.segment_crosses_wall",
+             "topogates.envs.pointmaze.MazeGeometry.distance_to_wall", "theorems.t2_filter.clopper_pearson_upper"),
+       registry="anchoring", reference={"failures": 0, "cp95": 6.2e-5},
+       tolerance={"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")},
+       tolerance_reason="a count; the bound to half a unit in its last printed digit")
+def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wall_distance=None):
+    """E: count E_t = {s_t within ω = 0.25 of a wall and q(s_t) across a wall} over every
+    planning step, CP95 upper bound. Certificates: the crossing test agrees with the
+    dense-sampling oracle on every live near-wall step, the wall distance with a brute-force
+    distance over all wall cells, and the CP bound with the closed form 1 − 0.05^{1/n} at a
+    zero count. A: the paper's own numbers — CP95(0, 48029) and 11494/48029."""
+    frozen = read_registry("anchoring", registry_dir=ctx.registry_dir)
+    live_exp = experiment or LIVE
+    bad = _check_subset(live_exp, _frozen_exp(frozen))
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    run = _live(ctx, live_exp)
+    problems, n_checked = [], 0
+    for (maze, task, cond), eps in run.episodes.items():
+        if cond != PRIMARY:
+            continue
+        geom = MazeGeometry.of(maze)
+        c = run.carriers[(maze, task, cond)]
+        xfn = crosses or geom.segment_crosses_wall
+        dfn = wall_distance or geom.distance_to_wall
+        w = geom.walls
+        for ep in eps:
+            T = len(ep["waypoint"])
+            xy = ep["states"][:T, :2]
+            d_ours = np.asarray(dfn(xy), float)
+            dx = np.maximum(np.maximum(w[None, :, 0] - xy[:, None, 0], 0), xy[:, None, 0] - w[None, :, 2])
+            dy = np.maximum(np.maximum(w[None, :, 1] - xy[:, None, 1], 0), xy[:, None, 1] - w[None, :, 3])
+            d_brute = np.sqrt(dx * dx + dy * dy).min(axis=1)
+            near = d_brute < UNITS.omega
+            ours = np.asarray(xfn(xy[near], c.xy[ep["anchor"][:T]][near]), bool)
+            oracle = _dense_crossing_oracle(geom, xy[near], c.xy[ep["anchor"][:T]][near])
+            n_checked += int(near.sum())
+            if np.any(np.abs(d_ours - d_brute) > 1e-9) or np.any(ours != oracle):
+                problems.append(dict(cell=_tkey(cond, maze, task), episode=ep["episode"],
+                                     distance_mismatch=int(np.sum(np.abs(d_ours - d_brute) > 1e-9)),
+                                     crossing_mismatch=int(np.sum(ours != oracle))))
+    for maze in {k[0] for k in run.episodes}:
+        geom = MazeGeometry.of(maze)
+        wrong = crossing_battery(geom, crosses or geom.segment_crosses_wall)
+        if wrong:
+            problems.append(dict(maze=maze, battery_failures=len(wrong), first=wrong[0]))
+    live = anchoring_values(run, with_advance=False)
+    keys = live_exp.episode_keys()
+    exp_doc = {k: anchor_summary(_select(frozen.values["episodes"][k], keys), cp) for k in live["episodes"]}
+    act_doc = {k: anchor_summary(v, cp) for k, v in live["episodes"].items()}
+    diff = compare({"tasks": exp_doc}, {"tasks": act_doc}, frozen.tolerances)
+    pooled = frozen.values["pooled"]
+    cp_ok = all(abs(cp(0, n) - (1 - 0.05 ** (1 / n))) <= 1e-9 * (1 - 0.05 ** (1 / n)) for n in (10, 48029, 10 ** 6))
+    paper_cp = cp(0, PAPER_ANCHOR["steps"])
+    arith = dict(cp95_recomputed=paper_cp, near_share_recomputed=PAPER_ANCHOR["near_wall"] / PAPER_ANCHOR["steps"])
+    arith_ok = within(paper_cp, 6.2e-5, printed_tolerance("6.2e-5")) and \
+        within(arith["near_share_recomputed"], 0.239, printed_tolerance("0.239"))
+    ours = {"failures": pooled["failures"], "cp95": pooled["cp95"]}
+    tol = {"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")}
+    return Evidence(
+        passed=bool(not problems and diff.ok and cp_ok),
+        measured={"frozen (position)": f"{pooled['failures']}/{pooled['steps']} steps, CP95 {pooled['cp95']:.3g}",
+                  "near-wall share (ω=0.25)": round(pooled["near_wall_share"], 4),
+                  "failures | near-wall": pooled["failures_given_near"],
+                  "per maze": {m: f"{v['failures']}/{v['steps']}" for m, v in frozen.values["mazes"].items()},
+                  "paper arithmetic": {"CP95(0, 48029)": f"{paper_cp:.4g}", "11494/48029": round(arith["near_share_recomputed"], 4),
+                                       "agrees with printed": arith_ok},
+                  "live certificates": f"{n_checked} near-wall steps: crossing = dense oracle, distance = brute force"
+                                       + ("" if not problems else f"; {len(problems)} mismatching rollouts"),
+                  "live vs frozen": diff.summary().split("\n")[0]},
+        reference={"failures": 0, "cp95": 6.2e-5}, tolerance=tol,
+        agrees=bool(ours["failures"] == 0 and within(pooled["cp95"], 6.2e-5, tol["cp95"])),
+        tried=f"{pooled['steps']} frozen planning steps; {n_checked} live near-wall steps re-checked",
+        counterexample=problems[:3] or None,
+        explanation="Paper arithmetic reproduces (CP95 for 0/48029 = 6.24e-5); our bound differs because the step count differs.",
+        details={"cells": frozen.values["cells"], "diff": diff.to_json()})
+
+
+PAPER_NET = 0.103
+
+
+@claim("T5.net_progress", kind="E", paper="rem:t5-numeric (units and operating-point verification)",
+       statement="median net radial progress per control step > 0 on successful rollouts (paper 0.103)",
+       code=("topogates.planner.increments",), registry="pointmaze_success",
+       reference=PAPER_NET, tolerance=printed_tolerance("0.103"),
+       tolerance_reason="printed digits; ours converted to OGBench progress units (÷ scale = ×4); the paper's 12 rollouts are AntMaze")
+def net_progress(ctx, *, experiment=None, increments=increments):
+    """Statement: the median over successful rollouts of (r(q(s_0)) − r(q(s_T))) / T is > 0
+    (frozen full set, every maze, and live); live readings reproduce the frozen ones."""
+    frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
+    live_exp = experiment or LIVE
+    bad = _check_subset(live_exp, _frozen_exp(frozen))
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    run = _live(ctx, live_exp)
+    tables = {_tkey(c, m, t): _episode_table(run, c, m, t, increments=increments)
+              for c in run.exp.conditions for m, t in run.exp.cells()}
+    summ = lambda t, k: {"net_rate_success": task_summary(t, live_exp.seeds, 1)["net_rate_success"]}
+    diff, _ = _live_vs_frozen(frozen, tables, summ, live_exp)
+    fe = frozen.values["episodes"]
+
+    def med(cells, cond):
+        return _median([r for k, t in cells.items() if k.startswith(cond + "/")
+                        for r, ok in zip(t["net_rate"], t["success"]) if ok])
+    per_maze = {m: med({k: v for k, v in fe.items() if k.split("/")[1] == m}, PRIMARY) for m in _frozen_exp(frozen).mazes}
+    allm = med(fe, PRIMARY)
+    live_m = med(tables, PRIMARY)
+    ours_ogb = allm / UNITS.scale if allm is not None else None
+    passed = bool(diff.ok and allm is not None and allm > 0 and all(v is not None and v > 0 for v in per_maze.values())
+                  and live_m is not None and live_m > 0)
+    return Evidence(
+        passed=passed,
+        measured={"frozen median (position, successful), our units": allm,
+                  "in OGBench progress units (×4)": ours_ogb, "per maze": per_maze, "live median": live_m,
+                  "state condition (all rollouts)": med({k: v for k, v in fe.items()}, "state") if any(k.startswith("state/") for k in fe) else None,
+                  "live vs frozen": diff.summary().split("\n")[0]},
+        reference=PAPER_NET, tolerance=printed_tolerance("0.103"),
+        agrees=within(ours_ogb, PAPER_NET, printed_tolerance("0.103")) if ours_ogb is not None else None,
+        tried=f"{sum(sum(t['success']) for k, t in fe.items() if k.startswith(PRIMARY))} frozen successful rollouts")
+
+
+@claim("T5.lem.advance", kind="E", paper="lem:advance (eq:advance), def:planner",
+       statement="one-step progress R(s_{t+1}) ≤ R(s_t) − (ℓ − δ_t − κ(s_t) − 2ε_T2) on live rollouts",
+       code=("topogates.planner.lookahead_waypoints", "topogates.envs.walled.grid_geodesic"),
+       registry="anchoring", depends=("T1.c.characteristic", "T2.label"))
+def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints):
+    """Each term of eq:advance on every non-docking step of the live rollouts (position
+    condition): R and d_M are ground truth (:class:`ManifoldMetric`, exact pair
+    geodesics, grid field for R with its error bound as slack), ε_T2 = sup_u |r_G(u) − R(u)|.
+    Statement: the waypoint's r-drop is ≥ ℓ (the T1 (c) step of the proof) and the
+    inequality holds on every step; the frozen registry's per-task counts must agree."""
+    frozen = read_registry("anchoring", registry_dir=ctx.registry_dir)
+    live_exp = experiment or LIVE
+    bad = _check_subset(live_exp, _frozen_exp(frozen))
+    if bad:
+        return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
+    run = _live(ctx, live_exp, waypoints=waypoints)
+    live = anchoring_values(run)
+    fa = frozen.values["advance"]
+    la = live["advance"]
+    bad_live = {k: (v["violations"], v["drop_short"]) for k, v in la.items() if v["violations"] or v["drop_short"]}
+    bad_frozen = {k: (v["violations"], v["drop_short"]) for k, v in fa.items() if v["violations"] or v["drop_short"]}
+    eps_diff = {k: (fa[k]["eps_t2"], v["eps_t2"]) for k, v in la.items()
+                if k in fa and not within(v["eps_t2"], fa[k]["eps_t2"], {"atol": 1e-9, "rtol": 1e-6})}
+    n_live = sum(v["steps"] for v in la.values())
+    passed = bool(not bad_live and not bad_frozen and not eps_diff and n_live > 0)
+    return Evidence(
+        passed=passed,
+        measured={"frozen steps checked": sum(v["steps"] for v in fa.values()),
+                  "violations / short drops (frozen)": bad_frozen or 0, "(live)": bad_live or 0,
+                  "median π_t per task (frozen)": {k: round(v["median_pi"], 3) for k, v in fa.items() if v["median_pi"] is not None},
+                  "share of steps with π_t > 0 (frozen)": {k: round(v["share_pi_positive"], 3) for k, v in fa.items() if v["share_pi_positive"] is not None},
+                  "ε_T2 (frozen)": {k: round(v["eps_t2"], 3) for k, v in fa.items()},
+                  "median δ_t, κ_t (frozen)": {k: (round(v["median_delta"], 3), round(v["median_kappa"], 4)) for k, v in fa.items() if v["median_delta"] is not None}},
+        tried=f"{sum(v['steps'] for v in la.values())} live and {sum(v['steps'] for v in fa.values())} frozen non-docking steps",
+        counterexample=(bad_live or bad_frozen or eps_diff) or None,
+        explanation=("ℓ is re-planned every control step, so δ_t ≈ ℓ and π_t < 0 on most steps: "
+                     "eq:advance holds but certifies no progress per control step; the progress budget "
+                     "of thm:t5 is carried by the path-level sums."),
+        details={"frozen": fa, "live": la})
+
+
+# =========================================================================== lem:martingale
+def azuma_frequency(rng: np.random.Generator, H: int, B: float, alpha: float, family: str,
+                    reps: int = 4000, declared_B: float | None = None) -> dict:
+    """Simulate ``reps`` paths of H steps of δ_t with predictable conditional mean δ̄_t
+    (adapted to the past) and check Σδ_t ≤ Σδ̄_t + B√(2H log 1/α) (``eq:azuma``).
+
+    Families (|Y_t| = |δ_t − δ̄_t| ≤ B in all but ``gaussian_unbounded``):
+    ``bernoulli_adaptive`` δ_t ∈ {0, B} with P(δ_t = B) = δ̄_t/B depending on the past;
+    ``uniform_adaptive`` δ_t = δ̄_t + U(−a, a), a = min(δ̄_t, B − δ̄_t);
+    ``rademacher`` Y_t = ±B; ``gaussian_unbounded`` Y_t ~ N(0, (3B)²) (violates the
+    boundedness assumption ``asm:bounded``: the negative control)."""
+    B_decl = B if declared_B is None else declared_B
+    S = np.zeros(reps)
+    Sbar = np.zeros(reps)
+    for _ in range(H):
+        mean = B * (0.2 + 0.6 / (1.0 + np.exp(-S / (B * np.sqrt(H)))))   # δ̄_t ∈ [0.2B, 0.8B], adapted
+        if family == "bernoulli_adaptive":
+            d = B * (rng.random(reps) < mean / B)
+        elif family == "uniform_adaptive":
+            a = np.minimum(mean, B - mean)
+            d = mean + rng.uniform(-1.0, 1.0, reps) * a
+        elif family == "rademacher":
+            d = mean + B * np.where(rng.random(reps) < 0.5, -1.0, 1.0)
+        elif family == "gaussian_unbounded":
+            d = mean + 3.0 * B * rng.standard_normal(reps)
+        else:
+            raise ValueError(f"family: unknown {family!r}")
+        S += d - mean
+        Sbar += mean
+    bound = B_decl * math.sqrt(2 * H * math.log(1 / alpha))
+    viol = int(np.sum(S > bound))
+    return dict(violations=viol, reps=reps, rate=viol / reps,
+                cp_lower=float(stats.beta.ppf(0.001, viol, reps - viol + 1)) if viol else 0.0)
+
+
+@claim("T5.lem.martingale", kind="P", paper="lem:martingale (eq:azuma), asm:bounded",
+       statement="Azuma–Hoeffding: Σδ_t ≤ Σδ̄ + B√(2H log 1/α) holds with frequency ≥ 1−α on bounded martingale differences",
+       code=("theorems.t5_cascade.azuma_frequency",))
+def lem_martingale(ctx, *, families=("bernoulli_adaptive", "uniform_adaptive", "rademacher")):
+    """Property (hypothesis draws H, B, α, the family and a seed): the violation frequency
+    over 4000 simulated paths is ≤ α, judged by a one-sided 99.9% Clopper–Pearson lower
+    bound (a frequency is a random variable: the property fails only when the data rule
+    out a violation rate ≤ α at that confidence)."""
+    from hypothesis import strategies as st
+    from theorems.properties import run_property
+    strat = st.tuples(st.integers(1, 300), st.floats(0.1, 10.0), st.sampled_from([0.01, 0.05, 0.1, 0.2]),
+                      st.sampled_from(list(families)), st.integers(0, 2 ** 31 - 1))
+    seen = {"max_rate_over_alpha": 0.0, "paths": 0}
+
+    def prop(arg):
+        H, B, alpha, fam, seed = arg
+        out = azuma_frequency(np.random.default_rng(seed), H, B, alpha, fam)
+        seen["paths"] += out["reps"]
+        seen["max_rate_over_alpha"] = max(seen["max_rate_over_alpha"], out["rate"] / alpha)
+        return out["cp_lower"] <= alpha, {**out, "alpha": alpha}
+    n = 8 if ctx.quick else 25
+    out = run_property(strat, prop, ctx=ctx, max_examples=n, tag="T5.lem.martingale")
+    return Evidence(passed=out.passed,
+                    measured={"max violation rate / α": round(seen["max_rate_over_alpha"], 3),
+                              "paths simulated": seen["paths"]} if out.passed else out.message,
+                    tried=out.tried if not out.passed else f"{out.n_examples} (H, B, α, family) draws × 4000 paths",
+                    counterexample=out.counterexample)

@@ -1,0 +1,260 @@
+"""The shortest-path-tree planner of ``def:planner`` and its one-step increments.
+
+At a state s (``def:planner``, ``sec:t5``):
+
+1. **anchor** q(s) = argmin_{u ∈ V} d_η(s, x_u), the nearest carrier node in the full
+   d_η metric, d_η(s, x) = ‖η̃ ⊙ (s − x)‖ (the carrier's ``coords``; velocities
+   included, as the paper defines it);
+2. **waypoint** w(s) = the shallowest ancestor w of q on the parent chain (multi-source
+   Dijkstra tree, ``thm:t1-app`` (c)) with r(q) − r(w) ≥ ℓ (lookahead ℓ);
+3. **terminal docking**: when the chain reaches a goal node before an ℓ-drop (or the
+   ℓ-drop node is itself a goal node), the target is the episode's actual goal (the
+   graph's goal nodes are other episodes' noisy arrivals);
+4. **executor**: a PD force law toward the target's xy (the paper's "pure planner",
+   execution-noise free), :func:`topogates.envs.pointmaze.pd_action`.
+
+Increments (``sec:delta-closure``): Δ_t = r(q(s_{t+1})) − r(q(s_t)); the three-state split
+of ``prop:threestate`` is plateau (Δ = 0) / forward (Δ < 0) / bounce (Δ > 0).
+
+Known pitfalls, measured rather than patched: with velocities in the anchor metric, an
+agent at rest can anchor to a moving node behind it whose ℓ-ahead waypoint lies at its
+own position, and stall; a large ℓ cuts wall corners. :func:`stall_events` counts stalls
+(window and displacement from :data:`~topogates.envs.pointmaze.UNITS`); the pure planner
+does not react to them.
+
+Rollout arrays (:func:`rollout`, T control steps, T + 1 states)::
+
+    states    (T+1, 4)   s_0 … s_T  (x, y, vx, vy)
+    anchor    (T+1,)     q(s_t) node index
+    waypoint  (T,)       w(s_t) node index, -1 while docking (target = actual goal)
+    target    (T, 2)     the xy the executor steered to at step t
+    success   bool       reached the environment's success radius within the horizon
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from topogates.envs.pointmaze import PD_GAINS, UNITS, pd_action
+
+__all__ = ["PlannerConfig", "Planner", "lookahead_waypoints", "rollout", "increments",
+           "three_state", "stall_events", "nonincrease_rate", "voronoi_pairs",
+           "magnitude_prior", "rollout_batch", "THREE_STATES"]
+
+THREE_STATES = ("plateau", "forward", "bounce")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Planner parameters, fixed from the paper with the unit conversion of ``UNITS``."""
+
+    lookahead: float = UNITS.lookahead       # ℓ = 2.0 OGBench units → 0.5 (d_η graph distance)
+    state_dims: tuple = (0, 1, 2, 3)         # observation dims the carrier was built on
+    gains: tuple = PD_GAINS                  # executor PD (kp, kd), the oracle's law
+    stall_window: int = UNITS.stall_window   # control steps
+    stall_displacement: float = UNITS.stall_displacement  # xy displacement over the window
+
+    def __post_init__(self):
+        if not (np.isfinite(self.lookahead) and self.lookahead > 0):
+            raise ValueError(f"lookahead: must be a positive number, got {self.lookahead!r}")
+        if self.stall_window < 1 or not self.stall_displacement > 0:
+            raise ValueError("stall_window must be >= 1 and stall_displacement > 0")
+        dims = tuple(int(d) for d in self.state_dims)
+        if len(dims) < 2 or dims[:2] != (0, 1) or len(set(dims)) != len(dims):
+            raise ValueError(f"state_dims: must start with the xy dims (0, 1) and be distinct, "
+                             f"got {self.state_dims!r}")
+        object.__setattr__(self, "state_dims", dims)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["gains"] = [float(g) for g in self.gains]
+        d["state_dims"] = list(self.state_dims)
+        return d
+
+
+def lookahead_waypoints(radial: np.ndarray, parent: np.ndarray, goal_nodes: np.ndarray,
+                        ell: float) -> np.ndarray:
+    r"""w(u) for every node: the shallowest ancestor with r(u) − r(w) ≥ ℓ, or −1 (dock).
+
+    Walks all parent chains at once (vectorised): ``cur`` starts at the parent of u and
+    moves up while r(u) − r(cur) < ℓ and cur is not a goal node. Since r strictly
+    decreases along parents (T1 (c)), the first ``cur`` meeting the drop is the shallowest.
+    Returns −1 where the chain reaches a goal node first, where the ℓ-drop node is a goal
+    node (terminal docking), at goal nodes, and at nodes with r = +inf.
+    """
+    r = np.asarray(radial, float)
+    par = np.asarray(parent, np.int64)
+    P = r.size
+    if par.shape != (P,):
+        raise ValueError(f"parent: shape {par.shape} != radial shape {(P,)}")
+    if not (np.isfinite(ell) and ell > 0):
+        raise ValueError(f"ell: must be a positive number, got {ell!r}")
+    goal = np.zeros(P, bool)
+    goal[np.asarray(goal_nodes, np.int64)] = True
+    out = np.full(P, -1, np.int64)
+    cur = par.copy()
+    active = (~goal) & np.isfinite(r) & (cur >= 0)
+    for _ in range(P + 1):
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        c = cur[idx]
+        at_goal = goal[c]
+        drop_ok = (r[idx] - r[c]) >= ell
+        done_dock = at_goal                       # reached V_g: dock (even if drop ≥ ℓ there)
+        done_wp = drop_ok & ~at_goal
+        out[idx[done_wp]] = c[done_wp]
+        finished = done_dock | done_wp
+        active[idx[finished]] = False
+        move = idx[~finished]
+        cur[move] = par[cur[move]]
+        bad = cur[move] < 0                       # a broken tree: treat as dock
+        active[move[bad]] = False
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Planner:
+    """``def:planner`` on a carrier: anchor tree in d_η, waypoint table, docking."""
+
+    coords: np.ndarray        # (P, D) η̃ ⊙ x_u
+    weights: np.ndarray       # (D,) η̃
+    xy: np.ndarray            # (P, 2) node positions
+    radial: np.ndarray        # (P,) r(u)
+    waypoint_table: np.ndarray  # (P,) w(u) or −1
+    config: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self):
+        P = self.coords.shape[0]
+        for n in ("xy", "radial", "waypoint_table"):
+            assert getattr(self, n).shape[0] == P, f"Planner.{n}: length != P={P}"
+        assert self.coords.shape[1] == len(self.config.state_dims) == self.weights.shape[0], \
+            "Planner: coords / weights / config.state_dims disagree on the state dimension"
+        object.__setattr__(self, "_tree", cKDTree(self.coords))
+        object.__setattr__(self, "_dims", np.asarray(self.config.state_dims, np.int64))
+
+    @classmethod
+    def from_carrier(cls, carrier, config: PlannerConfig | None = None, *,
+                     waypoints=lookahead_waypoints) -> "Planner":
+        config = config or PlannerConfig()
+        wt = waypoints(carrier.radial, carrier.parent, carrier.goal_nodes, config.lookahead)
+        return cls(coords=carrier.coords, weights=carrier.weights, xy=carrier.xy,
+                   radial=carrier.radial, waypoint_table=np.asarray(wt, np.int64), config=config)
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, config: PlannerConfig | None = None) -> "Planner":
+        return cls(coords=arrays["coords"], weights=arrays["weights"], xy=arrays["xy"],
+                   radial=arrays["radial"], waypoint_table=arrays["waypoint_table"],
+                   config=config or PlannerConfig())
+
+    def arrays(self) -> dict:
+        return dict(coords=self.coords, weights=self.weights, xy=self.xy, radial=self.radial,
+                    waypoint_table=self.waypoint_table)
+
+    def anchor(self, observations) -> np.ndarray:
+        """q(s) for (N, ≥D) observations: nearest node in d_η over ``config.state_dims``
+        (ties: cKDTree's order)."""
+        s = np.atleast_2d(np.asarray(observations, float))[:, self._dims]
+        return self._tree.query(s * self.weights, k=1)[1].astype(np.int64)
+
+    def target(self, observation, goal_xy) -> tuple[np.ndarray, int, int]:
+        """(target xy, q, w) at an observation; w = −1 means terminal docking (target = goal)."""
+        s = np.asarray(observation, float)[self._dims]
+        q = int(self._tree.query(s * self.weights, k=1)[1])
+        w = int(self.waypoint_table[q])
+        return (np.asarray(goal_xy, float) if w < 0 else self.xy[w]), q, w
+
+
+def rollout(env, planner: Planner, start_cell, goal_cell, seed: int, horizon: int) -> dict:
+    """One episode of the pure planner (layout in the module docstring)."""
+    obs, goal = env.reset(start_cell, goal_cell, seed=seed)
+    states, anchors, wps, targets = [obs], [], [], []
+    success = False
+    gains = planner.config.gains
+    for _ in range(int(horizon)):
+        tgt, q, w = planner.target(obs, goal)
+        anchors.append(q)
+        wps.append(w)
+        targets.append(tgt)
+        obs, success = env.step(pd_action(obs[:2], obs[2:], tgt, gains))
+        states.append(obs)
+        if success:
+            break
+    states = np.asarray(states)
+    anchors.append(int(planner.anchor(states[-1:])[0]))
+    return dict(states=states, anchor=np.asarray(anchors, np.int64),
+                waypoint=np.asarray(wps, np.int64), target=np.asarray(targets).reshape(-1, 2),
+                success=bool(success), goal=np.asarray(goal, float))
+
+
+def increments(radial: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+    """Δ_t = r(q(s_{t+1})) − r(q(s_t)) for one rollout's anchor sequence (T+1,) → (T,)."""
+    r = np.asarray(radial, float)[np.asarray(anchors, np.int64)]
+    return np.diff(r)
+
+
+def three_state(delta: np.ndarray) -> dict:
+    """Counts of the ``prop:threestate`` split: plateau Δ = 0, forward Δ < 0, bounce Δ > 0."""
+    d = np.asarray(delta, float)
+    return dict(plateau=int(np.sum(d == 0)), forward=int(np.sum(d < 0)), bounce=int(np.sum(d > 0)),
+                n=int(d.size))
+
+
+def nonincrease_rate(delta: np.ndarray) -> float:
+    """Share of steps with Δ_t ≤ 0 (``rem:statlyap``: stepwise non-increase of r(q(s_t)))."""
+    d = np.asarray(delta, float)
+    return float(np.mean(d <= 0)) if d.size else float("nan")
+
+
+def stall_events(xy: np.ndarray, window: int = UNITS.stall_window,
+                 displacement: float = UNITS.stall_displacement) -> tuple[int, int]:
+    """(stall events, stalled steps): step t ≥ window is stalled when
+    ‖xy_t − xy_{t−window}‖ < displacement; an event is a maximal run of stalled steps."""
+    p = np.asarray(xy, float)
+    if len(p) <= window:
+        return 0, 0
+    moved = np.linalg.norm(p[window:] - p[:-window], axis=1)
+    st = moved < displacement
+    events = int(st[0]) + int(np.sum(st[1:] & ~st[:-1]))
+    return events, int(st.sum())
+
+
+def voronoi_pairs(points_xy: np.ndarray) -> np.ndarray:
+    """Voronoi-adjacent node pairs = edges of the Delaunay triangulation of the planar node
+    coordinates (``prop:threestate``), (E, 2) with a < b, unique. Duplicate points are
+    merged by Qhull (QJ is not used), so coincident nodes yield no pair."""
+    from scipy.spatial import Delaunay
+    pts = np.asarray(points_xy, float)
+    tri = Delaunay(pts)
+    s = tri.simplices.astype(np.int64)
+    a = np.concatenate([s[:, 0], s[:, 1], s[:, 0]])
+    b = np.concatenate([s[:, 1], s[:, 2], s[:, 2]])
+    n = np.int64(len(pts))
+    key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))   # one int64 key per pair (fast unique)
+    return np.column_stack([key // n, key % n])
+
+
+def magnitude_prior(radial: np.ndarray, pairs: np.ndarray, tol: float) -> float:
+    """P(|Δdist| > tol) over node pairs, |Δdist| = |r(a) − r(b)| (``eq:delta-factor``)."""
+    r = np.asarray(radial, float)
+    d = np.abs(r[pairs[:, 0]] - r[pairs[:, 1]])
+    d = d[np.isfinite(d)]
+    return float(np.mean(d > tol)) if d.size else float("nan")
+
+
+def rollout_batch(job) -> list[dict]:
+    """Worker for :func:`topogates.envs.pointmaze.run_jobs`: a list of episodes of one
+    (maze, task, planner). ``job`` = (planner arrays, PlannerConfig fields, maze, start cell,
+    goal cell, [episode seeds], horizon). Module level, so it pickles under spawn."""
+    from topogates.envs.pointmaze import make_env
+    arrays, cfg, maze, start, goal, seeds, horizon = job
+    cfg = dict(cfg)
+    cfg["gains"], cfg["state_dims"] = tuple(cfg["gains"]), tuple(cfg["state_dims"])
+    planner = Planner.from_arrays(arrays, PlannerConfig(**cfg))
+    env = make_env(maze)
+    try:
+        return [rollout(env, planner, start, goal, s, horizon) for s in seeds]
+    finally:
+        env.close()
