@@ -1,0 +1,282 @@
+"""Unit tests of topogates.embedding with independent oracles (STYLE.md §5, §9).
+
+Tiny nets and carriers only (hidden widths ≤ 16, ≤ 300 steps, ~1.5k nodes); torch runs
+with its default thread count here, training itself pins ``num_threads = 1``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from topogates import build_carrier, discover_gates  # noqa: E402
+from topogates.embedding import (ESTIMATORS, EmbeddingConfig, activity_spectrum, build_mlp,  # noqa: E402
+                                 carrier_hash, effective_space, embed, gram_matrix, input_shares,
+                                 jacobian_bound, jacobians, lambda_plus_bulk, lambda_plus_gap,
+                                 lambda_plus_isotropic, m_eff_estimates, mp_edge, noise_floor,
+                                 numerical_rank, pointwise_ranks, sorted_eigenvalues, span_dimension,
+                                 train_embedding)
+from topogates.envs.walled import two_rooms  # noqa: E402
+
+TINY = EmbeddingConfig(hidden=(16, 16), max_steps=300, eval_every=20, patience=4, lr=1e-2)
+
+
+@pytest.fixture(scope="module")
+def carrier():
+    trajs = two_rooms().trajectories(np.random.default_rng(3), 24)
+    return build_carrier(trajs, k=12)
+
+
+@pytest.fixture(scope="module")
+def trained(carrier, tmp_path_factory):
+    d = tmp_path_factory.mktemp("embcache")
+    return train_embedding(carrier, TINY, cache_dir=d), d
+
+
+# ------------------------------------------------------------------ Jacobians
+def _net(D=3, m=5, seed=0):
+    return build_mlp(D, dataclasses.replace(TINY, m=m, seed=seed), in_weights=np.linspace(0.5, 1.5, D),
+                     in_center=np.zeros(D), in_scale=1.7)
+
+
+def test_jacobians_match_autograd_loop_and_finite_differences():
+    net = _net()
+    X = np.random.default_rng(0).normal(size=(7, 3))
+    J = jacobians(net, X)
+    f64 = net.double()
+    for i, x in enumerate(X):       # oracle 1: torch.autograd.functional.jacobian, one point at a time
+        ref = torch.autograd.functional.jacobian(lambda t: f64(t[None])[0], torch.tensor(x)).numpy()
+        np.testing.assert_allclose(J[i], ref, rtol=1e-12, atol=1e-12)
+        h = 1e-6                    # oracle 2: central differences (piecewise linear: exact off kinks)
+        fd = np.stack([(embed(f64, (x + h * e)[None]) - embed(f64, (x - h * e)[None]))[0] / (2 * h)
+                       for e in np.eye(3)], axis=1)
+        np.testing.assert_allclose(J[i], fd, rtol=1e-5, atol=1e-7)
+
+
+def test_jacobians_bad_input():
+    with pytest.raises(ValueError, match="states"):
+        jacobians(_net(), np.zeros(3))
+
+
+def test_gram_matrix_equals_plain_loop():
+    J = np.random.default_rng(1).normal(size=(9, 4, 3))
+    ref = sum(j @ j.T for j in J) / 9
+    np.testing.assert_allclose(gram_matrix(J), ref, rtol=1e-12, atol=1e-14)
+    w = np.arange(1.0, 10.0)
+    np.testing.assert_allclose(gram_matrix(J, w), sum(wi * j @ j.T for wi, j in zip(w, J)) / w.sum(),
+                               rtol=1e-12, atol=1e-14)
+
+
+def test_activity_spectrum_sorted_and_reconstructs():
+    J = np.random.default_rng(2).normal(size=(30, 6, 4))
+    sp = activity_spectrum(J)
+    assert np.all(np.diff(sp.eigenvalues) <= 0)
+    np.testing.assert_allclose((sp.eigenvectors * sp.eigenvalues) @ sp.eigenvectors.T, sp.G, atol=1e-12)
+    np.testing.assert_allclose(sorted_eigenvalues(sp.G), sp.eigenvalues, atol=1e-12)
+
+
+# ------------------------------------------------------------------ ranks
+@pytest.mark.parametrize("k", [0, 1, 3, 5])
+def test_span_dimension_against_matrix_rank(k):
+    rng = np.random.default_rng(k)
+    m, D, P = 6, 4, 11
+    U = np.linalg.qr(rng.normal(size=(m, m)))[0][:, :k]           # every image inside span(U)
+    J = np.einsum("ak,pkd->pad", U, rng.normal(size=(P, k, D))) if k else np.zeros((P, m, D))
+    stacked = np.transpose(J, (1, 0, 2)).reshape(m, -1)
+    assert span_dimension(J) == np.linalg.matrix_rank(stacked) == k
+    assert numerical_rank(activity_spectrum(J).eigenvalues) == k
+
+
+def test_pointwise_rank_vs_span_rotating_images():
+    """Each J(x) has rank 1 but the images rotate: the span is 3-dimensional."""
+    J = np.zeros((3, 3, 2))
+    for i in range(3):
+        J[i, i, 0] = 1.0
+    assert list(pointwise_ranks(J)) == [1, 1, 1]
+    assert span_dimension(J) == 3
+
+
+def test_input_shares_linear_map():
+    """ψ(x) = W x: J ≡ W; for eigenvector u_i of W Wᵀ the share of input d is (Wᵀu_i)_d²/λ_i."""
+    rng = np.random.default_rng(4)
+    W = rng.normal(size=(3, 5))
+    J = np.repeat(W[None], 8, axis=0)
+    sp = activity_spectrum(J)
+    sh = input_shares(J, sp)
+    np.testing.assert_allclose(sh.sum(1), 1.0, atol=1e-12)
+    ref = (W.T @ sp.eigenvectors[:, 0]) ** 2 / sp.eigenvalues[0]
+    np.testing.assert_allclose(sh[0], ref, atol=1e-12)
+
+
+def test_jacobian_bound_is_product_of_op_norms():
+    net = _net()
+    Ws = net.weight_matrices()
+    assert jacobian_bound(net) == pytest.approx(np.prod([np.linalg.svd(W, compute_uv=False)[0] for W in Ws]))
+    X = np.random.default_rng(5).normal(size=(50, 3)) * 3
+    assert np.linalg.norm(jacobians(net, X), ord=2, axis=(1, 2)).max() <= jacobian_bound(net) * (1 + 1e-12)
+    with pytest.raises(ValueError, match="model_or_weights"):
+        jacobian_bound([])
+
+
+# ------------------------------------------------------------------ λ₊ estimators
+def test_mp_edge_formula_and_errors():
+    assert mp_edge(2.0, 0.25) == pytest.approx(2.0 * 1.5 ** 2)
+    with pytest.raises(ValueError, match="mp_edge"):
+        mp_edge(-1.0, 0.1)
+
+
+def test_estimators_on_planted_spike():
+    lam = np.r_[10.0, np.ones(15)]
+    iso = lambda_plus_isotropic(lam, 1000)
+    assert iso["sigma2"] == pytest.approx(25 / 16) and iso["gamma"] == pytest.approx(16 / 1000)
+    assert iso["m_eff"] == 1
+    bulk = lambda_plus_bulk(lam, 1000)
+    assert bulk["m_eff"] == 1 and bulk["sigma2"] == pytest.approx(1.0)
+    assert lambda_plus_gap(lam)["m_eff"] == 1
+    assert lambda_plus_isotropic(np.ones(16), 1000)["m_eff"] == 0          # flat: nothing above the edge
+
+
+def test_bulk_of_exact_zeros_counts_the_numerical_rank():
+    lam = np.r_[3.0, 2.0, np.zeros(6), 1e-17]
+    assert lambda_plus_bulk(lam, 500)["m_eff"] == 2
+    assert lambda_plus_gap(lam)["m_eff"] == 1      # 3/2 is the only gap among non-zero eigenvalues
+    assert numerical_rank(lam) == 2
+
+
+@pytest.mark.parametrize("bad", [0, -3, float("nan"), "10"])
+def test_estimators_reject_bad_n_samples(bad):
+    with pytest.raises(ValueError, match="n_samples"):
+        lambda_plus_isotropic(np.ones(4), bad)
+
+
+def test_noise_floor_equals_plain_block_bootstrap():
+    rng = np.random.default_rng(6)
+    J = rng.normal(size=(40, 3, 2))
+    groups = np.repeat(np.arange(8), 5)
+    out = noise_floor(J, groups, n_boot=30, seed=11)
+    # oracle: draw the same multinomial counts, then resample the groups explicitly
+    c = np.random.default_rng(11).multinomial(8, np.full(8, 1 / 8), size=30)
+    G = gram_matrix(J)
+    eps = []
+    for row in c:
+        idx = np.concatenate([np.flatnonzero(groups == t).repeat(0) if n == 0 else
+                              np.tile(np.flatnonzero(groups == t), n) for t, n in enumerate(row)])
+        eps.append(np.linalg.norm(gram_matrix(J[idx]) - G, 2))
+    assert out["lambda_plus"] == pytest.approx(np.quantile(eps, 0.95), rel=1e-10)
+    same = np.repeat(J[:1], 40, axis=0)
+    assert noise_floor(same, groups, n_boot=10)["lambda_plus"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="groups"):
+        noise_floor(J, groups[:-1])
+
+
+def test_m_eff_estimates_reports_every_estimator():
+    J = np.random.default_rng(7).normal(size=(60, 5, 3))
+    sp = activity_spectrum(J)
+    est = m_eff_estimates(sp.eigenvalues, n_samples=60, J=J, groups=np.repeat(np.arange(6), 10))
+    assert set(ESTIMATORS) <= set(est)
+    for e in ESTIMATORS:
+        assert est[e]["m_eff"] == int(np.sum(np.where(sp.eigenvalues > 1e-10 * sp.eigenvalues[0],
+                                                      sp.eigenvalues, 0) > est[e]["lambda_plus"]))
+
+
+# ------------------------------------------------------------------ training
+def test_training_fits_and_reports(carrier, trained):
+    emb, _ = trained
+    rep = emb.report
+    assert rep.val["radial"] < 0.05 * np.var(carrier.radial)
+    assert rep.history[0][2] > rep.val["total"]                   # validation loss went down
+    assert rep.n_train_nodes + rep.n_val_nodes == carrier.n_nodes
+    assert rep.best_step <= rep.steps <= TINY.max_steps
+    json.dumps(rep.to_json())                                     # JSON-able
+
+
+def test_training_is_deterministic_and_leaves_global_state(carrier):
+    before = torch.random.get_rng_state().clone()
+    det, threads = torch.are_deterministic_algorithms_enabled(), torch.get_num_threads()
+    cfg = dataclasses.replace(TINY, max_steps=60)
+    a = train_embedding(carrier, cfg)
+    b = train_embedding(carrier, cfg)
+    for (ka, va), (kb, vb) in zip(a.model.state_dict().items(), b.model.state_dict().items()):
+        assert ka == kb and torch.equal(va, vb)
+    assert torch.equal(torch.random.get_rng_state(), before)
+    assert torch.are_deterministic_algorithms_enabled() == det and torch.get_num_threads() == threads
+    c = train_embedding(carrier, dataclasses.replace(cfg, seed=1))
+    assert not torch.equal(a.model.layers[0].weight, c.model.layers[0].weight)
+
+
+def test_checkpoint_cache_hit_and_mismatch(carrier, trained):
+    emb, d = trained
+    hit = train_embedding(carrier, TINY, cache_dir=d)
+    assert hit.report.from_cache and hit.report.key == emb.report.key
+    np.testing.assert_array_equal(embed(hit.model, carrier.states[:50]), embed(emb.model, carrier.states[:50]))
+    # a file under the right name whose content belongs to another carrier is retrained
+    path = d / "embedding" / f"{emb.report.key}.pt"
+    blob = torch.load(path, weights_only=True)
+    meta = json.loads(blob["meta_json"])
+    meta["carrier_hash"] = "0" * 64
+    blob["meta_json"] = json.dumps(meta)
+    torch.save(blob, path)
+    logs = []
+    again = train_embedding(carrier, TINY, cache_dir=d, log=logs.append)
+    assert not again.report.from_cache and any("mismatch" in s for s in logs)
+
+
+def test_carrier_hash_changes_with_content(carrier):
+    h = carrier_hash(carrier)
+    other = dataclasses.replace(carrier, radial=carrier.radial * 1.0000001)
+    assert carrier_hash(other) != h and carrier_hash(carrier) == h
+
+
+def test_split_is_by_trajectory(carrier):
+    from topogates.embedding import _split
+    tr, va, n_val = _split(carrier, TINY)
+    assert not set(carrier.traj_id[tr]) & set(carrier.traj_id[va])
+    assert n_val == len(set(carrier.traj_id[va])) >= 1
+
+
+def test_training_rejects_bad_input(carrier):
+    with pytest.raises(ValueError, match="radial"):
+        train_embedding(dataclasses.replace(carrier, radial=np.r_[np.inf, carrier.radial[1:]]), TINY)
+    with pytest.raises(ValueError, match="config"):
+        train_embedding(carrier, {"m": 16})
+    with pytest.raises(ValueError, match="key"):
+        train_embedding(carrier, TINY, cache_dir="/tmp", key="../x")
+    with pytest.raises(ValueError, match="activation"):
+        EmbeddingConfig(activation="gelu")
+    with pytest.raises(ValueError, match="negative_slope"):
+        EmbeddingConfig(activation="leaky_relu", negative_slope=2.0)
+    with pytest.raises(ValueError, match="max_steps"):
+        EmbeddingConfig(max_steps=0)
+
+
+def test_single_trajectory_cannot_be_split():
+    trajs = two_rooms().trajectories(np.random.default_rng(0), 1)
+    c = build_carrier(trajs, k=4)
+    with pytest.raises(ValueError, match="2 trajectories"):
+        train_embedding(c, TINY)
+
+
+# ------------------------------------------------------------------ shells in the effective subspace
+def test_effective_space_projects_on_top_eigenvectors(carrier, trained):
+    emb, _ = trained
+    J = jacobians(emb.model, carrier.states)
+    sp = activity_spectrum(J)
+    Z = effective_space(emb.model, carrier, m_eff=2, J=J)
+    np.testing.assert_allclose(Z, embed(emb.model, carrier.states) @ sp.eigenvectors[:, :2], atol=1e-10)
+    k = m_eff_estimates(sp.eigenvalues, n_samples=sp.P)["bulk"]["m_eff"]
+    assert effective_space(emb.model, carrier, J=J).shape == (carrier.n_nodes, max(k, 1))
+    with pytest.raises(ValueError, match="m_eff"):
+        effective_space(emb.model, carrier, m_eff=17, J=J)
+    with pytest.raises(ValueError, match="estimator"):
+        effective_space(emb.model, carrier, estimator="mp")
+
+
+def test_effective_space_plugs_into_discover_gates(carrier, trained):
+    emb, _ = trained
+    Z = effective_space(emb.model, carrier, m_eff=2)
+    out = discover_gates(carrier, space=Z, bins=24)
+    assert out.profile.shape == (24,) and out.config["space"] == "custom"

@@ -1,0 +1,1040 @@
+r"""T4 — the Jacobian spectral gap and the effective dimension (``sec:t4``: ``def:jac``,
+``lem:jac-bound``, ``asm:mix``, ``thm:t4-second``, ``thm:t4``, ``rem:t4-empirical``,
+``open:t4``).
+
+Checks:
+
+* ``T4.lem.jac_bound`` (P)   ‖J_ψ(x)‖_op ≤ ∏‖W_ℓ‖_op on random ReLU-family MLPs, and
+  ‖J_iJ_iᵀ − Ĝ‖_F ≤ 2√m M²; plus M and max ‖J‖_op of the trained ψθ.
+* ``T4.a.rank`` (P)          rank G_ψ = d_ψ, d_ψ computed directly (pivoted QR of the
+  stacked Jacobians), on generic nets and on maps whose image dimension is known by
+  construction (last layer of rank k; linear map of rank k); a rank-k *first* layer is
+  drawn too, where each J(x) has rank ≤ k but d_ψ can exceed k. The trained ψθ's d_ψ is
+  reported.
+* ``T4.b.weyl`` (P)          max_i |λ_i(Ĝ) − λ_i(G)| ≤ ‖Ĝ − G‖_op ≤ ‖Ĝ − G‖_F.
+* ``T4.b.recovery`` (E)      m̂_eff under every λ₊ estimator across sample sizes, training
+  seeds and training lengths; full spectrum, input-dimension shares of the leading
+  eigenvectors, the theorem's spectral window.
+* ``T4.second_moment`` (E)   E‖Ĝ − G‖²_F against P_eff (eq:peff) with the covariance-decay
+  length d* measured as in ``rem:t4-empirical``; the bound of eq:t4-second.
+
+Data. The live PointMaze carriers are built elsewhere; these checks run on carriers of
+the synthetic two-room walled domain (``topogates.envs.walled.two_rooms``, states
+(x, y, vx, vy), D = 4 — the PointMaze state layout) and on the same trajectories lifted
+to D = 29 with 25 smooth "gait" nuisance dimensions (the construction of
+``benchmarks/synthetic.py``, re-implemented in :func:`gait_lift`; the AntMaze-like case
+the paper's m_eff = 3 was measured on). **HOOK (PointMaze):** :data:`CARRIER_SOURCE`
+selects the D = 4 source of every T4 check; ``"pointmaze"`` routes through
+:func:`_pointmaze_arrays` (D⁺ of OGBench PointMaze-medium task 1 from
+``topogates.envs.oracle``, the cached data of ``theorems.t5_cascade``). The default stays
+``"two_rooms"`` until the PointMaze stack is committed; the report states what a manual
+switch measured.
+
+The paper's numbers (m_eff = 3 on AntMaze, 4 on task 3; d* ≈ 1.65, r_NN ≈ 0.37) were
+measured on a different state space: they are reported next to ours as structure, never
+compared as numbers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+from hypothesis import strategies as st
+
+from theorems.claims import Evidence, SkipClaim, claim
+from theorems.properties import run_property
+from theorems.store import RegistryPayload, arrays_sha256, read_registry, registry_writer
+from topogates.carrier import build_carrier
+from topogates.envs.walled import two_rooms
+
+#: HOOK (PointMaze): the D = 4 source of every T4 check. "two_rooms" = the synthetic stand-in;
+#: "pointmaze" = D⁺ of PointMaze-medium task 1 (topogates.envs.oracle, MuJoCo; see POINTMAZE_*)
+CARRIER_SOURCE = "two_rooms"
+
+SOURCES = ("two_rooms", "two_rooms_gait29", "pointmaze")
+TOL = 1e-9              # relative float slack for inequalities that hold exactly
+N_BOOT = 200            # bootstrap replicates of the noise-floor estimator
+FIT_R2 = 0.99           # precondition (asm:iso): radial R² on held-out nodes
+
+
+def _emb():
+    """topogates.embedding, imported lazily (it imports torch)."""
+    import topogates.embedding as emb
+    return emb
+
+
+# =========================================================================== data
+def gait_lift(trajs, D: int = 29, seed: int = 0):
+    """(x, y, vx, vy) trajectories lifted to D dims with D − 4 gait dimensions
+    sin(phase_t · f_j + φ_j) + 0.05 ε, phase_t advancing 0.7 per step from a random
+    start — the construction of ``benchmarks/synthetic.py`` (the nuisance motion of
+    ``sec:method-setup``), seeded."""
+    if D < 5:
+        raise ValueError(f"D: the lift needs D >= 5, got {D}")
+    rng = np.random.default_rng(seed)
+    freqs = rng.uniform(0.5, 2.0, size=D - 4)
+    phases0 = rng.uniform(0, 2 * np.pi, size=D - 4)
+    out = []
+    for tr in trajs:
+        T = len(tr)
+        phase = rng.uniform(0, 2 * np.pi) + 0.7 * np.arange(T)
+        gait = np.sin(np.outer(phase, freqs) + phases0) + 0.05 * rng.standard_normal((T, D - 4))
+        out.append(np.hstack([tr, gait]))
+    return out
+
+
+#: HOOK (PointMaze): the (maze, task) whose D⁺ feeds source "pointmaze", and its size and
+#: data seed (those of theorems.t5_cascade's D⁺, so its cached "pointmaze_dplus" is reused)
+POINTMAZE_TASK = ("medium", 1)
+POINTMAZE_N = 200
+
+
+def _pointmaze_arrays(n_traj: int, seed: int, ctx=None) -> dict:
+    """HOOK (PointMaze): D⁺ of :data:`POINTMAZE_TASK` from the OGBench-style oracle
+    (``topogates.envs.oracle.generate``: MuJoCo rollouts, truncated at first goal arrival),
+    through the shared data cache ``pointmaze_dplus`` when a ctx is given. SKIP when the
+    PointMaze stack is not importable."""
+    try:
+        from topogates.envs.oracle import OracleConfig, generate
+    except ImportError as exc:
+        raise SkipClaim(f"PointMaze data generator not available ({exc})") from None
+    cfg = OracleConfig(maze=POINTMAZE_TASK[0], task=POINTMAZE_TASK[1], n_success=int(n_traj), seed=int(seed))
+    if ctx is None:
+        arr = generate(cfg)
+    else:
+        arr = ctx.cached("pointmaze_dplus", cfg.as_dict(), lambda: generate(cfg, log=ctx.log)).arrays
+    return {"states": np.asarray(arr["states"], dtype=np.float64), "lengths": np.asarray(arr["lengths"])}
+
+
+@dataclass(frozen=True)
+class CarrierSpec:
+    """One T4 carrier; everything derives from these fields."""
+    source: str          # one of SOURCES
+    n_traj: int          # trajectories generated
+    max_nodes: int       # carrier subsample size P (def:graph: uniform subsample)
+    traj_seed: int       # seed of the trajectories (and of the lift)
+    k: int = 12          # kNN (def:graph)
+
+    def __post_init__(self):
+        if self.source not in SOURCES:
+            raise ValueError(f"CarrierSpec.source: one of {SOURCES}, got {self.source!r}")
+
+
+def trajectories(spec: CarrierSpec, ctx=None):
+    """The spec's trajectories (cached as arrays under ctx.cache_dir when ctx is given)."""
+    def compute():
+        trajs = two_rooms().trajectories(np.random.default_rng(spec.traj_seed), spec.n_traj)
+        if spec.source == "two_rooms_gait29":
+            trajs = gait_lift(trajs, 29, spec.traj_seed + 1)
+        return {"states": np.concatenate(trajs), "lengths": np.array([len(t) for t in trajs])}
+    if spec.source == "pointmaze":
+        arr = _pointmaze_arrays(spec.n_traj, spec.traj_seed, ctx)
+    elif ctx is None:
+        arr = compute()
+    else:
+        arr = ctx.cached("t4_trajectories", {"source": spec.source, "n_traj": spec.n_traj,
+                                             "traj_seed": spec.traj_seed}, compute).arrays
+    cuts = np.cumsum(arr["lengths"])[:-1]
+    return np.split(arr["states"], cuts)
+
+
+def make_carrier(spec: CarrierSpec, ctx=None):
+    return build_carrier(trajectories(spec, ctx), k=spec.k, max_nodes=spec.max_nodes,
+                         seed=spec.traj_seed)
+
+
+def train(ctx, carrier, config):
+    """ψθ on ``carrier`` (checkpoint cached under ctx.cache_dir, keyed by content)."""
+    return _emb().train_embedding(carrier, config, cache_dir=ctx.cache_dir, log=ctx.log)
+
+
+def fit_quality(carrier, emb) -> dict:
+    """asm:iso's premise on held-out data: radial R² and RMS relative edge error."""
+    rep = emb.report
+    w = carrier.edges()[2]
+    r = carrier.radial
+    return {"radial_R2": 1.0 - rep.val["radial"] / float(np.var(r)),
+            "iso_rel_rms": math.sqrt(rep.val["isometry"] / float(np.mean(w ** 2)))}
+
+
+def _dim_groups(D: int) -> dict:
+    g = {"xy": [0, 1], "velocity": [2, 3]}
+    if D > 4:
+        g["gait"] = list(range(4, D))
+    return g
+
+
+def analyse(model, carrier, *, boot_seed: int = 0, n_boot: int = N_BOOT, k_shares: int = 6) -> dict:
+    """Everything T4 reports about one trained ψθ on one carrier (JSON-able)."""
+    E = _emb()
+    J = E.jacobians(model, carrier.states)
+    spec = E.activity_spectrum(J)
+    est = E.m_eff_estimates(spec.eigenvalues, n_samples=spec.P, J=J, groups=carrier.traj_id,
+                            n_boot=n_boot, seed=boot_seed)
+    d_psi = E.span_dimension(J)
+    lam = spec.eigenvalues
+    k = min(k_shares, spec.m)
+    shares = E.input_shares(J, spec, k)
+    groups = {f"u{i + 1}": {g: round(float(shares[i, idx].sum()), 6) for g, idx in _dim_groups(spec.D).items()}
+              for i in range(k)}
+    eps = est["noise_floor"]["lambda_plus"]
+    lam_min = float(lam[d_psi - 1]) if d_psi > 0 else 0.0
+    opJ = np.linalg.norm(J, ord=2, axis=(1, 2))
+    return dict(
+        P=spec.P, m=spec.m, D=spec.D, eigenvalues=[float(x) for x in lam],
+        estimators={e: {kk: (round(v, 12) if isinstance(v, float) else v) for kk, v in est[e].items()}
+                    for e in E.ESTIMATORS},
+        m_eff={e: int(est[e]["m_eff"]) for e in E.ESTIMATORS},
+        numerical_rank=int(est["numerical_rank"]), d_psi=int(d_psi),
+        max_pointwise_rank=int(E.pointwise_ranks(J).max()),
+        window={"eps_hat": eps, "lambda_min_plus": lam_min, "nonempty": bool(eps < lam_min - eps)},
+        M=E.jacobian_bound(model), max_op_J=float(opJ.max()),
+        shares=[[round(float(v), 6) for v in row] for row in shares], group_shares=groups)
+
+
+# =========================================================================== T4.lem.jac_bound
+#: ReLU-family activations (subgradients of modulus ≤ 1): (name, parameter)
+ACTIVATIONS = (("relu", 0.0), ("leaky_relu", 0.01), ("leaky_relu", 0.3), ("leaky_relu", 1.0),
+               ("abs", 0.0), ("hardtanh", 0.0), ("tanh", 0.0))
+
+
+def _activation(name: str, a: float):
+    import torch
+    if name == "relu":
+        return torch.relu
+    if name == "leaky_relu":
+        return lambda x: torch.nn.functional.leaky_relu(x, a)
+    if name == "abs":
+        return torch.abs
+    if name == "hardtanh":
+        return torch.nn.functional.hardtanh
+    if name == "tanh":
+        return torch.tanh
+    if name == "scaled_relu":          # slope a > 1: outside lem:jac-bound's hypothesis
+        return lambda x: a * torch.relu(x)
+    if name == "identity":
+        return lambda x: x
+    raise ValueError(f"activation: unknown {name!r}")
+
+
+def _spec_mlp(Ws, bs, act):
+    """A float64 torch MLP with the given weights (numpy) and activation."""
+    import torch
+
+    class SpecMLP(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.layers = torch.nn.ModuleList()
+            for W, b in zip(Ws, bs):
+                lin = torch.nn.Linear(W.shape[1], W.shape[0]).double()
+                with torch.no_grad():
+                    lin.weight.copy_(torch.as_tensor(W))
+                    lin.bias.copy_(torch.as_tensor(b))
+                self.layers.append(lin)
+            self.act = _activation(*act)
+
+        def forward(self, x):
+            for lin in self.layers[:-1]:
+                x = self.act(lin(x))
+            return self.layers[-1](x)
+
+    return SpecMLP()
+
+
+@st.composite
+def mlp_cases(draw, activations=ACTIVATIONS):
+    """(weights, biases, activation, inputs) of a random MLP; weights from a drawn seed."""
+    D, m = draw(st.integers(1, 8)), draw(st.integers(1, 8))
+    widths = draw(st.lists(st.integers(1, 16), min_size=0, max_size=3))
+    act = draw(st.sampled_from(activations))
+    scale = draw(st.sampled_from([0.1, 0.5, 1.0, 2.0, 3.0]))
+    seed = draw(st.integers(0, 2**31 - 1))
+    n = draw(st.integers(1, 24))
+    xscale = draw(st.sampled_from([0.01, 1.0, 10.0]))
+    rng = np.random.default_rng(seed)
+    dims = [D, *widths, m]
+    Ws = [rng.normal(size=(b, a)) * scale / math.sqrt(a) for a, b in zip(dims[:-1], dims[1:])]
+    bs = [rng.normal(size=b) * draw(st.sampled_from([0.0, 1.0])) for b in dims[1:]]
+    X = rng.normal(size=(n, D)) * xscale
+    return dict(Ws=Ws, bs=bs, act=act, X=X, seed=seed, dims=dims)
+
+
+def _live_sweeps(ctx):
+    return sweeps_for(live_traj_seed(ctx), ctx.quick)
+
+
+def _base_spec(ctx) -> CarrierSpec:
+    """The base configuration of the live sweep's first state space (so the P checks,
+    the recovery sweep and the second-moment experiment share one trained ψθ)."""
+    sw = _live_sweeps(ctx)[0]
+    return CarrierSpec(sw.source, sw.n_traj, sw.base_size, sw.traj_seed)
+
+
+def _base_trained(ctx):
+    """The base ψθ (default config) on the base carrier, shared by the P checks' reports."""
+    spec = _base_spec(ctx)
+    c = make_carrier(spec, ctx)
+    emb = train(ctx, c, _emb().EmbeddingConfig())
+    return spec, c, emb
+
+
+@claim("T4.lem.jac_bound", kind="P", paper="lem:jac-bound (eq:jac-bound)",
+       statement="‖J_ψ(x)‖_op ≤ ∏ ‖W_ℓ‖_op for ReLU-family MLPs (and ‖J_iJ_iᵀ − Ĝ‖_F ≤ 2√m M²)",
+       code=("topogates.embedding.jacobians", "topogates.embedding.jacobian_bound"))
+def jac_bound(ctx, *, jacobian_fn=None, bound_fn=None, activations=ACTIVATIONS,
+              include_trained: bool = True, base_fn=None):
+    """Random MLPs (depth 1–4, widths 1–16, weight scales 0.1–3, with/without biases,
+    every ReLU-family activation incl. |x|, hardtanh, tanh), inputs at three scales."""
+    ctx.require("torch")
+    E = _emb()
+    jacobian_fn = jacobian_fn or E.jacobians
+    bound_fn = bound_fn or E.jacobian_bound
+    worst = {"ratio": 0.0}
+
+    def prop(case):
+        model = _spec_mlp(case["Ws"], case["bs"], case["act"])
+        J = jacobian_fn(model, case["X"])
+        M = float(bound_fn(case["Ws"]))
+        op = np.linalg.norm(J, ord=2, axis=(1, 2))
+        G = J.reshape(J.shape[0], J.shape[1], -1)
+        G = np.einsum("pad,pbd->ab", G, G) / J.shape[0]
+        Xf = np.linalg.norm(np.einsum("pad,pbd->pab", J, J) - G[None], axis=(1, 2))
+        m = J.shape[1]
+        ok = bool(np.all(op <= M * (1 + TOL) + 1e-300)
+                  and np.all(Xf <= 2 * math.sqrt(m) * M ** 2 * (1 + TOL) + 1e-300))
+        if M > 0:
+            worst["ratio"] = max(worst["ratio"], float(op.max() / M))
+        return ok, {"max ‖J‖_op": float(op.max()), "M": M, "max ‖X_i‖_F": float(Xf.max()),
+                    "2√m M²": 2 * math.sqrt(m) * M ** 2, "activation": list(case["act"]),
+                    "dims": case["dims"]}
+    out = run_property(mlp_cases(activations), prop, ctx=ctx, tag="T4.lem.jac_bound")
+    measured = {"max ‖J‖_op / M over draws": round(worst["ratio"], 6)} if out.passed else out.message
+    details = {"message": out.message}
+    if out.passed and include_trained:
+        spec, c, emb = (base_fn or _base_trained)(ctx)
+        J = E.jacobians(emb.model, c.states)
+        M = E.jacobian_bound(emb.model)
+        opmax = float(np.linalg.norm(J, ord=2, axis=(1, 2)).max())
+        trained = {"carrier": asdict(spec), "M (checkpoint norms, incl. input map)": M,
+                   "max ‖J‖_op on the carrier": opmax, "slack M / max‖J‖": M / opmax}
+        measured = {**measured, "trained ψθ": {"M": round(M, 4), "max‖J‖_op": round(opmax, 4)}}
+        details["trained"] = trained
+        if not opmax <= M * (1 + TOL):
+            return Evidence(passed=False, measured=measured, tried=out.tried,
+                            counterexample=trained, details=details)
+    return Evidence(passed=out.passed, measured=measured,
+                    tried=(f"{out.n_examples} random MLPs" if out.passed else out.tried)
+                    + (" + the trained ψθ" if include_trained and out.passed else ""),
+                    counterexample=out.counterexample, details=details)
+
+
+# =========================================================================== T4.a.rank
+RANK_KINDS = ("generic", "last_rank_k", "linear_rank_k", "first_rank_k")
+
+
+def _orth(rng, a, b):
+    """An a×b matrix with orthonormal columns (a ≥ b) or rows (a < b)."""
+    q, _ = np.linalg.qr(rng.normal(size=(max(a, b), min(a, b))))
+    return q if a >= b else q.T
+
+
+def _rank_k_matrix(rng, rows, cols, k):
+    """rows×cols of rank exactly k: U diag(s) Vᵀ, s ∈ [0.5, 2] (well conditioned)."""
+    U, V = _orth(rng, rows, k), _orth(rng, cols, k)
+    return (U * rng.uniform(0.5, 2.0, size=k)) @ V.T
+
+
+@st.composite
+def rank_cases(draw):
+    kind = draw(st.sampled_from(RANK_KINDS))
+    D, m = draw(st.integers(1, 8)), draw(st.integers(1, 10))
+    k = draw(st.integers(1, min(m, D)))
+    depth = draw(st.integers(1, 3))
+    n = draw(st.integers(1, 40))
+    seed = draw(st.integers(0, 2**31 - 1))
+    return dict(kind=kind, D=D, m=m, k=k, depth=depth, n=n, seed=seed,
+                width=draw(st.integers(max(D, k), 16)),
+                act=draw(st.sampled_from(["relu", "leaky_relu"])))
+
+
+def build_rank_case(case):
+    """(model, inputs X, known d_ψ or None) for one rank case.
+
+    generic       random MLP; d_ψ unknown
+    last_rank_k   leaky-ReLU (slope 0.2–1) MLP, widths ≥ D ≥ k, well-conditioned hidden
+                  layers, last layer of rank exactly k: the image lies in a k-dim
+                  subspace and each J(x) has rank k, so d_ψ = k
+    linear_rank_k ψ(x) = W x, rank W = k exactly: J ≡ W, d_ψ = k
+    first_rank_k  first layer of rank k: rank J(x) ≤ k at every x, d_ψ unknown (≥ k
+                  possible: the image directions rotate with x)
+    """
+    rng = np.random.default_rng(case["seed"])
+    D, m, k, h, L = case["D"], case["m"], case["k"], case["width"], case["depth"]
+    X = rng.normal(size=(case["n"], D)) * 2.0
+    if case["kind"] == "linear_rank_k":
+        return _spec_mlp([_rank_k_matrix(rng, m, D, k)], [rng.normal(size=m)], ("identity", 0.0)), X, k
+    dims = [D] + [h] * L + [m]
+    Ws = [rng.normal(size=(b, a)) / math.sqrt(a) for a, b in zip(dims[:-1], dims[1:])]
+    bs = [rng.normal(size=b) * 0.5 for b in dims[1:]]
+    act = ("relu", 0.0) if case["act"] == "relu" else ("leaky_relu", 0.3)
+    known = None
+    if case["kind"] == "last_rank_k":
+        Ws = [_orth(rng, b, a) * rng.uniform(0.5, 2.0) for a, b in zip(dims[:-2], dims[1:-1])]
+        Ws.append(_rank_k_matrix(rng, m, h, k))
+        act = ("leaky_relu", float(rng.uniform(0.2, 1.0)))
+        known = k
+    elif case["kind"] == "first_rank_k":
+        Ws[0] = _rank_k_matrix(rng, h, D, k)
+    return _spec_mlp(Ws, bs, act), X, known
+
+
+def _rank_G(G):
+    E = _emb()
+    return E.numerical_rank(E.sorted_eigenvalues(G))
+
+
+@claim("T4.a.rank", kind="P", paper="thm:t4 (a) (eq:t4-rank)",
+       statement="rank G_ψ = d_ψ exactly (dimension of the span of the Jacobian images), noise eigenvalues exactly zero",
+       code=("topogates.embedding.span_dimension", "topogates.embedding.numerical_rank",
+             "topogates.embedding.activity_spectrum"))
+def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
+             include_trained: bool = True, base_fn=None):
+    """d_ψ by pivoted QR of the stacked J(x_i) (span_dim) vs rank Ĝ by its eigenvalues
+    (rank_fn); both numerical ranks at matching tolerances (λ ratio 1e-10 ⇔ singular-value
+    ratio 1e-5). Cases whose stacked singular values fall within a factor 100 of that
+    tolerance are numerically ambiguous and counted, not judged."""
+    ctx.require("torch")
+    E = _emb()
+    span_dim = span_dim or E.span_dimension
+    rank_fn = rank_fn or _rank_G
+    seen = {k: 0 for k in RANK_KINDS}
+    seen.update(ambiguous=0, rotating=0)
+
+    def prop(case):
+        model, X, known = build_case(case)
+        J = E.jacobians(model, X)
+        A = np.transpose(J, (1, 0, 2)).reshape(J.shape[1], -1)
+        s = np.linalg.svd(A, compute_uv=False)
+        rel = s / s[0] if s.size and s[0] > 0 else s
+        if np.any((rel > 1e-7) & (rel < 1e-3)):
+            seen["ambiguous"] += 1
+            return True, {}
+        d = int(span_dim(J))
+        G = E.gram_matrix(J)
+        rk = int(rank_fn(G))
+        pw = int(E.pointwise_ranks(J).max())
+        seen[case["kind"]] += 1
+        seen["rotating"] += int(d > pw)
+        ok = d == rk and (known is None or d == known)
+        if case["kind"] == "first_rank_k":
+            ok = ok and pw <= case["k"]
+        return ok, {"kind": case["kind"], "d_psi (QR span)": d, "rank G": rk, "known": known,
+                    "max_x rank J(x)": pw, "k": case["k"]}
+    out = run_property(rank_cases(), prop, ctx=ctx, tag="T4.a.rank")
+    measured = ({"cases": {k: seen[k] for k in RANK_KINDS},
+                 "d_ψ > max_x rank J(x) (images rotate)": seen["rotating"],
+                 "ambiguous (not judged)": seen["ambiguous"]} if out.passed else out.message)
+    details = {"message": out.message}
+    if out.passed and include_trained:
+        spec, c, emb = (base_fn or _base_trained)(ctx)
+        J = E.jacobians(emb.model, c.states)
+        sp = E.activity_spectrum(J)
+        d, rk = E.span_dimension(J), E.numerical_rank(sp.eigenvalues)
+        tr = {"carrier": asdict(spec), "m": sp.m, "D": sp.D, "d_psi": int(d), "rank_G": int(rk),
+              "max_x rank J(x)": int(E.pointwise_ranks(J).max()),
+              "lambda_m / lambda_1": float(sp.eigenvalues[-1] / sp.eigenvalues[0]),
+              "zero eigenvalues (m − d_ψ)": int(sp.m - d)}
+        details["trained"] = tr
+        measured = {**measured, "trained ψθ": {"d_ψ": int(d), "rank Ĝ": int(rk), "m": sp.m,
+                                               "max rank J(x)": tr["max_x rank J(x)"],
+                                               "λ_m/λ_1": float(f"{tr['lambda_m / lambda_1']:.3g}")}}
+        details["note"] = (
+            f"On the trained ReLU ψθ (D = {sp.D}) d_ψ = {d} of m = {sp.m}: each J(x) has rank ≤ "
+            f"{min(sp.D, sp.m)}, but the images rotate across linear regions and span "
+            f"{'all of' if d == sp.m else ''} ℝ^{sp.m}. The reading 'the remaining m − d_ψ "
+            f"eigenvalues are exactly zero' presumes d_ψ < m; here there are {sp.m - d} of them.")
+        if d != rk:
+            return Evidence(passed=False, measured=measured, tried=out.tried, counterexample=tr,
+                            details=details)
+    return Evidence(passed=out.passed, measured=measured,
+                    tried=(f"{out.n_examples} maps" if out.passed else out.tried)
+                    + (" + the trained ψθ" if include_trained and out.passed else ""),
+                    counterexample=out.counterexample, details=details)
+
+
+# =========================================================================== T4.b.weyl
+WEYL_KINDS = ("symmetric", "psd_gram", "jacobian_subsample", "degenerate")
+
+
+@st.composite
+def weyl_cases(draw):
+    return dict(kind=draw(st.sampled_from(WEYL_KINDS)), m=draw(st.integers(1, 16)),
+                seed=draw(st.integers(0, 2**31 - 1)),
+                scale=draw(st.sampled_from([1e-3, 1.0, 1e3])),
+                eps=draw(st.sampled_from([1e-8, 1e-4, 1e-2, 0.3, 1.0])))
+
+
+def weyl_pair(case):
+    """(G, Ĝ) of one case: symmetric + symmetric perturbation; PSD Grams of two samples;
+    Ĝ a subsample mean of J_iJ_iᵀ of a random ReLU net vs its full-sample G; a spectrum
+    with repeated eigenvalues plus a small perturbation."""
+    rng = np.random.default_rng(case["seed"])
+    m, s, eps = case["m"], case["scale"], case["eps"]
+    sym = lambda A: 0.5 * (A + A.T)
+    if case["kind"] == "symmetric":
+        G = sym(rng.normal(size=(m, m))) * s
+        return G, G + sym(rng.normal(size=(m, m))) * s * eps
+    if case["kind"] == "psd_gram":
+        B = rng.normal(size=(m, 3 * m + 1))
+        B2 = B + eps * rng.normal(size=B.shape)
+        return s * B @ B.T / B.shape[1], s * B2 @ B2.T / B.shape[1]
+    if case["kind"] == "degenerate":
+        Q = _orth(rng, m, m)
+        lam = np.repeat(rng.uniform(0, 1, size=max(1, m // 3)), 3)[:m]
+        if lam.size < m:
+            lam = np.r_[lam, np.zeros(m - lam.size)]
+        G = s * (Q * lam) @ Q.T
+        return G, G + sym(rng.normal(size=(m, m))) * s * eps
+    E = _emb()
+    D, n = int(rng.integers(1, 6)), int(rng.integers(4, 60))
+    dims = [D, 12, m]
+    Ws = [rng.normal(size=(b, a)) / math.sqrt(a) for a, b in zip(dims[:-1], dims[1:])]
+    J = E.jacobians(_spec_mlp(Ws, [rng.normal(size=b) for b in dims[1:]], ("relu", 0.0)),
+                    rng.normal(size=(n, D)))
+    sub = rng.choice(n, size=max(1, n // 2), replace=False)
+    return s * E.gram_matrix(J), s * E.gram_matrix(J[sub])
+
+
+@claim("T4.b.weyl", kind="P", paper="thm:t4 (b) proof (Weyl)",
+       statement="max_i |λ_i(Ĝ)−λ_i(G)| ≤ ‖Ĝ−G‖_F",
+       code=("topogates.embedding.sorted_eigenvalues",))
+def t4b_weyl(ctx, *, eigvals_fn=None):
+    """Both spectra sorted descending by the implementation under check; the proof's
+    chain max|Δλ| ≤ ‖Ĝ−G‖_op ≤ ‖Ĝ−G‖_F is checked link by link (op norm by SVD)."""
+    E = _emb() if eigvals_fn is None else None
+    eigvals_fn = eigvals_fn or E.sorted_eigenvalues
+    worst = {"ratio": 0.0}
+
+    def prop(case):
+        G, Gh = weyl_pair(case)
+        dl = float(np.max(np.abs(np.asarray(eigvals_fn(Gh)) - np.asarray(eigvals_fn(G)))))
+        op = float(np.linalg.norm(Gh - G, 2))
+        fro = float(np.linalg.norm(Gh - G, "fro"))
+        slack = 64 * np.finfo(float).eps * case["m"] * (np.linalg.norm(G, 2) + np.linalg.norm(Gh, 2))
+        ok = dl <= op + slack and op <= fro * (1 + TOL) + slack
+        if fro > 0:
+            worst["ratio"] = max(worst["ratio"], dl / fro)
+        return ok, {"max|Δλ|": dl, "‖Ĝ−G‖_op": op, "‖Ĝ−G‖_F": fro, "kind": case["kind"], "m": case["m"]}
+    out = run_property(weyl_cases(), prop, ctx=ctx, tag="T4.b.weyl")
+    return Evidence(passed=out.passed,
+                    measured={"max over draws of max|Δλ| / ‖Ĝ−G‖_F": round(worst["ratio"], 6)}
+                    if out.passed else out.message,
+                    tried=f"{out.n_examples} matrix pairs ({', '.join(WEYL_KINDS)})" if out.passed else out.tried,
+                    counterexample=out.counterexample, details={"message": out.message})
+
+
+# =========================================================================== T4.b.recovery
+@dataclass(frozen=True)
+class Sweep:
+    """One-at-a-time sweep around a base configuration (sizes, training seeds, lengths)."""
+    source: str
+    n_traj: int
+    sizes: tuple          # carrier sizes P (max_nodes)
+    seeds: tuple          # training seeds (initialisation and split)
+    lengths: tuple        # max_steps (early stopping on)
+    base_size: int
+    traj_seed: int
+
+    def configs(self):
+        """[(axis, P, seed, max_steps)]: the base, then each axis varied alone."""
+        L0 = self.lengths[0]
+        out = [("base", self.base_size, self.seeds[0], L0)]
+        out += [("size", P, self.seeds[0], L0) for P in self.sizes if P != self.base_size]
+        out += [("seed", self.base_size, s, L0) for s in self.seeds[1:]]
+        out += [("length", self.base_size, self.seeds[0], L) for L in self.lengths[1:]]
+        return out
+
+
+REGISTRY_TRAJ_SEED = 20260905
+
+
+def live_traj_seed(ctx) -> int:
+    """Trajectory seed of the live checks: the registry's at --seed 0 (so the quick
+    sweep is a subset of the frozen one and reuses its cached checkpoints)."""
+    return REGISTRY_TRAJ_SEED + int(ctx.seed)
+
+
+def sweeps_for(traj_seed: int, quick: bool):
+    """Both state spaces (D = 4 and the D = 29 gait lift), 140 trajectories each.
+    full:  sizes 1000/2000/4000/8000, training seeds 0/1/2, lengths L/2L (base 4000);
+    quick: sizes 1000/4000, seeds 0/1, length L — a subset of the full configurations."""
+    L = _emb().EmbeddingConfig().max_steps
+    if quick:
+        sizes, seeds, lengths = (1000, 4000), (0, 1), (L,)
+    else:
+        sizes, seeds, lengths = (1000, 2000, 4000, 8000), (0, 1, 2), (L, 2 * L)
+    out = []
+    for src in (CARRIER_SOURCE, "two_rooms_gait29"):
+        if src == "pointmaze":   # HOOK (PointMaze): its D⁺ size and data seed (= the run's --seed)
+            n, ts = POINTMAZE_N, traj_seed - REGISTRY_TRAJ_SEED
+        else:
+            n, ts = 140, traj_seed
+        out.append(Sweep(src, n, sizes, seeds, lengths, 4000, ts))
+    return out
+
+
+def run_sweep(ctx, sw: Sweep, *, train_fn=None, analyse_fn=None, timings: bool = True):
+    """Train and analyse every configuration of a sweep; rows in sweep order. ``timings``
+    adds the training wall time (of the original run when loaded from the cache) —
+    left out of the registry, whose bytes must not depend on the machine's load."""
+    E = _emb()
+    train_fn = train_fn or train
+    analyse_fn = analyse_fn or analyse
+    rows = []
+    for axis, P, seed, L in sw.configs():
+        spec = CarrierSpec(sw.source, sw.n_traj, P, sw.traj_seed)
+        c = make_carrier(spec, ctx)
+        cfg = replace(E.EmbeddingConfig(), seed=int(seed), max_steps=int(L))
+        emb = train_fn(ctx, c, cfg)
+        rep = emb.report
+        a = dict(analyse_fn(emb.model, c, boot_seed=int(seed)))
+        a.pop("P", None)
+        rows.append(dict(axis=axis, P=int(c.n_nodes), seed=int(seed), max_steps=int(L), traj_seed=int(sw.traj_seed),
+                         training=dict(steps=rep.steps, best_step=rep.best_step,
+                                       stopped_early=rep.stopped_early, train=rep.train, val=rep.val,
+                                       n_val_trajectories=rep.n_val_trajectories,
+                                       **({"seconds": round(rep.seconds, 2), "from_cache": rep.from_cache}
+                                          if timings else {})),
+                         fit=fit_quality(c, emb), **a))
+        ctx.log(f"T4 sweep {sw.source} {axis} P={c.n_nodes} seed={seed} steps={L}: "
+                f"m̂_eff {rows[-1]['m_eff']} d_ψ={a['d_psi']}")
+    return rows
+
+
+def stability(rows) -> dict:
+    E = _emb()
+    out = {}
+    for e in E.ESTIMATORS:
+        vals = [r["m_eff"][e] for r in rows]
+        out[e] = {"values": vals, "distinct": sorted(set(vals)), "stable": len(set(vals)) == 1}
+    return out
+
+
+MP_ESTIMATORS = ("isotropic", "bulk")
+
+RECOVERY_NOTE = (
+    "thm:t4 (b) promises m̂_eff = d_ψ only for a threshold inside the window "
+    "(ε_P, λ_min⁺ − ε_P), ε_P estimated by the noise floor ε̂. Where d_ψ = m (a ReLU ψθ whose "
+    "Jacobian images rotate across linear regions and span ℝ^m) and λ_m < 2ε̂, the window is "
+    "empty and the theorem does not cover the MP counts; what they count then depends on the "
+    "σ² estimator (the noise segment is not MP-shaped, open:t4 (ii)). See 'd_ψ' and 'window "
+    "nonempty' per state space.")
+
+RECOVERY_EXPLANATION = (
+    "On the project's {source} carriers m̂_eff under the Marchenko–Pastur edge ({estimator} σ²) "
+    "is not stable across sample sizes, training seeds and lengths: λ̂_{k} sits at the edge and "
+    "is counted on some configurations of the fixed, seeded sweep and not on others (the "
+    "counterexample gives both spectra, λ₊ and the input dimensions u_{k} draws on). thm:t4 (b) "
+    "does not protect the count: d_ψ = {d_psi} of m = {m} on these ψθ and the spectral window "
+    "(ε_P, λ_min⁺ − ε_P) is {window}.")
+
+
+@claim("T4.b.recovery", kind="E", paper="thm:t4 (b), def:jac, rem:t4-empirical, open:t4",
+       statement="on the trained ψθ: m̂_eff = #{λ̂_i > λ_+} (Marchenko–Pastur edge) is stable across sample sizes, seeds and training length",
+       code=("topogates.embedding.train_embedding", "topogates.embedding.m_eff_estimates"),
+       registry="jacobian_spectrum", depends=("T4.a.rank", "T4.b.weyl", "T4.second_moment"))
+def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
+    r"""Verdict rule, fixed before any run: for each MP-edge estimator (isotropic null
+    σ² = tr Ĝ/m; bulk re-estimation), m̂_eff must take one value over the whole sweep
+    (sizes × training seeds × lengths, one axis at a time). All MP estimators stable →
+    PASS; one unstable → REFUTED, the counterexample being two configurations of the
+    fixed, seeded sweep (recomputed every run). The largest-gap and noise-floor
+    estimators are reported, not judged. Precondition (asm:iso, "approximately minimizes
+    the loss"): every ψθ fits the radial term (held-out R² ≥ 0.99), else FAIL (our bug);
+    the held-out RMS relative edge-length error is reported (approximate isometry only:
+    0.1–0.33 here).
+    """
+    ctx.require("torch")
+    sweeps = sweeps if sweeps is not None else _live_sweeps(ctx)
+    per, stab, bad_fit = {}, {}, []
+    for sw in sweeps:
+        rows = run_sweep(ctx, sw, train_fn=train_fn, analyse_fn=analyse_fn)
+        per[sw.source] = rows
+        stab[sw.source] = stability(rows)
+        bad_fit += [dict(source=sw.source, axis=r["axis"], P=r["P"], seed=r["seed"], fit=r["fit"])
+                    for r in rows if not r["fit"]["radial_R2"] >= FIT_R2]
+    frozen = _frozen_summary(ctx, per)
+    base = {src: rows[0] for src, rows in per.items()}
+    measured = {src: {"m̂_eff by estimator (base)": b["m_eff"],
+                      "values over sweep": {e: s["distinct"] for e, s in stab[src].items()},
+                      "d_ψ": sorted({r["d_psi"] for r in per[src]}),
+                      "window nonempty": f"{sum(r['window']['nonempty'] for r in per[src])}/{len(per[src])}"}
+                for src, b in base.items()}
+    details = {"sweeps": [asdict(s) for s in sweeps], "rows": per, "stability": stab, "frozen_registry": frozen,
+               "note": RECOVERY_NOTE,
+               "paper": "m_eff = 3 on AntMaze (4 on task 3), '2 base-space + 1–2 residual fiber directions' "
+                        "(open:t4 (i)); a different state space: compare the structure (which input "
+                        "dimensions the leading eigenvectors draw on, group_shares per row), not the number"}
+    n_cfg = sum(len(r) for r in per.values())
+    tried = f"{n_cfg} trained ψθ ({', '.join(f'{s.source}: {len(s.configs())}' for s in sweeps)}), 4 λ₊ estimators each"
+    if bad_fit:
+        return Evidence(passed=False, measured={"precondition asm:iso violated": bad_fit[:4]},
+                        tried=tried, counterexample=bad_fit[0], details=details,
+                        explanation="a ψθ did not fit eq:loss-app's radial term on held-out data: not the paper's setting")
+    unstable = [(src, e) for src in stab for e in MP_ESTIMATORS if not stab[src][e]["stable"]]
+    if not unstable:
+        return Evidence(passed=True, measured=measured, tried=tried, details=details)
+    src, e = unstable[0]
+    rows = per[src]
+    j = next(i for i, r in enumerate(rows) if r["m_eff"][e] != rows[0]["m_eff"][e])
+    k_edge = min(rows[0]["m_eff"][e], rows[j]["m_eff"][e]) + 1     # the eigenvalue that crosses the edge
+    pick = lambda r: {**{k: r[k] for k in ("axis", "P", "seed", "max_steps")},
+                      "m_eff": r["m_eff"][e], "lambda_plus": r["estimators"][e]["lambda_plus"],
+                      "eigenvalues[:6]": [round(x, 6) for x in r["eigenvalues"][:6]],
+                      f"input shares of u{k_edge}": r["group_shares"].get(f"u{k_edge}"),
+                      "d_psi": r["d_psi"], "window": r["window"]}
+    cex = {"source": src, "estimator": e, "sweep": asdict(next(s for s in sweeps if s.source == src)),
+           "a": pick(rows[0]), "b": pick(rows[j]),
+           "all unstable": [f"{s_}:{e_}" for s_, e_ in unstable]}
+    return Evidence(passed=False, refuted=True, measured=measured, tried=tried, counterexample=cex,
+                    explanation=RECOVERY_EXPLANATION.format(
+                        source=src, estimator=e, k=k_edge, m=rows[0]["m"],
+                        d_psi=" / ".join(str(d) for d in sorted({rows[0]["d_psi"], rows[j]["d_psi"]})),
+                        window="nonempty" if rows[0]["window"]["nonempty"] and rows[j]["window"]["nonempty"]
+                        else "empty on at least one of them"),
+                    details=details)
+
+
+def _frozen_summary(ctx, live=None) -> dict:
+    """The frozen full-size sweep (registry jacobian_spectrum), re-checked for internal
+    consistency (every stored m̂_eff equals #{stored λ̂ > stored λ₊}), and compared with
+    the live rows of the same configuration where there are any (same m̂_eff under every
+    estimator; informational: float32 training can differ across CPUs)."""
+    doc = read_registry("jacobian_spectrum", registry_dir=ctx.registry_dir)
+    out = {}
+    for src, d in doc.values["carriers"].items():
+        ok = all(r["m_eff"][e] == int(np.sum(np.asarray(r["eigenvalues"]) > r["estimators"][e]["lambda_plus"]))
+                 for r in d["rows"] for e in ("isotropic", "bulk", "noise_floor"))
+        same = None
+        if live and src in live and d["sweep"]["traj_seed"] == live[src][0].get("traj_seed", None):
+            frozen_by = {(r["P"], r["seed"], r["max_steps"]): r["m_eff"] for r in d["rows"]}
+            hits = [frozen_by.get((r["P"], r["seed"], r["max_steps"])) == r["m_eff"]
+                    for r in live[src] if (r["P"], r["seed"], r["max_steps"]) in frozen_by]
+            same = f"{sum(hits)}/{len(hits)} live configurations reproduce the frozen m̂_eff" if hits else None
+        out[src] = {"base m̂_eff": d["rows"][0]["m_eff"], "stable": {e: v["stable"] for e, v in d["stability"].items()},
+                    "values": {e: v["distinct"] for e, v in d["stability"].items()},
+                    "d_ψ": d["rows"][0]["d_psi"], "consistent": ok, "live vs frozen": same}
+    if not all(v["consistent"] for v in out.values()):
+        from theorems.store import RegistryError
+        raise RegistryError(doc.path, "$.values.carriers", "stored m_eff != #{eigenvalues > lambda_plus}")
+    return out
+
+
+# =========================================================================== T4.second_moment
+@dataclass(frozen=True)
+class MomentDesign:
+    """The sampling designs of the second-moment experiment."""
+    n_bank: int           # trajectories in the bank (its states are the population ρ)
+    n_trajs: tuple        # rollout design: trajectories drawn from the bank per replicate
+    sizes: tuple          # P: states subsampled uniformly from the drawn trajectories
+    reps: int             # replicates per design point
+    n_pairs_pts: int      # points used for the correlation–distance curve
+    n_bins: int           # distance bins of the curve
+    n_anchor: int = 400   # anchors of the S̄ estimate (all points when P ≤ n_anchor)
+
+
+QUICK_MOMENT = MomentDesign(n_bank=200, n_trajs=(6, 24, 96), sizes=(100, 400, 1600), reps=16,
+                            n_pairs_pts=2000, n_bins=40)
+FULL_MOMENT = MomentDesign(n_bank=400, n_trajs=(6, 24, 96), sizes=(100, 400, 1600, 3200), reps=32,
+                           n_pairs_pts=3000, n_bins=40)
+
+
+def correlation_decay(XX, S, w, n_bins, rng, n_pts):
+    """rem:t4-empirical (a): binned mean cosine similarity, as a function of
+    d_η(x_i, x_j) = ‖η̃ ⊙ (s_i − s_j)‖, of the raw J_iJ_iᵀ and of the centred
+    fluctuation X_i = J_iJ_iᵀ − G. Returns bin edges, both curves, pair counts, and
+
+    d*_0   = left edge of the first bin whose mean centred cosine is ≤ 0
+             ("turning to zero"), the decay length used for α below;
+    d*_1/e = left edge of the first bin below 1/e of the first bin's centred cosine.
+    """
+    idx = rng.choice(len(S), size=min(n_pts, len(S)), replace=False)
+    Y = S[idx] * w
+    Xc = (XX[idx] - XX.mean(0)).reshape(len(idx), -1)
+    Xr = XX[idx].reshape(len(idx), -1)
+    nc = Xc / np.maximum(np.linalg.norm(Xc, axis=1, keepdims=True), 1e-300)
+    nr = Xr / np.maximum(np.linalg.norm(Xr, axis=1, keepdims=True), 1e-300)
+    from scipy.spatial.distance import pdist
+    iu = np.triu_indices(len(idx), 1)
+    d = pdist(Y)                                   # same (i < j) order as triu_indices
+    cc, cr = (nc @ nc.T)[iu], (nr @ nr.T)[iu]
+    edges = np.linspace(0.0, float(np.quantile(d, 0.9)), n_bins + 1)
+    b = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, n_bins - 1)
+    keep = d <= edges[-1]
+    cnt = np.bincount(b[keep], minlength=n_bins)
+    mc = np.bincount(b[keep], weights=cc[keep], minlength=n_bins) / np.maximum(cnt, 1)
+    mr = np.bincount(b[keep], weights=cr[keep], minlength=n_bins) / np.maximum(cnt, 1)
+    first = int(np.argmax(cnt > 0))
+    zero = next((i for i in range(first, n_bins) if cnt[i] > 0 and mc[i] <= 0), n_bins - 1)
+    efold = next((i for i in range(first, n_bins) if cnt[i] > 0 and mc[i] <= mc[first] / math.e), zero)
+    return dict(edges=edges, centred=mc, raw=mr, counts=cnt, d_star_0=float(edges[zero]),
+                d_star_1e=float(edges[efold]))
+
+
+def s_bar(Y, alpha_edges, alpha_vals, d_max, *, n_anchor: int | None = None, rng=None):
+    """S̄ of eq:peff: (1/P) Σ_i (1 + Σ_{j≠i} α(d_η(x_i, x_j))), α piecewise constant on the
+    bins ``alpha_edges`` and 0 beyond ``d_max``. With ``n_anchor`` < P the outer mean runs
+    over that many anchors i drawn without replacement by ``rng`` (an unbiased estimate)."""
+    from scipy.spatial import cKDTree
+    P = len(Y)
+    if d_max <= 0 or P < 2:
+        return 1.0
+    idx = np.arange(P) if n_anchor is None or n_anchor >= P else rng.choice(P, size=n_anchor, replace=False)
+    sdm = cKDTree(Y[idx]).sparse_distance_matrix(cKDTree(Y), d_max, output_type="coo_matrix")
+    off = idx[sdm.row] != sdm.col                           # drop the i = j pairs
+    d = sdm.data[off]
+    b = np.clip(np.searchsorted(alpha_edges, d, side="right") - 1, 0, len(alpha_vals) - 1)
+    return 1.0 + float(alpha_vals[b].sum()) / idx.size
+
+
+def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_seed: int,
+                             source: str = CARRIER_SOURCE, gram_fn=None):
+    """Population G from a bank of trajectories; Ĝ from rollout designs (n_traj
+    trajectories drawn from the bank, P states subsampled uniformly — the paper's
+    design) and from i.i.d. draws of bank states; MSE = mean ‖Ĝ − G‖²_F; P_eff = P/S̄
+    with α the measured centred correlation (clipped to [0, 1]) and, for comparison,
+    the step α = 1[d ≤ d*_0]."""
+    E = _emb()
+    gram_fn = gram_fn or (lambda XXs: XXs.mean(0))
+    spec = CarrierSpec(source, design.n_bank, 10**9, traj_seed)
+    trajs = trajectories(spec, ctx)
+    S = np.concatenate(trajs)
+    tid = np.repeat(np.arange(len(trajs)), [len(t) for t in trajs])
+    J = E.jacobians(model, S)
+    XX = np.einsum("pad,pbd->pab", J, J, optimize=True)
+    G = XX.mean(0)
+    EX2 = float(np.mean(np.sum((XX - G) ** 2, axis=(1, 2))))
+    rng = np.random.default_rng(traj_seed + 17)
+    dec = correlation_decay(XX, S, weights, design.n_bins, rng, design.n_pairs_pts)
+    a_meas = np.clip(dec["centred"], 0.0, 1.0)
+    a_step = (dec["edges"][:-1] < dec["d_star_0"]).astype(float)
+    pos = np.flatnonzero(a_meas > 0)
+    dmax = float(dec["edges"][pos[-1] + 1]) if pos.size else 0.0      # α_meas = 0 beyond
+    m = J.shape[1]
+    M = E.jacobian_bound(model)
+    C = 16 * m ** 3 * M ** 4
+    by_traj = [np.flatnonzero(tid == t) for t in range(len(trajs))]
+    rows = []
+    for nt in design.n_trajs:
+        for P in design.sizes:
+            err, sb, sbs, rnn = [], [], [], []
+            for _ in range(design.reps):
+                ts = rng.choice(len(trajs), size=nt, replace=False)
+                pool = np.concatenate([by_traj[t] for t in ts])
+                if P > 0.9 * pool.size:
+                    break
+                sel = rng.choice(pool, size=P, replace=False)
+                err.append(float(np.sum((gram_fn(XX[sel]) - G) ** 2)))
+                Y = S[sel] * weights
+                sb.append(s_bar(Y, dec["edges"], a_meas, dmax, n_anchor=design.n_anchor, rng=rng))
+                sbs.append(s_bar(Y, dec["edges"], a_step, dec["d_star_0"], n_anchor=design.n_anchor, rng=rng))
+                from scipy.spatial import cKDTree
+                rnn.append(float(np.median(cKDTree(Y).query(Y, k=2)[0][:, 1])))
+            if len(err) < design.reps:
+                continue
+            mse, Sb = float(np.mean(err)), float(np.mean(sb))
+            rows.append(dict(design="rollout", n_traj=int(nt), P=int(P), mse=mse, S_bar=Sb,
+                             P_eff=P / Sb, S_bar_step=float(np.mean(sbs)), r_NN=float(np.median(rnn)),
+                             design_effect=mse * P / EX2, bound=C * Sb / P))
+    for P in design.sizes:
+        err, sb = [], []
+        for _ in range(design.reps):
+            sel = rng.integers(0, len(S), size=P)
+            err.append(float(np.sum((gram_fn(XX[sel]) - G) ** 2)))
+            sb.append(s_bar(S[sel] * weights, dec["edges"], a_meas, dmax, n_anchor=design.n_anchor, rng=rng))
+        mse, Sb = float(np.mean(err)), float(np.mean(sb))
+        rows.append(dict(design="iid", n_traj=None, P=int(P), mse=mse, S_bar=Sb, P_eff=P / Sb,
+                         design_effect=mse * P / EX2, bound=C * Sb / P))
+    return dict(rows=rows, decay={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dec.items()},
+                E_X2=EX2, M=M, C=C, m=m, population_states=int(len(S)),
+                data_sha256=arrays_sha256({"states": S}))
+
+
+def _slope(x, y):
+    x, y = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
+    return float(np.polyfit(x, y, 1)[0]) if len(x) >= 2 and np.ptp(x) > 0 else float("nan")
+
+
+def second_moment_summary(res) -> dict:
+    ro = [r for r in res["rows"] if r["design"] == "rollout"]
+    iid = [r for r in res["rows"] if r["design"] == "iid"]
+    dec = res["decay"]
+    far = [c for c, e in zip(dec["raw"], dec["edges"][:-1]) if e >= 2 * dec["d_star_0"]]
+    rnn = float(np.median([r["r_NN"] for r in ro])) if ro else float("nan")
+    return {
+        "d*_0": round(dec["d_star_0"], 4), "d*_1/e": round(dec["d_star_1e"], 4),
+        "r_NN (median over rollout samples)": round(rnn, 4),
+        "raw cosine beyond 2 d* (mean)": round(float(np.mean(far)), 4) if far else None,
+        "slope log MSE ~ log P_eff (rollout)": round(_slope([r["P_eff"] for r in ro], [r["mse"] for r in ro]), 3),
+        "slope log MSE ~ log P (rollout)": round(_slope([r["P"] for r in ro], [r["mse"] for r in ro]), 3),
+        "slope log MSE ~ log P (iid)": round(_slope([r["P"] for r in iid], [r["mse"] for r in iid]), 3),
+        "design effect MSE·P/E‖X‖² (rollout) range": [round(min(r["design_effect"] for r in ro), 3),
+                                                      round(max(r["design_effect"] for r in ro), 3)] if ro else None,
+        "S̄ (rollout) range": [round(min(r["S_bar"] for r in ro), 3), round(max(r["S_bar"] for r in ro), 3)] if ro else None,
+        "design effect (iid) range": [round(min(r["design_effect"] for r in iid), 3),
+                                      round(max(r["design_effect"] for r in iid), 3)],
+        "S̄ (iid) range": [round(min(r["S_bar"] for r in iid), 3), round(max(r["S_bar"] for r in iid), 3)],
+        "bound slack min (bound/MSE)": float(f"{min(r['bound'] / r['mse'] for r in res['rows']):.3g}"),
+    }
+
+
+SLOPE_RANGE = (-1.5, -0.5)
+
+SECOND_MOMENT_EXPLANATION = (
+    "eq:peff sums α(d_η(x_i, x_j)) over all pairs, so S̄ counts every spatially close pair "
+    "whether or not the two frames are dependent: on a fixed support S̄ − 1 ≈ (P − 1)·ā "
+    "(ā the mean of α over pairs) and P_eff = P/S̄ saturates below 1/ā — eq:sbar says the same, "
+    "P(r_NN/d*)^d with r_NN ∝ P^(−1/d) — while the measured E‖Ĝ−G‖²_F keeps falling like "
+    "1/P (design effect ≈ 1). The bound eq:t4-second holds, but it does not vanish as P grows, "
+    "and the error does not scale like 1/P_eff.")
+
+
+def _saturation(res):
+    """The refutation's certificate on the rollout design with the most trajectories:
+    from the smallest to the largest P, P_eff grows by ≤ 2× while MSE falls by ≥ 4×."""
+    ro = [r for r in res["rows"] if r["design"] == "rollout"]
+    if not ro:
+        return None
+    nt = max(r["n_traj"] for r in ro)
+    row = sorted((r for r in ro if r["n_traj"] == nt), key=lambda r: r["P"])
+    if len(row) < 2:
+        return None
+    a, b = row[0], row[-1]
+    peff_ratio, mse_ratio = b["P_eff"] / a["P_eff"], a["mse"] / b["mse"]
+    pick = lambda r: {k: r[k] for k in ("n_traj", "P", "mse", "S_bar", "P_eff", "design_effect")}
+    return dict(a=pick(a), b=pick(b), P_ratio=b["P"] / a["P"], P_eff_ratio=peff_ratio, mse_ratio=mse_ratio,
+                confirmed=bool(peff_ratio <= 2.0 and mse_ratio >= 4.0),
+                P_eff_ceiling_1_over_abar=float((b["P"] - 1) / (b["S_bar"] - 1)) if b["S_bar"] > 1 else None)
+
+
+def moment_seed(ctx) -> int:
+    """Seed of the second-moment bank (independent of the carriers' trajectories; for
+    "pointmaze" a D⁺ data seed next to the carriers' one, generated once by MuJoCo)."""
+    return int(ctx.seed) + 1 if CARRIER_SOURCE == "pointmaze" else live_traj_seed(ctx) + 1000
+
+
+_MOMENT_MEMO: dict = {}
+
+
+def _moment_run(ctx, gram_fn, design, base_fn=None):
+    design = design or (QUICK_MOMENT if ctx.quick else FULL_MOMENT)
+    key = (ctx.seed, ctx.mode, str(ctx.cache_dir), design, base_fn)
+    if gram_fn is None and key in _MOMENT_MEMO:       # the literal and corrected claims share one run
+        return _MOMENT_MEMO[key]
+    spec, c, emb = (base_fn or _base_trained)(ctx)
+    res = second_moment_experiment(ctx, emb.model, c.weights, design,
+                                   traj_seed=moment_seed(ctx),
+                                   source=spec.source, gram_fn=gram_fn)
+    summ = second_moment_summary(res)
+    tried = (f"{sum(1 for r in res['rows'] if r['design'] == 'rollout')} rollout + "
+             f"{sum(1 for r in res['rows'] if r['design'] == 'iid')} iid design points × {design.reps} "
+             f"replicates; population {res['population_states']} states")
+    details = {"summary": summ, "experiment": res, "design": asdict(design), "carrier": asdict(spec),
+               "paper": "d* ≈ 1.65 (d_η units), r_NN ≈ 0.37, P_eff ~ 1e2–1e3 on AntMaze (25k points): "
+                        "a different state space; compare the structure (short-range centred "
+                        "correlation, long-range raw baseline), not the numbers"}
+    out = (res, summ, tried, details)
+    if gram_fn is None:
+        _MOMENT_MEMO.clear()
+        _MOMENT_MEMO[key] = out
+    return out
+
+
+@claim("T4.second_moment", kind="E", paper="thm:t4-second (eq:t4-second), asm:mix (eq:peff, eq:sbar), rem:t4-empirical",
+       statement="E‖Ĝ−G‖²_F ≤ 16 m³M⁴/P_eff and scales like 1/P_eff (covariance-decay length d* measured as in rem:t4-empirical)",
+       code=("topogates.embedding.jacobians", "topogates.embedding.gram_matrix"),
+       depends=("T4.lem.jac_bound",))
+def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
+    """Verdict rule. Fixed before any run: the bound 16 m³M⁴ S̄/P must hold at every
+    design point (M from the checkpoint norms, S̄ of eq:peff with α the measured centred
+    correlation, clipped to [0, 1]) — else FAIL; PASS needs the log–log slope of MSE
+    against P_eff on the paper's rollout design in [−1.5, −0.5] (the 1/P_eff rate to
+    ±0.5). Added after the first run showed P_eff saturating: a failed slope is REFUTED
+    when the saturation certificate holds (from the smallest to the largest P of the
+    design row with most trajectories, P_eff grows ≤ 2× while MSE falls ≥ 4×; recomputed
+    every run on the fixed, seeded design), FAIL otherwise. The i.i.d. design is a
+    diagnostic of what eq:peff's spatial α measures."""
+    ctx.require("torch")
+    res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn)
+    bound_ok = all(r["mse"] <= r["bound"] for r in res["rows"])
+    slope = summ["slope log MSE ~ log P_eff (rollout)"]
+    slope_ok = SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1]
+    sat = _saturation(res)
+    details["saturation"] = sat
+    measured = {**{k: summ[k] for k in ("d*_0", "r_NN (median over rollout samples)",
+                                        "slope log MSE ~ log P_eff (rollout)",
+                                        "slope log MSE ~ log P (rollout)", "bound slack min (bound/MSE)")},
+                "bound holds": bound_ok}
+    if sat is not None:
+        measured["P_eff ceiling 1/ā"] = round(sat["P_eff_ceiling_1_over_abar"] or float("nan"), 3)
+    if not bound_ok:
+        bad = next(r for r in res["rows"] if r["mse"] > r["bound"])
+        return Evidence(passed=False, measured=measured, tried=tried, counterexample=bad, details=details,
+                        explanation="eq:t4-second's bound failed at a design point (suspect our M or S̄)")
+    if slope_ok:
+        return Evidence(passed=True, measured=measured, tried=tried, details=details)
+    if sat is not None and sat["confirmed"]:
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried, counterexample=sat,
+                        explanation=SECOND_MOMENT_EXPLANATION, details=details)
+    return Evidence(passed=False, measured=measured, tried=tried,
+                    counterexample={"slope": slope, "range": SLOPE_RANGE, "saturation": sat}, details=details,
+                    explanation="the error does not scale like 1/P_eff and the saturation certificate does not hold")
+
+
+@claim("T4.second_moment.corrected", kind="E", paper="thm:t4-second (proof), asm:mix, rem:t4-empirical (b)",
+       statement="E‖Ĝ−G‖²_F = E‖X‖²_F·DE/P with a bounded design effect DE on the rollout design: the error scales like 1/P",
+       code=("topogates.embedding.jacobians", "topogates.embedding.gram_matrix"),
+       depends=("T4.second_moment",))
+def second_moment_corrected(ctx, *, gram_fn=None, design=None, base_fn=None):
+    """The proof's own identity E‖Ĝ−G‖² = P⁻² Σ_ij E⟨X_i, X_j⟩ with the dependence read
+    from the sampling design (trajectories), not from spatial proximity. PASS iff the
+    pooled log–log slope of MSE against P on the rollout design lies in [−1.5, −0.5]
+    and the design effect DE = MSE·P/E‖X‖² stays ≤ 4 at every design point (rule fixed
+    before the run)."""
+    ctx.require("torch")
+    res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn)
+    ro = [r for r in res["rows"] if r["design"] == "rollout"]
+    slope = summ["slope log MSE ~ log P (rollout)"]
+    de_max = max(r["design_effect"] for r in ro)
+    ok = SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1] and de_max <= 4.0
+    measured = {"slope log MSE ~ log P (rollout)": slope, "design effect range": summ["design effect MSE·P/E‖X‖² (rollout) range"],
+                "slope log MSE ~ log P (iid)": summ["slope log MSE ~ log P (iid)"]}
+    return Evidence(passed=bool(ok), measured=measured, tried=tried, details=details,
+                    counterexample=None if ok else {"slope": slope, "max design effect": de_max})
+
+
+# =========================================================================== registry
+@registry_writer("jacobian_spectrum", description="T4: spectra, λ₊ per estimator, m̂_eff, training metadata, second moment")
+def write_jacobian_spectrum(ctx):
+    from theorems.claims import Context
+    fixed = Context(seed=0, mode="regenerate", quiet=ctx.quiet, registry_dir=ctx.registry_dir,
+                    cache_dir=ctx.cache_dir)
+    carriers, hashes = {}, {}
+    sweeps = sweeps_for(REGISTRY_TRAJ_SEED, quick=False)
+    for sw in sweeps:
+        rows = run_sweep(fixed, sw, timings=False)
+        carriers[sw.source] = {"sweep": asdict(sw), "rows": rows, "stability": stability(rows)}
+        hashes[sw.source] = arrays_sha256({"states": np.concatenate(trajectories(
+            CarrierSpec(sw.source, sw.n_traj, 10**9, sw.traj_seed), fixed))})
+    E = _emb()
+    base, c, emb = _base_trained(fixed)
+    res = second_moment_experiment(fixed, emb.model, c.weights, FULL_MOMENT, traj_seed=moment_seed(fixed),
+                                   source=base.source)
+    hashes["second_moment_population"] = res.pop("data_sha256")
+    values = {"carriers": carriers,
+              "second_moment": {"carrier": asdict(base), "summary": second_moment_summary(res), **res}}
+    config = {"embedding": E.EmbeddingConfig().to_json(), "sweeps": [asdict(s) for s in sweeps],
+              "moment_design": asdict(FULL_MOMENT), "n_boot": N_BOOT, "carrier_source": CARRIER_SOURCE}
+    return RegistryPayload(values=values, config=config, seeds=[REGISTRY_TRAJ_SEED],
+                           data_sha256=hashes, tolerances={"**": {"atol": 1e-12, "rtol": 1e-6}})
