@@ -39,27 +39,32 @@ def brute_force_filter(coords, xy, a, b, k, ratio):
     return (mid <= ratio) & np.all(rxy <= ratio, axis=1)
 
 
+def _sorted_devs(lifetimes):
+    """(sorted values, x_i − y_i on the normalised curve) or (sorted, τ) for the cases
+    the rule fixes without a knee (n = 1: the value; n = 2: the larger; flat: +inf)."""
+    s = sorted(float(v) for v in lifetimes)
+    n = len(s)
+    if n <= 2:
+        return s, s[-1]
+    lo, hi = s[0], s[-1]
+    if hi == lo:
+        return s, float("inf")
+    return s, [i / (n - 1) - (v - lo) / (hi - lo) for i, v in enumerate(s)]
+
+
 def kneedle_plain(lifetimes):
     """The elbow rule of ``topogates.persistence.kneedle`` written out with plain Python
     floats and loops (second implementation for confirming pinned counterexamples):
     knee = argmax |x_i − y_i| on the ascending normalised curve (first on ties); τ is the
     point after the knee if the knee is below the chord, the knee itself if above."""
-    s = sorted(float(v) for v in lifetimes)
-    n = len(s)
-    if n == 1:
-        return s[0]
-    if n == 2:
-        return s[1]
-    lo, hi = s[0], s[-1]
-    if hi == lo:
-        return float("inf")
-    devs = [i / (n - 1) - (v - lo) / (hi - lo) for i, v in enumerate(s)]
+    s, devs = _sorted_devs(lifetimes)
+    if not isinstance(devs, list):
+        return devs
     best = max(abs(d) for d in devs)
-    bi = next(i for i, d in enumerate(devs) if abs(d) >= best - 1e-12)
     if best <= 1e-12:
         return float("inf")
-    d = bi / (n - 1) - (s[bi] - lo) / (hi - lo)
-    return s[bi + 1] if d > 0 else s[bi]
+    bi = next(i for i, d in enumerate(devs) if abs(d) >= best - 1e-12)
+    return s[bi + 1] if devs[bi] > 0 else s[bi]
 
 
 def kneedle_convex_plain(lifetimes):
@@ -67,16 +72,9 @@ def kneedle_convex_plain(lifetimes):
     farthest *below* the chord, τ its successor; no point below the chord → +inf.
     Used so that a pinned counterexample to lem:elbow / rem:elbow-robust refutes the
     paper's rule under either reading, not just under our two-sided choice."""
-    s = sorted(float(v) for v in lifetimes)
-    n = len(s)
-    if n == 1:
-        return s[0]
-    if n == 2:
-        return s[1]
-    lo, hi = s[0], s[-1]
-    if hi == lo:
-        return float("inf")
-    devs = [i / (n - 1) - (v - lo) / (hi - lo) for i, v in enumerate(s)]
+    s, devs = _sorted_devs(lifetimes)
+    if not isinstance(devs, list):
+        return devs
     best = max(devs)
     if best <= 1e-12:
         return float("inf")

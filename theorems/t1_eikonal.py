@@ -29,6 +29,16 @@ def _evidence(out, measured, what="hypothesis examples", **kw):
                     details={"message": out.message}, **kw)
 
 
+def _radial_on_carrier(spec, radial):
+    """Build the spec's carrier and apply ``radial``; returns (carrier, r, parent, goal mask)."""
+    cfg, trajs = spec
+    c = build_carrier(trajs, k=cfg["k"], allow_disconnected=True)
+    r, parent = radial(c.graph, c.goal_nodes, allow_disconnected=True)
+    goal = np.zeros(c.n_nodes, bool)
+    goal[c.goal_nodes] = True
+    return c, r, parent, goal
+
+
 def carrier_graph(trajs, k):
     """Default graph builder for the T1 checks: the carrier's graph and goal nodes."""
     c = build_carrier(trajs, k=k, allow_disconnected=True)
@@ -139,9 +149,7 @@ def t1a_metric(ctx, *, build_graph=carrier_graph):
        code=("topogates.carrier.radial_coordinate",))
 def t1b_lipschitz(ctx, *, radial=radial_coordinate):
     def prop(spec):
-        cfg, trajs = spec
-        c = build_carrier(trajs, k=cfg["k"], allow_disconnected=True)
-        r, _ = radial(c.graph, c.goal_nodes, allow_disconnected=True)
+        c, r, _, _ = _radial_on_carrier(spec, radial)
         D = _all_pairs(c.graph)
         fin = np.isfinite(r)
         R = r[fin]
@@ -163,12 +171,8 @@ def t1b_lipschitz(ctx, *, radial=radial_coordinate):
        code=("topogates.carrier.radial_coordinate",))
 def t1c_characteristic(ctx, *, radial=radial_coordinate):
     def prop(spec):
-        cfg, trajs = spec
-        c = build_carrier(trajs, k=cfg["k"], allow_disconnected=True)
-        r, parent = radial(c.graph, c.goal_nodes, allow_disconnected=True)
+        c, r, parent, goal = _radial_on_carrier(spec, radial)
         D = _all_pairs(c.graph)
-        goal = np.zeros(c.n_nodes, bool)
-        goal[c.goal_nodes] = True
         worst = 0.0
         for v in range(c.n_nodes):
             if not np.isfinite(r[v]) or goal[v]:
@@ -195,11 +199,7 @@ def t1c_characteristic(ctx, *, radial=radial_coordinate):
        code=("topogates.carrier.radial_coordinate",))
 def cor_unique_min(ctx, *, radial=radial_coordinate):
     def prop(spec):
-        cfg, trajs = spec
-        c = build_carrier(trajs, k=cfg["k"], allow_disconnected=True)
-        r, _ = radial(c.graph, c.goal_nodes, allow_disconnected=True)
-        goal = np.zeros(c.n_nodes, bool)
-        goal[c.goal_nodes] = True
+        _, r, _, goal = _radial_on_carrier(spec, radial)
         ok = bool(np.all(r >= 0) and np.array_equal(r == 0, goal))
         return ok, {"zeros outside V_g": int(((r == 0) & ~goal).sum()),
                     "goal nodes with r>0": int(((r != 0) & goal).sum())}
