@@ -218,3 +218,25 @@ def test_bad_arguments():
         build_carrier(trajs, k=2, ratio=-1)
     with pytest.raises(ValueError, match="max_nodes"):
         build_carrier(trajs, k=2, max_nodes=1)
+
+
+def test_a_terminal_state_wins_the_quotient_merge():
+    """A trajectory ending exactly where another passes: the merged node is a goal node
+    (killed mutant C12 of audits/mutation.py survived without this test)."""
+    rng = np.random.default_rng(12)
+    a = _walk(rng, n_traj=4, T=15)
+    b = a[0][:8].copy()                      # ends at a[0][7], a non-terminal state of a[0]
+    c = build_carrier(a + [b], k=4)
+    assert c.filter_stats.merged_duplicates >= 1
+    hit = np.flatnonzero(np.all(np.isclose(c.states, a[0][7]), axis=1))
+    assert hit.size == 1 and hit[0] in set(c.goal_nodes.tolist())
+    assert c.radial[hit[0]] == 0
+
+
+def test_knn_radius_is_the_kth_nearest_other_node():
+    """Carrier.knn_radius = R_k of each node in d_η (brute force; mutant C16)."""
+    rng = np.random.default_rng(13)
+    c = build_carrier(_walk(rng, n_traj=5, T=12), k=5)
+    X = c.coords
+    d = np.sort(np.linalg.norm(X[:, None] - X[None], axis=2), axis=1)[:, 5]
+    np.testing.assert_allclose(c.knn_radius, d, rtol=1e-12)

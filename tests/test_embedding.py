@@ -280,3 +280,16 @@ def test_effective_space_plugs_into_discover_gates(carrier, trained):
     Z = effective_space(emb.model, carrier, m_eff=2)
     out = discover_gates(carrier, space=Z, bins=24)
     assert out.profile.shape == (24,) and out.config["space"] == "custom"
+
+
+def test_rectification_loss_default_lambda_is_one():
+    """def:embedding: radial + isometry terms in equal weight, λ = 1 (mutant E03)."""
+    import torch
+    from topogates.embedding import rectification_loss
+    g = torch.Generator().manual_seed(0)
+    psi = torch.randn(6, 3, generator=g, dtype=torch.float64)
+    r = torch.rand(6, generator=g, dtype=torch.float64)
+    u, v = torch.tensor([0, 1, 2]), torch.tensor([3, 4, 5])
+    w = torch.rand(3, generator=g, dtype=torch.float64)
+    total, lr, li = rectification_loss(psi, r, u, v, w)
+    assert torch.isclose(total, lr + li) and li > 0 and lr > 0

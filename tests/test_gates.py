@@ -98,3 +98,14 @@ def test_discovery_takes_no_map():
     for fn in (discover_gates, build_carrier):
         names = set(inspect.signature(fn).parameters)
         assert not names & {"maze_map", "walls", "map", "domain_map", "layout"}
+
+
+def test_domain_selects_the_filtered_curve():
+    """domain='log' filters log m̂_det itself, 'linear' filters exp(log m̂_det) (mutant G04)."""
+    dom = two_rooms()
+    c = build_carrier(dom.trajectories(np.random.default_rng(12), 60))
+    g_log = discover_gates(c, domain="log")
+    g_lin = discover_gates(c, domain="linear")
+    np.testing.assert_array_equal(g_log.curve, g_log.detrended)
+    np.testing.assert_allclose(g_lin.curve, np.exp(g_lin.detrended))
+    assert g_log.config["domain"] == "log" and g_lin.config["domain"] == "linear"

@@ -34,9 +34,10 @@ THEOREM_MODULES: tuple[str, ...] = (
     "theorems.t4_rank",
     "theorems.t5_cascade",
     "theorems.t6_wasserstein",
-    "audits.paper_arithmetic",
+    "theorems.paper_arithmetic",
     "theorems.t3_e1",
     "theorems.t3_h1",
+    "theorems.t3_gates",
 )
 
 _state: dict[str, Any] = {"loaded": None, "loading": False}

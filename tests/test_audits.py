@@ -1,0 +1,283 @@
+"""The audits: theorem-to-code map (and its CI gate), paper arithmetic, fault injection."""
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import theorems
+from audits import mutation as mu
+from audits import paper_arithmetic as pa
+from audits import theorem_map as tm
+from theorems.claims import ClaimRegistry, Context, DeclaredClaim, Evidence, Verdict, declared_claims, run_claim
+
+ROOT = Path(__file__).resolve().parents[1]
+CLAIMS = theorems.load_claims()
+A_CLAIMS = [c.id for c in CLAIMS if c.id.startswith("A.arith.")]
+
+
+@pytest.fixture
+def ctx(tmp_path):
+    return Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=tmp_path, quiet=True)
+
+
+def _fails(cid, ctx, **broken):
+    r = run_claim(CLAIMS[cid], ctx, **broken)
+    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
+    assert r.evidence.counterexample is not None or r.error
+    return r
+
+
+# =========================================================================== theorem map
+
+
+def test_ci_gate_no_dangling_code_and_every_registered_claim_has_a_negative_test():
+    """The CI gate: registered claims only (TODO rows never fail it)."""
+    static = tm.audit_static(CLAIMS, declared_claims())
+    gate = tm.gate_problems(static)
+    assert not gate, "\n".join(p["message"] for p in gate)
+
+
+def test_scanner_reads_the_existing_tests():
+    idx = tm.scan_tests(known=set(CLAIMS.ids()), registry=CLAIMS)
+    assert "tests/test_t1.py::test_eta_range_fails_on_signed_rectitude" in idx.negative("T1.eta.range")
+    assert "tests/test_claims.py::test_property_claim" in idx.positive("T1.eta.range")   # kind P
+    assert "tests/test_t2.py::test_consistency_and_label_fail_on_wall_blind_graph" in idx.negative("T2.label")
+    assert "tests/test_t2.py::test_soundness_refuted_and_fails_when_pin_stops_refuting" in \
+        idx.positive("T2.filter.soundness")                                            # REFUTED counts
+    # a test naming a claim without a verdict is neither positive nor negative
+    assert not any("test_claim_declaration" in n for n in idx.positive("T2.label") + idx.negative("T2.label"))
+
+
+def _toy_registry():
+    reg = ClaimRegistry()
+
+    @reg.claim("T9.toy.ok", kind="P", paper="toy", statement="ok", code=("theorems.claims.within",))
+    def ok(ctx):
+        return Evidence(passed=True, measured=1, tried="1")
+
+    @reg.claim("T9.toy.param", kind="P", paper="toy", statement="param", code=("theorems.claims.within",))
+    def param(ctx):
+        return Evidence(passed=True, measured=1, tried="1")
+
+    @reg.claim("T9.toy.untested", kind="P", paper="toy", statement="no negative test",
+               code=("theorems.claims.within",))
+    def untested(ctx):
+        return Evidence(passed=True, measured=1, tried="1")
+
+    @reg.claim("T9.toy.dangling", kind="P", paper="toy", statement="bad code path",
+               code=("topogates.no_such_module.nothing",))
+    def dangling(ctx):
+        return Evidence(passed=True, measured=1, tried="1")
+    return reg
+
+
+def test_gate_catches_a_missing_negative_test_and_a_dangling_code_path(tmp_path):
+    tests = tmp_path / "tests"
+    tests.mkdir()
+    (tests / "test_toy.py").write_text(textwrap.dedent('''
+        import pytest
+        from theorems.claims import Verdict, run_claim
+
+        def _fails(cid, **kw):
+            assert run_claim(cid).verdict is Verdict.FAIL
+
+        def test_ok_fails_on_broken():
+            _fails("T9.toy.ok", broken=True)              # through a helper
+
+        @pytest.mark.parametrize("cid", ["T9.toy.param", "T9.toy.dangling"])
+        def test_param(cid):
+            r = run_claim(cid)
+            assert r.verdict is Verdict.FAIL              # through a bound name
+
+        def test_untested_positive_only():
+            assert run_claim("T9.toy.untested").verdict is Verdict.PASS
+
+        def test_mentions_without_verdict():
+            assert "T9.toy.untested" != ""
+    '''))
+    reg = _toy_registry()
+    declared = [DeclaredClaim(c.id, "P") for c in reg]
+    static = tm.audit_static(reg, declared, tests_dir=tests, registry_dir=tmp_path / "registries",
+                             graph=(), out_of_scope={})
+    gate = {(p["kind"], p["subject"]) for p in tm.gate_problems(static)}
+    assert gate == {("no_negative_test", "T9.toy.untested"), ("dangling_code", "T9.toy.dangling")}
+    rows = {r["id"]: r for r in static["claims"]}
+    assert rows["T9.toy.ok"]["negative_tests"] == ["tests/test_toy.py::test_ok_fails_on_broken"]
+    assert rows["T9.toy.param"]["negative_tests"] == ["tests/test_toy.py::test_param"]
+    assert rows["T9.toy.untested"]["positive_tests"] == ["tests/test_toy.py::test_untested_positive_only"]
+    assert tm.main(["--check", "--json", str(tmp_path / "m.json")]) in (0, 1)   # the CLI runs
+
+
+def test_graph_table_covers_claims_md_and_labels_exist():
+    static = tm.audit_static(CLAIMS, declared_claims())
+    table = [p for p in static["problems"] if p["kind"] in ("graph_table", "unknown_label", "unknown_scope_id",
+                                                            "scope_contradiction")]
+    assert not table, table
+    assert tm.node_of("T2.filter.soundness.depth") == "lem:filter"
+    assert tm.node_of("A.arith.tables") == "group:A"
+
+
+def test_graph_status_rests_on_refuted_and_unencoded_nodes():
+    static = tm.audit_static(CLAIMS, declared_claims())
+    verdicts = {r["id"]: "PASS" for r in static["claims"] if r["status"] == "registered"}
+    verdicts["T2.filter.soundness"] = "REFUTED"
+    g = {n["label"]: n for n in tm.build_map(static, verdicts)["nodes"]}
+    assert g["def:eta"]["status"] == "checked" and g["thm:t1-app"]["checked"]
+    assert g["lem:filter"]["status"] == "refuted"
+    assert g["thm:t2"]["own"] == "pass" and g["thm:t2"]["status"] == "blocked"
+    assert g["thm:t2"]["rests_on_refuted"] and "lem:filter" in g["thm:t2"]["blocked_by"]
+    assert g["cor:label"]["rests_on_refuted"]                        # transitively
+    assert g["lem:false-valley"]["own"] == "unencoded" and not g["thm:t3-app"]["checked"]
+    assert tm.build_map(static, verdicts)["cycles"] == []             # the proofs form a DAG
+    assert tm._cycles({"a": ["b"], "b": ["c"], "c": ["a"]}) == [["a", "b", "c", "a"]]
+    verdicts["T2.filter.soundness"] = "PASS"
+    verdicts["T2.filter.soundness.depth"] = "PASS"
+    g = {n["label"]: n for n in tm.build_map(static, verdicts)["nodes"]}
+    assert g["thm:t2"]["checked"] == (g["lem:filter"]["checked"] and g["lem:deta"]["checked"])
+
+
+def test_map_outputs(tmp_path):
+    static = tm.audit_static(CLAIMS, declared_claims())
+    gmap = tm.build_map(static, {})
+    md = tm.render_markdown(static, gmap)
+    assert "```mermaid" in md and "| `thm:t2` |" in md
+    doc = tm.map_json(static, gmap)
+    json.dumps(doc, allow_nan=False)
+    assert doc["graph"]["totals"]["stated"] >= len(declared_claims())
+
+
+# =========================================================================== paper arithmetic
+
+
+@pytest.mark.parametrize("cid", A_CLAIMS)
+def test_arithmetic_claim_passes(cid, ctx):
+    r = run_claim(CLAIMS[cid], ctx)
+    assert r.verdict is Verdict.PASS, (cid, r.error, r.evidence and r.evidence.counterexample)
+
+
+def _wrong_filter_budget(P, k=12):
+    ck = k / math.log10(P)                      # log10 instead of ln
+    return dict(c_k=ck, exponent=1 - ck / 16, budget=P ** (1 - ck / 16), k_nonvacuous=int(16 * math.log10(P)) + 1)
+
+
+BROKEN = [
+    ("A.arith.tables", dict(mean=lambda xs: float(np.median(xs)))),
+    ("A.arith.delta_closure", dict(ratio=lambda a, b: float(a) / float(b) * 1.001)),
+    ("A.arith.clopper_pearson", dict(cp_upper=lambda x, n, level: pa.clopper_pearson_two_sided(int(x), int(n), level))),
+    ("A.arith.filter_budget", dict(filter_budget=_wrong_filter_budget)),
+    ("A.arith.t3_constants", dict(difference=lambda a, b: float(b) - float(a))),
+    ("A.arith.statistics", dict(t_ppf=lambda q, df: __import__("scipy.stats").stats.t.ppf(1 - (1 - q) * 2, df))),
+    ("A.arith.statistics", dict(sd_search=lambda m, sd, n, ep, conv: pa.grimmer_sd(m, sd, n, ep, "sample"))),
+    ("A.arith.proof_constants", dict(sqrt=lambda x: x ** 0.25)),
+]
+
+
+@pytest.mark.parametrize("cid,broken", BROKEN)
+def test_arithmetic_claim_fails_on_a_wrong_implementation(cid, broken, ctx):
+    _fails(cid, ctx, **broken)
+
+
+def test_known_findings_are_reported():
+    res = {r.item.name: r for r in pa.audit()}
+    k = res["budget.k_nonvacuous"]
+    assert k.recomputed == 177 and k.agrees is False                  # the paper prints 178
+    assert 176 < 16 * math.log(6e4) < 177
+    assert res["budget.P_bound"].agrees is False                      # 6e4 nodes vs P <= 4e4
+    assert res["delta.pred"].agrees and abs(res["delta.pred"].recomputed - 0.0772 * 0.662) < 1e-15
+    assert res["delta.ratio"].agrees
+    assert res["cp.edges"].agrees and res["cp.edges"].recomputed == pytest.approx(1 - 0.05 ** (1 / 420292))
+    assert res["cp.anchor"].recomputed == pytest.approx(1 - 0.05 ** (1 / 48029))
+    assert res["t3.sep_constant"].agrees and res["t3.false_bound"].agrees
+    assert all(res[f"e1.ratio.{r}"].agrees for r in ("M", "A", "B", "BLK"))
+    assert all(r.oracle_ok and r.error is None for r in res.values())
+
+
+def test_every_anchor_is_in_the_paper_and_holds_its_inputs():
+    if pa.paper_source() is None:
+        pytest.skip("paper source (../shared/paper) not present")
+    text = pa.paper_source()
+    for it in pa.ITEMS:
+        assert it.anchor in text, f"{it.name}: anchor not found: {it.anchor!r}"
+    for rows in (pa.TRANSFER_ROWS, pa.RECURSION_ROWS, pa.SIGMA_ANT_ROWS):
+        for row in rows.values():
+            assert len(pa._row_cells(row)) == 5
+
+
+def test_t4_closed_form_and_grimmer_methods_agree():
+    from scipy import stats
+    for t in (0.3, 2.776, 8.3, 34.0):
+        assert pa.t4_cdf(t) == pytest.approx(stats.t.cdf(t, 4), rel=1e-12)
+    for m, sd, n in (("94.4", "3.0", 5), ("39.2", "3.0", 5), ("96.0", "1.6", 3), ("0.0", "0.0", 3)):
+        for conv in ("population", "sample"):
+            a = pa.grimmer_sd(float(m), float(sd), n, 50, conv)
+            b = pa.grimmer_sd(float(m), float(sd), n, 50, conv, method="enumerate")
+            assert a == pytest.approx(b, abs=1e-9)
+    assert math.isnan(pa.grimmer_sd(96.1, 1.0, 5, 50))               # 96.1 is no mean of 5 × 50 episodes
+
+
+# =========================================================================== mutation
+
+
+def test_catalogue_shape():
+    ids = [m.id for m in mu.CATALOGUE]
+    assert len(ids) >= 30 and len(set(ids)) == len(ids)
+    assert set(mu.EQUIVALENT) <= set(ids) and set(mu.QUICK) <= set(ids)
+    assert {m.file for m in mu.CATALOGUE} >= {"topogates/metric.py", "topogates/carrier.py",
+                                             "topogates/persistence.py", "topogates/shells.py",
+                                             "topogates/gates.py", "topogates/embedding.py"}
+
+
+def test_patterns_must_match_exactly_once_and_never_in_the_working_tree(tmp_path):
+    (tmp_path / "pkg").mkdir()
+    f = tmp_path / "pkg" / "a.py"
+    f.write_text("x = 1\ny = 1\n")
+    once = mu.Mutant("T1", "pkg/a.py", "x = 1", "x = 2", "once")
+    twice = mu.Mutant("T2", "pkg/a.py", " = 1", " = 2", "twice")
+    gone = mu.Mutant("T3", "pkg/a.py", "z = 1", "z = 2", "gone")
+    assert mu.check_patterns([once, twice, gone], tmp_path) == {"T1": 1, "T2": 2, "T3": 0}
+    with pytest.raises(ValueError, match="exactly once"):
+        mu.apply_mutant(tmp_path, twice)
+    assert f.read_text() == "x = 1\ny = 1\n"
+    mu.apply_mutant(tmp_path, once)
+    assert f.read_text() == "x = 2\ny = 1\n"
+    with pytest.raises(ValueError, match="working tree"):
+        mu.apply_mutant(ROOT, once)
+
+
+def test_wilson_interval():
+    lo, hi = mu.wilson_interval(9, 10)
+    assert lo == pytest.approx(0.5958, abs=1e-4) and hi == pytest.approx(0.9821, abs=1e-4)
+    assert mu.wilson_interval(0, 5)[0] == 0.0 and mu.wilson_interval(5, 5)[1] == 1.0
+    with pytest.raises(ValueError, match="n"):
+        mu.wilson_interval(0, 0)
+
+
+def test_dependents_follow_the_import_graph():
+    deps = mu.dependents("topogates.metric")
+    assert {"topogates.metric", "topogates.carrier", "topogates"} <= deps
+    assert "topogates.persistence" not in deps
+
+
+def test_mutation_machinery_kills_survives_and_reports_stale():
+    """Three faults on a copy of the repository, killer: T1.eta.range only."""
+    kill = mu.Mutant("K", "topogates/metric.py", "def transport_weights(eta: np.ndarray, sigma: float = 0.5)",
+                     "def transport_weights(eta: np.ndarray, sigma: float = 1.0)", "σ = 1",
+                     claims=("T1.eta.range",), derive=False)
+    survive = mu.Mutant("S", "topogates/metric.py", "ETA_EPS = 1e-12", "ETA_EPS = 1e-13", "ε guard",
+                        claims=("T1.eta.range",), derive=False)
+    stale = mu.Mutant("X", "topogates/metric.py", "this text is not in metric.py", "", "stale")
+    before = (ROOT / "topogates" / "metric.py").read_text()
+    rep = mu.run_mutants([kill, survive, stale], jobs=2, equivalent={}, log=lambda s: None)
+    assert (ROOT / "topogates" / "metric.py").read_text() == before          # working tree untouched
+    status = {r.id: r.status for r in rep.results}
+    assert status == {"K": "killed", "S": "survived", "X": "stale"}, [vars(r) for r in rep.results]
+    assert "T1.eta.range" in rep.results[0].killed_by
+    rate, (lo, hi), n = rep.kill_rate()
+    assert n == 2 and rate == 0.5 and lo < 0.5 < hi
+    assert "Kill rate" in mu.render_markdown(rep)
+    json.dumps(rep.to_json(), allow_nan=True)
