@@ -6,8 +6,6 @@ theorems → topogates, DESIGN.md); this module is the audit's entry point::
 
     python -m audits.paper_arithmetic [--json FILE] [--markdown FILE]
 """
-from theorems.paper_arithmetic import *  # noqa: F401,F403
-from theorems.paper_arithmetic import __all__  # noqa: F401
 from theorems.paper_arithmetic import main
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import pytest
 
 import theorems
 from audits import mutation as mu
-from audits import paper_arithmetic as pa
+from theorems import paper_arithmetic as pa
 from audits import theorem_map as tm
 from theorems.claims import ClaimRegistry, Context, DeclaredClaim, Evidence, Verdict, declared_claims, run_claim
 

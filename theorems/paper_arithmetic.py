@@ -1088,10 +1088,10 @@ def _register(group: str, code: tuple[str, ...], func):
     return claim(f"A.arith.{group}", kind="A", paper=_GROUP_LABELS[group],
                  statement=f"paper arithmetic: {GROUPS[group]}", code=code,
                  tolerance_reason="half a unit in the last printed digit of the result plus the "
-                                  "propagated rounding of the printed inputs (audits/paper_arithmetic.py)")(func)
+                                  "propagated rounding of the printed inputs (theorems/paper_arithmetic.py)")(func)
 
 
-_CODE = ("audits.paper_arithmetic.evaluate",)
+_CODE = ("theorems.paper_arithmetic.evaluate",)
 
 
 def _tables(ctx, *, mean=_mean, difference=_difference, ratio=_ratio):
@@ -1129,7 +1129,7 @@ clopper_pearson = _register("clopper_pearson", _CODE + ("theorems.t2_filter.clop
                             _clopper_pearson)
 filter_budget_claim = _register("filter_budget", _CODE + ("theorems.t2_filter.filter_budget",), _filter_budget)
 t3_constants = _register("t3_constants", _CODE, _t3_constants)
-statistics = _register("statistics", _CODE + ("audits.paper_arithmetic.grimmer_sd",), _statistics)
+statistics = _register("statistics", _CODE + ("theorems.paper_arithmetic.grimmer_sd",), _statistics)
 proof_constants = _register("proof_constants", _CODE, _proof_constants)
 
 
