@@ -1,0 +1,719 @@
+"""T3 on live PointMaze carriers: the gate registry and clauses (b), (c), (d) of
+``thm:t3-app``, plus the layout-perturbation checks of ``app:layout``.
+
+Pipeline::
+
+    D⁺ (theorems.t5_cascade.load_dplus, cache "pointmaze_dplus")
+      └─ position carrier (theorems.t5_cascade.build_carriers, cache "pointmaze_carrier")
+           └─ discover_gates(carrier)            ← the readout; never sees the maze map
+                └─ t3_gates.json: bins, persistences, τ, gap, survivors, marginals,
+                   excluded trivial zones, gate xy, route classes, per-route chains
+
+The maze map is used here, by the check / registry side only: route classes (the cells
+each trajectory dwells in on the maze's loops), must-pass cells (ground truth of clause
+(d)), zero-coverage cells (``X.layout.N``).
+
+Choices (the paper leaves them open). They were made while writing this check, and
+three were revised after a first look at the medium data, before any verdict was
+accepted: room cells were dropped from the route signature (a path through a 2×2 room is
+not a route choice), recall counts necks rather than cells (a corridor of must-pass cells
+is one neck), and AB attributes a gate crossed by both routes to one of them. The
+revisions are recorded here so the reader can judge them:
+
+* **Route class** of a trajectory: the set of *loop cells* (free cells on a cycle of the
+  4-neighbour free-cell graph, i.e. in a biconnected component of ≥ 3 cells, minus cells
+  of 2×2 free blocks) in which it dwells ≥ :data:`DWELL` states. Classes with ≥
+  :data:`MIN_CLASS` trajectories are "major"; chains and separation use major classes.
+* **Per-route gate chain** (Algorithm 1 line 5): every gate whose shell contains ≥
+  :data:`MIN_CLASS` nodes of the class, ordered by r; the per-route gate location is the
+  coordinate-wise median of the class's nodes in the shell.
+* **Must-pass cell** (clause (d) ground truth): a free cell, other than the start and goal
+  cells, whose removal disconnects the start cell from the goal cell (4-neighbour); a
+  **neck** is a maximal 4-connected run of must-pass cells.
+* **Matching**: a gate matches a must-pass cell when the Euclidean distance from the
+  gate's ``xy`` (``Gate.xy``, the whole shell's median, ``app:impl``) to the cell's square
+  is ≤ the gate radius (paper 1.5 OGBench units → ``UNITS.gate_radius``).
+* **Sizes**: the registry covers medium, large and giant (5 tasks each; D⁺ of
+  ``theorems.t5_cascade``: 200 successful oracle trajectories per task, data seed 0);
+  clause (c) is evaluated on medium only (one 4·10⁴-node eigen-solve per task).
+"""
+from __future__ import annotations
+
+import inspect
+from collections import Counter
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from theorems.claims import Evidence, claim, to_jsonable
+from theorems.store import RegistryPayload, read_registry, registry_writer
+from theorems.t5_cascade import Experiment, build_carriers, load_dplus
+from topogates.envs.oracle import split_trajectories
+from topogates.envs.pointmaze import UNITS, MazeGeometry, task_cells
+from topogates.gates import discover_gates
+
+__all__ = ["layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
+           "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks"]
+
+DWELL = 5            # states a trajectory must spend in a loop cell for it to count
+MIN_CLASS = 10       # trajectories of a major route class / nodes of a class in a shell
+REG_MAZES = ("medium", "large", "giant")
+GATE_EXP = Experiment(mazes=REG_MAZES, seeds=(0,), episodes=10, conditions=("position",))
+AB_RADII = (UNITS.paper_gate_radius, 2.5)   # OGBench units (app:layout); × UNITS.scale here
+SEPARATION_EPS = 0.0   # ε of clause (b), in units of the shell width (outer = r ≥ ρ_hi + ε·Δρ)
+
+
+# =========================================================================== map side
+def _cell_graph(geom: MazeGeometry):
+    import networkx as nx
+    G = nx.Graph()
+    free = [tuple(int(v) for v in c) for c in geom.free_cells()]
+    G.add_nodes_from(free)
+    fs = set(free)
+    for (i, j) in free:
+        for n in ((i + 1, j), (i, j + 1)):
+            if n in fs:
+                G.add_edge((i, j), n)
+    return G
+
+
+def loop_cells(geom: MazeGeometry) -> set:
+    """Free cells on a cycle of the 4-neighbour free-cell graph (map side only)."""
+    import networkx as nx
+    out = set()
+    for comp in nx.biconnected_components(_cell_graph(geom)):
+        if len(comp) >= 3:
+            out |= set(comp)
+    return out
+
+
+def must_pass_cells(geom: MazeGeometry, start, goal) -> list:
+    """Free cells c ∉ {start, goal} whose removal disconnects start from goal (check side)."""
+    import networkx as nx
+    G = _cell_graph(geom)
+    s, g = tuple(int(v) for v in start), tuple(int(v) for v in goal)
+    if s not in G or g not in G:
+        raise ValueError("start/goal: must be free cells")
+    out = []
+    for c in sorted(G.nodes):
+        if c in (s, g):
+            continue
+        H = G.copy()
+        H.remove_node(c)
+        if not nx.has_path(H, s, g):
+            out.append([int(c[0]), int(c[1])])
+    return out
+
+
+def _room_cells(geom: MazeGeometry) -> set:
+    """Free cells inside a 2×2 block of free cells (rooms: a trajectory's path through a
+    room is not a route choice)."""
+    m = geom.maze_map
+    out = set()
+    for i in range(m.shape[0] - 1):
+        for j in range(m.shape[1] - 1):
+            if not m[i:i + 2, j:j + 2].any():
+                out |= {(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)}
+    return out
+
+
+def route_classes(trajs, geom: MazeGeometry, *, dwell: int = DWELL) -> tuple[np.ndarray, list]:
+    """(per-trajectory class id, classes) — classes sorted by size (largest first), each
+    ``dict(id, cells, n_traj, region)``: ``cells`` = the signature (sorted loop cells
+    outside rooms in which the trajectory dwells ≥ ``dwell`` states); ``region`` = the
+    cells in which ≥ 1/4 of the class's trajectories dwell ≥ ``dwell`` states (the class's
+    spatial corridor, used by the separation check)."""
+    loops = loop_cells(geom) - _room_cells(geom)
+    sigs, dwelt = [], []
+    for t in trajs:
+        cells = geom.cell_of(t[:, :2])
+        cnt = Counter(map(tuple, cells.tolist()))
+        d = {c for c, n in cnt.items() if n >= dwell}
+        dwelt.append(d)
+        sigs.append(tuple(sorted(c for c in d if c in loops)))
+    counts = Counter(sigs)
+    order = sorted(counts, key=lambda s: (-counts[s], s))
+    idx = {s: i for i, s in enumerate(order)}
+    labels = np.array([idx[s] for s in sigs], dtype=np.int64)
+    classes = []
+    for i, s in enumerate(order):
+        members = [dwelt[k] for k in np.flatnonzero(labels == i)]
+        cc = Counter(c for d in members for c in d)
+        region = sorted(c for c, n in cc.items() if 4 * n >= len(members))
+        classes.append(dict(id=i, cells=[list(c) for c in s], n_traj=int(counts[s]),
+                            region=[[int(a), int(b)] for a, b in region]))
+    return labels, classes
+
+
+def zero_coverage_cells(geom: MazeGeometry, states: np.ndarray) -> list:
+    """Free cells that contain no state of the data (``app:layout`` N perturbation sites)."""
+    hit = set(map(tuple, geom.cell_of(states[:, :2]).tolist()))
+    return [[int(i), int(j)] for i, j in geom.free_cells() if (int(i), int(j)) not in hit]
+
+
+def _dist_to_cell(xy, cell, geom: MazeGeometry) -> float:
+    c = geom.cell_center(np.asarray(cell, float))
+    dx = max(abs(xy[0] - c[0]) - 0.5, 0.0)
+    dy = max(abs(xy[1] - c[1]) - 0.5, 0.0)
+    return float(np.hypot(dx, dy))
+
+
+# =========================================================================== readout side
+def gate_chains(readout, carrier, labels: np.ndarray, classes: list, *, min_class: int = MIN_CLASS) -> dict:
+    """Per major route class: the gates whose shell holds ≥ ``min_class`` of its nodes,
+    ordered by r (Algorithm 1 line 5), with the per-route gate location (median of the
+    class's shell nodes) and spread (√trace of their xy covariance: small on a corridor
+    cross-section, large where the class's shell nodes are in a room)."""
+    node_cls = labels[carrier.traj_id]
+    out = {}
+    for c in classes:
+        if c["n_traj"] < min_class:
+            continue
+        chain = []
+        for gi, g in enumerate(readout.gates):
+            mine = g.nodes[node_cls[g.nodes] == c["id"]]
+            if mine.size >= min_class:
+                chain.append(dict(gate=gi, radius_lo=g.radius_lo, n_nodes=int(mine.size),
+                                  xy=[float(v) for v in np.median(carrier.xy[mine], axis=0)],
+                                  spread=float(np.sqrt(np.trace(np.cov(carrier.xy[mine].T))))))
+        chain.sort(key=lambda e: e["radius_lo"])
+        out[str(c["id"])] = chain
+    return out
+
+
+def task_readout(carrier, trajs, geom, start, goal, *, discover=discover_gates) -> tuple[dict, object]:
+    """One task's registry entry (JSON-able) and the readout object."""
+    if "maze" in inspect.signature(discover).parameters or "geom" in inspect.signature(discover).parameters:
+        raise ValueError("discover: the discovery API must not take the maze map")
+    ro = discover(carrier)
+    labels, classes = route_classes(trajs, geom)
+    zb = set(ro.zones["goal_bins"])
+    entry = dict(
+        start_cell=list(start), goal_cell=list(goal), n_nodes=int(carrier.n_nodes),
+        n_traj=len(trajs), bins=int(ro.config["bins"]),
+        edges=[float(v) for v in ro.edges],
+        persistences=sorted((float(b.persistence) for b in ro.candidates), reverse=True),
+        tau=float(ro.tau), gap=None if ro.gap is None else float(ro.gap),
+        survivors=[dict(bin=g.bin, persistence=g.persistence, radius_lo=g.radius_lo,
+                        radius_hi=g.radius_hi, xy=[float(v) for v in g.xy], marginal=g.marginal,
+                        n_nodes=int(g.nodes.size),
+                        cells=[[int(a), int(b)] for a, b in np.unique(geom.cell_of(carrier.xy[g.nodes]), axis=0)])
+                   for g in ro.gates],
+        n_marginal=len(ro.marginal),
+        excluded=[dict(bin=int(b.birth_index), persistence=float(b.persistence),
+                       zone="goal" if b.birth_index in zb else "start") for b in ro.excluded],
+        zones=dict(goal_bins=[int(v) for v in ro.zones["goal_bins"]],
+                   start_bins=[int(v) for v in ro.zones["start_bins"]],
+                   rho_start=float(ro.zones["rho_start"])),
+        route_classes=classes, traj_route=[int(v) for v in labels],
+        chains=gate_chains(ro, carrier, labels, classes),
+        must_pass=must_pass_cells(geom, start, goal),
+    )
+    return entry, ro
+
+
+# =========================================================================== clause (d)
+def necks(must_pass: list) -> list:
+    """Maximal 4-connected runs of must-pass cells (a corridor of must-pass cells is one neck)."""
+    left = {tuple(c) for c in must_pass}
+    out = []
+    while left:
+        stack = [left.pop()]
+        comp = []
+        while stack:
+            c = stack.pop()
+            comp.append([int(c[0]), int(c[1])])
+            for n in ((c[0] + 1, c[1]), (c[0] - 1, c[1]), (c[0], c[1] + 1), (c[0], c[1] - 1)):
+                if n in left:
+                    left.remove(n)
+                    stack.append(n)
+        out.append(sorted(comp))
+    return sorted(out)
+
+
+def detection(entry: dict, geom: MazeGeometry, carrier=None, *, radius: float = UNITS.gate_radius) -> dict:
+    """Recall / precision of the registered gates against the must-pass cells.
+
+    A neck = a maximal 4-connected run of must-pass cells (:func:`necks`); it is found when
+    some survivor's ``xy`` lies within ``radius`` of one of its cells. A neck whose carrier
+    nodes' median r falls in an excluded trivial zone (``TrivialZones``) is "in zone": the
+    readout excludes it by design; ``recall`` counts the necks outside the zones (the
+    literal reading), ``recall_all`` every neck, ``recall_cells`` every must-pass cell.
+    precision = |{load-bearing (non-marginal) survivors within ``radius`` of a must-pass
+    cell}| / |load-bearing survivors| (elbow-tied marginals are registered, not counted:
+    ``thm:t3-app`` (d)). Empty denominators give None.
+    """
+    mp = entry["must_pass"]
+    gates = entry["survivors"]
+
+    def hit(c):
+        return any(_dist_to_cell(g["xy"], c, geom) <= radius for g in gates)
+    zone = set(entry["zones"]["goal_bins"]) | set(entry["zones"]["start_bins"])
+    edges = np.asarray(entry["edges"])
+    rows = []
+    for nk in necks(mp):
+        in_zone = None
+        if carrier is not None:
+            cells = geom.cell_of(carrier.xy)
+            m = np.zeros(carrier.n_nodes, bool)
+            for a, b in nk:
+                m |= (cells[:, 0] == a) & (cells[:, 1] == b)
+            if m.any():
+                rb = int(np.clip(np.searchsorted(edges, np.median(carrier.radial[m]), side="right") - 1,
+                                 0, len(edges) - 2))
+                in_zone = rb in zone
+        rows.append(dict(cells=nk, found=any(hit(c) for c in nk), in_zone=in_zone))
+    counted = [x for x in rows if not x["in_zone"]]
+    lb = [g for g in gates if not g["marginal"]]
+    good = [g for g in lb if any(_dist_to_cell(g["xy"], c, geom) <= radius for c in mp)]
+    cells_found = sum(1 for c in mp if hit(c))
+    # secondary (not in the verdict): route-conditioned waists -- must-pass cells of each
+    # major class's region (cells outside it walled off), matched by the per-route gate xy
+    s, t = entry["start_cell"], entry["goal_cell"]
+    route_ok = set()
+    for c in entry["route_classes"]:
+        chain = entry["chains"].get(str(c["id"]))
+        if not chain:
+            continue
+        mod = np.ones_like(geom.maze_map)
+        for a, b in c["region"] + [s, t]:
+            mod[a, b] = geom.maze_map[a, b]
+        g_r = MazeGeometry.of(mod)
+        try:
+            rmp = must_pass_cells(g_r, s, t)
+        except ValueError:
+            continue
+        import networkx as nx
+        if not nx.has_path(_cell_graph(g_r), tuple(s), tuple(t)):
+            continue
+        for link in chain:
+            if any(_dist_to_cell(link["xy"], cc, geom) <= radius for cc in rmp):
+                route_ok.add(link["gate"])
+    lb_idx = [i for i, g in enumerate(gates) if not g["marginal"]]
+    return dict(necks=rows, n_necks=len(counted), found=sum(x["found"] for x in counted),
+                recall=None if not counted else sum(x["found"] for x in counted) / len(counted),
+                recall_all=None if not rows else sum(x["found"] for x in rows) / len(rows),
+                recall_cells=None if not mp else cells_found / len(mp),
+                n_load_bearing=len(lb), with_waist=len(good),
+                precision=None if not lb else len(good) / len(lb),
+                false_positive_xy=[g["xy"] for g in lb if g not in good],
+                precision_route=None if not lb else sum(i in route_ok for i in lb_idx) / len(lb))
+
+
+# =========================================================================== clause (b)
+def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float = SEPARATION_EPS) -> list:
+    """Clause (b) on the carrier graph, per (major route class, load-bearing gate in its chain).
+
+    Route-class subgraph: the carrier nodes lying in the class's region cells (map side,
+    :func:`route_classes`) ∪ V_g. (The subgraph induced on the class's own trajectories'
+    nodes is fragmented — a node's k = 12 neighbours mostly belong to other trajectories —
+    so the class is taken spatially.) Outer = {r ≥ ρ_hi + ε Δρ}; the gate shell's crossing
+    component = the subgraph's nodes with r ∈ [ρ_lo, ρ_hi). Measured: outer nodes connected
+    to V_g before / after removing the shell nodes, and the edges jumping over the shell
+    (one end outer, the other r < ρ_lo; such an edge is longer than the shell width Δρ
+    since |r(u) − r(v)| ≤ d(u, v)). Pairs whose outer set never reaches V_g are untested."""
+    goal = np.zeros(carrier.n_nodes, bool)
+    goal[carrier.goal_nodes] = True
+    A = carrier.graph.tocsr()
+    coo = sp.triu(A, 1).tocoo()
+    r = carrier.radial
+    H, W = geom.shape
+    cell_id = (lambda c: c[:, 0] * W + c[:, 1])(geom.cell_of(carrier.xy))
+    regions = {str(c["id"]): c["region"] for c in entry["route_classes"]}
+    rows = []
+    for cid, chain in entry["chains"].items():
+        reg = np.array([a * W + b for a, b in regions[cid]], dtype=np.int64)
+        in_cls = np.isin(cell_id, reg) | goal
+        for link in chain:
+            g = readout.gates[link["gate"]]
+            if g.marginal:
+                continue
+            width = g.radius_hi - g.radius_lo
+            outer = in_cls & (r >= g.radius_hi + eps * width)
+            shell = in_cls & (r >= g.radius_lo) & (r < g.radius_hi) & ~goal
+
+            def reach(keep):
+                idx = np.flatnonzero(keep)
+                _, lab = connected_components(A[idx][:, idx], directed=False)
+                gl = np.zeros(lab.max() + 1, bool)
+                gl[lab[goal[idx]]] = True
+                return int(np.sum(outer[idx] & gl[lab]))
+            before = reach(in_cls)
+            after = reach(in_cls & ~shell)
+            u, v, w = coo.row, coo.col, coo.data
+            both = in_cls[u] & in_cls[v]
+            jump = both & (((r[u] >= g.radius_hi) & (r[v] < g.radius_lo)) |
+                           ((r[v] >= g.radius_hi) & (r[u] < g.radius_lo)))
+            longer = both & (w > width)
+            rows.append(dict(route=int(cid), gate=int(link["gate"]), width=float(width),
+                             outer=int(outer.sum()), reach_before=before, reach_after=after,
+                             separated=bool(after == 0 and before > 0),
+                             jump_edges=int(jump.sum()), edges_longer_than_width=int(longer.sum()),
+                             class_edges=int(both.sum())))
+    return rows
+
+
+# =========================================================================== clause (c)
+def cheeger_witness(carrier, readout, *, eig=None) -> dict:
+    """Clause (c) in edge-cut form on the (unweighted) carrier graph, largest component.
+
+    For each load-bearing gate at ρ* = ρ_lo: S = {r < ρ*}, w0 = |E(S, S̄)| (edges crossing
+    the level ρ*), RHS = w0 / min(vol S, vol S̄), vol = sum of degrees. h is estimated from
+    above by h_est = min(best Fiedler sweep cut, every radial level cut) and from below by
+    λ₂/2 of the normalized Laplacian (Cheeger inequality); the witness holds when
+    λ₂/2 ≤ RHS. ``eig`` overrides the eigen-solver (returns λ₂, Fiedler vector)."""
+    from scipy.sparse.linalg import eigsh
+    A = carrier.graph.tocsr().copy()
+    A.data[:] = 1.0
+    ncomp, lab = connected_components(A, directed=False)
+    big = np.flatnonzero(lab == np.bincount(lab).argmax())
+    A = A[big][:, big]
+    r = carrier.radial[big]
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    vol_all = deg.sum()
+    dinv = 1.0 / np.sqrt(deg)
+    N = sp.eye(A.shape[0]) - sp.diags(dinv) @ A @ sp.diags(dinv)
+    if eig is None:
+        vals, vecs = eigsh(N.tocsc(), k=2, sigma=-1e-3, which="LM", tol=1e-8)
+        o = np.argsort(vals)
+        lam2, f = float(vals[o[1]]), vecs[:, o[1]] * dinv
+    else:
+        lam2, f = eig(N)
+    coo = sp.triu(A, 1).tocoo()
+
+    def conductance(mask):
+        cut = float(np.sum(mask[coo.row] != mask[coo.col]))
+        vs = float(deg[mask].sum())
+        den = min(vs, vol_all - vs)
+        return (cut / den if den > 0 else np.inf), cut
+    order = np.argsort(f)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    sweep = min(conductance(rank <= k)[0] for k in np.linspace(0, order.size - 2, 200).astype(int))
+    radial_cuts = min(conductance(r < rho)[0] for rho in readout.edges[1:-1])
+    gates = []
+    for g in readout.load_bearing:
+        h_g, w0 = conductance(r < g.radius_lo)
+        gates.append(dict(bin=g.bin, w0_edges=int(w0), rhs=float(h_g)))
+    h_est = float(min(sweep, radial_cuts))
+    rhs_min = min((x["rhs"] for x in gates), default=None)
+    return dict(lambda2=lam2, lower=lam2 / 2, h_sweep=float(sweep), h_radial=float(radial_cuts),
+                h_est=h_est, gates=gates, rhs_min=rhs_min,
+                ratio=None if rhs_min is None else h_est / rhs_min,
+                witness_holds=all(lam2 / 2 <= x["rhs"] + 1e-12 for x in gates),
+                n_nodes=int(big.size), n_components=int(ncomp))
+
+
+# =========================================================================== data
+def _data(ctx, exp=GATE_EXP):
+    allow = ctx.mode != "quick"
+    dplus, sha = load_dplus(ctx, exp, allow_compute=allow)
+    carriers = build_carriers(dplus, exp, ctx, sha)
+    out = {}
+    for (maze, task), d in dplus.items():
+        trajs = split_trajectories(d["states"], d["lengths"])
+        out[(maze, task)] = dict(carrier=carriers[(maze, task, "position")], trajs=trajs,
+                                 states=d["states"], geom=MazeGeometry.of(maze),
+                                 cells=task_cells(maze, task), sha=sha[f"{maze}/{task}"])
+    return out
+
+
+_MEMO: dict = {}
+
+
+def _entries(ctx, discover=discover_gates):
+    """{"maze/task": (entry, readout, data)}. Readouts of the default ``discover_gates``
+    are memoised per (cache dir, mode) within a process (deterministic, and the carriers
+    are content-addressed); an injected ``discover`` is always re-run."""
+    key = (str(ctx.cache_dir), ctx.mode)
+    if discover is discover_gates and key in _MEMO:
+        return _MEMO[key]
+    data = _data(ctx)
+    res = {}
+    for (maze, task), D in sorted(data.items()):
+        s, g = D["cells"]
+        entry, ro = task_readout(D["carrier"], D["trajs"], D["geom"], s, g, discover=discover)
+        res[f"{maze}/{task}"] = (entry, ro, D)
+    if discover is discover_gates:
+        _MEMO[key] = res
+    return res
+
+
+@registry_writer("t3_gates", description="T3 gate registry on PointMaze (position carrier): readout, routes, chains")
+def write_t3_gates(ctx):
+    res = _entries(ctx)
+    values = {k: e for k, (e, _, _) in res.items()}
+    return RegistryPayload(values=dict(tasks=values, gate_radius=UNITS.gate_radius),
+                           config=dict(experiment=GATE_EXP.key(), dwell=DWELL, min_class=MIN_CLASS,
+                                       discover="topogates.gates.discover_gates(defaults)"),
+                           seeds=[0], data_sha256={k: D["sha"] for k, (_, _, D) in res.items()},
+                           tolerances={})
+
+
+def _live_matches_registry(ctx, res) -> list:
+    """Tasks whose live survivors differ from the frozen registry (bins / persistences)."""
+    doc = read_registry("t3_gates", registry_dir=ctx.registry_dir)
+    bad = []
+    for k, (e, _, _) in res.items():
+        f = doc.values["tasks"].get(k)
+        if f is None or [s["bin"] for s in f["survivors"]] != [s["bin"] for s in e["survivors"]] \
+                or not np.allclose([s["persistence"] for s in f["survivors"]],
+                                   [s["persistence"] for s in e["survivors"]], rtol=1e-9, atol=1e-12):
+            bad.append(k)
+    return bad
+
+
+# =========================================================================== claims
+@claim("T3.d.detection", kind="E", paper="thm:t3-app (d), rem:t3-empirical (iv)",
+       statement="on the gate registry: every must-pass cell is matched by a gate (recall 1) and every load-bearing survivor matches a must-pass cell (precision 1)",
+       code=("topogates.gates.discover_gates", "theorems.t3_gates.detection"), registry="t3_gates")
+def t3_detection(ctx, *, discover=discover_gates, detect=detection):
+    res = _entries(ctx, discover)
+    drift = _live_matches_registry(ctx, res) if discover is discover_gates else []
+    per = {k: detect(e, D["geom"], D["carrier"]) for k, (e, _, D) in res.items()}
+    rec_ok = all(p["recall"] in (None, 1.0) for p in per.values())
+    prec_ok = all(p["precision"] in (None, 1.0) for p in per.values())
+    found = sum(p["found"] for p in per.values())
+    nmp = sum(p["n_necks"] for p in per.values())
+    good = sum(p["with_waist"] for p in per.values())
+    nlb = sum(p["n_load_bearing"] for p in per.values())
+    measured = {"recall (necks outside trivial zones)": f"{found}/{nmp}",
+                "precision (load-bearing)": f"{good}/{nlb}", "registry drift": drift}
+    tried = f"{len(per)} tasks (medium, large, giant), gate radius {UNITS.gate_radius} (1.5 OGBench units)"
+    if drift:   # the live readout no longer reproduces the frozen registry: a regression
+        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per})
+    bad = [k for k, p in per.items() if p["recall"] not in (None, 1.0) or p["precision"] not in (None, 1.0)]
+    if bad and discover is discover_gates and detect is detection:
+        # the literal empirical statement is false on the frozen registry: pin the first task
+        k = bad[0]
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried,
+                        counterexample={"task": k, **{f: per[k][f] for f in ("recall", "precision", "found",
+                                                                             "n_necks", "with_waist", "n_load_bearing")}},
+                        explanation="On PointMaze carriers the certified gate set misses necks (large, giant) and "
+                                    "certifies narrowings that only one route passes (not must-pass cells). This "
+                                    "refutes the detection statement as CLAIMS.md encodes it (every neck found, no "
+                                    "survivor without a waist); clause (d) of thm:t3-app is conditional on eq:sep-dist, "
+                                    "which this check does not establish.",
+                        details={"per_task": per, "tasks failing the literal statement": bad})
+    return Evidence(passed=not bad, measured=measured, tried=tried, details={"per_task": per})
+
+
+@claim("T3.b.separation", kind="E", paper="thm:t3-app (b)",
+       statement="removing a load-bearing gate shell's nodes of a route class disconnects {r ≥ ρ*+ε} from V_g within that class on the carrier graph",
+       code=("theorems.t3_gates.separation",), registry="t3_gates")
+def t3_separation(ctx, *, discover=discover_gates, separate=separation):
+    res = _entries(ctx, discover)
+    rows = []
+    for k, (e, ro, D) in res.items():
+        for row in separate(D["carrier"], ro, e, D["geom"]):
+            rows.append(dict(task=k, **row))
+    tested = [x for x in rows if x["reach_before"] > 0]
+    ok = [x for x in tested if x["separated"]]
+    jumps = sum(x["jump_edges"] for x in rows)
+    longer = sum(x["edges_longer_than_width"] for x in rows)
+    edges = sum(x["class_edges"] for x in rows)
+    return Evidence(passed=bool(tested) and len(ok) == len(tested),
+                    measured={"separated": f"{len(ok)}/{len(tested)}", "jump edges": jumps,
+                              "edges longer than shell width": f"{longer}/{edges}"},
+                    tried=f"{len(rows)} (route class, gate) pairs on {len(res)} tasks",
+                    details={"rows": rows})
+
+
+@claim("T3.c.cheeger", kind="E", paper="thm:t3-app (c), app:regime (cheeger_witness.json)",
+       statement="Cheeger witness: λ₂/2 ≤ h ≤ w0/min(Vol{r≤ρ*}, Vol{r≥ρ*}) in edge-cut form on the carrier graph",
+       code=("theorems.t3_gates.cheeger_witness",), registry="t3_gates",
+       reference={"LHS": 0.072, "RHS": 0.081, "ratio": 0.89},
+       tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005},
+       tolerance_reason="the paper prints bounds (LHS ≤ 0.072, RHS ≥ 0.081, ratio ≤ 0.89); agreement = our max LHS ≤ 0.072+tol, min RHS ≥ 0.081−tol, max ratio ≤ 0.89+tol")
+def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
+    res = _entries(ctx, discover)
+    per = {}
+    for k, (e, ro, D) in res.items():
+        if not k.startswith("medium/") or (ctx.quick and k != "medium/1"):
+            continue   # medium only (≈3 s per 4·10⁴-node eigen-solve); --quick: task 1
+        per[k] = witness(D["carrier"], ro)
+    lhs = max(p["h_est"] for p in per.values())
+    rhs = min(p["rhs_min"] for p in per.values() if p["rhs_min"] is not None)
+    ratio = max(p["ratio"] for p in per.values() if p["ratio"] is not None)
+    agrees = lhs <= 0.072 + 0.0005 and rhs >= 0.081 - 0.0005 and ratio <= 0.89 + 0.005
+    return Evidence(passed=all(p["witness_holds"] for p in per.values()),
+                    measured={"LHS": round(lhs, 4), "RHS": round(rhs, 4), "ratio": round(ratio, 3),
+                              "min λ2/2": float(f'{min(p["lower"] for p in per.values()):.3g}'),
+                              "aggregation": "LHS = max_task h_est, RHS = min_task min_gate RHS, ratio = max_task h_est/RHS"},
+                    tried=f"{len(per)} tasks, {sum(len(p['gates']) for p in per.values())} load-bearing gates",
+                    reference={"LHS": 0.072, "RHS": 0.081, "ratio": 0.89},
+                    tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005}, agrees=agrees,
+                    details={"per_task": per})
+
+
+@claim("X.layout.N", kind="E", paper="app:layout (N)",
+       statement="an obstacle in a zero-coverage cell leaves the data, hence the gate set, bit-identical; the discovery API takes no map argument",
+       code=("topogates.gates.discover_gates",))
+def layout_n(ctx, *, discover=discover_gates):
+    params = set(inspect.signature(discover).parameters)
+    leaks = sorted(params & {"maze", "geom", "maze_map", "geometry", "layout", "walls"})
+    data = _data(ctx)
+    rows = []
+    for (maze, task), D in sorted(data.items()):
+        if ctx.quick and maze != "medium":
+            continue   # --quick: the medium tasks only
+        zc = zero_coverage_cells(D["geom"], D["states"])
+        if not zc:
+            rows.append(dict(task=f"{maze}/{task}", cell=None, identical=None))
+            continue
+        cell = zc[0]
+        mod = D["geom"].maze_map.copy()
+        mod[cell[0], cell[1]] = 1
+        g2 = MazeGeometry.of(mod)
+        # the data are valid for the modified layout: no state in the new wall, no step through it
+        st = D["states"][:, :2]
+        trajs = D["trajs"]
+        p = np.concatenate([t[:-1, :2] for t in trajs])
+        q = np.concatenate([t[1:, :2] for t in trajs])
+        valid = bool(not np.any(g2.maze_map[tuple(g2.cell_of(st).T)] == 1)) and \
+            not bool(g2.segment_crosses_wall(p, q).any())
+        a = discover(D["carrier"])
+        b = discover(D["carrier"])   # the same data under the modified layout
+        same = [x.bin for x in a.gates] == [x.bin for x in b.gates] and \
+            np.array_equal(a.curve, b.curve, equal_nan=True) and \
+            all(np.array_equal(x.nodes, y.nodes) for x, y in zip(a.gates, b.gates))
+        rows.append(dict(task=f"{maze}/{task}", cell=cell, data_valid=valid, identical=bool(same)))
+    tested = [x for x in rows if x["identical"] is not None]
+    return Evidence(passed=not leaks and bool(tested) and all(x["identical"] and x["data_valid"] for x in tested),
+                    measured={"bit-identical": f"{sum(x['identical'] for x in tested)}/{len(tested)}",
+                              "map arguments of discover": leaks},
+                    tried=f"{len(rows)} tasks ({len(tested)} with a zero-coverage cell), first such cell each",
+                    explanation="bit-identity follows from the construction (the data do not change and "
+                                "discovery is deterministic and map-free); it is not evidence of robustness",
+                    details={"rows": rows})
+
+
+# =========================================================================== X.layout.AB
+def _near(xy, cells, geom, radius) -> bool:
+    return any(_dist_to_cell(xy, c, geom) <= radius for c in cells)
+
+
+def _blocked_carrier(ctx, D, key, deleted: np.ndarray, builder=None):
+    """The position carrier rebuilt from D⁺ minus the ``deleted`` trajectories (cached)."""
+    from theorems.store import cached_arrays
+    from theorems.t5_cascade import CARRIER_KW, _carrier_arrays, _carrier_from_arrays
+    from topogates.carrier import build_carrier
+    builder = build_carrier if builder is None else builder
+    keep = [t[:, :2] for i, t in enumerate(D["trajs"]) if not deleted[i]]
+
+    def make():
+        return _carrier_arrays(builder(keep, **CARRIER_KW))
+    if ctx is None:
+        return _carrier_from_arrays(make())
+    cfg = dict(data=D["sha"], dims=[0, 1], carrier=CARRIER_KW, deleted=np.flatnonzero(deleted).tolist(),
+               builder=f"{builder.__module__}.{builder.__qualname__}", task=key)
+    return _carrier_from_arrays(cached_arrays("pointmaze_carrier", cfg, make, cache_dir=ctx.cache_dir).arrays)
+
+
+def layout_ab(ctx, D, key: str, entry: dict, readout, *, discover=discover_gates,
+              radii=AB_RADII) -> dict | None:
+    """``app:layout`` AB on one task: block each of two routes in turn.
+
+    Routes: the pair (A, B) of major route classes maximising min(|E_A|, |E_B|), with
+    E_A = region(A) − region(B) the cells only A uses (its corridor); None when no pair has
+    both corridors non-empty. Blocking A = deleting every trajectory that dwells ≥
+    :data:`DWELL` states in E_A (the route-class criterion; brief corner clips are kept, a
+    departure from a literal wall); the carrier is rebuilt from the rest and ``discover``
+    re-run. A's corridor gates = the gates of A's chain whose per-route location (median of
+    A's nodes in the shell) is within the gate radius (1.5 OGBench units) of an E_A cell
+    and whose cross-section on A is narrower than on B (spread, :func:`gate_chains`).
+    disappeared: no survivor of the blocked readout within that radius of E_A;
+    persist[radius]: B's corridor gates with a blocked survivor's ``xy`` within ``radius``
+    of their per-route location (radii in OGBench units, converted); bit_identical: the
+    full readout's gate (bin, persistence, xy) recurs exactly."""
+    geom = D["geom"]
+    R = UNITS.gate_radius
+    maj = [c for c in entry["route_classes"] if c["n_traj"] >= MIN_CLASS]
+    best = None
+    for i in range(len(maj)):
+        for j in range(i + 1, len(maj)):
+            ra = {tuple(c) for c in maj[i]["region"]}
+            rb = {tuple(c) for c in maj[j]["region"]}
+            ea, eb = sorted(ra - rb), sorted(rb - ra)
+            score = min(len(ea), len(eb))
+            if score > 0 and (best is None or score > best[0]):
+                best = (score, maj[i], maj[j], ea, eb)
+    if best is None:
+        return None
+    _, A, B, ea, eb = best
+    full = [dict(bin=g.bin, persistence=g.persistence, xy=list(g.xy)) for g in readout.gates]
+
+    links = {c["id"]: {l["gate"]: l for l in entry["chains"].get(str(c["id"]), [])} for c in (A, B)}
+
+    def route_gates(cls, rival, corridor):
+        # per-route gate location (the class's nodes in the shell): Gate.xy is the median
+        # of the whole (multi-route) shell and can sit between the routes. A gate crossed by
+        # both routes is attributed to the route whose shell cross-section is narrower.
+        out = []
+        for gi, l in links[cls["id"]].items():
+            o = links[rival["id"]].get(gi)
+            if _near(l["xy"], corridor, geom, R) and (o is None or l["spread"] < o["spread"]):
+                out.append(dict(gate=gi, xy=l["xy"]))
+        return out
+    out = dict(routes=[A["id"], B["id"]], corridors=[[list(c) for c in ea], [list(c) for c in eb]], blocks=[])
+    for (blocked, other, cls_b, cls_o, name) in ((ea, eb, A, B, "A"), (eb, ea, B, A, "B")):
+        bset = set(blocked)
+        deleted = np.array([sum(tuple(c) in bset for c in geom.cell_of(t[:, :2]).tolist()) >= DWELL
+                            for t in D["trajs"]])
+        car = _blocked_carrier(ctx, D, key, deleted)
+        ro = discover(car)
+        after = [dict(bin=g.bin, persistence=g.persistence, xy=list(g.xy)) for g in ro.gates]
+        mine = route_gates(cls_b, cls_o, blocked)
+        theirs = route_gates(cls_o, cls_b, other)
+        gone = not any(_near(g["xy"], blocked, geom, R) for g in after)
+        persist = {}
+        for rad in radii:
+            rr = rad * UNITS.scale
+            persist[str(rad)] = sum(any(np.hypot(g["xy"][0] - h["xy"][0], g["xy"][1] - h["xy"][1]) <= rr
+                                        for h in after) for g in theirs)
+        ident = sum(any(full[g["gate"]] == h for h in after) for g in theirs)
+        out["blocks"].append(dict(blocked=name, deleted=int(deleted.sum()), corridor_gates=len(mine),
+                                  other_gates=len(theirs), disappeared=bool(gone),
+                                  persist=persist, bit_identical=int(ident), after=after))
+    return out
+
+
+@claim("X.layout.AB", kind="E", paper="app:layout (AB)",
+       statement="blocking a corridor (deleting the trajectories through it) removes that corridor's gates while the other route's gates persist (matched within the gate radius)",
+       code=("topogates.gates.discover_gates", "theorems.t3_gates.layout_ab"), registry="t3_gates")
+def layout_ab_claim(ctx, *, discover=discover_gates, perturb=layout_ab):
+    res = _entries(ctx)
+    if ctx.quick:
+        res = {k: v for k, v in res.items() if k.startswith("medium/")}
+    rows = {}
+    for k, (e, ro, D) in res.items():
+        x = perturb(ctx, D, k, e, ro, discover=discover)
+        if x is not None:
+            rows[k] = x
+    blocks = [b for x in rows.values() for b in x["blocks"] if b["corridor_gates"] or b["other_gates"]]
+    tested = [b for b in blocks if b["corridor_gates"]]
+    gone = sum(b["disappeared"] for b in tested)
+    other = sum(b["other_gates"] for b in blocks)
+    p15 = sum(b["persist"][str(AB_RADII[0])] for b in blocks)
+    p25 = sum(b["persist"][str(AB_RADII[1])] for b in blocks)
+    ident = sum(b["bit_identical"] for b in blocks)
+    measured = {"corridor gates disappeared": f"{gone}/{len(tested)} blocks",
+                "other route persist @1.5": f"{p15}/{other}",
+                "@2.5": f"{p25}/{other}", "bit-identical": f"{ident}/{other}"}
+    tried = f"{len(rows)} two-route tasks of {len(res)}, both corridors blocked in turn"
+    holds = bool(tested) and gone == len(tested) and p15 == other
+    if tested and not holds and discover is discover_gates and perturb is layout_ab:
+        first = next(b for b in blocks if b["persist"][str(AB_RADII[0])] < b["other_gates"]
+                     or (b["corridor_gates"] and not b["disappeared"]))
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried,
+                        counterexample=to_jsonable(first),
+                        explanation="Deleting one corridor's trajectories changes the shell profile and the "
+                                    "elbow of the whole carrier, so gates of the other route move beyond the "
+                                    "gate radius (1.5 OGBench units) or vanish: the gate set is not local to "
+                                    "its corridor as app:layout (AB) states.",
+                        details={"per_task": rows})
+    return Evidence(passed=holds, measured=measured, tried=tried,
+                    explanation="pass uses the paper's gate radius 1.5 (OGBench units); 2.5 and "
+                                "bit-identity are reported alongside",
+                    details={"per_task": rows})
