@@ -1,0 +1,267 @@
+"""T6: transport oracle tests and a must-FAIL test for every registered T6 claim."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import theorems
+from theorems.claims import Context, Verdict, run_claim
+from theorems.t6_wasserstein import lipschitz_delta, monotone_violations
+from topogates.transport import assignment_w1, ground_cost, wasserstein1
+
+CLAIMS = theorems.load_claims()
+
+
+@pytest.fixture
+def ctx(tmp_path):
+    return Context(seed=0, mode="quick", max_examples=60, registry_dir=tmp_path, cache_dir=tmp_path,
+                   quiet=True)
+
+
+def _fails(cid, ctx, **broken):
+    r = run_claim(CLAIMS[cid], ctx, **broken)
+    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
+    return r
+
+
+# ---------------------------------------------------------------- transport
+@pytest.mark.parametrize("seed", range(8))
+def test_w1_matches_assignment(seed):
+    rng = np.random.default_rng(seed)
+    n, D = rng.integers(1, 30), rng.integers(1, 5)
+    x, y = rng.normal(size=(n, D)), rng.normal(size=(n, D)) + rng.normal(size=D)
+    assert wasserstein1(x, y) == pytest.approx(assignment_w1(x, y), rel=1e-10, abs=1e-12)
+
+
+def test_w1_known_values():
+    assert wasserstein1([[0.0]], [[3.0]]) == pytest.approx(3.0)
+    # weights: ν = 0.25 δ0 + 0.75 δ1, μ = δ0  →  W1 = 0.75
+    assert wasserstein1([[0.0], [1.0]], [[0.0]], [1, 3]) == pytest.approx(0.75)
+    x = np.random.default_rng(0).normal(size=(7, 3))
+    assert wasserstein1(x, x) == pytest.approx(0.0, abs=1e-12)
+    assert wasserstein1(x, x + [3.0, 4.0, 0.0]) == pytest.approx(5.0)   # translation
+
+
+def test_w1_bad_input():
+    with pytest.raises(ValueError, match="a must"):
+        wasserstein1([[0.0], [1.0]], [[0.0]], a=[1.0])
+    with pytest.raises(ValueError, match="same dimension"):
+        ground_cost(np.zeros((2, 2)), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="x must"):
+        wasserstein1(np.zeros((0, 2)), np.zeros((1, 2)))
+
+
+def test_lipschitz_delta_family_is_lipschitz():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        spec = dict(L=2.0, offset=0.5, combine=str(rng.choice(["min", "max"])),
+                    anchor_sets=[rng.normal(size=(2, 3)).tolist() for _ in range(2)])
+        d = lipschitz_delta(spec)
+        p, q = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+        assert np.all(np.abs(d(p) - d(q)) <= 2.0 * np.linalg.norm(p - q, axis=1) + 1e-12)
+
+
+# ---------------------------------------------------------------- T6.bound must-FAIL
+def test_bound_passes(ctx):
+    assert run_claim(CLAIMS["T6.bound"], ctx).verdict is Verdict.PASS
+
+
+def squared_delta(spec):
+    """L · dist² to the anchors: not Lipschitz (grows quadratically)."""
+    base = lipschitz_delta(dict(spec, L=1.0, offset=0.0))
+    return lambda W: float(spec["offset"]) + float(spec["L"]) * base(W) ** 2
+
+
+def mean_distance_w1(x, y, a=None, b=None):
+    """‖E_ν − E_μ‖: a lower bound of W1, too small."""
+    a = np.full(len(x), 1 / len(x)) if a is None else np.asarray(a) / np.sum(a)
+    b = np.full(len(y), 1 / len(y)) if b is None else np.asarray(b) / np.sum(b)
+    return float(np.linalg.norm(a @ np.asarray(x) - b @ np.asarray(y)))
+
+
+def chebyshev_cost_w1(x, y, a=None, b=None):
+    """Exact transport, but with the L∞ (Chebyshev) ground cost ≤ Euclidean: too small."""
+    import ot
+    a = np.full(len(x), 1 / len(x)) if a is None else np.asarray(a) / np.sum(a)
+    b = np.full(len(y), 1 / len(y)) if b is None else np.asarray(b) / np.sum(b)
+    C = np.abs(np.asarray(x)[:, None, :] - np.asarray(y)[None, :, :]).max(-1)
+    return float(ot.emd2(a, b, C))
+
+
+def test_bound_fails_on_non_lipschitz_delta(ctx):
+    _fails("T6.bound", ctx, delta_builder=squared_delta)
+
+
+def test_bound_fails_on_mean_distance_w1(ctx):
+    _fails("T6.bound", ctx, w1=mean_distance_w1)
+
+
+def test_bound_fails_on_chebyshev_cost_w1(ctx):
+    _fails("T6.bound", ctx, w1=chebyshev_cost_w1)
+
+
+# ---------------------------------------------------------------- frame rules on a synthetic corridor
+from topogates.frames import RULES, FramePool, RuleConfig, mu_path, path_direction  # noqa: E402
+
+
+def corridor_world(seed=0, n_traj=40, T=200, dt=0.01, speed=3.0):
+    """A straight corridor y ∈ [0, 1]: half the demonstrations run +x, half −x (another
+    task's goal), speed ≈ 3 with velocity noise; live steps move +x toward a node 0.5 ahead."""
+    rng = np.random.default_rng(seed)
+    trajs = []
+    for i in range(n_traj):
+        sgn = 1.0 if i % 2 == 0 else -1.0
+        v = np.c_[sgn * speed + 0.3 * rng.normal(size=T), 0.3 * rng.normal(size=T)]
+        x0 = np.array([0.0 if sgn > 0 else 6.0, rng.uniform(0.2, 0.8)])
+        xy = x0 + np.cumsum(v * dt, axis=0)
+        trajs.append(np.c_[xy, v])
+    xs = np.linspace(1.0, 4.5, 25)
+    s = np.c_[xs, np.full(25, 0.5), np.full(25, speed), np.zeros(25)]
+    return dict(pool_states=np.concatenate(trajs), pool_lengths=np.full(n_traj, T),
+                s=s, node_xy=np.c_[xs + 0.5, np.full(25, 0.5)])
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    return corridor_world()
+
+
+def test_rules_on_corridor(corridor):
+    cfg = RuleConfig()
+    pool = FramePool(corridor["pool_states"], corridor["pool_lengths"])
+    s, n = corridor["s"][10], corridor["node_xy"][10]
+    u = path_direction(s[:2], n)
+    assert np.allclose(u, [1, 0])
+    off, loose = RULES["off"](pool, s, n, u, cfg), RULES["loose"](pool, s, n, u, cfg)
+    assert len(off) > len(loose) > 0 and np.all(loose[:, 2] > 0)           # −x frames removed
+    assert np.all(np.linalg.norm(off[:, :2] - n, axis=1) <= cfg.radius)
+    assert np.allclose(RULES["synth"](pool, s, n, u, cfg)[:, :2], n)
+    assert np.allclose(RULES["retarget"](pool, s, n, u, cfg), [[*n, *s[2:]]])
+    assert np.allclose(RULES["stand"](pool, s, n, u, cfg), [[*n, 0, 0]])
+    m = mu_path(pool, s, n, u, cfg)
+    assert len(m) >= cfg.min_frames and np.all(m[:, 2] > 0)                 # coherent +x futures
+    assert np.all(np.linalg.norm(m[:, :2] - n, axis=1) <= cfg.radius)
+
+
+def test_rule_config_bad_input():
+    with pytest.raises(ValueError, match="radius"):
+        RuleConfig(radius=0.0)
+    with pytest.raises(ValueError, match="states"):
+        FramePool(np.zeros((5, 2)), [5])
+
+
+def test_ordering_and_velocity_pass_on_corridor(ctx, corridor):
+    for cid in ("T6.rules.ordering", "T6.velocity_block"):
+        r = run_claim(CLAIMS[cid], ctx, world=corridor)
+        assert r.verdict is Verdict.PASS, (cid, r.evidence.measured)
+
+
+def test_ordering_fails_when_loose_takes_any_frame(ctx, corridor):
+    broken = dict(RULES, loose=RULES["off"])
+    _fails("T6.rules.ordering", ctx, world=corridor, rules=broken)
+
+
+def incoherent_mu_path(pool, s, node_xy, u, cfg):
+    """μ_path without the path conditioning: every frame near the node (= the off rule)."""
+    return RULES["off"](pool, s, node_xy, u, cfg)
+
+
+def test_ordering_fails_on_incoherent_mu_path(ctx, corridor):
+    _fails("T6.rules.ordering", ctx, world=corridor, mu=incoherent_mu_path)
+
+
+def product_coupling(x, y, a=None, b=None):
+    """The independent coupling a ⊗ b: feasible, not optimal."""
+    return np.full((len(x), len(y)), 1.0 / (len(x) * len(y)))
+
+
+def test_velocity_block_fails_on_non_optimal_coupling(ctx, corridor):
+    _fails("T6.velocity_block", ctx, world=corridor, coupling=product_coupling)
+
+
+def test_velocity_block_fails_on_swapped_blocks(ctx, corridor):
+    _fails("T6.velocity_block", ctx, world=corridor, velocity_dims=(0, 1))
+
+
+# ---------------------------------------------------------------- T6.rules.success (frozen registries)
+from pathlib import Path  # noqa: E402
+
+REGISTRIES = Path(__file__).resolve().parents[1] / "registries"
+
+
+@pytest.fixture
+def frozen_ctx(tmp_path):
+    if not (REGISTRIES / "t6_success.json").is_file():
+        pytest.skip("registries/t6_success.json not generated")
+    return Context(seed=0, mode="quick", registry_dir=REGISTRIES, cache_dir=tmp_path, quiet=True)
+
+
+def test_success_passes_on_frozen(frozen_ctx):
+    r = run_claim(CLAIMS["T6.rules.success"], frozen_ctx)
+    assert r.verdict is Verdict.PASS, r.evidence.measured
+
+
+def test_monotone_violation_detected():
+    rng = np.random.default_rng(0)
+    w1 = {"a": 0.1, "b": 1.0}
+    assert monotone_violations(w1, {"a": [50, 55, 52], "b": [90, 95, 92]}, rng)
+    assert not monotone_violations(w1, {"a": [100, 100, 100], "b": [90, 95, 92]}, rng)
+    assert not monotone_violations(w1, {"a": [100, 100, 100], "b": [100, 100, 100]}, rng)
+
+
+def reversed_interface(ctx):
+    """W1 per rule with the ranks reversed (e.g. a sign error in the cost)."""
+    from theorems.t6_wasserstein import interface_means
+    m = interface_means(ctx)
+    return {r: -v for r, v in m.items()}
+
+
+def test_success_fails_on_reversed_interface(frozen_ctx):
+    _fails("T6.rules.success", frozen_ctx, interface=reversed_interface)
+
+
+def test_success_fails_when_live_episodes_differ(frozen_ctx, tmp_path):
+    import json
+    frozen = json.loads((REGISTRIES / "t6_success.json").read_text())["values"]["rules"]
+
+    def flipped_runner(ctx, seeds, episodes, rules=None):
+        return {"rules": {r: {"success": [[1 - s for s in v["success"][0][:episodes]]]} for r, v in frozen.items()}}
+    ctx_all = Context(seed=0, mode="all", registry_dir=REGISTRIES, cache_dir=tmp_path, quiet=True)
+    _fails("T6.rules.success", ctx_all, runner=flipped_runner)
+
+
+# ---------------------------------------------------------------- GCBC executor
+def _toy_trajs(seed=0, n=6, T=30):
+    rng = np.random.default_rng(seed)
+    S = [np.cumsum(rng.normal(size=(T + 1, 4)), axis=0) for _ in range(n)]
+    A = [np.tanh(rng.normal(size=(T, 2))) for _ in range(n)]
+    return S, A
+
+
+def test_her_pairs_are_future_states_within_hmax():
+    from topogates.executor import her_pairs
+    S, A = _toy_trajs()
+    s, w, a = her_pairs(S, A, 5, np.random.default_rng(0), 300)
+    for si, wi, ai in zip(s, w, a):
+        hit = [(k, t) for k, tr in enumerate(S) for t in range(len(tr) - 1) if np.array_equal(tr[t], si)]
+        assert len(hit) == 1
+        k, t = hit[0]
+        assert np.array_equal(A[k][t], ai)
+        futs = [d for d in range(1, 6) if t + d < len(S[k]) and np.array_equal(S[k][t + d], wi)]
+        assert futs, "w is not s_{t+Δ} with Δ ∈ [1, H_max]"
+
+
+def test_gcbc_is_deterministic_and_numpy_policy_matches_torch():
+    import torch
+    from topogates.executor import GCBCConfig, GCBCPolicy, _mlp, train_gcbc
+    S, A = _toy_trajs()
+    cfg = GCBCConfig(hidden=16, steps=30, batch=32, h_max=5)
+    o1, o2 = train_gcbc(S, A, cfg), train_gcbc(S, A, cfg)
+    assert all(np.array_equal(o1["state"][k], o2["state"][k]) for k in o1["state"])
+    assert o1["heldout_loss"] == o2["heldout_loss"]
+    net = _mlp(cfg).double()
+    net.load_state_dict({k: torch.from_numpy(v) for k, v in o1["state"].items()})
+    x = np.random.default_rng(3).normal(size=8)
+    with torch.no_grad():
+        ref = net(torch.from_numpy(x)).numpy()
+    assert np.allclose(GCBCPolicy(o1["state"])(x[:4], x[4:]), ref, atol=1e-12)

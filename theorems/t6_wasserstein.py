@@ -1,0 +1,528 @@
+"""T6 — the interface Wasserstein bound and the frame-selection rules (``sec:t6``,
+``thm:t6`` (eq:t6), ``cor:rollout``, ``lem:rules``, ``def:mu``, ``def:mpath``, ``def:nu``).
+
+Claims here:
+
+* ``T6.bound`` (P): E_ν[δ] ≤ ε_π + L·W1(ν, μ) with ε_π = E_μ[δ], for L-Lipschitz δ built
+  by hypothesis and random discrete ν, μ; W1 exact (``topogates.transport``).
+* ``T6.rules.ordering`` and ``T6.velocity_block`` (E): the frame-selection rules of
+  ``lem:rules`` on live PointMaze planning steps (``topogates.frames``).
+* ``T6.rules.success`` (E): success per rule with a learned GCBC executor
+  (``topogates.executor``), 3 seed groups × 50 α-paired episodes on medium task 1
+  (frozen in ``t6_success``), monotone in W1 (cor:rollout) with seed-bootstrap CIs.
+
+Data: the live planning states are T5's LIVE rollouts of the planner's PD executor on
+(medium, task 1, position carrier); the frame pool and the executor's training set are
+the D⁺ of every medium task (the maze's dataset: frames of a node then move in every
+direction the tasks need, which is what makes ``off`` differ from ``loose``; with one
+task's D⁺ alone nearly every frame at a node already moves along the path).
+
+Every check takes its implementation(s) as keyword overrides (tests/test_t6.py injects
+wrong ones and asserts FAIL).
+"""
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from scipy import stats
+
+from theorems.claims import Evidence, SkipClaim, claim, printed_tolerance, within
+from theorems.properties import run_property
+from theorems.store import RegistryPayload, arrays_sha256, compare, read_registry, registry_writer
+from topogates.executor import GCBCConfig, replay_actions, rule_rollout_batch, train_gcbc
+from topogates.frames import RULES, FramePool, RuleConfig, mu_path, path_direction
+from topogates.transport import coupling_square_by_dim, ground_cost, optimal_coupling, wasserstein1
+
+# float slack of eq:t6: both sides are sums of O(n·m) float64 terms of size ≤ scale
+BOUND_RTOL = 1e-9
+_finite = dict(allow_nan=False, allow_infinity=False)
+
+
+# =========================================================================== T6.bound
+def lipschitz_delta(spec: dict):
+    """δ(w) from a JSON-able spec; every family is L-Lipschitz in ‖·‖₂ (asm:lip).
+
+    spec = {"L": L, "offset": c ≥ 0, "combine": "min" | "max", "anchor_sets": [A_1, ...]}:
+
+        δ(w) = c + combine_k  L · dist(w, A_k),      dist(w, A) = min_{a ∈ A} ‖w − a‖
+
+    dist(·, A) is 1-Lipschitz; min and max of L-Lipschitz functions are L-Lipschitz.
+    """
+    L, c = float(spec["L"]), float(spec["offset"])
+    sets = [np.asarray(A, float) for A in spec["anchor_sets"]]
+    comb = np.min if spec["combine"] == "min" else np.max
+
+    def delta(W):
+        W = np.atleast_2d(np.asarray(W, float))
+        d = np.stack([np.linalg.norm(W[:, None, :] - A[None], axis=-1).min(1) for A in sets])
+        return c + L * comb(d, axis=0)
+    return delta
+
+
+@st.composite
+def bound_cases(draw, max_atoms: int = 8, max_D: int = 4):
+    """(x, a, y, b, δ-spec): ν = Σ a_i δ_{x_i}, μ = Σ b_j δ_{y_j} and an L-Lipschitz δ."""
+    D = draw(st.integers(1, max_D))
+    n, m = draw(st.integers(1, max_atoms)), draw(st.integers(1, max_atoms))
+    coord = st.floats(-10, 10, **_finite)
+    x = draw(hnp.arrays(np.float64, (n, D), elements=coord))
+    y = draw(hnp.arrays(np.float64, (m, D), elements=coord))
+    wts = st.floats(0.01, 1.0, **_finite)
+    a = draw(hnp.arrays(np.float64, n, elements=wts))
+    b = draw(hnp.arrays(np.float64, m, elements=wts))
+    k = draw(st.integers(1, 3))
+    sets = [draw(hnp.arrays(np.float64, (draw(st.integers(1, 3)), D), elements=coord)).tolist()
+            for _ in range(k)]
+    spec = dict(L=draw(st.floats(0.0, 5.0, **_finite)), offset=draw(st.floats(0.0, 3.0, **_finite)),
+                combine=draw(st.sampled_from(["min", "max"])), anchor_sets=sets)
+    return x, a / a.sum(), y, b / b.sum(), spec
+
+
+# tight pinned case: ν = ½(δ_{−1} + δ_{+1}), μ = δ_0, δ = |w|: E_ν δ = 1 = 0 + 1·W1 (equality)
+_TIGHT = (np.array([[-1.0], [1.0]]), np.array([0.5, 0.5]), np.array([[0.0]]), np.array([1.0]),
+          dict(L=1.0, offset=0.0, combine="min", anchor_sets=[[[0.0]]]))
+
+
+@claim("T6.bound", kind="P", paper="thm:t6 (eq:t6), asm:lip, asm:mu-cons",
+       statement="E_ν[δ] ≤ ε_π + L_δ W1(ν, μ) for L-Lipschitz δ and discrete ν, μ with ε_π = E_μ[δ] (exact W1 by optimal transport)",
+       code=("topogates.transport.wasserstein1",))
+def t6_bound(ctx, *, w1=wasserstein1, delta_builder=lipschitz_delta):
+    """eq:t6 with ε_π := E_μ[δ] (the tightest ε_π asm:mu-cons allows for this μ).
+
+    Float tolerance: lhs ≤ rhs + 1e-9·(1 + |lhs| + |rhs|) (BOUND_RTOL); the pinned
+    tight case (equality in exact arithmetic) exercises it.
+    """
+    def prop(case):
+        x, a, y, b, spec = case
+        delta = delta_builder(spec)
+        lhs = float(np.dot(a, delta(x)))
+        eps = float(np.dot(b, delta(y)))
+        W = float(w1(x, y, a, b))
+        rhs = eps + float(spec["L"]) * W
+        ok = lhs <= rhs + BOUND_RTOL * (1 + abs(lhs) + abs(rhs))
+        return ok, {"E_nu_delta": lhs, "eps_pi": eps, "W1": W, "L": spec["L"], "rhs": rhs}
+    out = run_property(bound_cases(), prop, ctx=ctx, examples=(_TIGHT,), tag="T6.bound")
+    return Evidence(passed=out.passed,
+                    measured="eq:t6 held on every draw (incl. the tight equality case)" if out.passed else out.message,
+                    tried=out.tried, counterexample=out.counterexample,
+                    details={"message": out.message, "float_tolerance": f"rtol {BOUND_RTOL} on 1+|lhs|+|rhs|"})
+
+
+# =========================================================================== the rules on live states
+
+RULE_CFG = RuleConfig()
+MAZE, TASK, COND = "medium", 1, "position"      # one medium task, the position carrier (T5's PRIMARY)
+POOL_TASKS = (1, 2, 3, 4, 5)                    # frame pool = D⁺ of every medium task (the maze's dataset)
+STRIDE = {"all": 10, "quick": 40}               # every k-th planning step of the live episodes
+TABLE_SEED = 0                                  # fixed seed of the atom subsampling (recorded)
+ORDER_SLACK = 1.25                              # "≲": W1(synth) ≤ 1.25 · W1(retarget) (fixed in advance)
+VEL_DIMS, XY_DIMS = (2, 3), (0, 1)
+
+
+def pointmaze_world(ctx, stride: int) -> dict:
+    """Live planning steps of T5's LIVE rollouts on (medium, task 1, position) and the
+    frame pool D⁺ of all medium tasks. Cached data only in ``--quick`` (SKIP if absent).
+
+    Returns dict(pool_states, pool_lengths, s (K, 4), node_xy (K, 2), meta, data_sha)."""
+    from theorems import t5_cascade as t5
+    exp = t5.LIVE
+    if MAZE not in exp.mazes or TASK not in exp.tasks or COND not in exp.conditions:
+        raise SkipClaim(f"T5's LIVE experiment does not contain {MAZE}/{TASK}/{COND}")
+    allow = not ctx.quick
+    dplus, dsha = t5.load_dplus(ctx, exp, allow_compute=allow)
+    run = t5.load_run(ctx, exp, allow_compute=allow, tasks=(TASK,))
+    pl = run.planners[(MAZE, TASK, COND)]
+    S, N, E = [], [], []
+    for ep in run.episodes[(MAZE, TASK, COND)]:
+        for t in range(0, len(ep["waypoint"]), stride):
+            w = int(ep["waypoint"][t])
+            if w >= 0:                         # graph segment (w = −1: terminal docking)
+                S.append(ep["states"][t])
+                N.append(pl.xy[w])
+                E.append((ep["seed"], ep["episode"], t))
+    cells = [(MAZE, k) for k in POOL_TASKS]
+    return dict(pool_states=np.concatenate([dplus[c]["states"] for c in cells]),
+                pool_lengths=np.concatenate([dplus[c]["lengths"] for c in cells]),
+                s=np.asarray(S, float).reshape(-1, 4), node_xy=np.asarray(N, float).reshape(-1, 2),
+                meta=dict(maze=MAZE, task=TASK, condition=COND, pool_tasks=list(POOL_TASKS), stride=stride,
+                          episodes=len(run.episodes[(MAZE, TASK, COND)]), steps=len(S)),
+                data_sha=dict(dplus={f"{MAZE}/{k}": dsha[f"{MAZE}/{k}"] for k in POOL_TASKS},
+                              rollouts=run.rollout_sha))
+
+
+def interface_table(world: dict, cfg: RuleConfig = RULE_CFG, seed: int = TABLE_SEED, *, rules=RULES,
+                    mu=mu_path, w1=wasserstein1, coupling=optimal_coupling) -> dict:
+    """Per step k and rule: W1(ν_rule(·|s_k), μ_path(·|s_k)) and the optimal coupling's
+    squared displacement per dimension. Euclidean norm on raw (x, y, vx, vy) (thm:t6:
+    ‖·‖ on S; positions in cell units, velocities in simulator units — no rescaling).
+
+    Steps where μ_path has fewer than ``cfg.min_frames`` atoms (asm:cover) or a rule's
+    pool is empty are marked invalid and excluded. ``cost_gap``: |Σγ C − W1| per step
+    (the coupling must attain W1)."""
+    rng = np.random.default_rng(seed)
+    pool = FramePool(world["pool_states"], world["pool_lengths"])
+    names = list(rules)
+    K = len(world["s"])
+    W = np.full((K, len(names)), np.nan)
+    SQ = np.zeros((K, len(names), 4))
+    gap = np.zeros((K, len(names)))
+    n_mu = np.zeros(K, np.int64)
+    valid = np.zeros(K, bool)
+
+    def sub(a):
+        if len(a) > cfg.max_atoms:
+            a = a[np.sort(rng.choice(len(a), cfg.max_atoms, replace=False))]
+        return a
+    for k in range(K):
+        s, nxy = world["s"][k], world["node_xy"][k]
+        u = path_direction(s[:2], nxy)
+        m = mu(pool, s, nxy, u, cfg)
+        nus = [rules[r](pool, s, nxy, u, cfg) for r in names]
+        n_mu[k] = len(m)
+        if len(m) < cfg.min_frames or any(len(v) == 0 for v in nus):
+            continue
+        valid[k] = True
+        m = sub(m)
+        for j, v in enumerate(nus):
+            v = sub(v)
+            W[k, j] = w1(v, m)
+            g = coupling(v, m)
+            SQ[k, j] = coupling_square_by_dim(v, m, g)
+            gap[k, j] = abs(float((g * ground_cost(v, m)).sum()) - W[k, j])
+    return dict(rules=np.array(names), w1=W, sq=SQ, cost_gap=gap, n_mu=n_mu, valid=valid)
+
+
+def _impl_name(f) -> str:
+    return f"{getattr(f, '__module__', '?')}.{getattr(f, '__qualname__', repr(f))}"
+
+
+def _table(ctx, world, stride, **impl) -> dict:
+    """interface_table through the data cache when every implementation is the default."""
+    defaults = dict(rules=RULES, mu=mu_path, w1=wasserstein1, coupling=optimal_coupling)
+    impl = {k: impl.get(k, v) for k, v in defaults.items()}
+    if any(impl[k] is not defaults[k] for k in defaults) or "data_sha" not in world:
+        return interface_table(world, RULE_CFG, TABLE_SEED, **impl)
+    key = dict(data=world["data_sha"], meta=world["meta"], cfg=RULE_CFG.as_dict(), seed=TABLE_SEED,
+               impl={k: _impl_name(v) for k, v in impl.items() if k != "rules"}, rules=sorted(RULES))
+    cd = ctx.cached("t6_interface_table", key, lambda: interface_table(world, RULE_CFG, TABLE_SEED, **impl))
+    return {k: v for k, v in cd.arrays.items()}
+
+
+def summarize(table: dict) -> dict:
+    """Per rule over valid steps: mean / median / q10 / q90 of W1 and the block shares of
+    the pooled coupling mean square Σ_k Σ γ ‖Δ‖² (velocity = dims 2–3, xy = dims 0–1)."""
+    v = np.asarray(table["valid"], bool)
+    out = {}
+    for j, r in enumerate([str(x) for x in table["rules"]]):
+        w = table["w1"][v, j]
+        sq = table["sq"][v, j].sum(0)
+        tot = float(sq.sum())
+        out[r] = dict(w1_mean=float(w.mean()), w1_median=float(np.median(w)),
+                      w1_q10=float(np.quantile(w, 0.1)), w1_q90=float(np.quantile(w, 0.9)),
+                      velocity_share=float(sq[list(VEL_DIMS)].sum() / tot) if tot > 0 else 0.0,
+                      xy_share=float(sq[list(XY_DIMS)].sum() / tot) if tot > 0 else 0.0)
+    return dict(rules=out, steps=int(v.sum()), skipped=int((~v).sum()),
+                mu_atoms_median=float(np.median(table["n_mu"][v])) if v.any() else 0.0,
+                max_cost_gap=float(np.nanmax(table["cost_gap"][v])) if v.any() else 0.0)
+
+
+def ordering_relations(means: dict, slack: float = ORDER_SLACK) -> dict:
+    """lem:rules: loose < synth ≲ retarget < off; '≲' read as synth ≤ slack · retarget."""
+    return {"loose < synth": bool(means["loose"] < means["synth"]),
+            f"synth ≲ retarget (≤ {slack}×)": bool(means["synth"] <= slack * means["retarget"]),
+            "retarget < off": bool(means["retarget"] < means["off"])}
+
+
+def _paired_bootstrap(table: dict, a: str, b: str, rng, n_boot: int = 2000) -> list:
+    """95% bootstrap CI (over steps) of mean W1(b) − mean W1(a)."""
+    names = [str(x) for x in table["rules"]]
+    v = np.asarray(table["valid"], bool)
+    d = table["w1"][v, names.index(b)] - table["w1"][v, names.index(a)]
+    idx = rng.integers(0, len(d), size=(n_boot, len(d)))
+    return [float(q) for q in np.quantile(d[idx].mean(1), [0.025, 0.975])]
+
+
+INTERFACE_TOLERANCES = {"rules.*.*": {"rtol": 1e-6, "atol": 1e-9}, "mu_atoms_median": {"atol": 0.0, "rtol": 0.0},
+                        "max_cost_gap": {"atol": 1e-8, "rtol": 0.0}}
+
+
+@registry_writer("t6_interface", description="T6: W1(ν_rule, μ_path) per frame-selection rule on live PointMaze planning steps")
+def write_t6_interface(ctx):
+    world = pointmaze_world(ctx, STRIDE["all"])
+    table = _table(ctx, world, STRIDE["all"])
+    vals = summarize(table)
+    vals["world"] = world["meta"]
+    return RegistryPayload(values=vals, config=dict(rule_cfg=RULE_CFG.as_dict(), world=world["meta"],
+                                                    table_seed=TABLE_SEED),
+                           seeds=dict(table_seed=TABLE_SEED), tolerances=INTERFACE_TOLERANCES,
+                           data_sha256={**{f"dplus/{k}": v for k, v in world["data_sha"]["dplus"].items()},
+                                        "rollouts": world["data_sha"]["rollouts"],
+                                        "table": arrays_sha256({k: v for k, v in table.items() if k != "rules"})})
+
+
+def _live_interface(ctx, world, impl) -> tuple[dict, dict, str]:
+    """(table, summary, registry comparison text) for the live world (or an injected one)."""
+    if world is None:
+        stride = STRIDE["quick" if ctx.quick else "all"]
+        world = pointmaze_world(ctx, stride)
+        table = _table(ctx, world, stride, **impl)
+        summ = summarize(table)
+        if ctx.quick:
+            return table, summ, "not compared (--quick uses a subset of the steps)"
+        frozen = read_registry("t6_interface", registry_dir=ctx.registry_dir)
+        live = {k: v for k, v in summ.items()}
+        live["world"] = world["meta"]
+        diff = compare(frozen.values, live, frozen.tolerances)
+        return table, summ, ("matches the frozen registry" if diff.ok else "DIFFERS: " + diff.summary())
+    table = interface_table(world, RULE_CFG, TABLE_SEED, **impl)
+    return table, summarize(table), "not compared (injected world)"
+
+
+@claim("T6.rules.ordering", kind="E", paper="lem:rules (i)-(iv), def:mpath, def:nu",
+       statement="W1(loose) < W1(synth) ≲ W1(retarget) < W1(off) on live data",
+       code=("topogates.frames.RULES", "topogates.frames.mu_path", "topogates.transport.wasserstein1"),
+       registry="t6_interface", depends=("T6.bound",))
+def rules_ordering(ctx, *, world=None, rules=RULES, mu=mu_path, w1=wasserstein1):
+    impl = dict(rules=rules, mu=mu, w1=w1)
+    table, summ, frozen_txt = _live_interface(ctx, world, impl)
+    if summ["steps"] == 0:
+        return Evidence(passed=False, measured="no valid planning step (μ_path never had ≥ min_frames atoms)",
+                        tried=f"{summ['skipped']} steps")
+    means = {r: v["w1_mean"] for r, v in summ["rules"].items()}
+    rel = ordering_relations(means)
+    rng = np.random.default_rng(TABLE_SEED)
+    cis = {f"{b} − {a}": _paired_bootstrap(table, a, b, rng)
+           for a, b in (("loose", "synth"), ("synth", "retarget"), ("retarget", "off"))
+           if a in means and b in means}
+    ok = all(rel.values()) and not frozen_txt.startswith("DIFFERS")
+    return Evidence(
+        passed=bool(ok),
+        measured={"mean W1 per rule": {r: round(m, 4) for r, m in means.items()}, "relations": rel,
+                  "frozen registry": frozen_txt},
+        tried=f"{summ['steps']} live planning steps ({summ['skipped']} skipped: asm:cover), {len(means)} rules",
+        explanation=("Ordering of lem:rules reproduced." if all(rel.values()) else
+                     "The ordering of lem:rules does NOT reproduce on these states: see relations.")
+        + " Frames are (x, y, vx, vy) with the raw Euclidean norm; the frame pool is the D⁺ of every medium task.",
+        details={"summary": summ, "bootstrap_95ci_over_steps": cis, "rule_config": RULE_CFG.as_dict(),
+                 "slack": ORDER_SLACK})
+
+
+PAPER_VEL_SHARE = 0.981
+PAPER_VEL_TOL = {"atol": printed_tolerance("98.1")["atol"] / 100, "rtol": 0.0}
+
+
+@claim("T6.velocity_block", kind="E", paper="rem:t5-numeric (block-wise diagnosis), lem:rules (ii)",
+       statement="share of the mean-square interface distance carried by the velocity block (paper 98.1%)",
+       code=("topogates.transport.optimal_coupling", "topogates.transport.coupling_square_by_dim"),
+       registry="t6_interface", reference=PAPER_VEL_SHARE, tolerance=PAPER_VEL_TOL,
+       tolerance_reason="98.1% printed to one decimal: half a unit in the last digit; the paper's states are 29-D AntMaze, ours 4-D PointMaze",
+       depends=("T6.rules.ordering",))
+def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=VEL_DIMS):
+    """Share of Σ γ*‖Δ‖² carried by the velocity block under the loose rule's optimal W1
+    coupling γ* (the paper's W̄1 is 'the loose case of lem:rules (i)'), pooled over steps.
+
+    Passes when (a) the coupling attains W1 on every step (|Σγ C − W1| ≤ 1e-7·(1+W1))
+    and (b) the velocity block carries the majority (> ½) of the mean square — the
+    'qvel dominance' the paper's remark rests on. The paper's 98.1% is compared, not
+    required (29-D AntMaze vs 4-D PointMaze)."""
+    table, summ, frozen_txt = _live_interface(ctx, world, dict(coupling=coupling))
+    if summ["steps"] == 0:
+        return Evidence(passed=False, measured="no valid planning step", tried=f"{summ['skipped']} steps")
+    names = [str(x) for x in table["rules"]]
+    v = np.asarray(table["valid"], bool)
+    shares = {}
+    for j, r in enumerate(names):
+        sq = table["sq"][v, j].sum(0)
+        shares[r] = float(sq[list(velocity_dims)].sum() / sq.sum()) if sq.sum() > 0 else 0.0
+    gap_ok = bool(np.all(table["cost_gap"][v] <= 1e-7 * (1 + np.abs(table["w1"][v]))))
+    share = shares["loose"]
+    ok = gap_ok and share > 0.5 and not frozen_txt.startswith("DIFFERS")
+    return Evidence(
+        passed=bool(ok),
+        measured={"velocity share (loose)": round(share, 4), "xy share (loose)": round(1 - share, 4),
+                  "coupling attains W1": gap_ok, "frozen registry": frozen_txt},
+        reference=PAPER_VEL_SHARE, tolerance=PAPER_VEL_TOL, agrees=bool(within(share, PAPER_VEL_SHARE, PAPER_VEL_TOL)),
+        tried=f"{summ['steps']} live planning steps, loose-rule optimal couplings",
+        explanation=("Velocities (simulator units, mean speed ≈ 3.4 per cell unit of position) dominate the "
+                     "4-D interface distance as in the paper; in 4-D the xy share is 1 − velocity share "
+                     "(the paper's 29-D states have further blocks)."),
+        details={"velocity_share_per_rule": shares, "max_cost_gap": float(np.nanmax(table["cost_gap"][v]))})
+
+
+# =========================================================================== T6.rules.success
+
+GCBC_CFG = GCBCConfig()
+SUCCESS_RULES = ("loose", "synth", "retarget", "off")        # the rules of the paper's ablation
+SUCCESS_SEEDS = (0, 1, 2)                                   # evaluation seed groups (fixed)
+SUCCESS_EPISODES = 50                                       # episodes per seed group
+LIVE_EPISODES = 10                                          # --all: seed group 0, episodes 0–9
+PAPER_SUCCESS = {"loose": 90.0, "synth": 77.0, "retarget": 67.0, "off": 62.0}
+PAPER_SUCCESS_TOL = printed_tolerance("90")
+N_BOOT = 5000
+
+
+def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool) -> dict:
+    """The GCBC executor trained on D⁺ of every medium task (actions by exact replay),
+    cached by the D⁺ content hashes and the training config."""
+    from theorems import t5_cascade as t5
+    from topogates.envs.oracle import split_trajectories
+    S, A = [], []
+    for k in POOL_TASKS:
+        cfg = t5.LIVE.oracle(MAZE, k)
+        d = world_dplus[(MAZE, k)]
+        key = dict(data=dplus_sha[f"{MAZE}/{k}"], oracle=cfg.as_dict())
+        comp = (lambda cfg=cfg, d=d: dict(actions=replay_actions(cfg, d))) if allow_compute else \
+            (lambda: (_ for _ in ()).throw(SkipClaim("--quick: replayed D⁺ actions not cached")))
+        acts = ctx.cached("t6_dplus_actions", key, comp).arrays["actions"]
+        S += split_trajectories(d["states"], d["lengths"])
+        A += np.split(acts, np.cumsum(d["lengths"] - 1)[:-1])
+    from importlib.metadata import version
+    key = dict(data={f"{MAZE}/{k}": dplus_sha[f"{MAZE}/{k}"] for k in POOL_TASKS}, gcbc=GCBC_CFG.as_dict(),
+               torch=version("torch"))
+
+    def train():
+        out = train_gcbc(S, A, GCBC_CFG, log=ctx.log)
+        return {**{f"w:{k}": v for k, v in out["state"].items()},
+                "train_loss": np.array([out["train_loss"]]), "heldout_loss": np.array([out["heldout_loss"]])}
+    if not allow_compute:
+        train = lambda: (_ for _ in ()).throw(SkipClaim("--quick: GCBC executor not cached"))  # noqa: E731
+    cd = ctx.cached("t6_gcbc", key, train)
+    return dict(state={k[2:]: v for k, v in cd.arrays.items() if k.startswith("w:")},
+                train_loss=float(cd.arrays["train_loss"][0]), heldout_loss=float(cd.arrays["heldout_loss"][0]),
+                sha=cd.sha256)
+
+
+def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES) -> dict:
+    """α-paired rollouts (episode e of seed group g has the same reset in every rule) of
+    the GCBC executor under each rule on (medium, task 1). Returns per-rule outcome arrays."""
+    from theorems import t5_cascade as t5
+    from topogates.envs.pointmaze import episode_seed, task_cells
+    world = pointmaze_world(ctx, STRIDE["all"])
+    dplus, dsha = t5.load_dplus(ctx, t5.LIVE, allow_compute=not ctx.quick)
+    ex = gcbc_executor(ctx, dplus, dsha, allow_compute=not ctx.quick)
+    run = t5.load_run(ctx, t5.LIVE, allow_compute=not ctx.quick, tasks=(TASK,))
+    pl = run.planners[(MAZE, TASK, COND)]
+    start, goal = task_cells(MAZE, TASK)
+    horizon = t5.LIVE.steps(MAZE)
+    jobs, owner = [], []
+    for r in rules:
+        for g in seeds:
+            sd = [episode_seed("t6_rules", g, MAZE, TASK, e) for e in range(episodes)]
+            jobs.append((ex["state"], pl.arrays(), pl.config.as_dict(), world["pool_states"],
+                         world["pool_lengths"], r, RULE_CFG.as_dict(), MAZE, start, goal, sd, horizon))
+            owner.append((r, g))
+    from topogates.envs.pointmaze import run_jobs
+    ctx.log(f"GCBC rule rollouts: {len(jobs)} jobs × {episodes} episodes")
+    res = run_jobs(rule_rollout_batch, jobs)
+    out = {r: dict(success=[], steps=[], fallbacks=0) for r in rules}
+    for (r, g), eps in zip(owner, res):
+        out[r]["success"].append([int(e["success"]) for e in eps])
+        out[r]["steps"].append([int(e["steps"]) for e in eps])
+        out[r]["fallbacks"] += sum(e["fallbacks"] for e in eps)
+    return dict(rules=out, executor={k: ex[k] for k in ("train_loss", "heldout_loss", "sha")},
+                data_sha=world["data_sha"])
+
+
+def seed_bootstrap_ci(sr_by_seed, rng, n_boot: int = N_BOOT) -> list:
+    """95% percentile bootstrap CI of the mean success (%) over seed groups."""
+    x = np.asarray(sr_by_seed, float)
+    idx = rng.integers(0, len(x), size=(n_boot, len(x)))
+    return [float(q) for q in np.quantile(x[idx].mean(1), [0.025, 0.975])]
+
+
+@registry_writer("t6_success", description="T6.rules.success: GCBC executor success per frame-selection rule on PointMaze medium task 1")
+def write_t6_success(ctx):
+    res = run_rule_episodes(ctx, SUCCESS_SEEDS, SUCCESS_EPISODES)
+    rng = np.random.default_rng(TABLE_SEED)
+    rules = {}
+    for r, v in res["rules"].items():
+        sr = [100.0 * float(np.mean(s)) for s in v["success"]]
+        rules[r] = dict(sr_by_seed=sr, sr_mean=float(np.mean(sr)), ci95=seed_bootstrap_ci(sr, rng),
+                        success=v["success"], mean_steps=float(np.mean(v["steps"])), fallbacks=int(v["fallbacks"]))
+    vals = dict(rules=rules, executor=dict(train_loss=res["executor"]["train_loss"],
+                                           heldout_loss=res["executor"]["heldout_loss"]),
+                maze=MAZE, task=TASK, seeds=list(SUCCESS_SEEDS), episodes=SUCCESS_EPISODES)
+    return RegistryPayload(values=vals, config=dict(gcbc=GCBC_CFG.as_dict(), rule_cfg=RULE_CFG.as_dict(),
+                                                    rules=list(SUCCESS_RULES), maze=MAZE, task=TASK),
+                           seeds=dict(eval_seed_groups=list(SUCCESS_SEEDS), gcbc_seed=GCBC_CFG.seed,
+                                      bootstrap_seed=TABLE_SEED),
+                           data_sha256={"gcbc": res["executor"]["sha"], "rollouts": res["data_sha"]["rollouts"]},
+                           tolerances={"rules.*.sr_by_seed[*]": {"atol": 0.0, "rtol": 0.0},
+                                       "rules.*.*": {"atol": 1e-9, "rtol": 1e-9},
+                                       "executor.*": {"atol": 1e-9, "rtol": 1e-6}})
+
+
+def interface_means(ctx) -> dict:
+    """Mean W1(ν_rule, μ_path) per rule from the frozen t6_interface registry."""
+    doc = read_registry("t6_interface", registry_dir=ctx.registry_dir)
+    return {r: v["w1_mean"] for r, v in doc.values["rules"].items()}
+
+
+def monotone_violations(w1: dict, sr_by_seed: dict, rng, n_boot: int = N_BOOT) -> list:
+    """cor:rollout: SR non-increasing in W1. A violation: W1(a) < W1(b) while the seed
+    bootstrap 95% CI of SR(a) − SR(b) lies entirely below 0 (b significantly better)."""
+    out = []
+    rules = sorted(sr_by_seed, key=lambda r: w1[r])
+    for i, a in enumerate(rules):
+        for b in rules[i + 1:]:
+            d = np.asarray(sr_by_seed[a], float) - np.asarray(sr_by_seed[b], float)   # α-paired by seed
+            idx = rng.integers(0, len(d), size=(n_boot, len(d)))
+            hi = float(np.quantile(d[idx].mean(1), 0.975))
+            if w1[a] < w1[b] and hi < 0:
+                out.append({"lower W1": a, "higher W1": b, "SR diff CI upper": hi})
+    return out
+
+
+@claim("T6.rules.success", kind="E", paper="cor:rollout, lem:rules (ordering vs the ablation 90 > 77 ≳ 67 > 62)",
+       statement="success rate decreases as interface W1 grows (paper 90 > 77 ≳ 67 > 62) with a learned goal-conditioned executor",
+       code=("topogates.executor.train_gcbc", "topogates.executor.rule_rollout", "topogates.frames.RULES"),
+       registry="t6_success", reference=PAPER_SUCCESS, tolerance=PAPER_SUCCESS_TOL,
+       tolerance_reason="printed as integers: half a unit in the last digit",
+       depends=("T6.rules.ordering", "T6.bound"))
+def rules_success(ctx, *, interface=interface_means, monotone=monotone_violations, runner=run_rule_episodes):
+    """Frozen full set (3 seed groups × 50 α-paired episodes per rule): SR per rule with
+    seed-bootstrap CIs; monotone check of SR against the frozen W1 per rule (cor:rollout);
+    the paper's strict ordering reported. ``--all``: seed group 0, episodes 0–9 rerun live
+    and compared episode by episode with the frozen outcomes."""
+    frozen = read_registry("t6_success", registry_dir=ctx.registry_dir)
+    fv = frozen.values
+    sr = {r: v["sr_by_seed"] for r, v in fv["rules"].items()}
+    means = {r: v["sr_mean"] for r, v in fv["rules"].items()}
+    w1 = interface(ctx)
+    viol = monotone(w1, sr, np.random.default_rng(TABLE_SEED))
+    live_txt = "not rerun (--quick)"
+    live_ok = True
+    if not ctx.quick:
+        live = runner(ctx, (0,), LIVE_EPISODES)
+        bad = [r for r in SUCCESS_RULES
+               if live["rules"][r]["success"][0] != fv["rules"][r]["success"][0][:LIVE_EPISODES]]
+        frozen_gcbc = (frozen.provenance.get("data_sha256") or {}).get("gcbc")
+        live_gcbc = live.get("executor", {}).get("sha")
+        same_ex = None if frozen_gcbc is None or live_gcbc is None else live_gcbc == frozen_gcbc
+        live_ok = not bad and same_ex is not False
+        live_txt = ("live episodes reproduce the frozen outcomes" if not bad
+                    else f"live episodes DIFFER from the frozen ones for {bad}") + \
+            {True: "; executor weights identical to the frozen run's", False: "; executor weights DIFFER from the frozen run's",
+             None: ""}[same_ex]
+    paper_order = {"loose > synth": means["loose"] > means["synth"],
+                   "synth ≳ retarget": means["synth"] >= means["retarget"],
+                   "retarget > off": means["retarget"] > means["off"]}
+    rho = float(stats.spearmanr([w1[r] for r in SUCCESS_RULES], [means[r] for r in SUCCESS_RULES]).statistic)
+    return Evidence(
+        passed=bool(not viol and live_ok),
+        measured={"SR % (mean over seeds [95% CI])": {r: f"{means[r]:.1f} [{fv['rules'][r]['ci95'][0]:.1f}, {fv['rules'][r]['ci95'][1]:.1f}]"
+                                                      for r in SUCCESS_RULES},
+                  "W1 per rule": {r: round(w1[r], 4) for r in SUCCESS_RULES},
+                  "monotone (cor:rollout)": "no significant violation" if not viol else viol,
+                  "paper's strict ordering": paper_order, "spearman(W1, SR)": rho, "live": live_txt,
+                  "executor loss train/held-out": [round(fv["executor"]["train_loss"], 4), round(fv["executor"]["heldout_loss"], 4)]},
+        reference=PAPER_SUCCESS, tolerance=PAPER_SUCCESS_TOL,
+        agrees=bool(within(means, PAPER_SUCCESS, PAPER_SUCCESS_TOL)),
+        tried=f"{len(fv['seeds'])} seed groups × {fv['episodes']} α-paired episodes × {len(SUCCESS_RULES)} rules (frozen)"
+              + ("" if ctx.quick else f"; live: seed group 0 × {LIVE_EPISODES} episodes × {len(SUCCESS_RULES)} rules"),
+        explanation=("Passes when SR never rises significantly (seed bootstrap) with W1 (cor:rollout's monotonicity); "
+                     "the paper's strict ordering is reported under 'paper's strict ordering' and reproduces only if all "
+                     "three relations hold."),
+        details={"per_rule": {r: {k: v for k, v in fv["rules"][r].items() if k != "success"} for r in fv["rules"]},
+                 "violations": viol, "executor": fv["executor"]})
