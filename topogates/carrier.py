@@ -202,35 +202,39 @@ class _GridCounter:
         return (~empty) & (cnt >= k)
 
 
-def _probe_pass(space, tree, knn_dist, a, b, ell, t, k, ratio, diff=None, grid=None):
-    r"""Evaluate the ratio test R_k(z) ≤ ratio · (R_k(a) + R_k(b)) / 2 at z = a + t (b − a).
+def _probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff=None, grid=None):
+    r"""The ratio test R_k(z) ≤ ratio · (R_k(a) + R_k(b)) / 2 at every z = a + t (b − a), t ∈ ``ts``.
 
     ``ell`` = ‖b − a‖ in ``space``; ``diff`` = space[b] − space[a] if already computed.
     Most probes are certified without a tree query by the triangle inequality
     R_k(z) ≤ min(d(z, a) + R_{k-1}(a), d(z, b) + R_{k-1}(b)) (a itself is a sample at
-    distance d(z, a), and its k − 1 nearest other samples lie within R_{k-1}(a) of it);
+    distance d(z, a), and its k − 1 nearest other samples lie within R_{k-1}(a) of it).
     In the plane a :class:`_GridCounter` certifies most of the rest; only probes where
-    both certificates fail are queried. The result is
-    identical to querying every probe (tested against a brute-force filter).
+    both certificates fail are queried. The result is identical to querying every probe
+    (tested against a brute-force filter). Returns (ok (E, len(ts)), certified, queried).
     """
-    ra, rb = knn_dist[a, k], knn_dist[b, k]
-    thr = ratio * 0.5 * (ra + rb)
-    bound = np.minimum(t * ell + knn_dist[a, k - 1], (1.0 - t) * ell + knn_dist[b, k - 1])
-    ok = bound <= thr
-    todo = np.flatnonzero(~ok)
-    if todo.size:
-        at, bt = a[todo], b[todo]
-        step = diff[todo] if diff is not None else space[bt] - space[at]
-        z = space[at] + t * step
+    t = np.asarray(ts, dtype=np.float64)[None, :]
+    thr = ratio * 0.5 * (knn_dist[a, k] + knn_dist[b, k])
+    e_ = ell[:, None]
+    bound = np.minimum(t * e_ + knn_dist[a, k - 1][:, None], (1.0 - t) * e_ + knn_dist[b, k - 1][:, None])
+    ok = bound <= thr[:, None]
+    ei, ti = np.nonzero(~ok)
+    n_todo = ei.size
+    if n_todo:
+        at = a[ei]
+        step = diff[ei] if diff is not None else space[b[ei]] - space[at]
+        z = space[at] + t[0, ti][:, None] * step
+        th = thr[ei]
         if grid is not None:  # second certificate (planar only): summed-area counts
-            cert = grid.certify(z, thr[todo], k)
-            ok[todo[cert]] = True
-            todo, z = todo[~cert], z[~cert]
-        if todo.size:
+            cert = grid.certify(z, th, k)
+            ok[ei[cert], ti[cert]] = True
+            keep = ~cert
+            ei, ti, z, th = ei[keep], ti[keep], z[keep], th[keep]
+        if ei.size:
             rz = tree.query(z, k=k, workers=-1)[0]
             rz = rz if k == 1 else rz[:, k - 1]
-            ok[todo] = rz <= thr[todo]
-    return ok, int(a.size - todo.size), int(todo.size)
+            ok[ei, ti] = rz <= th
+    return ok, int(ok.size - ei.size), int(ei.size)
 
 
 def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, length=None,
@@ -256,19 +260,18 @@ def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, lengt
     tree = cKDTree(coords) if tree is None else tree
     if length is None:
         length = np.linalg.norm(coords[b] - coords[a], axis=1)
-    mid_ok, cert, quer = _probe_pass(coords, tree, knn_dist, a, b, length, 0.5, k, ratio)
+    mid_ok, cert, quer = _probe_pass(coords, tree, knn_dist, a, b, length, (0.5,), k, ratio)
+    mid_ok = mid_ok[:, 0]
     tree_xy = cKDTree(xy_coords)
     dxy = tree_xy.query(xy_coords, k=k + 1, workers=-1)[0]
     diff = xy_coords[b] - xy_coords[a]
     ell = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    xy_ok = np.ones(a.size, dtype=bool)
     grid = _GridCounter(xy_coords, np.median(dxy[:, k]) * ratio / 8.0) if use_grid else None
-    for t in XY_PROBES:
-        ok_t, c_t, q_t = _probe_pass(xy_coords, tree_xy, dxy, a, b, ell, t, k, ratio, diff=diff,
-                                     grid=grid)
-        xy_ok &= ok_t
-        cert += c_t
-        quer += q_t
+    ok_xy, c_t, q_t = _probe_pass(xy_coords, tree_xy, dxy, a, b, ell, XY_PROBES, k, ratio,
+                                  diff=diff, grid=grid)
+    xy_ok = ok_xy.all(axis=1)
+    cert += c_t
+    quer += q_t
     keep = mid_ok & xy_ok
     stats = dict(candidates=int(a.size), deleted_midpoint=int((~mid_ok).sum()),
                  deleted_xy=int((~xy_ok).sum()), deleted=int((~keep).sum()),
