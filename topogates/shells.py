@@ -120,6 +120,18 @@ def _as_radial(radial) -> np.ndarray:
     return r
 
 
+def _as_space(space, r: np.ndarray) -> np.ndarray:
+    """Validate shell coordinates: a (P, m) float array aligned with ``radial``."""
+    sp = np.asarray(space, dtype=float)
+    if sp.ndim == 1:
+        sp = sp[:, None]
+    if sp.ndim != 2:
+        raise ValueError(f"space must be a 2-D array of shape (P, m), got shape {sp.shape}")
+    if sp.shape[0] != r.shape[0]:
+        raise ValueError(f"space has {sp.shape[0]} rows but radial has {r.shape[0]} entries")
+    return sp
+
+
 def _as_edges(edges) -> np.ndarray:
     e = np.asarray(edges, dtype=float)
     if e.ndim != 1 or e.size < 2:
@@ -896,13 +908,7 @@ def shell_profile(radial, space, edges, *, measure: str = "mvee", min_pts: int =
         raise ValueError(f"measure must be one of {MEASURES}, got {measure!r}")
     min_pts = _check_int(min_pts, "min_pts", 1)
     r = _as_radial(radial)
-    sp = np.asarray(space, dtype=float)
-    if sp.ndim == 1:
-        sp = sp[:, None]
-    if sp.ndim != 2:
-        raise ValueError(f"space must be a 2-D array of shape (P, m), got shape {sp.shape}")
-    if sp.shape[0] != r.shape[0]:
-        raise ValueError(f"space has {sp.shape[0]} rows but radial has {r.shape[0]} entries")
+    sp = _as_space(space, r)
     if sp.shape[1] < 1:
         raise ValueError("space must have at least one column")
     e = _as_edges(edges)
@@ -1205,13 +1211,7 @@ def js_channel(radial, space, edges, *, min_pts: int = 8, bandwidth=None,
     min_pts = _check_int(min_pts, "min_pts", 1)
     bandwidth = _check_bandwidth(bandwidth)
     r = _as_radial(radial)
-    sp = np.asarray(space, dtype=float)
-    if sp.ndim == 1:
-        sp = sp[:, None]
-    if sp.ndim != 2:
-        raise ValueError(f"space must be a 2-D array of shape (P, m), got shape {sp.shape}")
-    if sp.shape[0] != r.shape[0]:
-        raise ValueError(f"space has {sp.shape[0]} rows but radial has {r.shape[0]} entries")
+    sp = _as_space(space, r)
     e = _as_edges(edges)
     nb = e.size - 1
     idx = shell_assign(r, e)
