@@ -96,7 +96,12 @@ def test_bound_fails_on_mean_distance_w1(ctx):
     _fails("T6.bound", ctx, w1=mean_distance_w1)
 
 
-def test_bound_fails_on_chebyshev_cost_w1(ctx):
+def test_bound_fails_on_chebyshev_cost_w1(tmp_path):
+    """The L∞ cost differs from the Euclidean one only off the axes, so the violation needs
+    a diagonal displacement: a larger budget than the other negative tests (at 60 examples
+    whether one is drawn depended on the set of loaded theorem modules)."""
+    ctx = Context(seed=0, mode="quick", max_examples=300, registry_dir=tmp_path, cache_dir=tmp_path,
+                  quiet=True)
     _fails("T6.bound", ctx, w1=chebyshev_cost_w1)
 
 

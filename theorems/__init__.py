@@ -38,6 +38,8 @@ THEOREM_MODULES: tuple[str, ...] = (
     "theorems.t3_e1",
     "theorems.t3_h1",
     "theorems.t3_gates",
+    "theorems.t3_constants",
+    "theorems.t3_seed",
 )
 
 _state: dict[str, Any] = {"loaded": None, "loading": False}

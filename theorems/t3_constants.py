@@ -1,0 +1,354 @@
+"""T3 on live PointMaze medium carriers: the JS phase-transition channel (clause (e) of
+``thm:t3-app``, ``def:jschan``, ``rem:t3-empirical`` (ii)) and the constants of the
+main-term bound ``eq:sep`` (``rem:t3-constants``: ε_env, Δ_shape, Δ_shape + 4ε_env,
+Δ_shape + 2ε_env).
+
+Data and readout are those of :mod:`theorems.t3_gates` (``_entries``: D⁺ of
+``theorems.t5_cascade``, the position carrier, ``discover_gates`` with its defaults);
+only the five medium tasks are used. The maze map enters the check side only (corner
+cells of ``T3.e.js_channel``); the readout and the JS channel never see it.
+
+Readings (the paper is vague; all fixed before any number was looked at):
+
+* **Envelope segment** (ε_env): the measured bins (finite detrended value) that are
+  neither in a trivial zone (``GateReadout.zones``: goal and start bins) nor within
+  ±:data:`NEAR` bins of a candidate valley (the birth bin of any bar of the detrended
+  curve, ``GateReadout.bars`` — candidates and excluded alike). The residual is the
+  detrended log value ``log μ̂ − G_σ * log μ̂`` (``def:detrend``). Per task: std
+  (ddof = 0), q95 of |residual|, sup |residual|; ε_env = the cross-task maximum of each.
+* **Δ_shape**: the JS channel J (``topogates.shells.js_channel``, default space
+  ``carrier.coords``, the readout's shell edges) is filtered by superlevel persistence
+  (bars of −J) and the kneedle elbow τ_J over all its bars (``def:jschan``; no zone
+  exclusion inside the filtration). Entry b of J sits on the edge between bins b and
+  b + 1. A surviving peak is *in-domain non-gate* when bins b − 1 … b + 2 are measured,
+  none is in a trivial zone, and no gate (surviving valley) bin lies within ±:data:`NEAR`
+  of b or b + 1. Its jump of log q is read as the change of the envelope across the
+  peak, |trend[b + 2] − trend[b − 1]| (the Gaussian trend of log μ̂, two bins either
+  side of the edge, counting the edge's own two bins as ±1). Δ_shape = the maximum over
+  the medium tasks. The trend is log of the shell *measure*, i.e. log q plus the log
+  width: we cannot separate q from the width on data, which is a departure we state.
+* **Corners** (``T3.e.js_channel``, check only): the cells of the BFS shortest
+  start→goal path of the 4-neighbour free-cell graph (networkx, deterministic) where the
+  path turns; each corner cell maps to the radial bin of the median r of the carrier
+  nodes in it (cells without nodes are dropped). A JS peak at entry b is *near a corner*
+  when |b + ½ − c| ≤ 2 for a corner bin c; its distance to a valley bin v is
+  |b + ½ − v| (edge-to-bin-centre, in bins; so ≥ 1 means not on the valley bin's edges).
+"""
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from theorems.claims import Evidence, claim
+from theorems.t3_gates import _entries
+from topogates.gates import discover_gates
+from topogates.persistence import kneedle
+from topogates.shells import detrend, js_channel
+
+__all__ = ["envelope_residuals", "js_survivors", "shape_jumps", "corner_bins", "js_peak_table",
+           "arithmetic_check", "REFERENCE"]
+
+NEAR = 2                 # bins: envelope-segment exclusion and corner window (±2)
+MIN_PTS = 8              # JS channel needs this many points per shell (discover_gates default)
+N_PERM = 2000            # permutation baseline draws
+REFERENCE = {"eps_env": 0.361, "eps_env_q95": 0.72, "eps_env_sup": 1.12, "delta_shape": 0.346,
+             "plus4": 1.79, "plus2": 1.067}
+TOL = {"rtol": 0.5, "atol": 0.0}
+TOL_REASON = ("50% relative, fixed before the run: the paper measures in its own carrier space "
+              "and registry (t3_gate_depths.json), ours is the η̃-weighted position carrier with our "
+              "shell measure, so only the order of magnitude is comparable")
+
+
+# =========================================================================== helpers
+def _medium(ctx, discover=discover_gates):
+    return {k: v for k, v in _entries(ctx, discover).items() if k.startswith("medium/")}
+
+
+def envelope_residuals(readout, *, near: int = NEAR, detrender=None) -> dict:
+    r"""Log residuals on envelope segments of one readout (``rem:t3-constants``).
+
+    residual(b) = log μ̂(b) − (G_σ * log μ̂)(b) (``def:detrend``), on the bins that are
+    measured, outside the trivial zones and farther than ``near`` bins from every bar's
+    birth bin. ``detrender(profile, sigma) -> (residual, trend)`` overrides the
+    detrending (default :func:`topogates.shells.detrend` with the readout's σ; a test
+    injects "no detrending").
+
+    Returns dict(std, q95, sup, mean, n) (None entries when no bin qualifies).
+    """
+    if near < 0:
+        raise ValueError("near: must be >= 0")
+    sigma = readout.config["sigma_bins"]
+    if detrender is None:
+        res = readout.detrended
+    else:
+        res, _ = detrender(readout.profile, sigma)
+        res = np.asarray(res, float)
+    nb = res.size
+    keep = np.isfinite(res)
+    for b in set(readout.zones["goal_bins"]) | set(readout.zones["start_bins"]):
+        keep[b] = False
+    for bar in readout.bars:
+        keep[max(bar.birth_index - near, 0):bar.birth_index + near + 1] = False
+    with np.errstate(divide="ignore", invalid="ignore"):
+        raw = np.log(np.asarray(readout.profile, float))
+    keep &= np.isfinite(raw)
+    seg = res[keep]
+    if seg.size == 0:
+        return dict(std=None, q95=None, sup=None, mean=None, raw_std=None, n=0, bins=[])
+    a = np.abs(seg)
+    return dict(std=float(seg.std()), q95=float(np.quantile(a, 0.95)), sup=float(a.max()),
+                mean=float(seg.mean()), raw_std=float(raw[keep].std()), n=int(seg.size),
+                bins=np.flatnonzero(keep).tolist(), nbins=nb)
+
+
+def js_survivors(js: np.ndarray, bars: list) -> dict:
+    """Superlevel-persistence survivors of J (``def:jschan``): kneedle elbow τ_J over all
+    bars of −J (inclusive rule pers ≥ τ_J). Returns dict(tau, peaks (sorted entries),
+    n_peaks, persistences)."""
+    if not bars:
+        return dict(tau=None, peaks=[], n_peaks=0, persistences=[])
+    pers = [float(b.persistence) for b in bars]
+    tau = float(kneedle(pers).tau)
+    peaks = sorted(int(b.birth_index) for b in bars if b.persistence >= tau)
+    return dict(tau=tau, peaks=peaks, n_peaks=len(bars), persistences=sorted(pers, reverse=True))
+
+
+def _js_cached(ctx, D, readout):
+    """(js, bars) of the default channel, the curve cached by data hash and edges."""
+    car = D["carrier"]
+    cfg = dict(data=D["sha"], edges=hashlib.sha256(np.asarray(readout.edges, float).tobytes()).hexdigest(),
+               min_pts=MIN_PTS, space="coords", n=int(car.n_nodes))
+
+    def make():
+        return {"js": js_channel(car.radial, car.coords, readout.edges, min_pts=MIN_PTS, with_bars=False)[0]}
+    js = ctx.cached("t3_js_channel", cfg, make).arrays["js"] if ctx is not None else make()["js"]
+    if np.all(np.isnan(js)):
+        return js, []
+    from topogates.persistence import sublevel_persistence
+    return js, sublevel_persistence(-js)
+
+
+def default_js(ctx, D, readout):
+    """The JS channel in the carrier's default space (override point ``js=`` of the claims)."""
+    return _js_cached(ctx, D, readout)
+
+
+def shape_jumps(readout, peaks: list, *, near: int = NEAR) -> list:
+    """|trend[b+2] − trend[b−1]| at every in-domain non-gate surviving JS peak b (module
+    docstring); rows dict(peak, jump)."""
+    tr = readout.trend
+    nb = tr.size
+    zone = set(readout.zones["goal_bins"]) | set(readout.zones["start_bins"])
+    gates = [g.bin for g in readout.gates]
+    rows = []
+    for b in peaks:
+        lo, hi = b - 1, b + 2
+        if lo < 0 or hi >= nb:
+            continue
+        span = range(lo, hi + 1)
+        if any(not np.isfinite(tr[i]) or i in zone for i in span):
+            continue
+        if any(min(abs(b - v), abs(b + 1 - v)) <= near for v in gates):
+            continue
+        rows.append(dict(peak=int(b), jump=float(abs(tr[hi] - tr[lo]))))
+    return rows
+
+
+def corner_bins(D, readout) -> dict:
+    """Corner cells of the shortest start→goal cell path and their radial bins (check side)."""
+    import networkx as nx
+    from theorems.t3_gates import _cell_graph
+    geom = D["geom"]
+    s, g = (tuple(int(v) for v in c) for c in D["cells"])
+    path = nx.shortest_path(_cell_graph(geom), s, g)
+    corners = []
+    for a, b, c in zip(path[:-2], path[1:-1], path[2:]):
+        if (b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1]):
+            corners.append(b)
+    car = D["carrier"]
+    cells = geom.cell_of(car.xy)
+    edges = np.asarray(readout.edges)
+    bins = []
+    for (i, j) in corners:
+        m = (cells[:, 0] == i) & (cells[:, 1] == j)
+        if m.any():
+            rb = int(np.clip(np.searchsorted(edges, np.median(car.radial[m]), side="right") - 1,
+                             0, edges.size - 2))
+            bins.append(rb)
+    return dict(path_len=len(path), corners=[list(c) for c in corners], bins=sorted(set(bins)))
+
+
+def _near_corner(b, cbins, w=NEAR) -> bool:
+    return any(abs(b + 0.5 - c) <= w for c in cbins)
+
+
+def js_peak_table(js, surv: dict, readout, cb: dict) -> dict:
+    """Per task: survivors, their distance to the nearest surviving valley, near-corner flags."""
+    valleys = [g.bin for g in readout.gates]
+    rows = []
+    for b in surv["peaks"]:
+        d = min((abs(b + 0.5 - v) for v in valleys), default=None)
+        rows.append(dict(peak=int(b), valley_dist=d, near_corner=_near_corner(b, cb["bins"]),
+                         precedes=None if d is None else bool(min(valleys, key=lambda v: abs(b + 0.5 - v)) < b + 0.5)))
+    zone = set(readout.zones["goal_bins"]) | set(readout.zones["start_bins"])
+    for r in rows:
+        r["in_zone"] = bool(r["peak"] in zone or r["peak"] + 1 in zone)
+    return dict(rows=rows, valid=np.flatnonzero(np.isfinite(js)).tolist(), valleys=valleys,
+                corner_bins=cb["bins"], corners=cb["corners"], tau=surv["tau"], n_peaks=surv["n_peaks"],
+                n_survivors=len(surv["peaks"]))
+
+
+def arithmetic_check() -> dict:
+    """The paper's arithmetic: 0.346 + 4·0.361 and 0.346 + 2·0.361 vs the printed 1.79 /
+    1.067, and whether rounding of the printed inputs (half a unit of the last digit)
+    admits both printed sums at once (interval arithmetic)."""
+    d, e = 0.346, 0.361
+    h = 0.0005
+    p4, p2 = d + 4 * e, d + 2 * e
+    # admissible (Δ, ε) ∈ [d±h] × [e±h]: Δ+4ε ∈ [1.785, 1.795) and Δ+2ε ∈ [1.0665, 1.0675)
+    lo2, hi2 = (d - h) + 2 * (e - h), (d + h) + 2 * (e + h)
+    grid = np.linspace(-h, h, 201)
+    both = any(1.785 <= (d + a) + 4 * (e + c) < 1.795 and 1.0665 <= (d + a) + 2 * (e + c) < 1.0675
+               for a in grid for c in grid)
+    return dict(plus4=round(p4, 6), plus2=round(p2, 6), plus4_matches_1_79=abs(p4 - 1.79) < 0.005,
+                plus2_matches_1_067=abs(p2 - 1.067) < 0.0005, plus2_interval=[lo2, hi2],
+                rounding_explains_1_067=bool(both))
+
+
+# =========================================================================== claims
+@claim("T3.constants", kind="R/A", paper="rem:t3-constants, eq:sep, asm:shell (ii)(iii)",
+       statement="ε_env (cross-task max std of log residuals on envelope segments; q95 and sup calibers), Δ_shape (max jump of log q across in-domain non-gate JS peaks) and Δ_shape+4ε_env, Δ_shape+2ε_env measured on PointMaze medium",
+       code=("theorems.t3_constants.envelope_residuals", "theorems.t3_constants.shape_jumps",
+             "topogates.shells.js_channel"),
+       reference=REFERENCE, tolerance=TOL, tolerance_reason=TOL_REASON)
+def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js):
+    """Measured constants of ``eq:sep`` (module docstring for the readings). PASS = every
+    constant measured and finite, and the residual tracks the envelope (``asm:shell`` (ii)):
+    on every task its std on the envelope segment is below the std of the raw log measure
+    log μ̂ on the same bins (an un-detrended "residual" fails this).
+
+    Revision (recorded so the reader can judge it): the first version of this check asked
+    instead for centred residuals (|mean| ≤ std per task). It failed on medium/1 (mean
+    0.24, std 0.12) for a reason of our segment rule, not of the paper: dropping ±2 bins
+    around every valley removes the low residuals, so the segment mean is positive by
+    construction. The paper states no such condition; it was replaced by the tracking
+    condition above before any reference comparison was read."""
+    res = _medium(ctx, discover)
+    per = {}
+    for k, (e, ro, D) in res.items():
+        env = envelope_residuals(ro, detrender=detrender)
+        jc, bars = js(ctx, D, ro)
+        surv = js_survivors(jc, bars)
+        jumps = shape_jumps(ro, surv["peaks"])
+        per[k] = dict(env={x: env[x] for x in ("std", "q95", "sup", "mean", "raw_std", "n")},
+                      js_survivors=surv["peaks"], jumps=jumps)
+    stds = [p["env"]["std"] for p in per.values() if p["env"]["std"] is not None]
+    q95 = [p["env"]["q95"] for p in per.values() if p["env"]["q95"] is not None]
+    sup = [p["env"]["sup"] for p in per.values() if p["env"]["sup"] is not None]
+    alljumps = [j["jump"] for p in per.values() for j in p["jumps"]]
+    eps = max(stds) if stds else None
+    dsh = max(alljumps) if alljumps else None
+    m = dict(eps_env=eps, eps_env_q95=max(q95) if q95 else None, eps_env_sup=max(sup) if sup else None,
+             delta_shape=dsh, plus4=None if eps is None or dsh is None else dsh + 4 * eps,
+             plus2=None if eps is None or dsh is None else dsh + 2 * eps)
+    finite = all(v is not None and np.isfinite(v) for v in m.values())
+    tracks = all(p["env"]["std"] is not None and p["env"]["std"] < p["env"]["raw_std"] for p in per.values())
+    from theorems.claims import within
+    agrees = {k: bool(within(m[k], REFERENCE[k], TOL)) for k in REFERENCE} if finite else None
+    measured = {k: (None if v is None else round(float(v), 4)) for k, v in m.items()}
+    measured["agrees"] = agrees
+    ar = arithmetic_check()
+    return Evidence(passed=bool(finite and tracks), measured=measured,
+                    tried=f"{len(per)} medium tasks, {len(alljumps)} in-domain non-gate JS survivor peaks",
+                    reference=REFERENCE, tolerance=TOL,
+                    agrees=None if agrees is None else all(agrees.values()),
+                    explanation=(f"paper arithmetic: 0.346+4·0.361 = {ar['plus4']} (printed 1.79), "
+                                 f"0.346+2·0.361 = {ar['plus2']} (printed 1.067); rounding of the printed "
+                                 f"inputs {'admits' if ar['rounding_explains_1_067'] else 'does not admit'} "
+                                 "both printed sums at once"),
+                    details={"per_task": per, "arithmetic": ar, "tracks_envelope": tracks,
+                             "readings": "see theorems.t3_constants module docstring"})
+
+
+@claim("T3.e.js_channel", kind="E", paper="thm:t3-app (e), def:jschan, rem:t3-empirical (ii)",
+       statement="surviving JS peaks (superlevel persistence, elbow τ_J) fall within ±2 bins of a corner bin more often than a seeded permutation baseline (one-sided p ≤ 0.05), and corner peaks are displaced ≥ 1 bin from the nearest surviving valley",
+       code=("topogates.shells.js_channel", "theorems.t3_constants.js_survivors",
+             "theorems.t3_constants.corner_bins"),
+       reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
+       tolerance_reason="counts; reported alongside, not part of the verdict (the paper's task-5 carrier differs)")
+def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner_bins, n_perm=N_PERM):
+    """The literal statement of clause (e) on the medium carriers (module docstring for
+    the readings). Pooled over tasks: rate = fraction of surviving peaks near a corner;
+    baseline = the same number of peaks per task drawn without replacement from the
+    task's finite J entries, ``n_perm`` seeded draws; p = (1 + #{rate* ≥ rate})/(1 + n_perm)."""
+    if n_perm < 1:
+        raise ValueError("n_perm: must be >= 1")
+    res = _medium(ctx, discover)
+    per = {}
+    for k, (e, ro, D) in res.items():
+        jc, bars = js(ctx, D, ro)
+        surv = js_survivors(jc, bars)
+        per[k] = js_peak_table(jc, surv, ro, corners(D, ro))
+    rows = [r for p in per.values() for r in p["rows"]]
+    n = len(rows)
+    hits = sum(r["near_corner"] for r in rows)
+    rate = hits / n if n else None
+    rng = ctx.rng("T3.e.js_channel/permutation")
+    perm = np.zeros(n_perm)
+    for p in per.values():
+        valid = np.asarray(p["valid"])
+        m = len(p["rows"])
+        if m == 0 or valid.size == 0:
+            continue
+        for t in range(n_perm):
+            pos = rng.choice(valid, size=min(m, valid.size), replace=False)
+            perm[t] += sum(_near_corner(int(b), p["corner_bins"]) for b in pos)
+    perm_rate = perm / n if n else perm
+    pval = (1 + int(np.sum(perm_rate >= rate))) / (1 + n_perm) if n else None
+    corner_rows = [r for r in rows if r["near_corner"] and r["valley_dist"] is not None]
+    displaced = sum(r["valley_dist"] >= 1 for r in corner_rows)
+    precedes = sum(bool(r["precedes"]) for r in corner_rows)
+    t5 = per.get("medium/5", {})
+    measured = {"corner rate": None if rate is None else round(rate, 3),
+                "permutation mean rate": float(np.round(perm_rate.mean(), 3)) if n else None,
+                "p (one-sided)": None if pval is None else round(pval, 4),
+                "corner peaks displaced ≥1 bin": f"{displaced}/{len(corner_rows)}",
+                "corner peaks with the valley at smaller r (JS peak precedes valley on the way in)": f"{precedes}/{len(corner_rows)}",
+                "task 5 peaks → survivors": f"{t5.get('n_peaks')} → {t5.get('n_survivors')}",
+                "survivors touching a trivial zone (reported, not excluded)": f"{sum(r['in_zone'] for r in rows)}/{n}"}
+    passed = bool(n and pval is not None and pval <= 0.05 and corner_rows and displaced == len(corner_rows))
+    if n and not passed and discover is discover_gates and js is default_js and corners is corner_bins:
+        # the literal statement is false on the default chain: pin and re-check the first
+        # corner peak on a valley bin's edge (J recomputed uncached for that task)
+        bad = [(k, r) for k, p in per.items() for r in p["rows"]
+               if r["near_corner"] and r["valley_dist"] is not None and r["valley_dist"] < 1]
+        cex = {"pooled corner rate": measured["corner rate"], "chance rate": measured["permutation mean rate"],
+               "p (one-sided)": measured["p (one-sided)"]}
+        if bad:
+            k, r = bad[0]
+            e, ro, D = res[k]
+            car = D["carrier"]
+            jc2, bars2 = js_channel(car.radial, car.coords, ro.edges, min_pts=MIN_PTS)
+            rechecked = r["peak"] in js_survivors(jc2, bars2)["peaks"] and \
+                _near_corner(r["peak"], corners(D, ro)["bins"])
+            v = min(per[k]["valleys"], key=lambda v: abs(r["peak"] + 0.5 - v))
+            cex.update({"task": k, "JS peak entry": r["peak"], "nearest surviving valley bin": int(v),
+                        "distance (bins)": r["valley_dist"], "corner bins": per[k]["corner_bins"],
+                        "rechecked": bool(rechecked)})
+        if not bad or cex.get("rechecked"):
+            return Evidence(passed=False, refuted=True, measured=measured, counterexample=cex,
+                            tried=f"{len(per)} medium tasks, {n} surviving JS peaks, {n_perm} permutations",
+                            reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
+                            agrees=(t5.get("n_peaks") == 16 and t5.get("n_survivors") == 5) if t5 else None,
+                            explanation="On the PointMaze medium carriers the surviving JS peaks sit near "
+                                        "maze corners no more often than randomly placed peaks, and some "
+                                        "corner peaks lie on the edge of a surviving valley's bin: the "
+                                        "significant peaks of J are not, as clause (e) of thm:t3-app states, "
+                                        "shape switches at corners displaced from the measure valleys.",
+                            details={"per_task": per})
+    return Evidence(passed=passed, measured=measured,
+                    tried=f"{len(per)} medium tasks, {n} surviving JS peaks, {n_perm} permutations",
+                    reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
+                    agrees=(t5.get("n_peaks") == 16 and t5.get("n_survivors") == 5) if t5 else None,
+                    details={"per_task": per})
