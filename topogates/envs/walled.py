@@ -16,30 +16,13 @@ from scipy.sparse.csgraph import dijkstra
 __all__ = ["WalledDomain", "two_rooms", "vertical_walls", "segment_crosses", "grid_geodesic", "visibility_geodesic"]
 
 
-def segment_crosses(p: np.ndarray, q: np.ndarray, rect, *, n: int = 64) -> np.ndarray:
+def segment_crosses(p: np.ndarray, q: np.ndarray, rect) -> np.ndarray:
     """Whether segments p→q ((N, 2) arrays) intersect the closed rectangle
-    ``rect = (x0, y0, x1, y1)`` — exact slab clipping (Liang–Barsky); ``n`` unused,
-    kept for signature stability. Returns (N,) bool."""
+    ``rect = (x0, y0, x1, y1)`` — exact slab clipping (Liang–Barsky). Returns (N,) bool."""
     p = np.atleast_2d(np.asarray(p, float))
     q = np.atleast_2d(np.asarray(q, float))
-    x0, y0, x1, y1 = rect
-    d = q - p
-    t0 = np.zeros(len(p))
-    t1 = np.ones(len(p))
-    ok = np.ones(len(p), dtype=bool)
-    for axis, lo, hi in ((0, x0, x1), (1, y0, y1)):
-        di = d[:, axis]
-        pi = p[:, axis]
-        par = np.abs(di) < 1e-15
-        ok &= ~(par & ((pi < lo) | (pi > hi)))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ta = (lo - pi) / di
-            tb = (hi - pi) / di
-        tmin = np.where(par, -np.inf, np.minimum(ta, tb))
-        tmax = np.where(par, np.inf, np.maximum(ta, tb))
-        t0 = np.maximum(t0, tmin)
-        t1 = np.minimum(t1, tmax)
-    return ok & (t0 <= t1)
+    t0, t1 = _clip_interval(p, q, rect)
+    return t0 <= t1
 
 
 def _clip_interval(p, q, rect):
