@@ -33,3 +33,18 @@ def harness_ctx(tmp_path):
     from theorems.claims import Context
     return Context(seed=0, mode="quick", registry_dir=tmp_path / "registries",
                    cache_dir=tmp_path / "cache", quiet=True)
+
+
+@pytest.fixture(scope="module")
+def pointmaze_ctx():
+    """A quick Context on the repository's registries and PointMaze data cache; skips the
+    module when the cached PointMaze data (made by `verify.py --all`) is absent."""
+    from theorems.claims import Context, SkipClaim
+    import theorems.t3_gates as t3g
+    c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=ROOT / ".cache",
+                quiet=True)
+    try:
+        t3g._data(c)
+    except SkipClaim as e:
+        pytest.skip(str(e))
+    return c

@@ -13,7 +13,7 @@ import pytest
 import theorems
 import theorems.t3_constants as t3c
 import theorems.t3_gates as t3g
-from theorems.claims import Context, SkipClaim, Verdict, run_claim
+from theorems.claims import Verdict, run_claim
 from topogates.persistence import sublevel_persistence
 
 CLAIMS = theorems.load_claims()
@@ -21,14 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def ctx():
-    c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=ROOT / ".cache",
-                quiet=True)
-    try:
-        t3g._data(c)
-    except SkipClaim as e:
-        pytest.skip(str(e))
-    return c
+def ctx(pointmaze_ctx):
+    return pointmaze_ctx
 
 
 def _v(cid, ctx, **ov):

@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 import theorems
 import theorems.t3_gates as t3g
-from theorems.claims import Context, SkipClaim, Verdict, run_claim
+from theorems.claims import Verdict, run_claim
 from topogates.envs.pointmaze import UNITS, MazeGeometry
 from topogates.gates import discover_gates
 
@@ -22,14 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def ctx():
-    c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=ROOT / ".cache",
-                quiet=True)
-    try:
-        t3g._data(c)
-    except SkipClaim as e:
-        pytest.skip(str(e))
-    return c
+def ctx(pointmaze_ctx):
+    return pointmaze_ctx
 
 
 @pytest.fixture(scope="module")
