@@ -40,6 +40,7 @@ THEOREM_MODULES: tuple[str, ...] = (
     "theorems.t3_gates",
     "theorems.t3_constants",
     "theorems.t3_seed",
+    "theorems.x_operating_point",
 )
 
 _state: dict[str, Any] = {"loaded": None, "loading": False}

@@ -50,6 +50,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 __all__ = [
+    "result_of",
     "REPO_ROOT", "Evidence", "Verdict", "Claim", "Context", "Result", "ClaimRegistry",
     "ClaimDeclarationError", "SkipClaim", "REGISTRY", "claim", "run_claim",
     "derive_verdict", "DeclaredClaim", "declared_claims", "declared_claim_ids",
@@ -552,7 +553,27 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
     problems = _evidence_problems(ev)
     if problems:
         return Result(c, Verdict.FAIL, ev, seconds, error="malformed evidence: " + "; ".join(problems))
-    return Result(c, derive_verdict(ev), ev, seconds)
+    res = Result(c, derive_verdict(ev), ev, seconds)
+    if not overrides:
+        _RESULT_MEMO[(c.id, _memo_key(ctx))] = res
+    return res
+
+
+#: results of override-free runs in this process, so a claim that composes other claims'
+#: evidence (``X.operating_point``) reuses what the runner already computed in this run
+_RESULT_MEMO: dict = {}
+
+
+def _memo_key(ctx: Context) -> tuple:
+    return (ctx.seed, ctx.mode, ctx.profile, ctx.max_examples, str(ctx.registry_dir),
+            str(ctx.cache_dir))
+
+
+def result_of(claim_id: str, ctx: Context, *, registry: ClaimRegistry | None = None) -> Result:
+    """The Result of ``claim_id`` under ``ctx`` without overrides: the one this process
+    already computed for the same settings, else a fresh ``run_claim``."""
+    hit = _RESULT_MEMO.get((claim_id, _memo_key(ctx)))
+    return hit if hit is not None else run_claim(claim_id, ctx, registry=registry)
 
 
 def _warning_summary(caught: list, limit: int = 10) -> list[str]:

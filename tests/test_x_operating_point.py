@@ -1,0 +1,125 @@
+"""X.operating_point: the app:regime table is built from our registries and claim
+evidence; it PASSes only when every row is certified, REFUTEs when a row is not, and
+FAILs when a row cannot be built. The claims it rests on are faked here (their own
+tests live beside them), so these tests take seconds and need no PointMaze cache."""
+from __future__ import annotations
+
+import copy
+import functools
+
+import pytest
+
+import theorems
+import theorems.x_operating_point as xo
+from theorems.claims import Context, Evidence, Result, Verdict, result_of, run_claim
+
+CLAIMS = theorems.load_claims()
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+GOOD = {
+    "T4.b.recovery": {"pointmaze": {"m̂_eff by estimator (base)": {"isotropic": 3}}},
+    "T4.second_moment": {"P_eff": 300},
+    "T3.constants": {"plus4": 2.0, "eps_env": 0.3},
+    "T3.b.separation": {"separated": "58/58", "jump edges": 0},
+    "T3.c.cheeger": {"LHS": 0.001, "RHS": 0.002, "ratio": 0.6},
+}
+
+
+def fake_evidence(verdicts=None, measured=None):
+    verdicts = verdicts or {}
+    measured = {**GOOD, **(measured or {})}
+
+    def evidence_of(cid, ctx):
+        v = verdicts.get(cid, Verdict.PASS)
+        ev = Evidence(passed=v is Verdict.PASS, measured=measured.get(cid, {}), tried="fake",
+                      refuted=v is Verdict.REFUTED, counterexample={} if v is Verdict.REFUTED else None)
+        return Result(CLAIMS[cid], v, ev, 0.0, error="boom" if v is Verdict.FAIL else None)
+    return evidence_of
+
+
+@pytest.fixture
+def ctx(tmp_path):
+    return Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=tmp_path,
+                   quiet=True)
+
+
+def _run(ctx, **ov):
+    return run_claim(CLAIMS["X.operating_point"], ctx, **ov)
+
+
+def test_all_rows_certified_passes(ctx):
+    r = _run(ctx, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.PASS, r.evidence.explanation
+    rows = r.evidence.details["rows"]
+    assert tuple(x["bound"] for x in rows) == xo.ROW_NAMES
+    t2 = rows[0]
+    assert t2["value"]["k"] == 12 and t2["certification"]["wall_crossing_edges"] == 0
+    assert all(x["paper_value"] for x in rows)        # the paper's row printed beside ours
+
+
+def test_row_values_come_from_the_registries(ctx):
+    rows = xo.operating_point_table(ctx, evidence_of=fake_evidence())
+    pm = ctx.read_registry("pointmaze_success").values
+    cand = sum(c["candidates"] for k, c in pm["carriers"].items() if k.startswith("position/"))
+    assert rows[0]["certification"]["deleted"].endswith(f"/{cand}")
+    assert rows[1]["value"]["k_required"] > 12 and rows[1]["value"]["theorem_covered"] is False
+
+
+def test_uncertified_row_is_refuted_not_passed(ctx):
+    """A wall-crossing edge in one carrier: the T2 rows lose their certification."""
+    reg = {n: ctx.read_registry(n).values for n in
+           ("pointmaze_success", "anchoring", "t6_interface", "t3_gates")}
+    bad = copy.deepcopy(reg)
+    first = sorted(k for k in bad["pointmaze_success"]["carriers"] if k.startswith("position/"))[0]
+    bad["pointmaze_success"]["carriers"][first]["wall_crossing_edges"] = 3
+    table = functools.partial(xo.operating_point_table, read=bad.__getitem__)
+    r = _run(ctx, table=table, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.REFUTED
+    assert {c["bound"] for c in r.evidence.counterexample} == {"T2 filter budget", "Filter non-vacuity"}
+
+
+def test_cheeger_ratio_above_one_is_not_certified(ctx):
+    r = _run(ctx, evidence_of=fake_evidence(measured={"T3.c.cheeger": {"LHS": 2, "RHS": 1, "ratio": 2.0}}))
+    assert r.verdict is Verdict.REFUTED
+    assert [c["bound"] for c in r.evidence.counterexample] == ["T3 Cheeger witness"]
+
+
+def test_refuted_dependency_makes_its_row_uncertified(ctx):
+    r = _run(ctx, evidence_of=fake_evidence({"T4.b.recovery": Verdict.REFUTED}))
+    assert r.verdict is Verdict.REFUTED
+    assert [c["bound"] for c in r.evidence.counterexample] == ["T4 spectral window"]
+
+
+@pytest.mark.parametrize("cid", ["T3.c.cheeger", "T3.constants", "T4.second_moment"])
+def test_failing_or_missing_dependency_fails(ctx, cid):
+    r = _run(ctx, evidence_of=fake_evidence({cid: Verdict.FAIL}))
+    assert r.verdict is Verdict.FAIL and cid in r.evidence.explanation
+
+
+def test_missing_registry_field_fails(ctx):
+    reg = {n: ctx.read_registry(n).values for n in
+           ("pointmaze_success", "anchoring", "t6_interface", "t3_gates")}
+    bad = copy.deepcopy(reg)
+    del bad["anchoring"]["pooled"]
+    table = functools.partial(xo.operating_point_table, read=bad.__getitem__)
+    r = _run(ctx, table=table, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.FAIL and "anchoring" in r.evidence.explanation
+
+
+def test_a_table_that_drops_a_row_fails(ctx):
+    def short(ctx, evidence_of=None):
+        return xo.operating_point_table(ctx, evidence_of=evidence_of)[:-1]
+    r = _run(ctx, table=short, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.FAIL
+
+
+def test_result_of_reuses_this_process_results(ctx):
+    first = run_claim(CLAIMS["T1.eta.range"], ctx)
+    assert result_of("T1.eta.range", ctx) is first
+    other = Context(seed=1, mode="quick", registry_dir=ctx.registry_dir, cache_dir=ctx.cache_dir, quiet=True)
+    assert result_of("T1.eta.range", other) is not first
+    # a run with overrides is never memoised
+    run_claim(CLAIMS["X.operating_point"], ctx, evidence_of=fake_evidence())
+    assert ("X.operating_point", (ctx.seed, ctx.mode, ctx.profile, ctx.max_examples,
+                                  str(ctx.registry_dir), str(ctx.cache_dir))) not in \
+        __import__("theorems.claims", fromlist=["_RESULT_MEMO"])._RESULT_MEMO

@@ -1,0 +1,263 @@
+"""X.operating_point: the ``app:regime`` table with the project's own values.
+
+``app:regime`` registers, for each asymptotic bound of the paper, its value at the
+experimental operating point and the source of its certification (theorem-covered or
+measurement-covered). This module rebuilds that table, one row per bound in the paper's
+order, from what this project measured:
+
+======================  =========================================  ==========================
+row                     operating-point value (ours)               certification (ours)
+======================  =========================================  ==========================
+T2 filter budget        c_k = k/ln P, P^{1−c_k/16} at our P         deleted / candidates, share
+                                                                    connected, one-sided CP95
+                                                                    per edge, wall crossings —
+                                                                    ``pointmaze_success``
+Filter non-vacuity      smallest k with c_k > 16, k used            the same edge audit
+T4 spectral window      M, P_eff (``T4.second_moment``)             m̂_eff per λ₊ estimator
+                                                                    (``T4.b.recovery``)
+T3 separation           #gates with persistence ≥ Δ_shape + 4ε_env  elbow in a positive gap on
+                        (``T3.constants`` × ``t3_gates``)          every task; ``T3.b.separation``
+T3 Cheeger witness      max LHS, min RHS (``T3.c.cheeger``)         ratio LHS/RHS ≤ 1
+T5 success factors      ε_plan, p_anchor (CP95), W̄1 (loose rule)   ``T5.success`` decomposition
+                                                                    holds on every task
+Net progress sign       median per-step net rate of r               median > 0 over every
+                                                                    position-carrier episode
+======================  =========================================  ==========================
+
+Rows come from the frozen registries (``pointmaze_success``, ``anchoring``,
+``t6_interface``, ``t3_gates``) and from the evidence of the claims named above
+(``theorems.claims.result_of``: the result the runner already computed in this process,
+else a fresh run). The paper's row is printed beside ours as a reference; it is **not**
+compared as a number: the paper's operating point is AntMaze/PointMaze at P ≈ 6×10⁴ in
+29-D OGBench units, ours is gymnasium-robotics PointMaze at P ≤ 4×10⁴ in cell units.
+C_diam (``thm:t3-app`` (b)) is not measured: it needs the cross-section measure and the
+intrinsic dimension in the same units as the component diameter, which our MVEE profile
+(η̃-weighted state volumes of a shell of finite thickness) does not give; the row says so.
+
+Verdict: PASS when every row is built and certified by our measurements; REFUTED when
+some row is not certified (the paper's "numerical certification is supplied by
+measurements" does not hold at our operating point for that bound; the uncertified rows
+are the pinned counterexample, re-derived from the registries every run); FAIL when a
+row cannot be built (a registry or a claim it rests on is missing or malformed).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from theorems.claims import Evidence, Verdict, claim, result_of
+from theorems.t2_filter import K, clopper_pearson_upper, filter_budget
+
+__all__ = ["PAPER_ROWS", "ROW_NAMES", "operating_point_table", "x_operating_point"]
+
+#: the paper's app:regime table, verbatim (reference only; never compared as numbers)
+PAPER_ROWS = {
+    "T2 filter budget": ("c_k=1.09; 2.8×10⁴",
+                         "Measured: 0/420292 deleted; 100% connected; CP95 7.1×10⁻⁶/edge"),
+    "Filter non-vacuity": ("Requires k≥178; used k=12", "Measured by the same edge audit"),
+    "T4 spectral window": ("M from checkpoint norms; P_eff∼10²–10³",
+                           "Measured m_eff=3; raw spectrum: jacobian_spectrum.json"),
+    "T3 separation": ("Sufficient constant: 0/20; C_diam=1.92", "Elbow-in-gap rule: 20/20 detected"),
+    "T3 Cheeger witness": ("Left ≤0.072; right ≥0.081",
+                           "Structural theorem; empirical ratio ≤0.89; cheeger_witness.json"),
+    "T5 success factors": ("ε_plan=0; p_anchor=0; W̄1=10.35", "Measured fill-ins (rem:t5-numeric)"),
+    "Net progress sign": ("Median rate 0.103>0 per step", "Frame-wise r traces of 12 rollouts"),
+}
+ROW_NAMES = tuple(PAPER_ROWS)
+
+#: claims whose evidence the table rests on
+DEPENDS = ("T2.operating_point", "T3.b.separation", "T3.c.cheeger", "T3.constants",
+           "T4.b.recovery", "T4.second_moment", "T5.success")
+
+
+class TableError(ValueError):
+    """A row cannot be built: a source is missing or malformed (verdict FAIL)."""
+
+
+def _get(doc: Any, *path: str, where: str) -> Any:
+    cur = doc
+    for p in path:
+        if not isinstance(cur, dict) or p not in cur:
+            raise TableError(f"{where}: missing field {'.'.join(path)!r}")
+        cur = cur[p]
+    return cur
+
+
+def _row(name: str, value: dict, certification: dict, certified: bool, sources: list[str],
+         note: str = "") -> dict:
+    paper_value, paper_cert = PAPER_ROWS[name]
+    return dict(bound=name, value=value, certification=certification, certified=bool(certified),
+                sources=sources, paper_value=paper_value, paper_certification=paper_cert, note=note)
+
+
+def _measured(result, cid: str) -> Any:
+    if result.evidence is None or result.verdict in (Verdict.SKIP, Verdict.TODO):
+        raise TableError(f"{cid}: no evidence ({result.verdict.value}"
+                         f"{': ' + result.error if result.error else ''})")
+    if result.verdict is Verdict.FAIL:
+        raise TableError(f"{cid} FAILs ({result.error or result.evidence.explanation[:120]}); "
+                         "the row resting on it cannot be certified")
+    return result.evidence.measured
+
+
+def operating_point_table(ctx, *, evidence_of: Callable | None = None,
+                          read: Callable | None = None) -> list[dict]:
+    """The ``app:regime`` rows (module docstring) from the project's registries and claims.
+
+    evidence_of(claim_id, ctx) -> Result (default ``theorems.claims.result_of``);
+    read(name) -> registry values (default ``ctx.read_registry(name).values``).
+    Raises TableError when a source is missing or malformed.
+    """
+    evidence_of = evidence_of or result_of
+    if read is None:
+        def read(name):
+            return ctx.read_registry(name).values
+    pm = read("pointmaze_success")
+    anch = read("anchoring")
+    t6 = read("t6_interface")
+    gates = read("t3_gates")
+    rows = []
+
+    # --- T2 filter budget and non-vacuity: the position carriers the planner runs on
+    carriers = {k: v for k, v in _get(pm, "carriers", where="pointmaze_success").items()
+                if k.startswith("position/")}
+    if not carriers:
+        raise TableError("pointmaze_success: no position/* carriers")
+    P = max(int(_get(c, "P", where=f"pointmaze_success.carriers.{k}")) for k, c in carriers.items())
+    cand = sum(int(c["candidates"]) for c in carriers.values())
+    deleted = sum(int(c["deleted"]) for c in carriers.values())
+    connected = sum(int(c["components"] == 1 and bool(c["reaches_goal"])) for c in carriers.values())
+    crossing = sum(int(c["wall_crossing_edges"]) for c in carriers.values())
+    fb = filter_budget(P, K)
+    cp = clopper_pearson_upper(deleted, cand)
+    audit_ok = connected == len(carriers) and crossing == 0
+    rows.append(_row("T2 filter budget",
+                     {"P": P, "k": K, "c_k": round(fb["c_k"], 4), "budget": round(fb["budget"], 1)},
+                     {"deleted": f"{deleted}/{cand}", "connected": f"{connected}/{len(carriers)}",
+                      "wall_crossing_edges": crossing, "cp95_per_edge": float(f"{cp:.3g}")},
+                     audit_ok, ["pointmaze_success.carriers (position/*)"]))
+    rows.append(_row("Filter non-vacuity",
+                     {"k_required": fb["k_nonvacuous"], "k_used": K,
+                      "theorem_covered": K >= fb["k_nonvacuous"]},
+                     {"by": "the T2 edge audit above", "audit_certifies": audit_ok},
+                     K >= fb["k_nonvacuous"] or audit_ok, ["pointmaze_success.carriers"]))
+
+    # --- T4 spectral window
+    rec = evidence_of("T4.b.recovery", ctx)
+    sec = evidence_of("T4.second_moment", ctx)
+    rec_m, sec_m = _measured(rec, "T4.b.recovery"), _measured(sec, "T4.second_moment")
+    rows.append(_row("T4 spectral window", {"T4.second_moment": sec_m},
+                     {"T4.b.recovery": rec_m, "verdict": rec.verdict.value},
+                     rec.verdict is Verdict.PASS, ["T4.b.recovery", "T4.second_moment",
+                                                   "jacobian_spectrum.json"],
+                     note="" if rec.verdict is Verdict.PASS else
+                     f"T4.b.recovery is {rec.verdict.value}: m̂_eff is not one number at our "
+                     "operating point, so the window is not certified by a measured m_eff"))
+
+    # --- T3 separation
+    const = evidence_of("T3.constants", ctx)
+    cm = _measured(const, "T3.constants")
+    plus4 = cm.get("plus4") if isinstance(cm, dict) else None
+    if not isinstance(plus4, (int, float)) or not math.isfinite(plus4):
+        raise TableError(f"T3.constants: measured.plus4 missing or not finite ({plus4!r})")
+    tasks = _get(gates, "tasks", where="t3_gates")
+    n_gates = n_suff = n_gap = 0
+    for tk, t in sorted(tasks.items()):
+        surv = _get(t, "survivors", where=f"t3_gates.tasks.{tk}")
+        pers = [float(s["persistence"]) for s in surv if not s.get("marginal", False)]
+        n_gates += len(pers)
+        n_suff += sum(p >= plus4 for p in pers)
+        n_gap += int(float(_get(t, "gap", where=f"t3_gates.tasks.{tk}")) > 0)
+    sep = evidence_of("T3.b.separation", ctx)
+    sep_m = _measured(sep, "T3.b.separation")
+    rows.append(_row("T3 separation",
+                     {"sufficient_constant": f"{n_suff}/{n_gates} load-bearing gates",
+                      "delta_shape_plus_4eps": plus4,
+                      "C_diam": "not measured (module docstring)"},
+                     {"elbow_in_gap": f"{n_gap}/{len(tasks)}", "T3.b.separation": sep_m,
+                      "verdict": sep.verdict.value},
+                     n_gap == len(tasks) and sep.verdict is Verdict.PASS,
+                     ["t3_gates", "T3.constants", "T3.b.separation"],
+                     note="elbow in a positive gap = registered gap > 0 (τ is the smallest survivor; "
+                          "elbow-tied marginals are registered, not counted, as in fig:t3-filtration)"))
+
+    # --- T3 Cheeger witness
+    ch = evidence_of("T3.c.cheeger", ctx)
+    chm = _measured(ch, "T3.c.cheeger")
+    ratio = chm.get("ratio") if isinstance(chm, dict) else None
+    if not isinstance(ratio, (int, float)):
+        raise TableError(f"T3.c.cheeger: measured.ratio missing ({chm!r})")
+    rows.append(_row("T3 Cheeger witness", {"LHS": chm.get("LHS"), "RHS": chm.get("RHS")},
+                     {"ratio": ratio, "verdict": ch.verdict.value},
+                     ratio <= 1.0 and ch.verdict is Verdict.PASS, ["T3.c.cheeger"]))
+
+    # --- T5 success factors
+    dec = {k: v for k, v in _get(pm, "decomposition", where="pointmaze_success").items()
+           if k.startswith("position/")}
+    if not dec:
+        raise TableError("pointmaze_success: no position/* decomposition rows")
+    eps_plan = max(float(v["eps_plan"]) for v in dec.values())
+    holds = sum(bool(v["holds"]) for v in dec.values())
+    pooled = _get(anch, "pooled", where="anchoring")
+    fails, steps = int(pooled["failures"]), int(pooled["steps"])
+    w1 = float(_get(t6, "rules", "loose", "w1_mean", where="t6_interface"))
+    rows.append(_row("T5 success factors",
+                     {"eps_plan": eps_plan, "p_anchor": f"{fails}/{steps}",
+                      "p_anchor_cp95": float(f"{clopper_pearson_upper(fails, steps):.3g}"),
+                      "W1_mean_loose": round(w1, 4)},
+                     {"decomposition_holds": f"{holds}/{len(dec)}"},
+                     holds == len(dec), ["pointmaze_success.decomposition", "anchoring.pooled",
+                                         "t6_interface.rules.loose"],
+                     note="W̄1 in our units (cell-scaled positions), the paper's in 29-D OGBench units"))
+
+    # --- Net progress sign
+    rates = []
+    for k, e in sorted(_get(pm, "episodes", where="pointmaze_success").items()):
+        if k.startswith("position/"):
+            rates += [float(x) for x in _get(e, "net_rate", where=f"pointmaze_success.episodes.{k}")]
+    if not rates or not all(math.isfinite(x) for x in rates):
+        raise TableError("pointmaze_success.episodes: no finite net_rate on position episodes")
+    med = float(np.median(rates))
+    rows.append(_row("Net progress sign",
+                     {"median_rate_per_step": round(med, 5), "episodes": len(rates),
+                      "share_positive": round(float(np.mean(np.asarray(rates) > 0)), 4)},
+                     {"median_positive": med > 0}, med > 0, ["pointmaze_success.episodes"],
+                     note="progress units: our r (cell units) per control step"))
+    return rows
+
+
+@claim("X.operating_point", kind="R", paper="app:regime",
+       statement="the app:regime table, one row per bound, with the project's own values: each bound's operating-point value and its certification by our measurements",
+       code=("theorems.x_operating_point.operating_point_table",),
+       depends=DEPENDS,
+       reference={k: " | ".join(v) for k, v in PAPER_ROWS.items()},
+       tolerance="not compared as numbers (different operating point: module docstring)")
+def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_of=None):
+    try:
+        rows = table(ctx, evidence_of=evidence_of)
+    except TableError as exc:
+        return Evidence(passed=False, measured=None, tried="building the app:regime table",
+                        explanation=f"a row cannot be built: {exc}")
+    names = [r["bound"] for r in rows]
+    if tuple(names) != ROW_NAMES:
+        return Evidence(passed=False, measured={"rows": names}, tried=f"{len(rows)} rows",
+                        explanation=f"the table must have the paper's rows {list(ROW_NAMES)} in order")
+    bad = [r for r in rows if not r["certified"]]
+    measured = {r["bound"]: ("certified" if r["certified"] else "NOT certified") for r in rows}
+    tried = f"{len(rows)} rows from pointmaze_success, anchoring, t6_interface, t3_gates and {len(DEPENDS)} claims"
+    details = {"rows": rows}
+    if bad:
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried,
+                        counterexample=[{k: r[k] for k in ("bound", "value", "certification", "note")}
+                                        for r in bad],
+                        explanation="at our operating point these bounds are not certified by our "
+                                    "measurements: " + "; ".join(
+                                        f"{r['bound']}: {r['certification']}"
+                                        for r in bad),
+                        details=details)
+    return Evidence(passed=True, measured=measured, tried=tried,
+                    explanation="every app:regime bound is certified by a measurement at our operating point",
+                    details=details)
