@@ -69,13 +69,20 @@ def main():
         shell_profile(c.radial, X, edges, measure="mvee", min_pts=8)
         print(f"  MVEE profile, 64 shells, {name}: {time.perf_counter() - t:.3f} s")
     Ps = [6250, 12500, 25000, 50000, 100000]
-    times = []
+    times, knns = [], []
     for P in Ps:
         rr = bench(P, repeat=1 if P > 50000 else 2)
         times.append(rr["build"])
+        knns.append(rr["knn"])
         print(f"  P={rr['P']:>6}: build {rr['build']:.3f} s, kNN {rr['knn']:.3f} s, ratio {rr['ratio']:.2f}")
-    slope = np.polyfit(np.log(Ps), np.log(times), 1)[0]
+    logP = np.log(Ps)
+    slope = np.polyfit(logP, np.log(times), 1)[0]
+    slope_knn = np.polyfit(logP, np.log(knns), 1)[0]
+    over = np.maximum(np.array(times) - np.array(knns), 1e-9)
+    slope_over = np.polyfit(logP, np.log(over), 1)[0]
     print(f"  build-time scaling exponent over P=6,250..100,000: {slope:.3f}  (target <= 1.15)")
+    print(f"  for reference, same run: bare kNN query exponent {slope_knn:.3f}; "
+          f"exponent of (build − bare kNN) {slope_over:.3f}")
 
 
 if __name__ == "__main__":

@@ -240,3 +240,34 @@ def test_knn_radius_is_the_kth_nearest_other_node():
     X = c.coords
     d = np.sort(np.linalg.norm(X[:, None] - X[None], axis=2), axis=1)[:, 5]
     np.testing.assert_allclose(c.knn_radius, d, rtol=1e-12)
+
+
+def test_self_knn_equals_the_plain_query_with_duplicates_and_ties():
+    from scipy.spatial import cKDTree
+    from topogates.carrier import self_knn
+    rng = np.random.default_rng(3)
+    X = np.round(rng.normal(size=(2000, 3)), 1)          # many exact ties and duplicates
+    t = cKDTree(X)
+    d, i = t.query(X, k=7)
+    d2, i2 = self_knn(t, 7)
+    assert np.array_equal(d, d2) and np.array_equal(i, i2)
+    with pytest.raises(ValueError, match="tree"):
+        knn_candidates(X[:10], 3, tree=t)
+
+
+def test_threaded_probe_pass_equals_the_serial_one(rooms_carrier):
+    """The chunked (threaded) xy probe pass gives the same keep mask and counts."""
+    from scipy.spatial import cKDTree
+    from topogates.carrier import _chunked_probe_pass, _GridCounter, _probe_pass
+    _, _, c = rooms_carrier
+    xy = c.xy * c.weights[:2]
+    a, b, _, _ = knn_candidates(c.coords, 12)
+    tree = cKDTree(xy)
+    dxy = tree.query(xy, k=13)[0]
+    diff = xy[b] - xy[a]
+    ell = np.linalg.norm(diff, axis=1)
+    grid = _GridCounter(xy, np.median(dxy[:, 12]) * 2.5 / 8)
+    ser = _probe_pass(xy, tree, dxy, a, b, ell, XY_PROBES, 12, 2.5, diff=diff, grid=grid)
+    par = _chunked_probe_pass(xy, tree, dxy, a, b, ell, XY_PROBES, 12, 2.5, diff, grid,
+                              threads=3, min_chunk=1)
+    assert np.array_equal(ser[0], par[0]) and ser[1:] == par[1:]

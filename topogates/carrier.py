@@ -16,8 +16,10 @@ Array layout of a carrier with P nodes, state dimension D::
 """
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +34,9 @@ __all__ = ["Carrier", "FilterStats", "build_carrier", "radial_coordinate", "XY_P
 
 #: probe positions of the xy three-probe wall-crossing filter (lem:filter)
 XY_PROBES = (0.25, 0.5, 0.75)
+#: threads of the xy probe pass (numpy releases the GIL in its array loops); the result
+#: does not depend on it (edges are split into contiguous chunks and concatenated)
+FILTER_THREADS = max(1, min(2, os.cpu_count() or 1))
 
 
 @dataclass(frozen=True)
@@ -134,6 +139,22 @@ def radial_coordinate(graph, goal_nodes, *, allow_disconnected: bool = False):
     return dist, parent
 
 
+def self_knn(tree: cKDTree, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``tree.query(data, k, workers=-1)`` of every sample of ``tree``, answered in the
+    tree's leaf order and returned in the data's order.
+
+    Each answer is that of the plain query of the same point (a query depends only on the
+    point), so the result is identical; asking in leaf order keeps consecutive queries on
+    the same nodes of the tree, which saves 10–25% of the query time at 25k–100k points
+    (``benchmarks/bench_carrier.py``).
+    """
+    perm = tree.indices
+    d, i = tree.query(tree.data[perm], k=k, workers=-1)
+    dist, idx = np.empty_like(d), np.empty_like(i)
+    dist[perm], idx[perm] = d, i
+    return dist, idx
+
+
 def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     """Candidate kNN edges in the d_η space (``def:graph``).
 
@@ -145,7 +166,9 @@ def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     other sample.
     """
     tree = cKDTree(coords) if tree is None else tree
-    dist, idx = tree.query(coords, k=k + 1, workers=-1)
+    if tree.data.shape != np.shape(coords):
+        raise ValueError(f"tree: built on {tree.data.shape} points, coords are {np.shape(coords)}")
+    dist, idx = self_knn(tree, k + 1)
     P = coords.shape[0]
     i = np.repeat(np.arange(P, dtype=np.int64), k)
     j = idx[:, 1:].reshape(-1).astype(np.int64)
@@ -237,6 +260,23 @@ def _probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff=None, grid=
     return ok, int(ok.size - ei.size), int(ei.size)
 
 
+def _chunked_probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff, grid,
+                        threads=None, min_chunk=50_000):
+    """:func:`_probe_pass` over contiguous chunks of the edges in ``threads`` threads;
+    identical output (each edge's probes are independent)."""
+    threads = FILTER_THREADS if threads is None else threads
+    n = a.size
+    if threads <= 1 or n < 2 * min_chunk:
+        return _probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff=diff, grid=grid)
+    cuts = np.linspace(0, n, threads + 1).astype(np.int64)
+    parts = [slice(int(lo), int(hi)) for lo, hi in zip(cuts[:-1], cuts[1:])]
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        outs = list(pool.map(lambda sl: _probe_pass(space, tree, knn_dist, a[sl], b[sl], ell[sl], ts,
+                                                    k, ratio, diff=diff[sl], grid=grid), parts))
+    return (np.concatenate([o[0] for o in outs]), sum(o[1] for o in outs),
+            sum(o[2] for o in outs))
+
+
 def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, length=None,
                 use_grid=True):
     """The dual edge filter of ``lem:filter``: midpoint probe in d_η space, three xy probes.
@@ -263,12 +303,12 @@ def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, lengt
     mid_ok, cert, quer = _probe_pass(coords, tree, knn_dist, a, b, length, (0.5,), k, ratio)
     mid_ok = mid_ok[:, 0]
     tree_xy = cKDTree(xy_coords)
-    dxy = tree_xy.query(xy_coords, k=k + 1, workers=-1)[0]
+    dxy = self_knn(tree_xy, k + 1)[0]
     diff = xy_coords[b] - xy_coords[a]
     ell = np.sqrt(np.einsum("ij,ij->i", diff, diff))
     grid = _GridCounter(xy_coords, np.median(dxy[:, k]) * ratio / 8.0) if use_grid else None
-    ok_xy, c_t, q_t = _probe_pass(xy_coords, tree_xy, dxy, a, b, ell, XY_PROBES, k, ratio,
-                                  diff=diff, grid=grid)
+    ok_xy, c_t, q_t = _chunked_probe_pass(xy_coords, tree_xy, dxy, a, b, ell, XY_PROBES, k,
+                                          ratio, diff=diff, grid=grid)
     xy_ok = ok_xy.all(axis=1)
     cert += c_t
     quer += q_t
