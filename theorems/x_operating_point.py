@@ -190,7 +190,8 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     ratio = chm.get("ratio") if isinstance(chm, dict) else None
     if not isinstance(ratio, (int, float)):
         raise TableError(f"T3.c.cheeger: measured.ratio missing ({chm!r})")
-    rows.append(_row("T3 Cheeger witness", {"LHS": chm.get("LHS"), "RHS": chm.get("RHS")},
+    rows.append(_row("T3 Cheeger witness", {"LHS": chm.get("LHS"), "RHS": chm.get("RHS"),
+                                            "aggregation": chm.get("aggregation")},
                      {"ratio": ratio, "verdict": ch.verdict.value},
                      ratio <= 1.0 and ch.verdict is Verdict.PASS, ["T3.c.cheeger"]))
 
