@@ -46,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     out = p.add_argument_group("output")
     out.add_argument("--json", nargs="?", const="-", metavar="FILE", default=None,
                      help="machine-readable results to FILE (with --list: JSON to stdout)")
-    out.add_argument("--report", metavar="DIR", help="Markdown report (report.md + results.json)")
+    out.add_argument("--report", metavar="DIR", help="report: DIR/report.html (self-contained), "
+                                                       "DIR/report.md + figures/, DIR/results.json")
     run = p.add_argument_group("how")
     run.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     run.add_argument("-j", "--jobs", type=int, default=1, help="parallel claims (processes)")
@@ -218,7 +219,9 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
         else:
             print(f"results: {runner.write_json(Path(args.json), results, meta)}", file=sys.stderr)
     if args.report:
-        print(f"report: {runner.write_report(Path(args.report), results, meta)}", file=sys.stderr)
+        page = runner.write_report(Path(args.report), results, meta, ctx=ctx, registry=registry,
+                                   declared=declared)
+        print(f"report: {page} (+ report.md, figures/, results.json)", file=sys.stderr)
     return code
 
 

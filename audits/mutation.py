@@ -62,7 +62,11 @@ from theorems.claims import REPO_ROOT
 
 __all__ = ["Mutant", "CATALOGUE", "EQUIVALENT", "QUICK", "MutantResult", "RunReport",
            "apply_mutant", "check_patterns", "dependents", "killers_for", "copy_repo",
-           "run_mutants", "wilson_interval", "render_markdown", "main"]
+           "run_mutants", "wilson_interval", "render_markdown", "SUMMARY_PATH", "save_summary", "main"]
+
+#: where every run saves its JSON summary (with date and commit); the report
+#: (``verify.py --report``, audits/report.py) embeds the most recent one
+SUMMARY_PATH = REPO_ROOT / ".cache" / "mutation" / "latest.json"
 
 
 # =========================================================================== catalogue
@@ -764,6 +768,26 @@ def render_markdown(rep: RunReport) -> str:
     return "\n".join(out) + "\n"
 
 
+def save_summary(rep: RunReport, *, command: str, selection: str, gate: float | None = None,
+                 path: Path | None = None) -> Path:
+    """Write ``rep.to_json()`` plus a ``run`` block (UTC date, git commit / dirty, command,
+    selection, gate) to ``path`` (default :data:`SUMMARY_PATH`) atomically (temp file +
+    rename); returns the path."""
+    import datetime
+    from theorems.store import _git_state
+    commit, dirty = _git_state()
+    doc = dict(rep.to_json(), run={
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "git_commit": commit, "git_dirty": dirty, "command": command, "selection": selection,
+        "gate": gate})
+    path = Path(SUMMARY_PATH if path is None else path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m audits.mutation", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
@@ -776,6 +800,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--gate", type=float, help="exit 1 when the kill rate is below this (e.g. 0.9)")
     p.add_argument("--json", type=Path, help="write the report as JSON")
     p.add_argument("--md", type=Path, help="write the report as Markdown (default: stdout)")
+    p.add_argument("--no-save", action="store_true",
+                   help="do not save the summary to .cache/mutation/latest.json (read by the report)")
     args = p.parse_args(argv)
     mutants = list(CATALOGUE)
     if args.list:
@@ -799,6 +825,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RuntimeError as exc:
         print(f"mutation: {exc}", file=sys.stderr)
         return 2
+    if not args.no_save:
+        import shlex
+        selection = ("--only " + ",".join(args.only)) if args.only else ("--quick" if args.quick else "full catalogue")
+        cmd = "python -m audits.mutation" + ("" if argv is None and not sys.argv[1:] else " ") + \
+            shlex.join(list(sys.argv[1:] if argv is None else argv))
+        saved = save_summary(rep, command=cmd.rstrip(), selection=selection, gate=args.gate)
+        print(f"mutation: summary saved to {saved}", file=sys.stderr)
     md = render_markdown(rep)
     if args.md:
         args.md.parent.mkdir(parents=True, exist_ok=True)

@@ -220,61 +220,13 @@ def write_json(path: Path, results: Sequence[Result], meta: dict) -> Path:
     return path
 
 
-def _md(s: Any) -> str:
-    return str(s).replace("|", "\\|").replace("\n", " ")
-
-
-def write_report(directory: Path, results: Sequence[Result], meta: dict) -> Path:
-    """``<dir>/report.md`` (table + summary + details of non-PASS claims) and
-    ``<dir>/results.json``."""
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    s = summary_counts(results)
-    out = ["# topogates verification report", ""]
-    out.append(f"Command: `{meta.get('command', '')}` · seed {meta.get('seed')} · "
-               f"mode {meta.get('mode')} · hypothesis profile {meta.get('profile')}")
-    out += ["", "## Summary", "", "| " + " | ".join(s["verdicts"]) + " |",
-            "|" + "---|" * len(s["verdicts"]), "| " + " | ".join(str(v) for v in s["verdicts"].values()) + " |",
-            "", f"Paper numbers: agrees {s['paper']['agrees']}, differs {s['paper']['differs']}.", ""]
-    out += ["## Claims", "",
-            "| ID | kind | verdict | measured | tried | paper | tolerance | agrees | s |",
-            "|---|---|---|---|---|---|---|---|---|"]
-    for r in results:
-        e = r.evidence
-        out.append("| " + " | ".join(_md(x) for x in (
-            f"`{r.id}`", r.kind, f"**{r.verdict.value}**",
-            _compact(e.measured if e else None, 60), e.tried if e else "",
-            _compact(r.reference, 30), _compact(r.tolerance, 30), _agree_word(r),
-            "" if r.verdict is Verdict.TODO else f"{r.seconds:.1f}")) + " |")
-    details = [r for r in results if r.verdict in (Verdict.FAIL, Verdict.REFUTED, Verdict.SKIP)]
-    if details:
-        out += ["", "## Details", ""]
-    for r in details:
-        e = r.evidence
-        out += [f"### `{r.id}` — {r.verdict.value}", ""]
-        if r.claim is not None:
-            out += [f"*{r.claim.paper}*: {r.claim.statement}", "",
-                    f"Code: {', '.join(f'`{c}`' for c in r.claim.code) or '—'}", ""]
-        if r.error:
-            out += [f"Error: `{_md(r.error)}`", ""]
-        if e is not None:
-            if e.skip_reason:
-                out += [f"Skipped: {e.skip_reason}", ""]
-            if e.explanation:
-                out += [e.explanation, ""]
-            if e.counterexample is not None:
-                out += ["Counterexample:", "", "```json",
-                        _dump(to_jsonable(e.counterexample)).rstrip(), "```", ""]
-            tb = e.details.get("traceback") if isinstance(e.details, dict) else None
-            if tb:
-                out += ["```", str(tb).rstrip(), "```", ""]
-    todo = [r.id for r in results if r.verdict is Verdict.TODO]
-    if todo:
-        out += ["", "## Not implemented (TODO)", "", ", ".join(f"`{i}`" for i in todo), ""]
-    path = d / "report.md"
-    path.write_text("\n".join(out).rstrip() + "\n", encoding="utf-8")
-    write_json(d / "results.json", results, meta)
-    return path
+def write_report(directory: Path, results: Sequence[Result], meta: dict, *, ctx: Context | None = None,
+                 registry: ClaimRegistry | None = None,
+                 declared: Sequence[DeclaredClaim] | None = None) -> Path:
+    """``<dir>/report.html`` (self-contained), ``<dir>/report.md`` + ``<dir>/figures/*.png``
+    and ``<dir>/results.json``; see :mod:`audits.report`. Returns the HTML path."""
+    from audits.report import write_report as _write
+    return _write(Path(directory), results, meta, ctx=ctx, registry=registry, declared=declared)["html"]
 
 
 # --------------------------------------------------------------------------- --list
