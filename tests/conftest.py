@@ -35,16 +35,34 @@ def harness_ctx(tmp_path):
                    cache_dir=tmp_path / "cache", quiet=True)
 
 
-@pytest.fixture(scope="module")
-def pointmaze_ctx():
-    """A quick Context on the repository's registries and PointMaze data cache; skips the
-    module when the cached PointMaze data (made by `verify.py --all`) is absent."""
+@pytest.fixture(scope="session")
+def pointmaze_ctx(tmp_path_factory):
+    """A quick Context on the repository's registries (read only) and PointMaze data.
+
+    Data: the repository's cache ``.cache/`` when it holds the D⁺ of the gate experiment
+    (``verify.py --all`` made it). Otherwise (a clean checkout, CI) the fixture generates it
+    exactly as ``verify.py --all`` would, into a session temporary cache (tests write only
+    to tmp paths): the OGBench-style oracle D⁺ of ``theorems.t3_gates.GATE_EXP`` (200
+    successful trajectories per task on medium, large and giant, data seed 0) and the
+    position carriers — about 45 s from empty on 2 cores (8 s medium, 11 s large, 20 s
+    giant, 5 s carriers), bit-identical to the data the frozen registries record (their
+    provenance holds the content hashes; the registry comparisons of the tests check it)."""
+    import time
     from theorems.claims import Context, SkipClaim
     import theorems.t3_gates as t3g
     c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=ROOT / ".cache",
                 quiet=True)
     try:
         t3g._data(c)
-    except SkipClaim as e:
-        pytest.skip(str(e))
+        return c
+    except SkipClaim:
+        pass
+    cache = tmp_path_factory.mktemp("pointmaze_cache")
+    t0 = time.perf_counter()
+    gen = Context(seed=0, mode="all", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
+    t3g._data(gen)                  # D⁺ + carriers into the temporary cache; no registry is touched
+    print(f"\npointmaze_ctx: generated the PointMaze D⁺ and carriers in {time.perf_counter() - t0:.0f} s "
+          f"({cache})", file=sys.stderr)
+    c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
+    t3g._data(c)
     return c

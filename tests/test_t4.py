@@ -1,8 +1,14 @@
 """Every T4 check is shown to FAIL on a deliberately wrong implementation or input
 (STYLE.md §8); the faithful checks are run once each (small sizes) for their verdict.
 
-Budget: tiny nets for the sweep tests; the second-moment tests share one base ψθ
-(default config, ~5 s to train) through a module-scoped checkpoint cache.
+Data: the unit-level tests use the synthetic "two_rooms" source explicitly (no MuJoCo,
+no .cache); the PointMaze route is exercised on a tiny D⁺ generated in the test (8
+trajectories, ~1 s of MuJoCo) and through --quick's cached-data-only refusal, so every
+test runs (none skips) on a clean clone. The frozen-registry tests read the committed
+registries/jacobian_spectrum.json.
+
+Budget: tiny nets (16-16, ≤ 400 steps) throughout, one module-scoped checkpoint cache;
+the whole module takes ~15 s of CPU.
 """
 from __future__ import annotations
 
@@ -158,12 +164,58 @@ def test_recovery_runs_a_sweep_and_refutes_an_unstable_count(ctx):
 
 
 # ---------------------------------------------------------------- T4.second_moment
-def test_second_moment_refuted_with_certificate(ctx):
+def test_second_moment_refuted_with_interval_outside_the_rate(ctx):
+    """The pre-registered refutation: the slope's bootstrap interval misses −1 ± 0.5."""
     r = _run("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base)
     assert r.verdict is Verdict.REFUTED, r.evidence.measured
-    sat = r.evidence.counterexample
-    assert sat["confirmed"] and sat["P_eff_ratio"] <= 2 and sat["mse_ratio"] >= 4
-    assert r.evidence.measured["bound holds"]
+    cex = r.evidence.counterexample
+    lo, hi = cex["ci95"]
+    assert hi < t4.SLOPE_RANGE[0] or lo > t4.SLOPE_RANGE[1]
+    assert cex["decided by"] == "live design" and r.evidence.measured["bound holds"]
+    assert "saturation" in r.evidence.details          # the post-hoc certificate: reported only
+
+
+def test_rate_outcome_rule():
+    assert t4._rate_outcome(-1.2, [-3.0, 0.0]) == "pass"
+    assert t4._rate_outcome(-9.0, [-12.0, -2.0]) == "refuted"
+    assert t4._rate_outcome(0.4, [-0.1, 0.9]) == "refuted"
+    assert t4._rate_outcome(-9.0, [-12.0, -1.4]) == "inconclusive"
+    assert t4._rate_outcome(-9.0, None) == "inconclusive"
+
+
+def test_slope_bootstrap_is_seeded_and_brackets_the_slope():
+    rng = np.random.default_rng(3)
+    reps = [(P, rng.gamma(4.0, 1.0 / P, size=12), 1.0 + rng.uniform(0, 0.2, size=12)) for P in (50, 200, 800)]
+    a, b = t4.slope_bootstrap(reps, seed=1, n_boot=300), t4.slope_bootstrap(reps, seed=1, n_boot=300)
+    assert a == b
+    s = t4._slope([P / sb.mean() for P, _, sb in reps], [e.mean() for _, e, _ in reps])
+    assert a["ci95"][0] <= s <= a["ci95"][1]
+
+
+def test_frozen_moment_is_rechecked(ctx, tmp_path):
+    """--quick defers an inconclusive live design to the frozen one, recomputed from the
+    stored replicates (committed registry: no PointMaze data needed); a tampered
+    interval is caught."""
+    import json
+    import shutil
+    from theorems.store import RegistryError
+    import hashlib
+    from theorems.store import canonical_dumps
+    fz = t4._frozen_moment(ctx)
+    assert fz["ci95"][0] <= fz["ci95"][1] and np.isfinite(fz["slope"])
+    d = tmp_path / "registries"
+    shutil.copytree(ROOT / "registries", d)
+    path = d / "jacobian_spectrum.json"
+    doc = json.loads(path.read_text())
+    doc["values"]["second_moment"]["slope_bootstrap"]["ci95"][0] -= 1.0
+    blob = canonical_dumps(doc).encode()
+    path.write_bytes(blob)
+    man = d / "MANIFEST.sha256"
+    man.write_text("".join(f"{hashlib.sha256(blob).hexdigest()}  jacobian_spectrum.json\n"
+                           if line.endswith("  jacobian_spectrum.json") else line + "\n"
+                           for line in man.read_text().splitlines()))
+    with pytest.raises(RegistryError, match="recomputation"):
+        t4._frozen_moment(dataclasses.replace(ctx, registry_dir=d))
 
 
 def test_second_moment_fails_on_summed_gram(ctx):
@@ -189,3 +241,45 @@ def test_s_bar_counts_pairs_with_alpha():
             if i != j and d <= 0.5:
                 ref += alpha[min(int(np.searchsorted(edges, d, side="right") - 1), 4)]
     assert t4.s_bar(Y, edges, alpha, 0.5) == pytest.approx(ref / 60)
+
+
+# ---------------------------------------------------------------- the PointMaze route
+def test_pointmaze_quick_reads_cached_data_only(tmp_path):
+    """--quick runs no MuJoCo: a missing D⁺ is a SKIP (E claims) ..."""
+    from theorems.claims import SkipClaim
+    q = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=tmp_path, quiet=True)
+    with pytest.raises(SkipClaim, match="cached data only"):
+        t4._pointmaze_arrays(t4.POINTMAZE_N, 0, q)
+
+
+def test_p_claims_report_the_trained_psi_as_skipped_without_data(tmp_path):
+    """... and the P claims still judge their property, reporting the trained ψθ as skipped."""
+    q = Context(seed=0, mode="quick", max_examples=5, registry_dir=ROOT / "registries", cache_dir=tmp_path,
+                quiet=True)
+    for cid in ("T4.a.rank", "T4.lem.jac_bound"):
+        r = run_claim(CLAIMS[cid], q)
+        assert r.verdict is Verdict.PASS, (cid, r.verdict, r.evidence.measured)
+        assert str(r.evidence.measured["trained ψθ"]).startswith("skipped")
+
+
+def test_pointmaze_tiny_dplus_end_to_end(tmp_path):
+    """A tiny live D⁺ (8 MuJoCo trajectories, ~1 s) through the same route as the live
+    checks: carrier (x, y, vx, vy), ψθ, spectrum; d_ψ stated for the trained ReLU ψθ."""
+    pytest.importorskip("mujoco")
+    full = Context(seed=0, mode="all", max_examples=5, registry_dir=ROOT / "registries", cache_dir=tmp_path,
+                   quiet=True)
+    spec = t4.CarrierSpec("pointmaze", 8, 800, 0)
+
+    def pm_base(c):
+        car = t4.make_carrier(spec, c)
+        return spec, car, t4.train(c, car, dataclasses.replace(t4._emb().EmbeddingConfig(), **TINY))
+    r = run_claim(CLAIMS["T4.a.rank"], full, base_fn=pm_base)
+    assert r.verdict is Verdict.PASS, r.evidence.measured
+    tr = r.evidence.measured["trained ψθ"]
+    assert tr["carrier"].startswith("pointmaze (D = 4") and tr["d_ψ"] == tr["rank Ĝ"]
+    assert f"d_ψ = {tr['d_ψ']}" in r.evidence.details["note"]
+    _, car, emb = pm_base(full)
+    fit = t4.fit_quality(car, emb)
+    assert fit["stretch"]["n_edges"] > 0 and fit["stretch"]["c_hat"] > 0
+    q = dataclasses.replace(full, mode="quick")        # now cached: --quick reads it
+    assert t4._pointmaze_arrays(8, 0, q)["states"].shape[1] == 4

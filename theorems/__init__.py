@@ -41,6 +41,7 @@ THEOREM_MODULES: tuple[str, ...] = (
     "theorems.t3_constants",
     "theorems.t3_seed",
     "theorems.x_operating_point",
+    "theorems.t3_hierarchy",
 )
 
 _state: dict[str, Any] = {"loaded": None, "loading": False}

@@ -312,45 +312,23 @@ def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float 
     component = the subgraph's nodes with r ∈ [ρ_lo, ρ_hi). Measured: outer nodes connected
     to V_g before / after removing the shell nodes, and the edges jumping over the shell
     (one end outer, the other r < ρ_lo; such an edge is longer than the shell width Δρ
-    since |r(u) − r(v)| ≤ d(u, v)). Pairs whose outer set never reaches V_g are untested."""
-    goal = np.zeros(carrier.n_nodes, bool)
-    goal[carrier.goal_nodes] = True
-    A = carrier.graph.tocsr()
-    coo = sp.triu(A, 1).tocoo()
-    r = carrier.radial
+    since |r(u) − r(v)| ≤ d(u, v)). Pairs whose outer set never reaches V_g are untested.
+    The per-shell computation is ``topogates.hierarchy.shell_separation``, which the
+    recursive hierarchy's sub-gate certificates (T3.hierarchy) use as well."""
+    from topogates.hierarchy import shell_separation
     H, W = geom.shape
     cell_id = (lambda c: c[:, 0] * W + c[:, 1])(geom.cell_of(carrier.xy))
     regions = {str(c["id"]): c["region"] for c in entry["route_classes"]}
     rows = []
     for cid, chain in entry["chains"].items():
         reg = np.array([a * W + b for a, b in regions[cid]], dtype=np.int64)
-        in_cls = np.isin(cell_id, reg) | goal
+        in_cls = np.isin(cell_id, reg)
         for link in chain:
             g = readout.gates[link["gate"]]
             if g.marginal:
                 continue
-            width = g.radius_hi - g.radius_lo
-            outer = in_cls & (r >= g.radius_hi + eps * width)
-            shell = in_cls & (r >= g.radius_lo) & (r < g.radius_hi) & ~goal
-
-            def reach(keep):
-                idx = np.flatnonzero(keep)
-                _, lab = connected_components(A[idx][:, idx], directed=False)
-                gl = np.zeros(lab.max() + 1, bool)
-                gl[lab[goal[idx]]] = True
-                return int(np.sum(outer[idx] & gl[lab]))
-            before = reach(in_cls)
-            after = reach(in_cls & ~shell)
-            u, v, w = coo.row, coo.col, coo.data
-            both = in_cls[u] & in_cls[v]
-            jump = both & (((r[u] >= g.radius_hi) & (r[v] < g.radius_lo)) |
-                           ((r[v] >= g.radius_hi) & (r[u] < g.radius_lo)))
-            longer = both & (w > width)
-            rows.append(dict(route=int(cid), gate=int(link["gate"]), width=float(width),
-                             outer=int(outer.sum()), reach_before=before, reach_after=after,
-                             separated=bool(after == 0 and before > 0),
-                             jump_edges=int(jump.sum()), edges_longer_than_width=int(longer.sum()),
-                             class_edges=int(both.sum())))
+            row = shell_separation(carrier, g.radius_lo, g.radius_hi, in_cls, eps=eps)
+            rows.append(dict(route=int(cid), gate=int(link["gate"]), **row))
     return rows
 
 

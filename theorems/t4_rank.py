@@ -18,17 +18,21 @@ Checks:
 * ``T4.second_moment`` (E)   E‖Ĝ − G‖²_F against P_eff (eq:peff) with the covariance-decay
   length d* measured as in ``rem:t4-empirical``; the bound of eq:t4-second.
 
-Data. The live PointMaze carriers are built elsewhere; these checks run on carriers of
-the synthetic two-room walled domain (``topogates.envs.walled.two_rooms``, states
-(x, y, vx, vy), D = 4 — the PointMaze state layout) and on the same trajectories lifted
-to D = 29 with 25 smooth "gait" nuisance dimensions (the construction of
-``benchmarks/synthetic.py``, re-implemented in :func:`gait_lift`; the AntMaze-like case
-the paper's m_eff = 3 was measured on). **HOOK (PointMaze):** :data:`CARRIER_SOURCE`
-selects the D = 4 source of every T4 check; ``"pointmaze"`` routes through
-:func:`_pointmaze_arrays` (D⁺ of OGBench PointMaze-medium task 1 from
-``topogates.envs.oracle``, the cached data of ``theorems.t5_cascade``). The default stays
-``"two_rooms"`` until the PointMaze stack is committed; the report states what a manual
-switch measured.
+Data. Two state spaces. (1) :data:`CARRIER_SOURCE` = ``"pointmaze"``: D⁺ of live OGBench
+PointMaze-medium task 1 (MuJoCo, ``topogates.envs.oracle``; 200 successful trajectories,
+data seed = the run's ``--seed``: the same cached ``pointmaze_dplus`` entry as
+``theorems.t5_cascade``), on the simulator's full state (x, y, vx, vy), D = 4 (the
+T3/T5 planning carriers use (x, y) only; T4 needs the state ψθ actually reads). The
+second-moment population is an independent D⁺ of the same task (data seed ``--seed`` +
+1, 400 trajectories; ``--quick`` uses its first 200). ``--quick`` reads PointMaze data
+from the cache only (no MuJoCo, as in ``theorems.t5_cascade``): missing data → SKIP for
+the E claims, and the P claims report the trained ψθ as skipped. (2)
+``"two_rooms_gait29"``: trajectories of the synthetic two-room walled domain
+(``topogates.envs.walled.two_rooms``) lifted to D = 29 with 25 smooth "gait" nuisance
+dimensions (the construction of ``benchmarks/synthetic.py``, re-implemented in
+:func:`gait_lift`; the AntMaze-like case the paper's m_eff = 3 was measured on). The
+plain synthetic ``"two_rooms"`` source (D = 4) remains for the unit tests, which must
+not need MuJoCo data.
 
 The paper's numbers (m_eff = 3 on AntMaze, 4 on task 3; d* ≈ 1.65, r_NN ≈ 0.37) were
 measured on a different state space: they are reported next to ours as structure, never
@@ -48,9 +52,10 @@ from theorems.store import RegistryPayload, arrays_sha256, read_registry, regist
 from topogates.carrier import build_carrier
 from topogates.envs.walled import two_rooms
 
-#: HOOK (PointMaze): the D = 4 source of every T4 check. "two_rooms" = the synthetic stand-in;
-#: "pointmaze" = D⁺ of PointMaze-medium task 1 (topogates.envs.oracle, MuJoCo; see POINTMAZE_*)
-CARRIER_SOURCE = "two_rooms"
+#: The D = 4 source of the live T4 checks: "pointmaze" = D⁺ of PointMaze-medium task 1
+#: (topogates.envs.oracle, MuJoCo; see POINTMAZE_*). "two_rooms" = the synthetic stand-in the
+#: checks ran on before the PointMaze stack was committed (still used by tests/test_t4.py).
+CARRIER_SOURCE = "pointmaze"
 
 SOURCES = ("two_rooms", "two_rooms_gait29", "pointmaze")
 TOL = 1e-9              # relative float slack for inequalities that hold exactly
@@ -84,17 +89,18 @@ def gait_lift(trajs, D: int = 29, seed: int = 0):
     return out
 
 
-#: HOOK (PointMaze): the (maze, task) whose D⁺ feeds source "pointmaze", and its size and
-#: data seed (those of theorems.t5_cascade's D⁺, so its cached "pointmaze_dplus" is reused)
+#: The (maze, task) whose D⁺ feeds source "pointmaze", and its size (those of
+#: theorems.t5_cascade's D⁺, so its cached "pointmaze_dplus" is reused)
 POINTMAZE_TASK = ("medium", 1)
 POINTMAZE_N = 200
 
 
 def _pointmaze_arrays(n_traj: int, seed: int, ctx=None) -> dict:
-    """HOOK (PointMaze): D⁺ of :data:`POINTMAZE_TASK` from the OGBench-style oracle
+    """D⁺ of :data:`POINTMAZE_TASK` from the OGBench-style oracle
     (``topogates.envs.oracle.generate``: MuJoCo rollouts, truncated at first goal arrival),
     through the shared data cache ``pointmaze_dplus`` when a ctx is given. SKIP when the
-    PointMaze stack is not importable."""
+    PointMaze stack is not importable, and in ``--quick`` when the data is not cached
+    (``--quick`` runs no MuJoCo; ``verify.py --all`` makes it)."""
     try:
         from topogates.envs.oracle import OracleConfig, generate
     except ImportError as exc:
@@ -103,7 +109,15 @@ def _pointmaze_arrays(n_traj: int, seed: int, ctx=None) -> dict:
     if ctx is None:
         arr = generate(cfg)
     else:
-        arr = ctx.cached("pointmaze_dplus", cfg.as_dict(), lambda: generate(cfg, log=ctx.log)).arrays
+        def compute():
+            if ctx.quick:
+                from theorems.store import config_hash
+                raise SkipClaim(f"--quick reads cached data only and pointmaze_dplus (config "
+                                f"{config_hash(cfg.as_dict())[:12]}, {cfg.maze} task {cfg.task}, "
+                                f"{cfg.n_success} trajectories, seed {cfg.seed}) is not in {ctx.cache_dir}; "
+                                "run `python verify.py --all` once (no MuJoCo in --quick)")
+            return generate(cfg, log=ctx.log)
+        arr = ctx.cached("pointmaze_dplus", cfg.as_dict(), compute).arrays
     return {"states": np.asarray(arr["states"], dtype=np.float64), "lengths": np.asarray(arr["lengths"])}
 
 
@@ -150,12 +164,34 @@ def train(ctx, carrier, config):
 
 
 def fit_quality(carrier, emb) -> dict:
-    """asm:iso's premise on held-out data: radial R² and RMS relative edge error."""
+    r"""asm:iso's premise on held-out data (reported; only ``radial_R2`` is judged, by
+    :func:`recovery`'s precondition).
+
+    radial_R2      1 − (held-out radial loss)/Var r
+    iso_rel_rms    √(held-out isometry loss / mean w²): the RMS edge-length error
+                   relative to the edge lengths, against c = 1
+    stretch        asm:iso's own statement is c-isometry, "singular values of J_ψ on the
+                   tangent spaces concentrate at c(1 ± o(1))" for *some* c: on the
+                   held-out edges (i, j) (at least one endpoint in a held-out trajectory;
+                   the training split, recomputed), the ratios
+                   ρ_ij = ‖ψ(x_i) − ψ(x_j)‖ / w_ij — their median ĉ and the relative spread
+                   (q90 − q10)/ĉ and q25–q75 / ĉ, the finite-difference reading of that
+                   concentration along the carrier's edges (tangent directions).
+    """
+    E = _emb()
     rep = emb.report
-    w = carrier.edges()[2]
+    u, v, w = carrier.edges()
     r = carrier.radial
+    cfg = rep.config
+    _, val, _ = E._split(carrier, E.EmbeddingConfig(seed=int(cfg["seed"]), val_fraction=float(cfg["val_fraction"])))
+    ve = val[u] | val[v]
+    Z = E.embed(emb.model, carrier.states)
+    rho = np.linalg.norm(Z[u[ve]] - Z[v[ve]], axis=1) / w[ve]
+    q10, q25, c, q75, q90 = (float(x) for x in np.quantile(rho, [0.1, 0.25, 0.5, 0.75, 0.9]))
     return {"radial_R2": 1.0 - rep.val["radial"] / float(np.var(r)),
-            "iso_rel_rms": math.sqrt(rep.val["isometry"] / float(np.mean(w ** 2)))}
+            "iso_rel_rms": math.sqrt(rep.val["isometry"] / float(np.mean(w ** 2))),
+            "stretch": {"n_edges": int(ve.sum()), "c_hat": round(c, 6),
+                        "spread_q90_q10": round((q90 - q10) / c, 6), "spread_q75_q25": round((q75 - q25) / c, 6)}}
 
 
 def _dim_groups(D: int) -> dict:
@@ -279,6 +315,16 @@ def _base_trained(ctx):
     return spec, c, emb
 
 
+def _trained_or_none(ctx, base_fn):
+    """(spec, carrier, ψθ) of the base configuration, or (None, reason) when its data is
+    unavailable (``--quick`` without cached PointMaze data): the P claims then report the
+    trained ψθ as skipped instead of skipping the property check."""
+    try:
+        return (base_fn or _base_trained)(ctx), None
+    except SkipClaim as exc:
+        return None, str(exc)
+
+
 @claim("T4.lem.jac_bound", kind="P", paper="lem:jac-bound (eq:jac-bound)",
        statement="‖J_ψ(x)‖_op ≤ ∏ ‖W_ℓ‖_op for ReLU-family MLPs (and ‖J_iJ_iᵀ − Ĝ‖_F ≤ 2√m M²)",
        code=("topogates.embedding.jacobians", "topogates.embedding.jacobian_bound"))
@@ -311,8 +357,11 @@ def jac_bound(ctx, *, jacobian_fn=None, bound_fn=None, activations=ACTIVATIONS,
     out = run_property(mlp_cases(activations), prop, ctx=ctx, tag="T4.lem.jac_bound")
     measured = {"max ‖J‖_op / M over draws": round(worst["ratio"], 6)} if out.passed else out.message
     details = {"message": out.message}
-    if out.passed and include_trained:
-        spec, c, emb = (base_fn or _base_trained)(ctx)
+    base, why = _trained_or_none(ctx, base_fn) if out.passed and include_trained else (None, None)
+    if why is not None:
+        measured = {**measured, "trained ψθ": f"skipped: {why}"}
+    if base is not None:
+        spec, c, emb = base
         J = E.jacobians(emb.model, c.states)
         M = E.jacobian_bound(emb.model)
         opmax = float(np.linalg.norm(J, ord=2, axis=(1, 2)).max())
@@ -325,7 +374,7 @@ def jac_bound(ctx, *, jacobian_fn=None, bound_fn=None, activations=ACTIVATIONS,
                             counterexample=trained, details=details)
     return Evidence(passed=out.passed, measured=measured,
                     tried=(f"{out.n_examples} random MLPs" if out.passed else out.tried)
-                    + (" + the trained ψθ" if include_trained and out.passed else ""),
+                    + (" + the trained ψθ" if base is not None else ""),
                     counterexample=out.counterexample, details=details)
 
 
@@ -436,8 +485,11 @@ def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
                  "d_ψ > max_x rank J(x) (images rotate)": seen["rotating"],
                  "ambiguous (not judged)": seen["ambiguous"]} if out.passed else out.message)
     details = {"message": out.message}
-    if out.passed and include_trained:
-        spec, c, emb = (base_fn or _base_trained)(ctx)
+    base, why = _trained_or_none(ctx, base_fn) if out.passed and include_trained else (None, None)
+    if why is not None:
+        measured = {**measured, "trained ψθ": f"skipped: {why}"}
+    if base is not None:
+        spec, c, emb = base
         J = E.jacobians(emb.model, c.states)
         sp = E.activity_spectrum(J)
         d, rk = E.span_dimension(J), E.numerical_rank(sp.eigenvalues)
@@ -446,20 +498,27 @@ def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
               "lambda_m / lambda_1": float(sp.eigenvalues[-1] / sp.eigenvalues[0]),
               "zero eigenvalues (m − d_ψ)": int(sp.m - d)}
         details["trained"] = tr
-        measured = {**measured, "trained ψθ": {"d_ψ": int(d), "rank Ĝ": int(rk), "m": sp.m,
+        measured = {**measured, "trained ψθ": {"carrier": f"{spec.source} (D = {sp.D}, P = {sp.P})",
+                                               "d_ψ": int(d), "rank Ĝ": int(rk), "m": sp.m,
                                                "max rank J(x)": tr["max_x rank J(x)"],
                                                "λ_m/λ_1": float(f"{tr['lambda_m / lambda_1']:.3g}")}}
+        span = f"all of ℝ^{sp.m}" if d == sp.m else f"a {d}-dimensional subspace of ℝ^{sp.m}"
+        rot = ("but the images rotate across linear regions and together span"
+               if d > tr["max_x rank J(x)"] else "and together they span")
         details["note"] = (
-            f"On the trained ReLU ψθ (D = {sp.D}) d_ψ = {d} of m = {sp.m}: each J(x) has rank ≤ "
-            f"{min(sp.D, sp.m)}, but the images rotate across linear regions and span "
-            f"{'all of' if d == sp.m else ''} ℝ^{sp.m}. The reading 'the remaining m − d_ψ "
-            f"eigenvalues are exactly zero' presumes d_ψ < m; here there are {sp.m - d} of them.")
+            f"On the trained ReLU ψθ on the {spec.source} carrier (D = {sp.D}, P = {sp.P}) d_ψ = {d} "
+            f"of m = {sp.m}: each J(x) has rank ≤ {min(sp.D, sp.m)} (max over the carrier "
+            f"{tr['max_x rank J(x)']}), {rot} {span}. "
+            f"The reading 'the remaining m − d_ψ eigenvalues are exactly zero' presumes d_ψ < m; "
+            f"here there are {sp.m - d} of them (λ_m/λ_1 = {tr['lambda_m / lambda_1']:.3g}).")
+        measured["trained ψθ"]["reading"] = (f"d_ψ = {d} = m: no exactly-zero eigenvalue" if d == sp.m
+                                             else f"d_ψ = {d} < m = {sp.m}")
         if d != rk:
             return Evidence(passed=False, measured=measured, tried=out.tried, counterexample=tr,
                             details=details)
     return Evidence(passed=out.passed, measured=measured,
                     tried=(f"{out.n_examples} maps" if out.passed else out.tried)
-                    + (" + the trained ψθ" if include_trained and out.passed else ""),
+                    + (" + the trained ψθ" if base is not None else ""),
                     counterexample=out.counterexample, details=details)
 
 
@@ -576,7 +635,7 @@ def sweeps_for(traj_seed: int, quick: bool):
         sizes, seeds, lengths = (1000, 2000, 4000, 8000), (0, 1, 2), (L, 2 * L)
     out = []
     for src in (CARRIER_SOURCE, "two_rooms_gait29"):
-        if src == "pointmaze":   # HOOK (PointMaze): its D⁺ size and data seed (= the run's --seed)
+        if src == "pointmaze":   # its D⁺ size and data seed (= the run's --seed)
             n, ts = POINTMAZE_N, traj_seed - REGISTRY_TRAJ_SEED
         else:
             n, ts = 140, traj_seed
@@ -651,9 +710,19 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
     PASS; one unstable → REFUTED, the counterexample being two configurations of the
     fixed, seeded sweep (recomputed every run). The largest-gap and noise-floor
     estimators are reported, not judged. Precondition (asm:iso, "approximately minimizes
-    the loss"): every ψθ fits the radial term (held-out R² ≥ 0.99), else FAIL (our bug);
-    the held-out RMS relative edge-length error is reported (approximate isometry only:
-    0.1–0.33 here).
+    the loss"): every ψθ fits the radial term (held-out R² ≥ :data:`FIT_R2` = 0.99, fixed
+    before any run), else FAIL (our bug).
+
+    The isometry half of asm:iso is **reported only**, and that decision was **taken after
+    seeing the data**: the held-out RMS relative edge-length error came out at 0.1–0.33 on
+    the first (two-room) runs, and no threshold was fixed before them. A pre-registered
+    form from the paper's text would test asm:iso as written — c-isometry, "singular
+    values of J_ψ on the tangent spaces concentrate at c(1 ± o(1))", for some c — not an
+    edge error against c = 1; its finite-difference reading along held-out edges is
+    ``fit.stretch`` (median ĉ and relative spread of ‖ψ(x_i) − ψ(x_j)‖/w_ij). The text
+    gives no number for o(1) nor the parameter it is asymptotic in, so it does not
+    support a numeric rule: any cut-off would be ours, chosen now, after the data; the
+    spread is reported per configuration (and along the size axis) instead.
     """
     ctx.require("torch")
     sweeps = sweeps if sweeps is not None else _live_sweeps(ctx)
@@ -669,7 +738,16 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
     measured = {src: {"m̂_eff by estimator (base)": b["m_eff"],
                       "values over sweep": {e: s["distinct"] for e, s in stab[src].items()},
                       "d_ψ": sorted({r["d_psi"] for r in per[src]}),
-                      "window nonempty": f"{sum(r['window']['nonempty'] for r in per[src])}/{len(per[src])}"}
+                      "window nonempty": f"{sum(r['window']['nonempty'] for r in per[src])}/{len(per[src])}",
+                      "held-out fit (reported)": {
+                          "radial R² min": round(min(r["fit"]["radial_R2"] for r in per[src]), 4),
+                          "edge error rms range": [round(min(r["fit"]["iso_rel_rms"] for r in per[src]), 3),
+                                                   round(max(r["fit"]["iso_rel_rms"] for r in per[src]), 3)],
+                          "stretch ĉ range": [round(min(r["fit"]["stretch"]["c_hat"] for r in per[src]), 3),
+                                              round(max(r["fit"]["stretch"]["c_hat"] for r in per[src]), 3)],
+                          "stretch (q90−q10)/ĉ range": [
+                              round(min(r["fit"]["stretch"]["spread_q90_q10"] for r in per[src]), 3),
+                              round(max(r["fit"]["stretch"]["spread_q90_q10"] for r in per[src]), 3)]}}
                 for src, b in base.items()}
     details = {"sweeps": [asdict(s) for s in sweeps], "rows": per, "stability": stab, "frozen_registry": frozen,
                "note": RECOVERY_NOTE,
@@ -804,11 +882,21 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
     trajectories drawn from the bank, P states subsampled uniformly — the paper's
     design) and from i.i.d. draws of bank states; MSE = mean ‖Ĝ − G‖²_F; P_eff = P/S̄
     with α the measured centred correlation (clipped to [0, 1]) and, for comparison,
-    the step α = 1[d ≤ d*_0]."""
+    the step α = 1[d ≤ d*_0].
+
+    For source "pointmaze" the bank is the first ``design.n_bank`` trajectories of one
+    D⁺ of :data:`FULL_MOMENT`'s size (generated once by MuJoCo, cached; D⁺ keeps the
+    first successes in episode order), so ``--quick`` needs no new data.
+
+    ``slope_bootstrap``: the pooled rollout slope of log MSE on log P_eff recomputed on
+    :data:`N_SLOPE_BOOT` resamples of the replicates of every design point (MSE and S̄
+    resampled together, replicates with replacement; seeded), and its 2.5–97.5%
+    interval — the sampling uncertainty the verdict rule of ``T4.second_moment`` uses."""
     E = _emb()
     gram_fn = gram_fn or (lambda XXs: XXs.mean(0))
-    spec = CarrierSpec(source, design.n_bank, 10**9, traj_seed)
-    trajs = trajectories(spec, ctx)
+    n_bank = max(design.n_bank, FULL_MOMENT.n_bank) if source == "pointmaze" else design.n_bank
+    spec = CarrierSpec(source, n_bank, 10**9, traj_seed)
+    trajs = trajectories(spec, ctx)[:design.n_bank]
     S = np.concatenate(trajs)
     tid = np.repeat(np.arange(len(trajs)), [len(t) for t in trajs])
     J = E.jacobians(model, S)
@@ -825,7 +913,7 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
     M = E.jacobian_bound(model)
     C = 16 * m ** 3 * M ** 4
     by_traj = [np.flatnonzero(tid == t) for t in range(len(trajs))]
-    rows = []
+    rows, reps_ro, replicates = [], [], []
     for nt in design.n_trajs:
         for P in design.sizes:
             err, sb, sbs, rnn = [], [], [], []
@@ -844,6 +932,9 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
             if len(err) < design.reps:
                 continue
             mse, Sb = float(np.mean(err)), float(np.mean(sb))
+            reps_ro.append((P, np.asarray(err), np.asarray(sb)))
+            replicates.append(dict(n_traj=int(nt), P=int(P), mse=[float(x) for x in err],
+                                   S_bar=[float(x) for x in sb]))
             rows.append(dict(design="rollout", n_traj=int(nt), P=int(P), mse=mse, S_bar=Sb,
                              P_eff=P / Sb, S_bar_step=float(np.mean(sbs)), r_NN=float(np.median(rnn)),
                              design_effect=mse * P / EX2, bound=C * Sb / P))
@@ -857,8 +948,34 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
         rows.append(dict(design="iid", n_traj=None, P=int(P), mse=mse, S_bar=Sb, P_eff=P / Sb,
                          design_effect=mse * P / EX2, bound=C * Sb / P))
     return dict(rows=rows, decay={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dec.items()},
-                E_X2=EX2, M=M, C=C, m=m, population_states=int(len(S)),
+                E_X2=EX2, M=M, C=C, m=m, population_states=int(len(S)), population_trajectories=len(trajs),
+                slope_bootstrap=slope_bootstrap(reps_ro, seed=traj_seed + 29), replicates=replicates,
                 data_sha256=arrays_sha256({"states": S}))
+
+
+N_SLOPE_BOOT = 2000
+
+
+def slope_bootstrap(reps, *, seed: int, n_boot: int = N_SLOPE_BOOT) -> dict:
+    """Replicate bootstrap of the pooled slope of log MSE on log P_eff over design points
+    ``reps`` = [(P, errors (R,), S̄ values (R,)), ...]: each resample redraws the R
+    replicates of every point with replacement (MSE and S̄ of one replicate stay paired)."""
+    if len(reps) < 2:
+        return {"n_boot": 0, "ci95": None, "nan_share": None}
+    rng = np.random.default_rng(seed)
+    sl = np.empty(n_boot)
+    for b in range(n_boot):
+        x, y = [], []
+        for P, err, sb in reps:
+            i = rng.integers(0, err.size, size=err.size)
+            x.append(P / float(sb[i].mean()))
+            y.append(float(err[i].mean()))
+        sl[b] = _slope(x, y)
+    ok = np.isfinite(sl)
+    lo, hi = (np.quantile(sl[ok], [0.025, 0.975]) if ok.any() else (np.nan, np.nan))
+    return {"n_boot": int(n_boot), "seed": int(seed), "ci95": [float(lo), float(hi)],
+            "median": float(np.median(sl[ok])) if ok.any() else float("nan"),
+            "nan_share": float(1 - ok.mean())}
 
 
 def _slope(x, y):
@@ -889,20 +1006,25 @@ def second_moment_summary(res) -> dict:
     }
 
 
+#: the 1/P_eff rate to ±0.5 in the log–log exponent (our tolerance, fixed before the first
+#: run; the paper states the exponent −1 but no tolerance)
 SLOPE_RANGE = (-1.5, -0.5)
 
 SECOND_MOMENT_EXPLANATION = (
-    "eq:peff sums α(d_η(x_i, x_j)) over all pairs, so S̄ counts every spatially close pair "
-    "whether or not the two frames are dependent: on a fixed support S̄ − 1 ≈ (P − 1)·ā "
-    "(ā the mean of α over pairs) and P_eff = P/S̄ saturates below 1/ā — eq:sbar says the same, "
-    "P(r_NN/d*)^d with r_NN ∝ P^(−1/d) — while the measured E‖Ĝ−G‖²_F keeps falling like "
-    "1/P (design effect ≈ 1). The bound eq:t4-second holds, but it does not vanish as P grows, "
-    "and the error does not scale like 1/P_eff.")
+    "On the {source} rollout design (fixed, seeded) the measured E‖Ĝ−G‖²_F against "
+    "P_eff = P/S̄ of eq:peff has log–log slope {slope} (95% replicate-bootstrap interval "
+    "[{lo}, {hi}]), entirely outside −1 ± 0.5, while against P it is {slope_p}: the error "
+    "does not scale like 1/P_eff. Why: eq:peff sums α(d_η(x_i, x_j)) over all pairs, so S̄ "
+    "counts every spatially close pair whether or not the two frames are dependent; on a fixed "
+    "support S̄ − 1 ≈ (P − 1)·ā (ā the mean of α over pairs) and P_eff saturates below 1/ā — "
+    "eq:sbar says the same, P(r_NN/d*)^d with r_NN ∝ P^(−1/d). The bound eq:t4-second holds, "
+    "but it does not vanish as P grows.")
 
 
 def _saturation(res):
-    """The refutation's certificate on the rollout design with the most trajectories:
-    from the smallest to the largest P, P_eff grows by ≤ 2× while MSE falls by ≥ 4×."""
+    """Diagnostic (no longer a verdict input; its thresholds were fixed after seeing the
+    data, see :func:`second_moment`): on the rollout design with the most trajectories,
+    from the smallest to the largest P, does P_eff grow by ≤ 2× while MSE falls by ≥ 4×?"""
     ro = [r for r in res["rows"] if r["design"] == "rollout"]
     if not ro:
         return None
@@ -918,10 +1040,11 @@ def _saturation(res):
                 P_eff_ceiling_1_over_abar=float((b["P"] - 1) / (b["S_bar"] - 1)) if b["S_bar"] > 1 else None)
 
 
-def moment_seed(ctx) -> int:
-    """Seed of the second-moment bank (independent of the carriers' trajectories; for
-    "pointmaze" a D⁺ data seed next to the carriers' one, generated once by MuJoCo)."""
-    return int(ctx.seed) + 1 if CARRIER_SOURCE == "pointmaze" else live_traj_seed(ctx) + 1000
+def moment_seed(ctx, source: str = CARRIER_SOURCE) -> int:
+    """Seed of the second-moment bank of ``source`` (independent of the carriers'
+    trajectories; for "pointmaze" a D⁺ data seed next to the carriers' one, generated once
+    by MuJoCo)."""
+    return int(ctx.seed) + 1 if source == "pointmaze" else live_traj_seed(ctx) + 1000
 
 
 _MOMENT_MEMO: dict = {}
@@ -934,7 +1057,7 @@ def _moment_run(ctx, gram_fn, design, base_fn=None):
         return _MOMENT_MEMO[key]
     spec, c, emb = (base_fn or _base_trained)(ctx)
     res = second_moment_experiment(ctx, emb.model, c.weights, design,
-                                   traj_seed=moment_seed(ctx),
+                                   traj_seed=moment_seed(ctx, spec.source),
                                    source=spec.source, gram_fn=gram_fn)
     summ = second_moment_summary(res)
     tried = (f"{sum(1 for r in res['rows'] if r['design'] == 'rollout')} rollout + "
@@ -956,40 +1079,126 @@ def _moment_run(ctx, gram_fn, design, base_fn=None):
        code=("topogates.embedding.jacobians", "topogates.embedding.gram_matrix"),
        depends=("T4.lem.jac_bound",))
 def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
-    """Verdict rule. Fixed before any run: the bound 16 m³M⁴ S̄/P must hold at every
-    design point (M from the checkpoint norms, S̄ of eq:peff with α the measured centred
-    correlation, clipped to [0, 1]) — else FAIL; PASS needs the log–log slope of MSE
-    against P_eff on the paper's rollout design in [−1.5, −0.5] (the 1/P_eff rate to
-    ±0.5). Added after the first run showed P_eff saturating: a failed slope is REFUTED
-    when the saturation certificate holds (from the smallest to the largest P of the
-    design row with most trajectories, P_eff grows ≤ 2× while MSE falls ≥ 4×; recomputed
-    every run on the fixed, seeded design), FAIL otherwise. The i.i.d. design is a
-    diagnostic of what eq:peff's spatial α measures."""
+    r"""Verdict rule (what the paper's text states, and where our constants come from).
+
+    1. **Bound** (eq:t4-second, the theorem's literal inequality): 16 m³M⁴ S̄/P ≥ the
+       measured MSE at every design point (M from the checkpoint norms, S̄ of eq:peff with
+       α the measured centred correlation, clipped to [0, 1]) — else FAIL. Fixed before
+       any run. Precondition, not from the paper but from the law of large numbers: Ĝ is
+       a sample mean, so its error must fall with P (pooled rollout slope on P < 0), else
+       FAIL (our bug, e.g. a Ĝ that sums instead of averaging; added with the
+       must-FAIL test, independent of any verdict on real data).
+    2. **Rate** (thm:t4-second: "dependence enters the convergence rate through the
+       covariance mass S̄", i.e. MSE ∝ 1/P_eff; thm:t4 (b) uses it as ε_P ∝ P_eff^(−1/2);
+       CLAIMS.md: "scales like 1/P_eff"): PASS iff the pooled log–log slope of MSE against
+       P_eff on the rollout design lies in :data:`SLOPE_RANGE` = −1 ± 0.5. The exponent −1
+       is the paper's; the ±0.5 is ours, fixed before the first run (the paper gives no
+       tolerance).
+    3. **Refutation** (pre-registered form): REFUTED iff the bound holds and the slope's
+       95% replicate-bootstrap interval (``slope_bootstrap`` of
+       :func:`second_moment_experiment`) lies entirely outside SLOPE_RANGE — the rate
+       differs from 1/P_eff beyond the design's own sampling noise. It uses only the
+       statement's exponent, the tolerance of rule 2 and the conventional 95% level;
+       otherwise (slope outside the range but the interval overlapping it) FAIL:
+       inconclusive, not a refutation. In ``--quick`` (16 replicates, P ≤ 1600: less
+       power) an inconclusive live design defers to the frozen full design of registry
+       ``jacobian_spectrum``: its interval is recomputed from the stored replicates
+       (and must equal the stored one) and judged by the same rule; the evidence says
+       which design decided.
+
+    History, stated because it matters: the first version's REFUTED rule was a
+    "saturation certificate" (from the smallest to the largest P of the design row with
+    most trajectories, P_eff grows ≤ 2× while MSE falls ≥ 4×). Its form and its 2×/4×
+    thresholds were **fixed after seeing the data** (the first run, on the synthetic
+    two-room carriers, had shown P_eff saturating); it is still computed and reported
+    (``details["saturation"]``) but no longer decides anything. The paper's text also
+    predicts P_eff "of the same order as the cross-trajectory independence benchmark"
+    (rem:t4-empirical (b)) — reported next to the number of trajectories per design row,
+    not judged (no tolerance is stated for "same order"). The i.i.d. design is a
+    diagnostic of what eq:peff's spatial α measures.
+    """
     ctx.require("torch")
     res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn)
     bound_ok = all(r["mse"] <= r["bound"] for r in res["rows"])
     slope = summ["slope log MSE ~ log P_eff (rollout)"]
-    slope_ok = SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1]
+    boot = res.get("slope_bootstrap") or {}
+    ci = boot.get("ci95")
+    outcome = _rate_outcome(slope, ci)
+    decided_by, slope_p = "live design", summ["slope log MSE ~ log P (rollout)"]
+    if (outcome == "inconclusive" and bound_ok and ctx.quick
+            and gram_fn is None and design is None and base_fn is None):
+        frozen = _frozen_moment(ctx)
+        details["frozen_full_design"] = frozen
+        slope, ci, outcome = frozen["slope"], frozen["ci95"], _rate_outcome(frozen["slope"], frozen["ci95"])
+        bound_ok, slope_p = frozen["bound holds"], frozen["slope on P"]
+        decided_by = "frozen full design (registry jacobian_spectrum; live quick design inconclusive)"
     sat = _saturation(res)
     details["saturation"] = sat
+    details["rule"] = ("bound at every design point (else FAIL); PASS iff slope in SLOPE_RANGE; REFUTED iff "
+                       "the slope's 95% replicate-bootstrap interval lies outside SLOPE_RANGE; else FAIL")
     measured = {**{k: summ[k] for k in ("d*_0", "r_NN (median over rollout samples)",
                                         "slope log MSE ~ log P_eff (rollout)",
                                         "slope log MSE ~ log P (rollout)", "bound slack min (bound/MSE)")},
-                "bound holds": bound_ok}
+                "slope 95% interval": [round(x, 3) for x in boot["ci95"]] if boot.get("ci95") else None,
+                "bound holds": bound_ok, "decided by": decided_by}
+    if decided_by != "live design":
+        measured["frozen: slope, 95% interval"] = [round(slope, 3), [round(x, 3) for x in ci]]
     if sat is not None:
         measured["P_eff ceiling 1/ā"] = round(sat["P_eff_ceiling_1_over_abar"] or float("nan"), 3)
+        measured["P_eff range (rows with most trajectories)"] = [round(sat["a"]["P_eff"], 2),
+                                                                 round(sat["b"]["P_eff"], 2)]
     if not bound_ok:
-        bad = next(r for r in res["rows"] if r["mse"] > r["bound"])
+        bad = next((r for r in res["rows"] if r["mse"] > r["bound"]), "frozen design")
         return Evidence(passed=False, measured=measured, tried=tried, counterexample=bad, details=details,
                         explanation="eq:t4-second's bound failed at a design point (suspect our M or S̄)")
-    if slope_ok:
+    if not summ["slope log MSE ~ log P (rollout)"] < 0:
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        counterexample={"slope on P": summ["slope log MSE ~ log P (rollout)"]},
+                        explanation="the error of Ĝ does not fall as P grows: not a consistent sample mean (our bug)")
+    if outcome == "pass":
         return Evidence(passed=True, measured=measured, tried=tried, details=details)
-    if sat is not None and sat["confirmed"]:
-        return Evidence(passed=False, refuted=True, measured=measured, tried=tried, counterexample=sat,
-                        explanation=SECOND_MOMENT_EXPLANATION, details=details)
-    return Evidence(passed=False, measured=measured, tried=tried,
-                    counterexample={"slope": slope, "range": SLOPE_RANGE, "saturation": sat}, details=details,
-                    explanation="the error does not scale like 1/P_eff and the saturation certificate does not hold")
+    cex = {"slope": slope, "ci95": ci, "range": list(SLOPE_RANGE), "decided by": decided_by,
+           "bootstrap": boot if decided_by == "live design" else details["frozen_full_design"]["bootstrap"],
+           "slope on P (live)": summ["slope log MSE ~ log P (rollout)"], "saturation (diagnostic)": sat,
+           "carrier": details["carrier"], "design": details["design"]}
+    if outcome == "refuted":
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried, counterexample=cex,
+                        explanation=SECOND_MOMENT_EXPLANATION.format(
+                            source=details["carrier"]["source"], slope=round(slope, 3), lo=round(ci[0], 3),
+                            hi=round(ci[1], 3), slope_p=slope_p),
+                        details=details)
+    return Evidence(passed=False, measured=measured, tried=tried, counterexample=cex, details=details,
+                    explanation="the slope on P_eff is outside −1 ± 0.5 but its 95% interval overlaps the "
+                                "range: inconclusive on this design, not a refutation")
+
+
+def _rate_outcome(slope, ci) -> str:
+    """Rules 2–3 of :func:`second_moment`: 'pass' | 'refuted' | 'inconclusive'."""
+    if SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1]:
+        return "pass"
+    if ci is not None and np.all(np.isfinite(ci)) and (ci[1] < SLOPE_RANGE[0] or ci[0] > SLOPE_RANGE[1]):
+        return "refuted"
+    return "inconclusive"
+
+
+def _frozen_moment(ctx) -> dict:
+    """The frozen full second-moment design, re-checked: the slope and its bootstrap
+    interval recomputed from the stored replicates must equal the stored ones."""
+    from theorems.store import RegistryError
+    doc = read_registry("jacobian_spectrum", registry_dir=ctx.registry_dir)
+    fm = doc.values["second_moment"]
+    reps = [(r["P"], np.asarray(r["mse"], float), np.asarray(r["S_bar"], float)) for r in fm["replicates"]]
+    boot = slope_bootstrap(reps, seed=int(fm["slope_bootstrap"]["seed"]), n_boot=int(fm["slope_bootstrap"]["n_boot"]))
+    slope = _slope([P / e_sb.mean() for P, _, e_sb in reps], [e.mean() for _, e, _ in reps])
+    stored = fm["slope_bootstrap"]["ci95"]
+    if not (np.allclose(boot["ci95"], stored, rtol=1e-9, atol=0)
+            and abs(round(slope, 3) - fm["summary"]["slope log MSE ~ log P_eff (rollout)"]) <= 1e-9):
+        raise RegistryError(doc.path, "$.values.second_moment", "stored slope / interval != recomputation "
+                                                                  "from the stored replicates")
+    return {"slope": slope, "ci95": boot["ci95"], "bootstrap": boot, "carrier": fm["carrier"],
+            "bound holds": bool(all(r["mse"] <= r["bound"] for r in fm["rows"])),
+            "population_states": fm["population_states"],
+            "slope on P": fm["summary"]["slope log MSE ~ log P (rollout)"]}
 
 
 @claim("T4.second_moment.corrected", kind="E", paper="thm:t4-second (proof), asm:mix, rem:t4-empirical (b)",
@@ -1006,12 +1215,26 @@ def second_moment_corrected(ctx, *, gram_fn=None, design=None, base_fn=None):
     res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn)
     ro = [r for r in res["rows"] if r["design"] == "rollout"]
     slope = summ["slope log MSE ~ log P (rollout)"]
-    de_max = max(r["design_effect"] for r in ro)
+    worst = max(ro, key=lambda r: r["design_effect"])
+    de_max = worst["design_effect"]
     ok = SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1] and de_max <= 4.0
+    per_traj = lambda r: round(r["P"] / r["n_traj"], 1)
     measured = {"slope log MSE ~ log P (rollout)": slope, "design effect range": summ["design effect MSE·P/E‖X‖² (rollout) range"],
-                "slope log MSE ~ log P (iid)": summ["slope log MSE ~ log P (iid)"]}
-    return Evidence(passed=bool(ok), measured=measured, tried=tried, details=details,
-                    counterexample=None if ok else {"slope": slope, "max design effect": de_max})
+                "slope log MSE ~ log P (iid)": summ["slope log MSE ~ log P (iid)"],
+                "max design effect at": {"n_traj": worst["n_traj"], "P": worst["P"], "frames per trajectory": per_traj(worst),
+                                         "DE": round(de_max, 3)}}
+    details["design_effect_by_frames_per_trajectory"] = sorted(
+        [[per_traj(r), round(r["design_effect"], 3), r["n_traj"], r["P"]] for r in ro])
+    expl = "" if ok else (
+        "Our corrected statement (not the paper's) fails as stated on this design: "
+        + (f"the slope on P is {slope}, outside −1 ± 0.5; " if not SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1] else "")
+        + (f"the design effect reaches {de_max:.2f} > 4 at {worst['n_traj']} trajectories × P = {worst['P']} "
+           f"({per_traj(worst)} frames per trajectory): within-trajectory dependence makes DE grow with the "
+           "frames drawn per trajectory (Bartlett: DE ≈ 1 + (n − 1)ρ̄), so it is bounded only at fixed "
+           "frames per trajectory" if de_max > 4.0 else ""))
+    return Evidence(passed=bool(ok), measured=measured, tried=tried, details=details, explanation=expl,
+                    counterexample=None if ok else {"slope": slope, "max design effect": de_max,
+                                                    "at": {"n_traj": worst["n_traj"], "P": worst["P"]}})
 
 
 # =========================================================================== registry
@@ -1029,8 +1252,8 @@ def write_jacobian_spectrum(ctx):
             CarrierSpec(sw.source, sw.n_traj, 10**9, sw.traj_seed), fixed))})
     E = _emb()
     base, c, emb = _base_trained(fixed)
-    res = second_moment_experiment(fixed, emb.model, c.weights, FULL_MOMENT, traj_seed=moment_seed(fixed),
-                                   source=base.source)
+    res = second_moment_experiment(fixed, emb.model, c.weights, FULL_MOMENT,
+                                   traj_seed=moment_seed(fixed, base.source), source=base.source)
     hashes["second_moment_population"] = res.pop("data_sha256")
     values = {"carriers": carriers,
               "second_moment": {"carrier": asdict(base), "summary": second_moment_summary(res), **res}}

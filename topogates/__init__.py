@@ -19,6 +19,7 @@ from topogates.shells import (
     shell_edges, shell_measure, shell_profile, detrend, mvee, mvee_volume, js_channel,
 )
 from topogates.gates import Gate, GateReadout, TrivialZones, discover_gates
+from topogates.hierarchy import discover_hierarchy
 
 __all__ = [
     "rectitude", "transport_weights", "d_eta",
@@ -26,5 +27,5 @@ __all__ = [
     "Bar", "sublevel_persistence", "prominence", "kneedle_elbow",
     "shell_edges", "shell_measure", "shell_profile", "detrend", "mvee", "mvee_volume",
     "js_channel",
-    "Gate", "GateReadout", "TrivialZones", "discover_gates",
+    "Gate", "GateReadout", "TrivialZones", "discover_gates", "discover_hierarchy",
 ]

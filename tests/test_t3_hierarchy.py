@@ -1,0 +1,222 @@
+"""T3.hierarchy (topogates.hierarchy, theorems.t3_hierarchy).
+
+Unit tests of ``discover_hierarchy`` on synthetic walled domains (a route-conditioned
+sub-neck that only the recursion can see; a domain with none), of its helpers, and the
+claim on PointMaze medium (the ``pointmaze_ctx`` fixture generates missing data) shown to
+FAIL on deliberately wrong hierarchies: one that ignores the rule (stops early / never
+stops), one whose certificates are computed on the wrong carrier, one whose pieces leave
+the segment."""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+import theorems
+import theorems.t3_hierarchy as t3h
+from theorems.claims import Verdict, run_claim
+from topogates import build_carrier, discover_hierarchy
+from topogates.envs.walled import WalledDomain, two_rooms
+from topogates.hierarchy import (bootstrap_stability, certificate, counts, noise_level, segment_pieces,
+                                 shell_separation, state_radial)
+
+CLAIMS = theorems.load_claims()
+DOOR_A = np.array([8.6, 2.0])      # the door every trajectory passes
+DOOR_B = np.array([4.2, 2.0])      # the door only route B passes
+
+
+# ------------------------------------------------------------------ synthetic domains
+def series(seed: int = 0, n: int = 100, door: float = 0.6):
+    """Three 4 × 4 rooms in series (doors B then A, width ``door``), goal in the right room.
+    Route A starts anywhere in the middle room, route B in the left room. In the main
+    readout door B lies beyond the 5% quantile of the start radii (route A starts right
+    behind door A), i.e. in the excluded start zone: only the route-B segment carrier
+    above door A can see it. A fixed seeded instance (seed 0): on other seeds door B is
+    re-found by every bootstrap but can fall below the segment's noise level."""
+    walls = ((4.0, 0.0, 4.4, 2 - door / 2), (4.0, 2 + door / 2, 4.4, 4.0),
+             (8.4, 0.0, 8.8, 2 - door / 2), (8.4, 2 + door / 2, 8.8, 4.0))
+    common = dict(width=12.8, height=4.0, walls=walls, goal=(12.2, 2.0), goal_radius=0.4)
+    A = WalledDomain(start_box=(4.6, 0.2, 8.0, 3.8), routes=((tuple(DOOR_A),),), **common)
+    B = WalledDomain(start_box=(0.2, 0.2, 2.0, 3.8), routes=((tuple(DOOR_B), tuple(DOOR_A)),), **common)
+    rng = np.random.default_rng(seed)
+    trajs = [t[:, :2] for t in A.trajectories(rng, n)] + [t[:, :2] for t in B.trajectories(rng, n)]
+    return trajs, np.r_[np.zeros(n, np.int64), np.ones(n, np.int64)]
+
+
+@pytest.fixture(scope="module")
+def fork():
+    trajs, labels = series()
+    car = build_carrier(trajs)
+    return car, trajs, labels, discover_hierarchy(car, trajs, route_of=labels, max_depth=3)
+
+
+def _near(xy, p, tol=0.35):
+    return float(np.linalg.norm(np.asarray(xy) - p)) < tol
+
+
+def test_route_conditioned_sub_neck_is_found_at_depth_2(fork):
+    car, trajs, labels, H = fork
+    assert any(_near(g.xy, DOOR_A) for g in H.readout.gates)            # level 1: door A
+    assert not any(_near(g.xy, DOOR_B, 1.0) for g in H.readout.gates)   # door B is not a main gate
+    B = H.routes[1]
+    sub = [(s, g) for s in B.walk() for g in s.counted]
+    hits = [(s, g) for s, g in sub if _near(g["gate"].xy, DOOR_B)]
+    assert hits and all(g["level"] == 2 for _, g in hits)
+    for s, g in hits:
+        assert g["certificate"]["passed"], g["certificate"]
+        assert s.lower == dict(level=1, bin=next(x.bin for x in B.chain if _near(x.xy, DOOR_A)))
+    assert B.terminated_by_rule and B.depth == 2
+    A = H.routes[0]
+    assert A.terminated_by_rule and not any(_near(g["gate"].xy, DOOR_B) for s in A.walk() for g in s.counted)
+
+
+def test_no_sub_neck_in_two_rooms():
+    trajs = [t[:, :2] for t in two_rooms().trajectories(np.random.default_rng(1), 200)]
+    car = build_carrier(trajs)
+    H = discover_hierarchy(car, trajs)
+    (rh,) = H.routes.values()
+    assert rh.terminated_by_rule and rh.depth <= 1
+    assert not [g for s in rh.walk() for g in s.counted]
+    assert all(s.termination in ("rule", "data") for s in rh.walk())
+
+
+def test_segment_pieces_traverse_the_band():
+    r = [np.array([5, 4, 3, 2, 1, 0.0]), np.array([5, 3, 5, 3, 2, 0.5]), np.array([2.5, 2.2, 2.1, 1.5])]
+    trajs = [np.c_[x, x] for x in r]
+    # band [1, 4): traj 0 enters from above, leaves below; traj 1: the first run goes back
+    # up (dropped), the second traverses; traj 2 starts inside (kept), ends inside (kept)
+    assert segment_pieces(trajs, r, 1.0, 4.0, min_piece=1) == [(0, 2, 5), (1, 3, 5), (2, 0, 4)]
+    assert segment_pieces(trajs, r, 1.0, 4.0, min_piece=3) == [(0, 2, 5), (2, 0, 4)]
+    with pytest.raises(ValueError, match="lo, hi"):
+        segment_pieces(trajs, r, 2.0, 1.0)
+
+
+def test_helpers_and_bad_input(fork):
+    car, trajs, labels, H = fork
+    rad = state_radial(car, trajs[:3])
+    for t, rr in zip(trajs[:3], rad):
+        assert rr.shape == (len(t),) and np.all(np.isfinite(rr))
+    nodes = np.flatnonzero(car.traj_id == 0)
+    np.testing.assert_allclose(rad[0][car.time_index[nodes]], car.radial[nodes])   # exact on nodes
+    ro = H.readout
+    n1 = noise_level(car, ro, reps=3, seed=[0, 5])
+    assert n1 == noise_level(car, ro, reps=3, seed=[0, 5]) and n1["C"] > 0
+    assert len(n1["levels"]) == ro.edges.size - 1
+    assert bootstrap_stability(car, ro, ro.gates, reps=2, seed=1) == bootstrap_stability(car, ro, ro.gates, reps=2, seed=1)
+    g = ro.gates[0]
+    sep = shell_separation(car, g.radius_lo, g.radius_hi)
+    assert sep["reach_before"] > 0 and set(sep) >= {"separated", "jump_edges"}
+    with pytest.raises(ValueError, match="max_depth"):
+        discover_hierarchy(car, trajs, max_depth=0)
+    with pytest.raises(ValueError, match="trajectories"):
+        discover_hierarchy(car, trajs[:-1])
+    with pytest.raises(ValueError, match="route_of"):
+        discover_hierarchy(car, trajs, route_of=np.zeros(3, int))
+    with pytest.raises(ValueError, match="reps"):
+        noise_level(car, ro, reps=0)
+
+
+def test_rule_needs_elbow_noise_and_bootstrap(fork):
+    car, _, _, H = fork
+    ro = H.readout
+    g = max(ro.gates, key=lambda x: x.persistence)
+    quiet = dict(levels=[0.0] * (ro.edges.size - 1), C=0.0)
+    loud = dict(levels=[1e9] * (ro.edges.size - 1), C=1e9)
+    assert counts(g, ro, quiet, 5, 5)
+    assert not counts(g, ro, loud, 5, 5)                 # below the noise level
+    assert not counts(g, ro, quiet, 4, 5)                # not re-found by every bootstrap
+    assert not counts(dataclasses.replace(g, persistence=ro.tau / 2), ro, quiet, 5, 5)   # below τ
+    cert = certificate(car, ro, g, quiet, 5)
+    assert cert["checks"]["above_noise"] and cert["passed"] == all(cert["checks"].values())
+
+
+# ------------------------------------------------------------------ T3.hierarchy on PointMaze
+TASK = ("medium/1",)           # the cheapest task with a level-2 counterexample
+
+
+@pytest.fixture(scope="module")
+def ctx(pointmaze_ctx):
+    return pointmaze_ctx
+
+
+@pytest.fixture(scope="module")
+def live(ctx):
+    """The default claim on medium/1 (also fills the hierarchy memo the injections copy)."""
+    return run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK)
+
+
+def _default_H(ctx):
+    return t3h._run(ctx, TASK, discover_hierarchy, t3h.discover_gates, t3h.MAX_DEPTH)["medium/1"][0]
+
+
+def _inject(ctx, mutate):
+    """A 'hierarchy' returning a mutated deep copy of the default one (no recomputation)."""
+    H0 = _default_H(ctx)
+
+    def hierarchy(carrier, trajectories, **kw):
+        H = copy.copy(H0)
+        H.routes = copy.deepcopy(H0.routes, memo={id(s.carrier): s.carrier for s in H0.walk()
+                                                   if s.carrier is not None}
+                                 | {id(s.readout): s.readout for s in H0.walk() if s.readout is not None})
+        mutate(H, carrier)
+        return H
+    return hierarchy
+
+
+def test_live_claim_is_refuted_with_a_rechecked_pin(live):
+    assert live.verdict is Verdict.REFUTED, live.evidence
+    assert live.evidence.measured["verification problems"] == 0
+    assert not live.evidence.measured["registry drift"]
+    if live.verdict is Verdict.REFUTED:
+        pin = live.evidence.counterexample
+        assert pin["rechecked"] and pin["level"] == 2 and not pin["separation"]["separated"]
+        assert pin["separation"]["jump_edges"] > 0
+
+
+def test_stopping_early_fails(ctx, live):
+    def stop(H, carrier):
+        for rh in H.routes.values():
+            for s in rh.segments:
+                if s.termination == "split":
+                    s.children, s.termination = [], "rule"
+    r = run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK, hierarchy=_inject(ctx, stop))
+    assert r.verdict is Verdict.FAIL and r.evidence.measured["verification problems"] > 0
+
+
+def test_never_terminating_recursion_fails(ctx, live):
+    always = functools.partial(discover_hierarchy, rule=lambda *a: True)     # ignores the rule
+    r = run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK, hierarchy=always, max_depth=1)
+    assert r.verdict is Verdict.FAIL
+    assert r.evidence.measured["verification problems"] > 0
+
+
+def test_certificate_on_the_wrong_carrier_fails(ctx, live):
+    def wrong(H, carrier):
+        for s in H.walk():
+            for g in s.gates:
+                if g["certificate"] is not None:   # separation measured on the main carrier
+                    sep = shell_separation(carrier, g["gate"].radius_lo, g["gate"].radius_hi)
+                    g["certificate"] = dict(g["certificate"], separation=sep,
+                                            passed=True, checks=dict(g["certificate"]["checks"], separated=True))
+    r = run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK, hierarchy=_inject(ctx, wrong))
+    assert r.verdict is Verdict.FAIL
+    assert any("certificate" in p for p in r.evidence.details["problems"])
+
+
+def test_pieces_outside_the_segment_fail(ctx, live):
+    def shift(H, carrier):
+        s = next(s for s in H.walk() if s.pieces)
+        i, a, b = s.pieces[0]
+        s.pieces[0] = (i, max(a - 5, 0), b)
+    r = run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK, hierarchy=_inject(ctx, shift))
+    assert r.verdict is Verdict.FAIL
+
+
+def test_bad_arguments(ctx):
+    with pytest.raises(ValueError, match="tasks"):
+        t3h.t3_hierarchy(ctx, tasks=("giant/9",))
+    with pytest.raises(ValueError, match="max_depth"):
+        t3h.t3_hierarchy(ctx, max_depth=0)
