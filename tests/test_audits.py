@@ -281,3 +281,10 @@ def test_mutation_machinery_kills_survives_and_reports_stale():
     assert n == 2 and rate == 0.5 and lo < 0.5 < hi
     assert "Kill rate" in mu.render_markdown(rep)
     json.dumps(rep.to_json(), allow_nan=True)
+
+
+def test_every_catalogue_fault_applies_to_the_current_tree():
+    """A refactor that makes a fault's pattern vanish must update the catalogue: a stale
+    fault is silently never injected."""
+    counts = mu.check_patterns()
+    assert {m: c for m, c in counts.items() if c != 1} == {}

@@ -37,6 +37,10 @@ XY_PROBES = (0.25, 0.5, 0.75)
 #: threads of the xy probe pass (numpy releases the GIL in its array loops); the result
 #: does not depend on it (edges are split into contiguous chunks and concatenated)
 FILTER_THREADS = max(1, min(2, os.cpu_count() or 1))
+#: cKDTree options of the d_η kNN tree: leaves of 32 and sliding-midpoint splits answer the
+#: self-kNN query 15-30% faster than the defaults at 25k-100k nodes, D = 29
+#: (benchmarks/bench_carrier.py); the neighbours found do not depend on them
+KNN_TREE = dict(leafsize=32, balanced_tree=False)
 
 
 @dataclass(frozen=True)
@@ -165,11 +169,17 @@ def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     (column 0 is 0): ``knn_dist[:, k]`` = R_k(x), the distance to the k-th nearest
     other sample.
     """
-    tree = cKDTree(coords) if tree is None else tree
+    tree = cKDTree(coords, **KNN_TREE) if tree is None else tree
     if tree.data.shape != np.shape(coords):
         raise ValueError(f"tree: built on {tree.data.shape} points, coords are {np.shape(coords)}")
     dist, idx = self_knn(tree, k + 1)
-    P = coords.shape[0]
+    return _candidates_from_knn(dist, idx, k)
+
+
+def _candidates_from_knn(dist: np.ndarray, idx: np.ndarray, k: int):
+    """The symmetrised, deduplicated candidate edges of :func:`knn_candidates` from a
+    self-kNN query ``(dist, idx)`` with k + 1 columns (column 0 = the node itself)."""
+    P = dist.shape[0]
     i = np.repeat(np.arange(P, dtype=np.int64), k)
     j = idx[:, 1:].reshape(-1).astype(np.int64)
     lo, hi = np.minimum(i, j), np.maximum(i, j)
@@ -178,10 +188,12 @@ def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     keys = lo * P + hi
     order = np.argsort(keys, kind="quicksort")
     ks = keys[order]
-    first = np.r_[True, ks[1:] != ks[:-1]]
-    key = ks[first]
-    a, b = key // P, key % P
-    length = dist[:, 1:].reshape(-1)[order[first]]
+    first = np.empty(ks.size, dtype=bool)
+    first[:1] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    sel = order[first]
+    a, b = lo[sel], hi[sel]
+    length = dist[:, 1:].reshape(-1)[sel]
     return a, b, length, dist
 
 
@@ -237,9 +249,12 @@ def _probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff=None, grid=
     (tested against a brute-force filter). Returns (ok (E, len(ts)), certified, queried).
     """
     t = np.asarray(ts, dtype=np.float64)[None, :]
-    thr = ratio * 0.5 * (knn_dist[a, k] + knn_dist[b, k])
+    rk, rk1 = knn_dist[:, k], knn_dist[:, k - 1]
+    if not rk.flags.c_contiguous:          # gathers from a contiguous column are ~2x faster
+        rk, rk1 = np.ascontiguousarray(rk), np.ascontiguousarray(rk1)
+    thr = ratio * 0.5 * (rk[a] + rk[b])
     e_ = ell[:, None]
-    bound = np.minimum(t * e_ + knn_dist[a, k - 1][:, None], (1.0 - t) * e_ + knn_dist[b, k - 1][:, None])
+    bound = np.minimum(t * e_ + rk1[a][:, None], (1.0 - t) * e_ + rk1[b][:, None])
     ok = bound <= thr[:, None]
     ei, ti = np.nonzero(~ok)
     n_todo = ei.size
@@ -258,6 +273,11 @@ def _probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff=None, grid=
             rz = rz if k == 1 else rz[:, k - 1]
             ok[ei, ti] = rz <= th
     return ok, int(ok.size - ei.size), int(ei.size)
+
+
+def _xy_self_knn(xy_coords: np.ndarray, k: int):
+    t_xy = cKDTree(xy_coords)
+    return t_xy, self_knn(t_xy, k + 1)[0]
 
 
 def _chunked_probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff, grid,
@@ -297,15 +317,18 @@ def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, lengt
 
     Returns (keep mask over candidates, stats dict).
     """
-    tree = cKDTree(coords) if tree is None else tree
-    if length is None:
-        length = np.linalg.norm(coords[b] - coords[a], axis=1)
-    mid_ok, cert, quer = _probe_pass(coords, tree, knn_dist, a, b, length, (0.5,), k, ratio)
-    mid_ok = mid_ok[:, 0]
-    tree_xy = cKDTree(xy_coords)
-    dxy = self_knn(tree_xy, k + 1)[0]
-    diff = xy_coords[b] - xy_coords[a]
-    ell = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    tree = cKDTree(coords, **KNN_TREE) if tree is None else tree
+    # the xy tree and its self-kNN (independent of the midpoint pass) run in a second
+    # thread while this one does the midpoint pass and the xy edge vectors
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        fut = pool.submit(_xy_self_knn, xy_coords, k)
+        if length is None:
+            length = np.linalg.norm(coords[b] - coords[a], axis=1)
+        mid_ok, cert, quer = _probe_pass(coords, tree, knn_dist, a, b, length, (0.5,), k, ratio)
+        mid_ok = mid_ok[:, 0]
+        diff = xy_coords[b] - xy_coords[a]
+        ell = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        tree_xy, dxy = fut.result()
     grid = _GridCounter(xy_coords, np.median(dxy[:, k]) * ratio / 8.0) if use_grid else None
     ok_xy, c_t, q_t = _chunked_probe_pass(xy_coords, tree_xy, dxy, a, b, ell, XY_PROBES, k,
                                           ratio, diff=diff, grid=grid)
@@ -399,7 +422,7 @@ def build_carrier(trajectories: Sequence[np.ndarray], *, xy_dims=(0, 1), k: int 
     if k >= coords.shape[0]:
         raise ValueError(f"k: must be smaller than the number of nodes ({coords.shape[0]}), got k={k}")
     t1 = time.perf_counter()
-    tree = cKDTree(coords)
+    tree = cKDTree(coords, **KNN_TREE)
     a, b, length, knn_dist = knn_candidates(coords, k, tree=tree)
     merged = 0
     if knn_dist.shape[1] > 1 and np.any(knn_dist[:, 1] == 0.0):
@@ -415,7 +438,7 @@ def build_carrier(trajectories: Sequence[np.ndarray], *, xy_dims=(0, 1), k: int 
         if k >= coords.shape[0]:
             raise ValueError(f"k: must be smaller than the number of distinct nodes "
                              f"({coords.shape[0]}), got k={k}")
-        tree = cKDTree(coords)
+        tree = cKDTree(coords, **KNN_TREE)
         a, b, length, knn_dist = knn_candidates(coords, k, tree=tree)
     P = coords.shape[0]
     t2 = time.perf_counter()
