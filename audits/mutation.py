@@ -237,8 +237,9 @@ EQUIVALENT: dict[str, str] = {
            "guard from 1e-12 to 1e-13 changes no η on any input the checks or the paper use",
 }
 
-#: the --quick subset: one or two faults per module, chosen to be cheap to kill
-QUICK: tuple[str, ...] = ("M03", "M05", "C01", "C05", "P01", "P04", "S02", "G01", "E01", "C02")
+#: the --quick subset (the CI gate): one or two faults per module, cheap to kill, none of them
+#: on the equivalent allow-list (an equivalent fault runs every killer to the end: minutes)
+QUICK: tuple[str, ...] = ("M03", "M05", "C01", "C05", "C06", "P01", "P04", "S02", "G01", "E01")
 
 
 # =========================================================================== patterns

@@ -227,6 +227,7 @@ def test_catalogue_shape():
     ids = [m.id for m in mu.CATALOGUE]
     assert len(ids) >= 30 and len(set(ids)) == len(ids)
     assert set(mu.EQUIVALENT) <= set(ids) and set(mu.QUICK) <= set(ids)
+    assert not set(mu.QUICK) & set(mu.EQUIVALENT)      # the CI gate spends no time on equivalents
     assert {m.file for m in mu.CATALOGUE} >= {"topogates/metric.py", "topogates/carrier.py",
                                              "topogates/persistence.py", "topogates/shells.py",
                                              "topogates/gates.py", "topogates/embedding.py"}
