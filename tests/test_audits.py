@@ -289,3 +289,10 @@ def test_every_catalogue_fault_applies_to_the_current_tree():
     fault is silently never injected."""
     counts = mu.check_patterns()
     assert {m: c for m, c in counts.items() if c != 1} == {}
+
+
+def test_every_registered_claim_also_has_a_positive_test():
+    """The issue asks for a positive and a negative test per claim; the negative half is
+    the CI gate above, this is the positive half (no theorem-map problem of any kind)."""
+    static = tm.audit_static(CLAIMS, declared_claims())
+    assert not static["problems"], "\n".join(p["message"] for p in static["problems"])

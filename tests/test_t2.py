@@ -84,6 +84,7 @@ def test_consistency_and_label_fail_on_wall_blind_graph(ctx):
     assert _verdict("T2.consistency", ctx).verdict is Verdict.PASS
     assert _verdict("T2.consistency", ctx, graph_fn=wall_blind_graph).verdict is Verdict.FAIL
     assert _verdict("T2.label", ctx, graph_fn=wall_blind_graph).verdict is Verdict.FAIL
+    assert _verdict("T2.label", ctx).verdict is Verdict.PASS
 
 
 def test_operating_point_fails_when_the_carrier_changes(ctx, monkeypatch):

@@ -151,3 +151,12 @@ def test_layout_ab_claim_fails_without_gates(ctx):
 def test_cheeger_and_layout_n_pass(ctx):
     assert _v("T3.c.cheeger", ctx).verdict == Verdict.PASS
     assert _v("X.layout.N", ctx).verdict == Verdict.PASS
+
+
+def test_detection_and_layout_ab_are_refuted_with_pins(ctx):
+    """The two findings on our PointMaze data (README): the readout misses must-pass
+    necks, and blocking one corridor moves the other route's gates."""
+    for cid in ("T3.d.detection", "X.layout.AB"):
+        r = _v(cid, ctx)
+        assert r.verdict == Verdict.REFUTED, (cid, r.evidence.explanation)
+        assert r.evidence.counterexample

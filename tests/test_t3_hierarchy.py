@@ -167,7 +167,7 @@ def _inject(ctx, mutate):
 
 
 def test_live_claim_is_refuted_with_a_rechecked_pin(live):
-    assert live.verdict is Verdict.REFUTED, live.evidence
+    assert live.id == "T3.hierarchy" and live.verdict is Verdict.REFUTED, live.evidence
     assert live.evidence.measured["verification problems"] == 0
     assert not live.evidence.measured["registry drift"]
     if live.verdict is Verdict.REFUTED:
