@@ -222,9 +222,52 @@ def test_second_moment_fails_on_summed_gram(ctx):
     _fails("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
 
 
+def uncentred_stats(XX, tid, G):
+    """ρ̄_w read from the raw summands X = JJᵀ instead of X − G (normaliser mix-up)."""
+    return t4.trajectory_stats(XX, tid, np.zeros_like(G))
+
+
 def test_second_moment_corrected_passes_and_fails_on_summed_gram(ctx):
-    assert _run("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base).verdict is Verdict.PASS
+    r = _run("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base)
+    assert r.verdict is Verdict.PASS, r.evidence.measured
+    rows = r.evidence.details["design_effect_check"]
+    assert {x["design"] for x in rows} == {"rollout", "iid"} and all(x["within"] for x in rows)
+    assert all(x["DE_predicted"] == 1.0 for x in rows if x["design"] == "iid")
     _fails("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+
+
+def test_second_moment_corrected_fails_on_uncentred_rho(ctx):
+    """A wrong ρ̄_w (correlations of X, not of X − G) predicts DE ≈ m: FAIL."""
+    r = _fails("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, stats_fn=uncentred_stats)
+    assert r.evidence.counterexample["design"] == "rollout"
+
+
+def test_cluster_prediction_is_exact_on_an_enumerated_design():
+    """DE of the two-stage design (trajectories, then frames, both without replacement;
+    P ≤ 0.9·pool) by full enumeration equals cluster_prediction within its MC error."""
+    import itertools
+    rng = np.random.default_rng(0)
+    tid = np.repeat(np.arange(5), [3, 4, 2, 5, 3])
+    XX = rng.normal(size=(tid.size, 2, 2)) + 0.5 * tid[:, None, None]
+    G = XX.mean(0)
+    s2 = float(np.mean(np.sum((XX - G) ** 2, axis=(1, 2))))
+    pts = [(2, 3), (3, 4)]
+    pred = t4.cluster_prediction(t4.trajectory_stats(XX, tid, G), s2, pts, seed=1, n_draws=40000)
+    for (nt, P), q in zip(pts, pred["points"]):
+        per_T = []
+        for T in itertools.combinations(range(5), nt):
+            pool = np.flatnonzero(np.isin(tid, T))
+            if P <= 0.9 * pool.size:
+                per_T.append(np.mean([np.sum((XX[list(c)].mean(0) - G) ** 2)
+                                      for c in itertools.combinations(pool, P)]))
+        exact = float(np.mean(per_T)) * P / s2
+        assert abs(q["DE_pred"] - exact) <= 4 * q["DE_pred_se"], (nt, P, q, exact)
+        parts = q["d"] + (P - 1) * (q["pi_w"] * q["rho_w"] + (1 - q["pi_w"]) * q["rho_b"])
+        assert parts == pytest.approx(q["DE_pred"], rel=1e-9)
+    with pytest.raises(ValueError, match="sigma2"):
+        t4.cluster_prediction(t4.trajectory_stats(XX, tid, G), 0.0, pts, seed=1)
+    with pytest.raises(ValueError, match="errors"):
+        t4.log_mean_se([1.0], seed=0)
 
 
 def test_s_bar_counts_pairs_with_alpha():

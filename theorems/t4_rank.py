@@ -17,6 +17,9 @@ Checks:
   eigenvectors, the theorem's spectral window.
 * ``T4.second_moment`` (E)   E‖Ĝ − G‖²_F against P_eff (eq:peff) with the covariance-decay
   length d* measured as in ``rem:t4-empirical``; the bound of eq:t4-second.
+* ``T4.second_moment.corrected`` (E)  our restatement (not a paper claim): the measured
+  design effect P·E‖Ĝ−G‖²/E‖X−G‖² at every design point against the cluster-sampling
+  prediction ≈ 1 + (m − 1)ρ̄_w, ρ̄_w measured on the bank (:func:`cluster_prediction`).
 
 Data. Two state spaces. (1) :data:`CARRIER_SOURCE` = ``"pointmaze"``: D⁺ of live OGBench
 PointMaze-medium task 1 (MuJoCo, ``topogates.envs.oracle``; 200 successful trajectories,
@@ -877,7 +880,7 @@ def s_bar(Y, alpha_edges, alpha_vals, d_max, *, n_anchor: int | None = None, rng
 
 
 def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_seed: int,
-                             source: str = CARRIER_SOURCE, gram_fn=None):
+                             source: str = CARRIER_SOURCE, gram_fn=None, stats_fn=None):
     """Population G from a bank of trajectories; Ĝ from rollout designs (n_traj
     trajectories drawn from the bank, P states subsampled uniformly — the paper's
     design) and from i.i.d. draws of bank states; MSE = mean ‖Ĝ − G‖²_F; P_eff = P/S̄
@@ -891,7 +894,14 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
     ``slope_bootstrap``: the pooled rollout slope of log MSE on log P_eff recomputed on
     :data:`N_SLOPE_BOOT` resamples of the replicates of every design point (MSE and S̄
     resampled together, replicates with replacement; seeded), and its 2.5–97.5%
-    interval — the sampling uncertainty the verdict rule of ``T4.second_moment`` uses."""
+    interval — the sampling uncertainty the verdict rule of ``T4.second_moment`` uses.
+
+    ``cluster``: the cluster-sampling prediction of the design effect at every rollout
+    design point (:func:`cluster_prediction`, from the bank's per-trajectory statistics
+    ``stats_fn`` (default :func:`trajectory_stats`) and its own seeded draws of trajectory
+    sets — it never sees Ĝ, ``gram_fn`` or the replicates); ``replicates_iid``: the
+    per-replicate errors of the i.i.d. design. Both are used by
+    ``T4.second_moment.corrected``; their RNG streams are separate from the replicates'."""
     E = _emb()
     gram_fn = gram_fn or (lambda XXs: XXs.mean(0))
     n_bank = max(design.n_bank, FULL_MOMENT.n_bank) if source == "pointmaze" else design.n_bank
@@ -938,6 +948,7 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
             rows.append(dict(design="rollout", n_traj=int(nt), P=int(P), mse=mse, S_bar=Sb,
                              P_eff=P / Sb, S_bar_step=float(np.mean(sbs)), r_NN=float(np.median(rnn)),
                              design_effect=mse * P / EX2, bound=C * Sb / P))
+    replicates_iid = []
     for P in design.sizes:
         err, sb = [], []
         for _ in range(design.reps):
@@ -945,12 +956,108 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
             err.append(float(np.sum((gram_fn(XX[sel]) - G) ** 2)))
             sb.append(s_bar(S[sel] * weights, dec["edges"], a_meas, dmax, n_anchor=design.n_anchor, rng=rng))
         mse, Sb = float(np.mean(err)), float(np.mean(sb))
+        replicates_iid.append(dict(P=int(P), mse=[float(x) for x in err]))
         rows.append(dict(design="iid", n_traj=None, P=int(P), mse=mse, S_bar=Sb, P_eff=P / Sb,
                          design_effect=mse * P / EX2, bound=C * Sb / P))
+    stats = (stats_fn or trajectory_stats)(XX, tid, G)
+    pts = [(r["n_traj"], r["P"]) for r in rows if r["design"] == "rollout"]
+    cluster = cluster_prediction(stats, EX2, pts, seed=traj_seed + 31)
     return dict(rows=rows, decay={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dec.items()},
                 E_X2=EX2, M=M, C=C, m=m, population_states=int(len(S)), population_trajectories=len(trajs),
                 slope_bootstrap=slope_bootstrap(reps_ro, seed=traj_seed + 29), replicates=replicates,
-                data_sha256=arrays_sha256({"states": S}))
+                replicates_iid=replicates_iid, cluster=cluster, data_sha256=arrays_sha256({"states": S}))
+
+
+#: trajectory sets T drawn per rollout design row by :func:`cluster_prediction`
+N_DESIGN_DRAWS = 20000
+#: the experiment's rule: a replicate needs P ≤ POOL_SHARE · (frames of its trajectories)
+POOL_SHARE = 0.9
+
+
+def trajectory_stats(XX, tid, G) -> dict:
+    r"""Per-trajectory sufficient statistics of the centred summands Y_f = X_f − G
+    (X_f = J_fJ_fᵀ, G their bank mean, so Σ_f Y_f = 0): L_t = #frames, Z_t = Σ_{f∈t} Y_f
+    (flattened), Q_t = Σ_{f∈t} ‖Y_f‖²_F. ``tid[f]`` = trajectory of frame f."""
+    XX, tid = np.asarray(XX, float), np.asarray(tid)
+    if XX.ndim != 3 or len(XX) != len(tid):
+        raise ValueError("XX must be (n, m, m) and tid (n,)")
+    from scipy.sparse import csr_matrix
+    Y = (XX - np.asarray(G, float)).reshape(len(XX), -1)
+    n = int(tid.max()) + 1
+    ind = csr_matrix((np.ones(len(tid)), (tid, np.arange(len(tid)))), shape=(n, len(tid)))
+    return dict(L=np.bincount(tid, minlength=n).astype(float), Z=np.asarray(ind @ Y),
+                Q=np.bincount(tid, weights=np.einsum("ij,ij->i", Y, Y), minlength=n))
+
+
+def cluster_prediction(stats, sigma2, points, *, seed: int, n_draws: int = N_DESIGN_DRAWS,
+                       pool_share: float = POOL_SHARE) -> dict:
+    r"""Design effect of the rollout design predicted from the bank (cluster sampling).
+
+    The design (:func:`second_moment_experiment`): T = n_traj trajectories drawn without
+    replacement from the N of the bank, pool = their n_T = Σ_{t∈T} L_t frames, then P
+    frames drawn without replacement from the pool; Ĝ − G = P⁻¹ Σ_i Y_{s_i}. Given T,
+    (s_i, s_j), i ≠ j, is a uniform ordered pair of distinct pool frames, so the proof's
+    identity E‖Ĝ−G‖² = P⁻² Σ_ij E⟨Y_{s_i}, Y_{s_j}⟩ is exactly
+
+        DE := P·E‖Ĝ−G‖²_F / σ² = d + (P − 1)·[π_w ρ̄_w + (1 − π_w) ρ_b],   σ² = E_ρ‖X − G‖²_F,
+
+    d = E_T[Q_T/n_T]/σ² (≈ 1), π_w = E_T[Σ_{t∈T} L_t(L_t−1) / n_T(n_T−1)] the chance that
+    two sampled frames share a trajectory, ρ̄_w = E_T[Σ_{t∈T} W_t / n_T(n_T−1)]/(σ²π_w)
+    (W_t = ‖Z_t‖² − Q_t = Σ_{f≠g∈t} ⟨Y_f, Y_g⟩) the mean within-trajectory correlation
+    of those pairs, ρ_b the same over cross-trajectory pairs (< 0: Σ_t Z_t = 0, the
+    finite-bank correction of drawing trajectories without replacement). With
+    m* := 1 + (P − 1)π_w ≈ P/n_traj this is Kish's 1 + (m* − 1)ρ̄_w plus the cross term.
+    The expectations over T are Monte-Carlo means over ``n_draws`` seeded draws of T,
+    conditioned (as the experiment's replicates are) on P ≤ ``pool_share``·n_T; within a
+    pool everything is exact. Returns the bank-level ρ̄_w / ρ_b (all same- / cross-
+    trajectory pairs of the bank equally weighted) and, per design point, the
+    prediction with its Monte-Carlo standard error and the decomposition.
+    """
+    L, Z, Q = (np.asarray(stats[k], float) for k in ("L", "Z", "Q"))
+    if not sigma2 > 0:
+        raise ValueError("sigma2 must be > 0")
+    N = len(L)
+    K = Z @ Z.T
+    W = np.diag(K) - Q
+    nf = L.sum()
+    out = {"sigma2": float(sigma2), "n_draws": int(n_draws), "seed": int(seed), "pool_share": float(pool_share),
+           "rho_w_bank": float(W.sum() / (sigma2 * np.sum(L * (L - 1)))),
+           "rho_b_bank": float(-np.diag(K).sum() / (sigma2 * (nf ** 2 - np.sum(L ** 2)))),
+           "frames_per_trajectory_mean": float(L.mean()), "points": []}
+    rng = np.random.default_rng(seed)
+    draws = {}
+    for nt in sorted({int(nt) for nt, _ in points}):
+        if not 1 <= nt <= N:
+            raise ValueError(f"points: n_traj = {nt} outside 1..{N}")
+        cols = {k: [] for k in ("n", "Q", "ZZ", "W", "LL")}
+        for c0 in range(0, n_draws, 500):
+            c = min(500, n_draws - c0)
+            idx = np.argsort(rng.random((c, N)), axis=1)[:, :nt]
+            cols["n"].append(L[idx].sum(1))
+            cols["Q"].append(Q[idx].sum(1))
+            cols["ZZ"].append(K[idx[:, :, None], idx[:, None, :]].sum((1, 2)))
+            cols["W"].append(W[idx].sum(1))
+            cols["LL"].append((L * (L - 1))[idx].sum(1))
+        draws[nt] = {k: np.concatenate(v) for k, v in cols.items()}
+    for nt, P in points:
+        dr = draws[int(nt)]
+        ok = P <= pool_share * dr["n"]
+        if not ok.any():
+            raise ValueError(f"points: P = {P} never fits {nt} trajectories")
+        n, Qt, ZZ, Wt, LL = (dr[k][ok] for k in ("n", "Q", "ZZ", "W", "LL"))
+        den = n * (n - 1)
+        d_T, pair_T = Qt / (n * sigma2), (ZZ - Qt) / (den * sigma2)
+        f = d_T + (P - 1) * pair_T
+        pi_w = float(np.mean(LL / den))
+        rho_w = float(np.mean(Wt / den) / (sigma2 * pi_w))
+        rho_b = (float(np.mean((ZZ - Qt - Wt) / den) / (sigma2 * (1 - pi_w)))
+                 if 1 - pi_w > 1e-12 else 0.0)                  # n_traj = 1: no cross pairs
+        de = float(f.mean())
+        out["points"].append(dict(n_traj=int(nt), P=int(P), DE_pred=de,
+                                  DE_pred_se=float(f.std(ddof=1) / math.sqrt(f.size)),
+                                  d=float(d_T.mean()), pi_w=pi_w, rho_w=rho_w, rho_b=rho_b,
+                                  m_star=float(1 + (P - 1) * pi_w), accepted_share=float(ok.mean())))
+    return out
 
 
 N_SLOPE_BOOT = 2000
@@ -996,6 +1103,7 @@ def second_moment_summary(res) -> dict:
         "slope log MSE ~ log P_eff (rollout)": round(_slope([r["P_eff"] for r in ro], [r["mse"] for r in ro]), 3),
         "slope log MSE ~ log P (rollout)": round(_slope([r["P"] for r in ro], [r["mse"] for r in ro]), 3),
         "slope log MSE ~ log P (iid)": round(_slope([r["P"] for r in iid], [r["mse"] for r in iid]), 3),
+        "ρ̄_w within-trajectory (bank pairs)": round(res["cluster"]["rho_w_bank"], 5) if "cluster" in res else None,
         "design effect MSE·P/E‖X‖² (rollout) range": [round(min(r["design_effect"] for r in ro), 3),
                                                       round(max(r["design_effect"] for r in ro), 3)] if ro else None,
         "S̄ (rollout) range": [round(min(r["S_bar"] for r in ro), 3), round(max(r["S_bar"] for r in ro), 3)] if ro else None,
@@ -1050,15 +1158,16 @@ def moment_seed(ctx, source: str = CARRIER_SOURCE) -> int:
 _MOMENT_MEMO: dict = {}
 
 
-def _moment_run(ctx, gram_fn, design, base_fn=None):
+def _moment_run(ctx, gram_fn, design, base_fn=None, stats_fn=None):
     design = design or (QUICK_MOMENT if ctx.quick else FULL_MOMENT)
     key = (ctx.seed, ctx.mode, str(ctx.cache_dir), design, base_fn)
-    if gram_fn is None and key in _MOMENT_MEMO:       # the literal and corrected claims share one run
+    faithful = gram_fn is None and stats_fn is None
+    if faithful and key in _MOMENT_MEMO:              # the literal and corrected claims share one run
         return _MOMENT_MEMO[key]
     spec, c, emb = (base_fn or _base_trained)(ctx)
     res = second_moment_experiment(ctx, emb.model, c.weights, design,
                                    traj_seed=moment_seed(ctx, spec.source),
-                                   source=spec.source, gram_fn=gram_fn)
+                                   source=spec.source, gram_fn=gram_fn, stats_fn=stats_fn)
     summ = second_moment_summary(res)
     tried = (f"{sum(1 for r in res['rows'] if r['design'] == 'rollout')} rollout + "
              f"{sum(1 for r in res['rows'] if r['design'] == 'iid')} iid design points × {design.reps} "
@@ -1068,7 +1177,7 @@ def _moment_run(ctx, gram_fn, design, base_fn=None):
                         "a different state space; compare the structure (short-range centred "
                         "correlation, long-range raw baseline), not the numbers"}
     out = (res, summ, tried, details)
-    if gram_fn is None:
+    if faithful:
         _MOMENT_MEMO.clear()
         _MOMENT_MEMO[key] = out
     return out
@@ -1201,40 +1310,135 @@ def _frozen_moment(ctx) -> dict:
             "slope on P": fm["summary"]["slope log MSE ~ log P (rollout)"]}
 
 
+#: the corrected claim's family-wise error rate: Bonferroni over its design points
+DE_FAMILY_ALPHA = 0.05
+#: replicate-bootstrap resamples for the Monte-Carlo error of each measured MSE
+DE_N_BOOT = 2000
+DE_BOOT_SEED = 43
+
+
+def log_mean_se(errors, *, seed, n_boot: int = DE_N_BOOT) -> float:
+    """Replicate-bootstrap standard deviation of log(mean of ``errors``): the Monte-Carlo
+    error of one design point's log MSE (replicates resampled with replacement)."""
+    e = np.asarray(errors, float)
+    if e.ndim != 1 or e.size < 2 or not np.all(e >= 0):
+        raise ValueError("errors must be ≥ 2 non-negative replicate errors")
+    rng = np.random.default_rng(seed)
+    m = e[rng.integers(0, e.size, size=(n_boot, e.size))].mean(1)
+    return float(np.std(np.log(np.maximum(m, 1e-300)), ddof=1))
+
+
+def design_effect_check(res, *, alpha: float = DE_FAMILY_ALPHA, n_boot: int = DE_N_BOOT,
+                        boot_seed: int = DE_BOOT_SEED) -> list:
+    r"""Measured vs predicted design effect at every design point of ``res``.
+
+    Rollout points: DE_pred of ``res["cluster"]`` (:func:`cluster_prediction`); i.i.d.
+    points (P draws with replacement from the bank): DE_pred = 1 exactly. Tolerance on
+    |log(DE_meas/DE_pred)|: z·√(se_meas² + se_pred²), se_meas the replicate-bootstrap sd
+    of log MSE (:func:`log_mean_se`), se_pred the relative Monte-Carlo error of DE_pred,
+    z = the 1 − α/(2K) quantile of Student's t with R − 1 degrees of freedom (R replicates
+    of the point; K points: Bonferroni, family-wise level α). Student's t rather than the
+    normal quantile because the replicate errors are right-skewed (heavy-tailed ‖X − G‖²):
+    on the synthetic two-room bank (tests' tiny design; never the PointMaze data) the
+    normal-quantile interval missed the exact DE 2–5× more often than nominal at R = 16–32,
+    the t-quantile one 1–2.4× (nominal 1% per point)."""
+    from scipy.stats import t as student_t
+    s2 = res["E_X2"]
+    pred = {(q["n_traj"], q["P"]): q for q in res["cluster"]["points"]}
+    pts = [("rollout", r["n_traj"], r["P"], r["mse"]) for r in res["replicates"]]
+    pts += [("iid", None, r["P"], r["mse"]) for r in res["replicates_iid"]]
+    out = []
+    for k, (dsg, nt, P, errs) in enumerate(pts):
+        q = pred.get((nt, P)) if dsg == "rollout" else None
+        de_p, se_p = (q["DE_pred"], q["DE_pred_se"] / q["DE_pred"]) if q else (1.0, 0.0)
+        de_m = float(np.mean(errs)) * P / s2
+        se_m = log_mean_se(errs, seed=boot_seed + k, n_boot=n_boot)
+        z = float(student_t.ppf(1 - alpha / (2 * len(pts)), df=len(errs) - 1))
+        tol = z * math.hypot(se_m, se_p)
+        lr = math.log(de_m / de_p) if de_m > 0 else -math.inf
+        row = dict(design=dsg, n_traj=nt, P=P, frames_per_trajectory=round(P / nt, 1) if nt else None,
+                   DE_measured=round(de_m, 4), DE_predicted=round(de_p, 4), log_ratio=round(lr, 4),
+                   tolerance=round(tol, 4), se_log_mse=round(se_m, 4), se_log_pred=round(se_p, 5), z=round(z, 3),
+                   within=bool(abs(lr) <= tol))
+        if q:
+            row.update(rho_w=round(q["rho_w"], 5), rho_b=round(q["rho_b"], 5), pi_w=round(q["pi_w"], 5),
+                       m_star=round(q["m_star"], 2), d=round(q["d"], 4),
+                       kish_1_plus_m_minus_1_rho=round(1 + (P / nt - 1) * res["cluster"]["rho_w_bank"], 4))
+        out.append(row)
+    return out
+
+
 @claim("T4.second_moment.corrected", kind="E", paper="thm:t4-second (proof), asm:mix, rem:t4-empirical (b)",
-       statement="E‖Ĝ−G‖²_F = E‖X‖²_F·DE/P with a bounded design effect DE on the rollout design: the error scales like 1/P",
+       statement="E‖Ĝ−G‖²_F = E‖X−G‖²_F·DE/P with the cluster-sampling design effect DE = d + (P−1)[π_w ρ̄_w + "
+                 "(1−π_w)ρ_b] ≈ 1 + (m−1)ρ̄_w (m frames per trajectory, ρ̄_w measured on the bank) at every "
+                 "rollout design point, DE = 1 on the i.i.d. design: 1/P only at fixed m",
        code=("topogates.embedding.jacobians", "topogates.embedding.gram_matrix"),
        depends=("T4.second_moment",))
-def second_moment_corrected(ctx, *, gram_fn=None, design=None, base_fn=None):
-    """The proof's own identity E‖Ĝ−G‖² = P⁻² Σ_ij E⟨X_i, X_j⟩ with the dependence read
-    from the sampling design (trajectories), not from spatial proximity. PASS iff the
-    pooled log–log slope of MSE against P on the rollout design lies in [−1.5, −0.5]
-    and the design effect DE = MSE·P/E‖X‖² stays ≤ 4 at every design point (rule fixed
-    before the run)."""
+def second_moment_corrected(ctx, *, gram_fn=None, design=None, base_fn=None, stats_fn=None):
+    r"""Our restatement of the second-moment rate (not the paper's claim; the paper's
+    ``T4.second_moment`` stays REFUTED), from the proof's own identity.
+
+    Derivation. Ĝ − G = P⁻¹ Σ_i Y_i with Y_i = X_i − G, X_i = J_iJ_iᵀ, so
+    E‖Ĝ−G‖²_F = P⁻² Σ_ij E⟨Y_i, Y_j⟩ (thm:t4-second's proof). The normaliser is the
+    centred σ² = E_ρ‖X − G‖²_F (the i = j terms), not E‖X‖². On the rollout design
+    (n_traj trajectories without replacement from the bank, P frames without replacement
+    from their pool) the i ≠ j pairs fall in one trajectory with probability π_w and then
+    have mean correlation ρ̄_w, else ρ_b, so DE = P·MSE/σ² = d + (P−1)[π_w ρ̄_w + (1−π_w)ρ_b]
+    exactly (:func:`cluster_prediction`; d ≈ 1, (P−1)π_w ≈ m − 1 with m = P/n_traj frames
+    per trajectory, ρ_b < 0 the finite-bank term): Kish/Bartlett's 1 + (m − 1)ρ̄_w. DE is
+    therefore not bounded as m grows: MSE ≈ σ²(1/P + ρ̄_w/n_traj) falls like 1/P at fixed
+    m, but like 1/n_traj once (m − 1)ρ̄_w ≫ 1. On the i.i.d. design DE = 1 exactly.
+
+    What is measured independently. ρ̄_w, ρ_b, π_w, d come from the bank alone: the
+    per-trajectory sums of the faithful Y (``stats_fn``, default :func:`trajectory_stats`)
+    and fresh seeded draws of trajectory sets (exact within a pool); nothing is fitted
+    to the MSEs and ``gram_fn`` enters only the measured side.
+
+    Verdict rule (fixed before it was run on the PointMaze data): PASS iff at every design
+    point (rollout and i.i.d.) |log(DE_measured/DE_predicted)| ≤ z·√(se_meas² + se_pred²),
+    se_meas the replicate-bootstrap sd of the point's log MSE (the Monte-Carlo error of
+    the experiment's replicates; :data:`DE_N_BOOT` resamples), se_pred the Monte-Carlo
+    error of the prediction, z the 1 − α/2K quantile of Student's t with R − 1 degrees of
+    freedom (R replicates per point, K points: Bonferroni, α = :data:`DE_FAMILY_ALPHA` =
+    0.05 family-wise; t, not normal, from a calibration on the synthetic bank, see
+    :func:`design_effect_check`). Else FAIL, with the worst point.
+
+    History, stated because it matters: the earlier form of this restatement was "DE ≤ 4
+    at every design point and slope of log MSE on log P in [−1.5, −0.5]"; the bound 4 was
+    a guess made on the synthetic two-room carrier (~70 frames per trajectory). It was
+    refuted by the live PointMaze data (trajectories ~261 frames): DE = 7.40 at 24
+    trajectories × P = 3200 (133 frames per trajectory). That is why the statement was
+    replaced by the quantitative one above, which was written (rule and tolerance
+    included) before being run on that data.
+    """
     ctx.require("torch")
-    res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn)
-    ro = [r for r in res["rows"] if r["design"] == "rollout"]
-    slope = summ["slope log MSE ~ log P (rollout)"]
-    worst = max(ro, key=lambda r: r["design_effect"])
-    de_max = worst["design_effect"]
-    ok = SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1] and de_max <= 4.0
-    per_traj = lambda r: round(r["P"] / r["n_traj"], 1)
-    measured = {"slope log MSE ~ log P (rollout)": slope, "design effect range": summ["design effect MSE·P/E‖X‖² (rollout) range"],
-                "slope log MSE ~ log P (iid)": summ["slope log MSE ~ log P (iid)"],
-                "max design effect at": {"n_traj": worst["n_traj"], "P": worst["P"], "frames per trajectory": per_traj(worst),
-                                         "DE": round(de_max, 3)}}
-    details["design_effect_by_frames_per_trajectory"] = sorted(
-        [[per_traj(r), round(r["design_effect"], 3), r["n_traj"], r["P"]] for r in ro])
-    expl = "" if ok else (
-        "Our corrected statement (not the paper's) fails as stated on this design: "
-        + (f"the slope on P is {slope}, outside −1 ± 0.5; " if not SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1] else "")
-        + (f"the design effect reaches {de_max:.2f} > 4 at {worst['n_traj']} trajectories × P = {worst['P']} "
-           f"({per_traj(worst)} frames per trajectory): within-trajectory dependence makes DE grow with the "
-           "frames drawn per trajectory (Bartlett: DE ≈ 1 + (n − 1)ρ̄), so it is bounded only at fixed "
-           "frames per trajectory" if de_max > 4.0 else ""))
-    return Evidence(passed=bool(ok), measured=measured, tried=tried, details=details, explanation=expl,
-                    counterexample=None if ok else {"slope": slope, "max design effect": de_max,
-                                                    "at": {"n_traj": worst["n_traj"], "P": worst["P"]}})
+    res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn, stats_fn)
+    rows = design_effect_check(res)
+    worst = max(rows, key=lambda r: abs(r["log_ratio"]) / max(r["tolerance"], 1e-300))
+    ok = all(r["within"] for r in rows)
+    cl = res["cluster"]
+    rw = [q["rho_w"] for q in cl["points"]]
+    measured = {"ρ̄_w (bank, within-trajectory pairs)": round(cl["rho_w_bank"], 5),
+                "ρ̄_w (design-weighted) range": [round(min(rw), 5), round(max(rw), 5)] if rw else None,
+                "ρ_b (bank, cross-trajectory pairs)": round(cl["rho_b_bank"], 6),
+                "DE measured/predicted": [[r["n_traj"], r["P"], r["DE_measured"], r["DE_predicted"]] for r in rows],
+                "points within tolerance": f"{sum(r['within'] for r in rows)}/{len(rows)}",
+                "worst |log ratio| / tolerance": [round(abs(worst["log_ratio"]), 4), worst["tolerance"]],
+                "slope log MSE ~ log P (rollout)": summ["slope log MSE ~ log P (rollout)"]}
+    details["design_effect_check"] = rows
+    details["cluster"] = {k: v for k, v in cl.items() if k != "points"}
+    details["rule"] = ("PASS iff |log(DE_meas/DE_pred)| ≤ z·√(se_meas² + se_pred²) at every design point, "
+                       f"z = t_(R−1) quantile at 1 − {DE_FAMILY_ALPHA}/2K, K = {len(rows)} (Bonferroni)")
+    tried = tried + f"; prediction from {cl['n_draws']} trajectory-set draws per rollout row"
+    if ok:
+        return Evidence(passed=True, measured=measured, tried=tried, details=details)
+    return Evidence(passed=False, measured=measured, tried=tried, details=details, counterexample=worst,
+                    explanation=(f"Our corrected statement (not the paper's) fails: at {worst['design']} "
+                                 f"n_traj = {worst['n_traj']}, P = {worst['P']} the measured design effect "
+                                 f"{worst['DE_measured']} differs from the cluster-sampling prediction "
+                                 f"{worst['DE_predicted']} by |log ratio| {abs(worst['log_ratio']):.3f} > "
+                                 f"tolerance {worst['tolerance']} (Monte-Carlo error of the replicates, "
+                                 "Bonferroni over the design points)"))
 
 
 # =========================================================================== registry
