@@ -242,6 +242,22 @@ EQUIVALENT: dict[str, str] = {
 QUICK: tuple[str, ...] = ("M03", "M05", "C01", "C05", "C06", "P01", "P04", "S02", "G01", "E01")
 
 
+def apply_allow_list(r, equivalent: Mapping[str, str]):
+    """Status of an allow-listed (equivalent) fault: 'survived' -> 'equivalent' with its
+    reason; a timeout is not a detection (a slower equivalent, e.g. no path halving), so it
+    is 'equivalent' too, never a kill; a real detection keeps its status with a note that
+    the allow-list entry is wrong."""
+    if r.id not in equivalent:
+        return r
+    if r.status == "survived":
+        r.status, r.note = "equivalent", equivalent[r.id]
+    elif r.status == "timeout":
+        r.status, r.note = "equivalent", f"{equivalent[r.id]} (timed out: slower, not detected)"
+    else:
+        r.note = "allow-listed as equivalent but detected: remove it from EQUIVALENT"
+    return r
+
+
 # =========================================================================== patterns
 
 def _pattern_count(root: Path, m: Mutant) -> int:
@@ -726,12 +742,7 @@ def run_mutants(mutants: Sequence[Mutant] = CATALOGUE, *, jobs: int = 2, timeout
                                                     "baseline_claims": base["claims"]}, budget(cs, ts))
         r.seconds = secs
         r.status, r.killed_by = _classify(m, res, to, base, err)
-        if m.id in equivalent:
-            if r.status == "survived":
-                r.status, r.note = "equivalent", equivalent[m.id]
-            else:
-                r.note = "allow-listed as equivalent but detected: remove it from EQUIVALENT"
-        return r
+        return apply_allow_list(r, equivalent)
 
     with cf.ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         futs = {pool.submit(one, m): m for m in live}

@@ -296,3 +296,14 @@ def test_every_registered_claim_also_has_a_positive_test():
     the CI gate above, this is the positive half (no theorem-map problem of any kind)."""
     static = tm.audit_static(CLAIMS, declared_claims())
     assert not static["problems"], "\n".join(p["message"] for p in static["problems"])
+
+
+@pytest.mark.parametrize("status,expected", [("survived", "equivalent"), ("timeout", "equivalent"),
+                                             ("killed", "killed")])
+def test_allow_listed_fault_timeout_is_not_a_kill(status, expected):
+    r = mu.MutantResult("X", "f.py", "d", status)
+    out = mu.apply_allow_list(r, {"X": "reason"})
+    assert out.status == expected
+    assert ("remove it from EQUIVALENT" in out.note) == (status == "killed")
+    other = mu.apply_allow_list(mu.MutantResult("Y", "f.py", "d", "timeout"), {"X": "reason"})
+    assert other.status == "timeout"                     # not allow-listed: a timeout counts
