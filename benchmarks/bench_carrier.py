@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from synthetic import synthetic_trajectories  # noqa: E402
 
 from topogates import build_carrier, shell_edges, shell_profile  # noqa: E402
+from topogates.carrier import leaf_sorted_self_knn  # noqa: E402
 
 
 def best_of(fn, repeat=3):
@@ -44,9 +45,10 @@ def bench(P, k=12, repeat=3):
         return tree.query(coords, k=k + 1, workers=-1)
 
     t_knn, _ = best_of(bare, repeat)
+    t_sorted, _ = best_of(lambda: leaf_sorted_self_knn(coords, k + 1), repeat)
     t_build, c = best_of(lambda: build_carrier(trajs, k=k, max_nodes=P), repeat)
-    return dict(P=c.n_nodes, n_states=n, knn=t_knn, build=t_build, ratio=t_build / t_knn,
-                stages=c.filter_stats.seconds, stats=c.filter_stats)
+    return dict(P=c.n_nodes, n_states=n, knn=t_knn, sorted_knn=t_sorted, build=t_build,
+                ratio=t_build / t_knn, stages=c.filter_stats.seconds, stats=c.filter_stats)
 
 
 def main():
@@ -55,7 +57,8 @@ def main():
     print(f"P={r['P']} D=29 k=12 (from {r['n_states']} states)")
     print(f"  bare kNN query (cKDTree build+query, workers=-1): {r['knn']:.3f} s")
     print(f"  build_carrier total:                             {r['build']:.3f} s")
-    print(f"  ratio build / bare kNN:                          {r['ratio']:.2f}  (target <= 1.5)")
+    print(f"  ratio build / bare kNN:                          {r['ratio']:.2f}  "
+          f"(target <= 1.5: {'met' if r['ratio'] <= 1.5 else 'NOT met'})")
     print("  stages: " + ", ".join(f"{k} {v:.3f}s" for k, v in s.items()))
     st = r["stats"]
     print(f"  filter: {st.candidates} candidates, {st.deleted} deleted, "
@@ -69,20 +72,25 @@ def main():
         shell_profile(c.radial, X, edges, measure="mvee", min_pts=8)
         print(f"  MVEE profile, 64 shells, {name}: {time.perf_counter() - t:.3f} s")
     Ps = [6250, 12500, 25000, 50000, 100000]
-    times, knns = [], []
+    times, knns, sorted_knns = [], [], []
     for P in Ps:
-        rr = bench(P, repeat=1 if P > 50000 else 2)
+        rr = bench(P, repeat=3)
         times.append(rr["build"])
         knns.append(rr["knn"])
-        print(f"  P={rr['P']:>6}: build {rr['build']:.3f} s, kNN {rr['knn']:.3f} s, ratio {rr['ratio']:.2f}")
+        sorted_knns.append(rr["sorted_knn"])
+        print(f"  P={rr['P']:>6}: build {rr['build']:.3f} s, bare kNN {rr['knn']:.3f} s, ratio "
+              f"{rr['ratio']:.2f}; the build's own kNN query (leaf-sorted tree) {rr['sorted_knn']:.3f} s")
     logP = np.log(Ps)
-    slope = np.polyfit(logP, np.log(times), 1)[0]
-    slope_knn = np.polyfit(logP, np.log(knns), 1)[0]
-    over = np.maximum(np.array(times) - np.array(knns), 1e-9)
-    slope_over = np.polyfit(logP, np.log(over), 1)[0]
-    print(f"  build-time scaling exponent over P=6,250..100,000: {slope:.3f}  (target <= 1.15)")
-    print(f"  for reference, same run: bare kNN query exponent {slope_knn:.3f}; "
-          f"exponent of (build − bare kNN) {slope_over:.3f}")
+
+    def exponent(ts):
+        return np.polyfit(logP, np.log(ts), 1)[0]
+
+    slope = exponent(times)
+    verdict = "met" if slope <= 1.15 else "NOT met"
+    print(f"  build-time scaling exponent over P=6,250..100,000: {slope:.3f}  (target <= 1.15: {verdict})")
+    print(f"  for reference, same run: bare kNN query exponent {exponent(knns):.3f}; the build's own "
+          f"kNN query {exponent(sorted_knns):.3f}; (build − its kNN query) "
+          f"{exponent(np.maximum(np.subtract(times, sorted_knns), 1e-9)):.3f}")
 
 
 if __name__ == "__main__":

@@ -258,7 +258,7 @@ def test_self_knn_equals_the_plain_query_with_duplicates_and_ties():
 def test_threaded_probe_pass_equals_the_serial_one(rooms_carrier):
     """The chunked (threaded) xy probe pass gives the same keep mask and counts."""
     from scipy.spatial import cKDTree
-    from topogates.carrier import _chunked_probe_pass, _GridCounter, _probe_pass
+    from topogates.carrier import CELL_FRACTION, _CellBound, _chunked_probe_pass, _probe_pass
     _, _, c = rooms_carrier
     xy = c.xy * c.weights[:2]
     a, b, _, _ = knn_candidates(c.coords, 12)
@@ -266,8 +266,78 @@ def test_threaded_probe_pass_equals_the_serial_one(rooms_carrier):
     dxy = tree.query(xy, k=13)[0]
     diff = xy[b] - xy[a]
     ell = np.linalg.norm(diff, axis=1)
-    grid = _GridCounter(xy, np.median(dxy[:, 12]) * 2.5 / 8)
+    grid = _CellBound(xy, dxy[:, 11], CELL_FRACTION * np.median(dxy[:, 12]))
     ser = _probe_pass(xy, tree, dxy, a, b, ell, XY_PROBES, 12, 2.5, diff=diff, grid=grid)
     par = _chunked_probe_pass(xy, tree, dxy, a, b, ell, XY_PROBES, 12, 2.5, diff, grid,
                               threads=3, min_chunk=1)
     assert np.array_equal(ser[0], par[0]) and ser[1:] == par[1:]
+
+
+# ---------------------------------------------------------------- fast-path equivalences
+def test_leaf_sorted_self_knn_equals_the_plain_query():
+    """Distances bit-identical to cKDTree(coords).query on tie-free and tie-heavy data;
+    indices identical without ties, and a valid kNN set (brute force) with them."""
+    from scipy.spatial import cKDTree
+    from topogates.carrier import leaf_sorted_self_knn
+    rng = np.random.default_rng(21)
+    X = rng.normal(size=(3000, 6)) * rng.uniform(0.1, 2.0, 6)
+    tree, d, i = leaf_sorted_self_knn(X, 9)
+    d0, i0 = cKDTree(X).query(X, k=9)
+    assert np.array_equal(d, d0) and np.array_equal(i, i0)
+    assert tree.data.shape == X.shape
+    Xt = np.round(rng.normal(size=(1500, 3)), 1)          # many exact ties and duplicates
+    _, d, i = leaf_sorted_self_knn(Xt, 7)
+    d0, _ = cKDTree(Xt).query(Xt, k=7)
+    assert np.array_equal(d, d0)
+    bf = np.sqrt(((Xt[:, None, :] - Xt[i]) ** 2).sum(-1))   # the returned neighbours' distances
+    np.testing.assert_allclose(bf, d, rtol=0, atol=1e-12)
+    assert all(len(set(row)) == 7 for row in i.tolist())
+
+
+def test_candidate_dedup_fallback_equals_the_packed_keys(monkeypatch):
+    """Above ~10^6 nodes the packed (lo, hi, position) keys do not fit in 63 bits and the
+    dedup falls back to an argsort: both give the same edges and lengths."""
+    import topogates.carrier as C
+    rng = np.random.default_rng(22)
+    X = rng.normal(size=(2000, 4))
+    packed = C.knn_candidates(X, 6)
+    monkeypatch.setattr(C, "_KEY_BITS", 10)
+    fallback = C.knn_candidates(X, 6)
+    for u, v in zip(packed, fallback):
+        assert np.array_equal(u, v)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), k=st.integers(1, 8), offset=st.sampled_from([0.0, 1e3, -1e6]),
+       layout=st.sampled_from(["normal", "clusters", "line", "duplicates"]))
+def test_cell_bound_never_certifies_a_false_probe(seed, k, offset, layout):
+    """_CellBound: certify(z, thr) ⇒ R_k(z) ≤ thr by brute force (probes on and between
+    samples, thresholds straddling the true R_k), on clustered, collinear, duplicated and
+    far-from-origin points; and it is not vacuous (certifies most generous thresholds)."""
+    from topogates.carrier import CELL_FRACTION, _CellBound
+    rng = np.random.default_rng(seed)
+    n = 400
+    if layout == "normal":
+        pts = rng.normal(size=(n, 2))
+    elif layout == "clusters":
+        pts = rng.normal(size=(n, 2)) * 0.05 + rng.integers(0, 3, size=(n, 1)) * 2.0
+    elif layout == "line":
+        pts = np.column_stack([rng.uniform(0, 5, n), np.zeros(n)])
+    else:
+        pts = np.round(rng.normal(size=(n, 2)), 1)
+    pts = pts + offset
+    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
+    rk_self = np.sort(D, axis=1)                           # column j: j-th nearest, self at 0
+    cb = _CellBound(pts, rk_self[:, k - 1], CELL_FRACTION * np.median(rk_self[:, k]))
+    a, b = rng.integers(0, n, 2000), rng.integers(0, n, 2000)
+    t = rng.uniform(0, 1, 2000)[:, None]
+    z = pts[a] + t * (pts[b] - pts[a])
+    rz = np.sort(np.sqrt(((z[:, None] - pts[None]) ** 2).sum(-1)), axis=1)[:, k - 1]
+    thr = rz * rng.uniform(0.5, 1.5, rz.size)
+    cert = cb.certify(z, thr)
+    assert not np.any(cert & (rz > thr)), "a probe with R_k(z) > thr was certified"
+    cert_cols = cb.certify((np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])), thr)
+    assert np.array_equal(cert, cert_cols)
+    rx = rk_self[:, k - 1]                                 # probes at the samples themselves
+    generous = cb.certify(pts, 3.0 * rx + 3.0 * np.median(rk_self[:, k]) + 1e-3)
+    assert generous.mean() > 0.9

@@ -13,13 +13,23 @@ Array layout of a carrier with P nodes, state dimension D::
     parent     (P,)    next node towards V_g, -1 at V_g   ─┘
     graph      (P, P)  CSR, symmetric, w_uv = d_η(x_u, x_v) > 0
     goal_nodes (|V_g|,) sorted node ids of trajectory terminal states
+
+Cost (``app:impl``; ``benchmarks/bench_carrier.py``). Every shortcut below is exact: the
+carrier is the one a brute-force kNN and a query of every probe would give (tested).
+
+* the d_η self-kNN runs on a tree rebuilt in its own leaf order (:func:`leaf_sorted_self_knn`);
+* candidates are deduplicated by one sort of packed int64 keys (:func:`_candidates_from_knn`);
+* probes are certified without a query by the triangle inequality, then in the plane by a
+  per-cell bound on R_k (:class:`_CellBound`); only the rest are queried;
+* the planar index (xy tree, xy R_k, cell bounds) is built in a second thread while the
+  d_η kNN query runs.
 """
 from __future__ import annotations
 
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +47,11 @@ XY_PROBES = (0.25, 0.5, 0.75)
 #: threads of the xy probe pass (numpy releases the GIL in its array loops); the result
 #: does not depend on it (edges are split into contiguous chunks and concatenated)
 FILTER_THREADS = max(1, min(2, os.cpu_count() or 1))
+#: implementation version of :func:`build_carrier`, part of the data-cache keys of built
+#: carriers: bump it when a change alters any Carrier field, the FilterStats diagnostics
+#: included (2: leaf-sorted kNN and the cell-bound certificate; the graph is unchanged,
+#: the probe counts are not)
+CARRIER_IMPL = 2
 #: cKDTree options of the d_η kNN tree: leaves of 32 and sliding-midpoint splits answer the
 #: self-kNN query 15-30% faster than the defaults at 25k-100k nodes, D = 29
 #: (benchmarks/bench_carrier.py); the neighbours found do not depend on them
@@ -51,10 +66,11 @@ class FilterStats:
     deleted_midpoint  candidates whose d_η-space midpoint probe failed
     deleted_xy        candidates with at least one failing xy probe
     deleted           candidates removed (either filter)
-    probes_certified  probes passed without a tree query (triangle-inequality bound)
+    probes_certified  probes passed without a tree query (triangle or cell bound)
     probes_queried    probes that needed a kNN query
     merged_duplicates input states merged because they coincide in the d_η quotient
-    seconds           wall time per stage (knn, filter, dijkstra, total)
+    seconds           wall time per stage (prepare, knn, filter, dijkstra, total); the xy
+                      planar index is built during the knn stage, in a second thread
     """
     candidates: int
     deleted_midpoint: int
@@ -159,6 +175,34 @@ def self_knn(tree: cKDTree, k: int) -> tuple[np.ndarray, np.ndarray]:
     return dist, idx
 
 
+def leaf_sorted_self_knn(coords: np.ndarray, k: int) -> tuple[cKDTree, np.ndarray, np.ndarray]:
+    """The self-kNN query of ``coords`` (k samples, the point itself included) on a tree
+    whose leaves are contiguous in memory.
+
+    cKDTree keeps its data in input order and reaches a leaf's points through an index
+    array, so each leaf's points lie scattered over the whole array. We build a first tree
+    only for its leaf order ``perm``, rebuild on ``coords[perm]`` (every leaf one
+    contiguous block; the tree build is ~5% of the query) and query that tree in its data
+    order. On the benchmark data (D = 29) the query takes 0.62 s at 100k nodes against
+    0.78 s for the leaf-order query of the unsorted tree and 1.18 s for the plain query,
+    and its time grows as P^1.18 instead of P^1.32 (``benchmarks/bench_carrier.py``).
+
+    Returns ``(tree, dist, idx)``: ``tree`` is built on ``coords[perm]`` (use it for
+    distance queries only: its indices are positions in the sorted order); ``dist, idx``
+    are in the rows and labels of ``coords``. The distances are bit-identical to those of
+    ``cKDTree(coords).query(coords, k)`` (same points, same arithmetic). Under exact
+    distance ties at the k-th place the kNN set is not unique and the tree's traversal
+    picks one (deterministically for given data); a tie-free query returns the same
+    indices (tested).
+    """
+    perm = cKDTree(coords, **KNN_TREE).indices
+    tree = cKDTree(coords[perm], **KNN_TREE)
+    d, i = tree.query(tree.data, k=k, workers=-1)
+    dist, idx = np.empty_like(d), np.empty_like(i)
+    dist[perm], idx[perm] = d, perm[i]
+    return tree, dist, idx
+
+
 def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     """Candidate kNN edges in the d_η space (``def:graph``).
 
@@ -167,13 +211,20 @@ def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     neighbour. Returns ``(a, b, length, knn_dist)`` with a < b and ``knn_dist`` the
     (P, k+1) sorted distances to the k+1 nearest samples *including the node itself*
     (column 0 is 0): ``knn_dist[:, k]`` = R_k(x), the distance to the k-th nearest
-    other sample.
+    other sample. ``tree``: a cKDTree built on ``coords`` (in their order) to reuse;
+    without it the query runs on a leaf-sorted tree (:func:`leaf_sorted_self_knn`).
     """
-    tree = cKDTree(coords, **KNN_TREE) if tree is None else tree
-    if tree.data.shape != np.shape(coords):
-        raise ValueError(f"tree: built on {tree.data.shape} points, coords are {np.shape(coords)}")
-    dist, idx = self_knn(tree, k + 1)
+    if tree is None:
+        _, dist, idx = leaf_sorted_self_knn(coords, k + 1)
+    else:
+        if tree.data.shape != np.shape(coords):
+            raise ValueError(f"tree: built on {tree.data.shape} points, coords are {np.shape(coords)}")
+        dist, idx = self_knn(tree, k + 1)
     return _candidates_from_knn(dist, idx, k)
+
+
+#: bits of the packed dedup keys (int64, sign bit unused); a test lowers it to force the fallback
+_KEY_BITS = 63
 
 
 def _candidates_from_knn(dist: np.ndarray, idx: np.ndarray, k: int):
@@ -184,100 +235,157 @@ def _candidates_from_knn(dist: np.ndarray, idx: np.ndarray, k: int):
     j = idx[:, 1:].reshape(-1).astype(np.int64)
     lo, hi = np.minimum(i, j), np.maximum(i, j)
     # each undirected pair once; its length is read from the query (no recomputation;
-    # both directions of a pair carry the same distance). An unstable sort is enough.
-    keys = lo * P + hi
-    order = np.argsort(keys, kind="quicksort")
-    ks = keys[order]
-    first = np.empty(ks.size, dtype=bool)
-    first[:1] = True
-    np.not_equal(ks[1:], ks[:-1], out=first[1:])
-    sel = order[first]
-    a, b = lo[sel], hi[sel]
+    # both directions of a pair carry the bit-identical distance, so either copy will do)
+    n = lo.size
+    bp, bn = max(int(P - 1).bit_length(), 1), max(int(n - 1).bit_length(), 1)
+    if 2 * bp + bn <= _KEY_BITS:
+        # one int64 key per candidate packs (lo, hi, position): a plain sort of the keys
+        # (SIMD in numpy >= 2) is ~4x faster than the argsort of the pair keys
+        key = (lo << (bp + bn)) | (hi << bn) | np.arange(n, dtype=np.int64)
+        key.sort()
+        pair = key >> bn
+        first = np.empty(n, dtype=bool)
+        first[:1] = True
+        np.not_equal(pair[1:], pair[:-1], out=first[1:])
+        pair = pair[first]
+        sel = key[first] & ((1 << bn) - 1)
+        a, b = pair >> bp, pair & ((1 << bp) - 1)
+    else:                                   # > ~10^6 nodes: the keys do not fit in 63 bits
+        keys = lo * P + hi
+        order = np.argsort(keys, kind="quicksort")
+        ks = keys[order]
+        first = np.empty(ks.size, dtype=bool)
+        first[:1] = True
+        np.not_equal(ks[1:], ks[:-1], out=first[1:])
+        sel = order[first]
+        a, b = lo[sel], hi[sel]
     length = dist[:, 1:].reshape(-1)[sel]
     return a, b, length, dist
 
 
-class _GridCounter:
-    """Exact 'at least k samples within distance thr of z' certificates in the plane.
+class _CellBound:
+    r"""Exact upper bounds on R_k(z) over the cells of a uniform grid in the plane.
 
-    A summed-area table over a uniform grid counts the samples in the grid cells that
-    lie wholly inside the square of half-side thr/√2 centred at z; that square is
-    inscribed in the disc of radius thr, so a count ≥ k proves R_k(z) ≤ thr without a
-    tree query. A count < k proves nothing (the probe is then queried), so the filter's
-    result is unchanged. The cell size is an eighth of the median threshold, with the
-    grid capped at ``max_cells`` cells.
+    For a sample x and any point z, R_k(z) ≤ ‖z − x‖ + R_{k−1}(x): x and its k − 1
+    nearest other samples lie within that distance of z (a probe is not a sample, so
+    every sample counts). With z in cell c and x in the cell c' offset by (di, dj) cells
+    of side g, ‖z − x‖ ≤ g √((|di| + 1)² + (|dj| + 1)²), so
+
+    .. math:: U(c) = \min_{|di|, |dj| \le \text{reach}} \Bigl[ g\sqrt{(|di|+1)^2 + (|dj|+1)^2}
+              + \min_{x \in c + (di, dj)} R_{k-1}(x) \Bigr] \;\ge\; R_k(z) \quad \forall z \in c .
+
+    A probe z is certified (R_k(z) ≤ thr) when U(cell(z)) · (1 + 1e-9) + 1e-9 g
+    + 1e-12 max|coordinate| ≤ thr. The slack covers rounding: a point within O(ulp) of a
+    cell border may be assigned to the neighbouring cell, and the kNN distances carry
+    rounding of order 1e-16 relative; so a certificate is never wrong, and a failure
+    proves nothing (the probe is then queried). The filter's result is therefore that of
+    querying every probe (tested against a brute-force filter and by a property test). The cell side is ``fraction`` × the median R_k (0.35, reach 2:
+    96% of the probes the triangle bound leaves open are certified at 100k nodes of the
+    benchmark data), enlarged if the grid would exceed ``max_cells`` cells; building the
+    table costs O(P + cells), with no query.
     """
 
-    def __init__(self, pts: np.ndarray, h_hint: float, max_cells: int = 4_000_000):
-        self.lo = pts.min(axis=0)
-        span = np.maximum(pts.max(axis=0) - self.lo, 1e-12)
-        h = max(float(h_hint), float(np.sqrt(span[0] * span[1] / max_cells)), 1e-12)
-        self.h = h
-        self.shape = tuple(int(n) for n in np.floor(span / h).astype(np.int64) + 1)
-        ij = np.minimum(np.floor((pts - self.lo) / h).astype(np.int64), np.array(self.shape) - 1)
-        counts = np.bincount(ij[:, 0] * self.shape[1] + ij[:, 1],
-                             minlength=self.shape[0] * self.shape[1]).reshape(self.shape)
-        sat = np.zeros((self.shape[0] + 1, self.shape[1] + 1), dtype=np.int64)
-        sat[1:, 1:] = counts.cumsum(0).cumsum(1)
-        self.sat = sat
+    def __init__(self, pts: np.ndarray, rk1: np.ndarray, g_hint: float, reach: int = 2,
+                 max_cells: int = 4_000_000):
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        span = hi - lo
+        g = max(float(g_hint), float(np.sqrt(span[0] * span[1] / max_cells)),
+                float(span.max()) / max_cells, 1e-300)
+        n = np.floor(span / g).astype(np.int64) + 1
+        self.lo, self.g, self.n = lo, g, n
+        ij = np.minimum(np.floor((pts - lo) / g).astype(np.int64), n - 1)
+        r = reach
+        u0 = np.full((n[0] + 2 * r, n[1] + 2 * r), np.inf)
+        np.minimum.at(u0, (ij[:, 0] + r, ij[:, 1] + r), rk1)
+        # the min over the 4 cells at offsets (±p, ±q) first, then + w(p, q): the same
+        # values as adding w to each cell (rounding is monotone), in 26 passes instead of 50
+        rows = [u0[:, r:r + n[1]]] + [np.minimum(u0[:, r - q:r - q + n[1]], u0[:, r + q:r + q + n[1]])
+                                      for q in range(1, r + 1)]
+        u = np.full((n[0], n[1]), np.inf)
+        for pp in range(r + 1):
+            for q in range(r + 1):
+                m = rows[q]
+                blk = m[r:r + n[0]] if pp == 0 else np.minimum(m[r - pp:r - pp + n[0]], m[r + pp:r + pp + n[0]])
+                np.minimum(u, blk + g * np.hypot(pp + 1, q + 1), out=u)
+        # slack: cell assignment can be off by O(ulp(|coordinate|)), distances by 1e-16 rel.
+        scale = float(np.max(np.abs(np.concatenate([lo, hi]))))
+        self.bound = (u * (1.0 + 1e-9) + (1e-9 * g + 1e-12 * scale)).ravel()
 
-    def certify(self, z: np.ndarray, thr: np.ndarray, k: int) -> np.ndarray:
-        s = (thr / np.sqrt(2.0)) * (1.0 - 1e-12)
-        # cells [i0, i1) lie wholly inside [z - s, z + s]
-        i0 = np.ceil((z - s[:, None] - self.lo) / self.h).astype(np.int64)
-        i1 = np.floor((z + s[:, None] - self.lo) / self.h).astype(np.int64)
-        i0 = np.clip(i0, 0, None)
-        i1 = np.minimum(i1, np.array(self.shape))
-        empty = np.any(i1 <= i0, axis=1)
-        i1 = np.maximum(i1, i0)
-        a0, b0 = np.minimum(i0[:, 0], self.shape[0]), np.minimum(i0[:, 1], self.shape[1])
-        a1, b1 = i1[:, 0], i1[:, 1]
-        sat = self.sat
-        cnt = sat[a1, b1] - sat[a0, b1] - sat[a1, b0] + sat[a0, b0]
-        return (~empty) & (cnt >= k)
+    def certify(self, z, thr: np.ndarray) -> np.ndarray:
+        """Mask of the probes z ((n, 2) array or (x, y) columns) with R_k(z) ≤ thr proven."""
+        (x0, y0), (n0, n1), g = self.lo.tolist(), self.n.tolist(), self.g
+        zx, zy = (z[:, 0], z[:, 1]) if isinstance(z, np.ndarray) else z
+        i = np.floor((zx - x0) / g).astype(np.int64)
+        j = np.floor((zy - y0) / g).astype(np.int64)
+        np.clip(i, 0, n0 - 1, out=i)
+        np.clip(j, 0, n1 - 1, out=j)
+        i *= n1
+        i += j
+        return self.bound[i] <= thr
+
+
+#: cell side of the planar certificate (:class:`_CellBound`) in units of the median R_k
+CELL_FRACTION = 0.35
 
 
 def _probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff=None, grid=None):
     r"""The ratio test R_k(z) ≤ ratio · (R_k(a) + R_k(b)) / 2 at every z = a + t (b − a), t ∈ ``ts``.
 
-    ``ell`` = ‖b − a‖ in ``space``; ``diff`` = space[b] − space[a] if already computed.
+    ``space``: the (P, d) sample coordinates, or a tuple of d contiguous coordinate
+    columns (1-D gathers are ~5x faster than row gathers; the planar pass uses them);
+    ``ell`` = ‖b − a‖ in ``space``; ``diff`` = space[b] − space[a] (an (E, d) array, or a
+    tuple of columns like ``space``) if already computed.
     Most probes are certified without a tree query by the triangle inequality
     R_k(z) ≤ min(d(z, a) + R_{k-1}(a), d(z, b) + R_{k-1}(b)) (a itself is a sample at
     distance d(z, a), and its k − 1 nearest other samples lie within R_{k-1}(a) of it).
-    In the plane a :class:`_GridCounter` certifies most of the rest; only probes where
+    In the plane a :class:`_CellBound` certifies most of the rest; only probes where
     both certificates fail are queried. The result is identical to querying every probe
     (tested against a brute-force filter). Returns (ok (E, len(ts)), certified, queried).
     """
-    t = np.asarray(ts, dtype=np.float64)[None, :]
     rk, rk1 = knn_dist[:, k], knn_dist[:, k - 1]
     if not rk.flags.c_contiguous:          # gathers from a contiguous column are ~2x faster
         rk, rk1 = np.ascontiguousarray(rk), np.ascontiguousarray(rk1)
     thr = ratio * 0.5 * (rk[a] + rk[b])
-    e_ = ell[:, None]
-    bound = np.minimum(t * e_ + rk1[a][:, None], (1.0 - t) * e_ + rk1[b][:, None])
-    ok = bound <= thr[:, None]
-    ei, ti = np.nonzero(~ok)
-    n_todo = ei.size
-    if n_todo:
-        at = a[ei]
-        step = diff[ei] if diff is not None else space[b[ei]] - space[at]
-        z = space[at] + t[0, ti][:, None] * step
-        th = thr[ei]
-        if grid is not None:  # second certificate (planar only): summed-area counts
-            cert = grid.certify(z, th, k)
-            ok[ei[cert], ti[cert]] = True
-            keep = ~cert
-            ei, ti, z, th = ei[keep], ti[keep], z[keep], th[keep]
-        if ei.size:
-            rz = tree.query(z, k=k, workers=-1)[0]
-            rz = rz if k == 1 else rz[:, k - 1]
-            ok[ei, ti] = rz <= th
-    return ok, int(ok.size - ei.size), int(ei.size)
+    ra1, rb1 = rk1[a], rk1[b]
+    ok = np.empty((a.size, len(ts)), dtype=bool)
+    queried = 0
+    # one probe position at a time: 1-D contiguous passes are 3-5x faster than the same
+    # arithmetic broadcast over an (E, 3) array
+    for col, t in enumerate(np.asarray(ts, dtype=np.float64).tolist()):
+        okj = np.minimum(t * ell + ra1, (1.0 - t) * ell + rb1) <= thr
+        todo = np.flatnonzero(~okj)
+        if todo.size:
+            at = a[todo]
+            if isinstance(space, tuple):   # columns
+                z = tuple(c[at] + t * (diff[d][todo] if diff is not None else c[b[todo]] - c[at])
+                          for d, c in enumerate(space))
+            else:
+                step = diff[todo] if diff is not None else space[b[todo]] - space[at]
+                z = space[at] + t * step
+            th = thr[todo]
+            if grid is not None:  # second certificate (planar only): per-cell R_k bounds
+                cert = grid.certify(z, th)
+                okj[todo[cert]] = True
+                keep = ~cert
+                todo, th = todo[keep], th[keep]
+                z = tuple(c[keep] for c in z) if isinstance(z, tuple) else z[keep]
+            if todo.size:
+                rz = tree.query(np.column_stack(z) if isinstance(z, tuple) else z, k=k, workers=-1)[0]
+                rz = rz if k == 1 else rz[:, k - 1]
+                okj[todo] = rz <= th
+        ok[:, col] = okj
+        queried += int(todo.size)
+    return ok, int(ok.size - queried), queried
 
 
-def _xy_self_knn(xy_coords: np.ndarray, k: int):
+def _planar_index(xy_coords: np.ndarray, k: int, use_grid: bool = True):
+    """What the xy probes need of the plane: its cKDTree, each sample's distances to its
+    k + 1 nearest samples (itself included) and the :class:`_CellBound` certificate."""
     t_xy = cKDTree(xy_coords)
-    return t_xy, self_knn(t_xy, k + 1)[0]
+    dxy = self_knn(t_xy, k + 1)[0]
+    cells = (_CellBound(xy_coords, dxy[:, k - 1], CELL_FRACTION * np.median(dxy[:, k]))
+             if use_grid and xy_coords.shape[1] == 2 else None)
+    return t_xy, dxy, cells
 
 
 def _chunked_probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff, grid,
@@ -291,14 +399,15 @@ def _chunked_probe_pass(space, tree, knn_dist, a, b, ell, ts, k, ratio, diff, gr
     cuts = np.linspace(0, n, threads + 1).astype(np.int64)
     parts = [slice(int(lo), int(hi)) for lo, hi in zip(cuts[:-1], cuts[1:])]
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        outs = list(pool.map(lambda sl: _probe_pass(space, tree, knn_dist, a[sl], b[sl], ell[sl], ts,
-                                                    k, ratio, diff=diff[sl], grid=grid), parts))
+        outs = list(pool.map(lambda sl: _probe_pass(
+            space, tree, knn_dist, a[sl], b[sl], ell[sl], ts, k, ratio, grid=grid,
+            diff=tuple(c[sl] for c in diff) if isinstance(diff, tuple) else diff[sl]), parts))
     return (np.concatenate([o[0] for o in outs]), sum(o[1] for o in outs),
             sum(o[2] for o in outs))
 
 
 def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, length=None,
-                use_grid=True):
+                use_grid=True, planar=None):
     """The dual edge filter of ``lem:filter``: midpoint probe in d_η space, three xy probes.
 
     Probe z passes iff R_k(z) ≤ ratio · d_end(e), d_end(e) = (R_k(a) + R_k(b)) / 2, where
@@ -315,22 +424,28 @@ def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, lengt
     ℓ ≤ max(R_a, R_b)), so at the paper's ratio 2.5 the wall-crossing work is done by the
     xy probes; the midpoint probe is still evaluated and counted.
 
+    ``tree``: a cKDTree of ``coords`` (for distance queries; any point order);
+    ``planar``: ``_planar_index(xy_coords, k, use_grid)`` or a Future of it, if the caller
+    built it already (:func:`build_carrier` does, concurrently with the kNN query).
+
     Returns (keep mask over candidates, stats dict).
     """
     tree = cKDTree(coords, **KNN_TREE) if tree is None else tree
-    # the xy tree and its self-kNN (independent of the midpoint pass) run in a second
-    # thread while this one does the midpoint pass and the xy edge vectors
     with ThreadPoolExecutor(max_workers=1) as pool:
-        fut = pool.submit(_xy_self_knn, xy_coords, k)
+        if planar is None:
+            # the planar index (independent of the midpoint pass) is built in a second
+            # thread while this one does the midpoint pass and the xy edge vectors
+            planar = pool.submit(_planar_index, xy_coords, k, use_grid)
         if length is None:
             length = np.linalg.norm(coords[b] - coords[a], axis=1)
         mid_ok, cert, quer = _probe_pass(coords, tree, knn_dist, a, b, length, (0.5,), k, ratio)
         mid_ok = mid_ok[:, 0]
-        diff = xy_coords[b] - xy_coords[a]
-        ell = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        tree_xy, dxy = fut.result()
-    grid = _GridCounter(xy_coords, np.median(dxy[:, k]) * ratio / 8.0) if use_grid else None
-    ok_xy, c_t, q_t = _chunked_probe_pass(xy_coords, tree_xy, dxy, a, b, ell, XY_PROBES, k,
+        # the planar pass works on coordinate columns (1-D gathers are ~5x faster)
+        cols = tuple(np.ascontiguousarray(xy_coords[:, d]) for d in range(xy_coords.shape[1]))
+        diff = tuple(c[b] - c[a] for c in cols)
+        ell = np.sqrt(sum(dc * dc for dc in diff))
+        tree_xy, dxy, grid = planar.result() if isinstance(planar, Future) else planar
+    ok_xy, c_t, q_t = _chunked_probe_pass(cols, tree_xy, dxy, a, b, ell, XY_PROBES, k,
                                           ratio, diff=diff, grid=grid)
     xy_ok = ok_xy.all(axis=1)
     cert += c_t
@@ -422,29 +537,35 @@ def build_carrier(trajectories: Sequence[np.ndarray], *, xy_dims=(0, 1), k: int 
     if k >= coords.shape[0]:
         raise ValueError(f"k: must be smaller than the number of nodes ({coords.shape[0]}), got k={k}")
     t1 = time.perf_counter()
-    tree = cKDTree(coords, **KNN_TREE)
-    a, b, length, knn_dist = knn_candidates(coords, k, tree=tree)
-    merged = 0
-    if knn_dist.shape[1] > 1 and np.any(knn_dist[:, 1] == 0.0):
-        # states that coincide in the d_η quotient (possible with frozen dimensions) are
-        # merged into one node, a terminal state winning the merge; rare, so it is
-        # detected from the kNN query instead of paying a row-wise unique every time.
-        order = np.lexsort((np.arange(coords.shape[0]), ~terminal))
-        _, first = np.unique(coords[order], axis=0, return_index=True)
-        rows = np.sort(order[first])
-        merged = coords.shape[0] - rows.size
-        states, traj_id, time_index, terminal = states[rows], traj_id[rows], time_index[rows], terminal[rows]
-        coords = coords[rows]
-        if k >= coords.shape[0]:
-            raise ValueError(f"k: must be smaller than the number of distinct nodes "
-                             f"({coords.shape[0]}), got k={k}")
-        tree = cKDTree(coords, **KNN_TREE)
-        a, b, length, knn_dist = knn_candidates(coords, k, tree=tree)
-    P = coords.shape[0]
-    t2 = time.perf_counter()
-    xy_coords = states[:, list(xy_dims)] * weights[list(xy_dims)]
-    keep, fstats = dual_filter(coords, xy_coords, a, b, knn_dist, k=k, ratio=ratio, tree=tree,
-                               length=length)
+    xy_cols, xy_w = list(xy_dims), weights[list(xy_dims)]
+    xy_coords = states[:, xy_cols] * xy_w
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        # the planar index of the xy probes does not need the d_η kNN: a second thread
+        # builds it while this one (and cKDTree's workers) answer the kNN query
+        planar = pool.submit(_planar_index, xy_coords, k)
+        tree, knn_dist, knn_idx = leaf_sorted_self_knn(coords, k + 1)
+        merged = 0
+        if knn_dist.shape[1] > 1 and np.any(knn_dist[:, 1] == 0.0):
+            # states that coincide in the d_η quotient (possible with frozen dimensions)
+            # are merged into one node, a terminal state winning the merge; rare, so it is
+            # detected from the kNN query instead of paying a row-wise unique every time.
+            order = np.lexsort((np.arange(coords.shape[0]), ~terminal))
+            _, first = np.unique(coords[order], axis=0, return_index=True)
+            rows = np.sort(order[first])
+            merged = coords.shape[0] - rows.size
+            states, traj_id, time_index, terminal = states[rows], traj_id[rows], time_index[rows], terminal[rows]
+            coords = coords[rows]
+            if k >= coords.shape[0]:
+                raise ValueError(f"k: must be smaller than the number of distinct nodes "
+                                 f"({coords.shape[0]}), got k={k}")
+            tree, knn_dist, knn_idx = leaf_sorted_self_knn(coords, k + 1)
+            xy_coords = states[:, xy_cols] * xy_w
+            planar = None                   # rebuilt by dual_filter for the merged nodes
+        a, b, length, knn_dist = _candidates_from_knn(knn_dist, knn_idx, k)
+        P = coords.shape[0]
+        t2 = time.perf_counter()
+        keep, fstats = dual_filter(coords, xy_coords, a, b, knn_dist, k=k, ratio=ratio,
+                                   tree=tree, length=length, planar=planar)
     t3 = time.perf_counter()
     a, b, w = a[keep], b[keep], length[keep]
     graph = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))),
