@@ -208,3 +208,19 @@ def test_manifold_metric_pair_distances_are_exact_geodesics():
     R = m.R(a)
     exact = m.dist(a, np.repeat([[2.5, -2.5]], 12, axis=0))
     assert np.all(R >= exact - 2 * t5.GRID_H) and np.all(R <= (1 + t5.GRID_RTOL) * exact + 3 * t5.GRID_H)
+
+
+def test_load_run_with_a_task_subset_computes_every_task_on_a_cache_miss(tmp_path):
+    """The rollouts are cached per experiment: a cold cache and ``tasks=(3,)`` used to
+    crash (KeyError: no planner for the other tasks; found by a cold-cache
+    ``verify.py --regenerate``). Now the miss runs every task, the subset is kept
+    downstream, and the other task's rollouts come from the cache afterwards."""
+    exp = t5.Experiment(mazes=("medium",), tasks=(3, 4), seeds=(0,), episodes=1, n_success=8,
+                        conditions=("position",), horizon=(("medium", 600),), workers=1)
+    ctx = Context(seed=0, mode="all", registry_dir=tmp_path / "reg", cache_dir=tmp_path / "cache",
+                  quiet=True)
+    run = t5.load_run(ctx, exp, allow_compute=True, tasks=(3,))
+    assert set(run.episodes) == {("medium", 3, "position")}
+    assert set(run.carriers) == {("medium", 3, "position")}
+    other = t5.load_run(ctx, exp, allow_compute=False, tasks=(4,))
+    assert set(other.episodes) == {("medium", 4, "position")} and other.rollout_sha == run.rollout_sha

@@ -576,7 +576,7 @@ def _blocked_carrier(ctx, D, key, deleted: np.ndarray, builder=None):
     """The position carrier rebuilt from D⁺ minus the ``deleted`` trajectories (cached)."""
     from theorems.store import cached_arrays
     from theorems.t5_cascade import CARRIER_KW, _carrier_arrays, _carrier_from_arrays
-    from topogates.carrier import build_carrier
+    from topogates.carrier import CARRIER_IMPL, build_carrier
     builder = build_carrier if builder is None else builder
     keep = [t[:, :2] for i, t in enumerate(D["trajs"]) if not deleted[i]]
 
@@ -585,7 +585,7 @@ def _blocked_carrier(ctx, D, key, deleted: np.ndarray, builder=None):
     if ctx is None:
         return _carrier_from_arrays(make())
     cfg = dict(data=D["sha"], dims=[0, 1], carrier=CARRIER_KW, deleted=np.flatnonzero(deleted).tolist(),
-               builder=f"{builder.__module__}.{builder.__qualname__}", task=key)
+               builder=f"{builder.__module__}.{builder.__qualname__}", task=key, impl=CARRIER_IMPL)
     return _carrier_from_arrays(cached_arrays("pointmaze_carrier", cfg, make, cache_dir=ctx.cache_dir).arrays)
 
 

@@ -44,7 +44,7 @@ from theorems.claims import Evidence, SkipClaim, claim, printed_tolerance, withi
 from theorems.store import (RegistryPayload, arrays_sha256, compare, config_hash,
                             read_registry, registry_writer)
 from theorems.t2_filter import clopper_pearson_upper
-from topogates.carrier import build_carrier
+from topogates.carrier import CARRIER_IMPL, build_carrier
 from topogates.envs.oracle import OracleConfig, generate_many, split_trajectories
 from topogates.envs.pointmaze import (HORIZONS, MAZES, UNITS, MazeGeometry,
                                       episode_seed, run_jobs, task_cells)
@@ -205,8 +205,9 @@ def build_carriers(dplus: dict, exp: Experiment, ctx=None, dplus_sha: dict | Non
                    builder=build_carrier) -> dict:
     """``build_carrier`` on each D⁺ projected to each condition's dims (``def:graph``:
     k = 12, σ = 1/2, ratio 2.5, ≤ 4·10⁴ nodes). With ``ctx`` the carriers go through the
-    data cache ("pointmaze_carrier", keyed by the D⁺ content hash, dims and parameters);
-    the build is deterministic, so cached and rebuilt carriers are identical."""
+    data cache ("pointmaze_carrier", keyed by the D⁺ content hash, dims, parameters and
+    ``topogates.carrier.CARRIER_IMPL``); the build is deterministic, so cached and rebuilt
+    carriers are identical."""
     out = {}
     for (maze, task), d in dplus.items():
         for cond in exp.conditions:
@@ -220,7 +221,7 @@ def build_carriers(dplus: dict, exp: Experiment, ctx=None, dplus_sha: dict | Non
                 continue
             from theorems.store import cached_arrays
             key = dict(data=dplus_sha[f"{maze}/{task}"], dims=dims, carrier=CARRIER_KW,
-                       builder=f"{builder.__module__}.{builder.__qualname__}")
+                       builder=f"{builder.__module__}.{builder.__qualname__}", impl=CARRIER_IMPL)
             cd = cached_arrays("pointmaze_carrier", key, make, cache_dir=ctx.cache_dir)
             out[(maze, task, cond)] = _carrier_from_arrays(cd.arrays)
     return out
@@ -275,19 +276,26 @@ def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
     """D⁺ → carriers → planners → rollouts. ``fresh``: run the rollouts now even when
     cached, and record whether they reproduce the cached ones bit for bit. ``tasks``:
     keep only these tasks of the (cached) experiment downstream (``--quick``)."""
-    dplus, dsha = load_dplus(ctx, exp, allow_compute=allow_compute)
-    if tasks is not None:
-        dplus = {k: v for k, v in dplus.items() if k[1] in tasks}
+    dplus_all, dsha = load_dplus(ctx, exp, allow_compute=allow_compute)
+    dplus = dplus_all if tasks is None else {k: v for k, v in dplus_all.items() if k[1] in tasks}
+
+    def planners_for(cars):
+        return {k: Planner.from_carrier(c, exp.planner(k[2]), waypoints=waypoints)
+                for k, c in cars.items()}
+
     carriers = build_carriers(dplus, exp, ctx, dsha)
-    planners = {k: Planner.from_carrier(c, exp.planner(k[2]), waypoints=waypoints)
-                for k, c in carriers.items()}
+    planners = planners_for(carriers)
     rcfg = dict(experiment=exp.key(), data=dsha, carrier=CARRIER_KW,
                 planner={c: exp.planner(c).as_dict() for c in exp.conditions},
                 waypoints=f"{waypoints.__module__}.{waypoints.__qualname__}",
                 units=UNITS.as_dict())
 
     def compute():
-        jobs, owner = _rollout_jobs(exp, planners)
+        # the rollouts are cached for the whole experiment, so a miss runs every task,
+        # also those ``tasks`` leaves out downstream (their planners are built only now)
+        rest = {k: v for k, v in dplus_all.items() if k not in dplus}
+        more = planners_for(build_carriers(rest, exp, ctx, dsha)) if rest else {}
+        jobs, owner = _rollout_jobs(exp, {**planners, **more})
         import time
         t0 = time.perf_counter()
         res = run_jobs(rollout_batch, jobs, workers=exp.workers)
