@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
     if args.regenerate is not None:
         try:
             written = store.regenerate(args.regenerate or None, ctx, registry=registry)
-        except (KeyError, store.RegistryError) as exc:
+        except (store.UnknownWriterError, store.RegistryError) as exc:
             _err(f"--regenerate: {exc.args[0] if isinstance(exc, KeyError) else exc}")
             return 2
         except Exception as exc:  # noqa: BLE001 - a writer crashed: a bug

@@ -822,3 +822,19 @@ def test_theorem_module_import_error_is_raised_not_skipped(capsys, tmp_path, mon
     assert code == 2 and "broken_theorem_mod.py" in err and "broken on import" in err
     monkeypatch.setattr(theorems, "THEOREM_MODULES", ("theorems.t_not_written_yet",))
     assert theorems.load_claims() is REGISTRY and theorems.loaded_modules() == ()
+
+
+def test_cli_regenerate_a_keyerror_inside_a_writer_is_a_crash(capsys, ctx):
+    """A KeyError raised by a writer's own code is a bug (exit 1 with its traceback), not
+    the 'no such registry' usage error (exit 2) it was once reported as."""
+    reg = ClaimRegistry()
+
+    @reg.registry_writer("toy")
+    def toy_writer(ctx):
+        return {}["missing-key"]
+
+    base = ["--registry-dir", str(ctx.registry_dir), "--cache-dir", str(ctx.cache_dir)]
+    code, out, err = _main(capsys, ["--regenerate", *base], reg, [])
+    assert code == 1 and "writer failed: KeyError" in err and "Traceback" in err
+    code, out, err = _main(capsys, ["--regenerate", "nope", *base], reg, [])
+    assert code == 2 and "no registry writer named" in err

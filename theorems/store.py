@@ -53,7 +53,7 @@ import numpy as np
 from theorems.claims import REGISTRY, REPO_ROOT, ClaimDeclarationError, ClaimRegistry
 
 __all__ = [
-    "RegistryError", "RegistryDoc", "RegistryPayload", "RegistryWriter", "Diff", "Mismatch",
+    "RegistryError", "UnknownWriterError", "RegistryDoc", "RegistryPayload", "RegistryWriter", "Diff", "Mismatch",
     "CheckReport", "CachedData", "RegistryComparison",
     "DEFAULT_REGISTRY_DIR", "MANIFEST_NAME", "ENVELOPE_SCHEMA_NAME", "PROVENANCE_PACKAGES",
     "canonical_dumps", "file_sha256", "bytes_sha256", "arrays_sha256", "config_hash",
@@ -716,6 +716,11 @@ def recompute(name: str, ctx, *, registry: ClaimRegistry | None = None) -> Regis
     return payload
 
 
+class UnknownWriterError(KeyError):
+    """``regenerate`` was asked for a registry no writer produces (a usage error, unlike
+    a KeyError raised inside a writer, which is a bug)."""
+
+
 def regenerate(names: Iterable[str] | None, ctx, *,
                registry: ClaimRegistry | None = None) -> list[tuple[str, Path, str]]:
     """Recompute and write registries (all writers when ``names`` is None).
@@ -725,7 +730,7 @@ def regenerate(names: Iterable[str] | None, ctx, *,
     names = list(writers) if names is None else list(names)
     unknown = [n for n in names if n not in writers]
     if unknown:
-        raise KeyError(f"no registry writer named {unknown}; known: {sorted(writers)}")
+        raise UnknownWriterError(f"no registry writer named {unknown}; known: {sorted(writers)}")
     out = []
     for n in names:
         payload = recompute(n, ctx, registry=registry)
