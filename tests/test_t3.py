@@ -112,3 +112,15 @@ def test_cascade_fails_when_only_the_deepest_survives(ctx):
 def test_noise_tail_fails_when_fluctuations_do_not_shrink(ctx):
     assert _v("T3.lem.noise_tail", ctx) is Verdict.PASS
     assert _v("T3.lem.noise_tail", ctx, shell_scale=lambda rng: rng.lognormal(0.0, 0.3)) is Verdict.FAIL
+
+
+def test_t3_elbow_registry_regenerates_to_its_frozen_values(tmp_path):
+    """The pinned elbow counterexamples come from a seeded, derandomized search: its
+    writer must give the committed values (the frozen file had gone stale once: it was
+    written from an uncommitted version of the search)."""
+    from theorems import store
+    reg_ctx = Context(seed=0, mode="regenerate", registry_dir=ROOT / "registries",
+                      cache_dir=tmp_path, quiet=True)
+    fresh = store.recompute("t3_elbow", reg_ctx, registry=CLAIMS)
+    frozen = store.read_registry("t3_elbow", registry_dir=ROOT / "registries")
+    assert store._to_registry_json(dict(fresh.values), frozen.path, "$.values") == frozen.values

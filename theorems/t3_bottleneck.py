@@ -228,6 +228,14 @@ def _pinned_elbow_claim(ctx, key, kind, elbow, explanation):
     if not ok:
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
                         tried="1 pinned counterexample", counterexample=pin)
+    # the pin alone cannot tell an elbow rule that happens to agree on it from ours: the
+    # rule under test must also agree with the plain second implementation on the sets
+    # the lemma is about
+    agree = run_property(bimodal_sets(), lambda ft: elbow(ft[0] + ft[1]) == kneedle_plain(ft[0] + ft[1]),
+                         ctx=ctx, tag=f"T3.elbow:{kind}:oracle")
+    if not agree.passed:
+        return Evidence(passed=False, tried=agree.tried, counterexample=agree.counterexample,
+                        measured="the elbow rule disagrees with the plain second implementation")
     return Evidence(passed=False, refuted=True, counterexample=pin, explanation=explanation,
                     measured={"pinned": why, "live search": "counterexample found" if not live.passed
                               else "none found in this run"},
