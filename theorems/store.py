@@ -53,8 +53,8 @@ import numpy as np
 from theorems.claims import REGISTRY, REPO_ROOT, ClaimDeclarationError, ClaimRegistry
 
 __all__ = [
-    "RegistryError", "UnknownWriterError", "RegistryDoc", "RegistryPayload", "RegistryWriter", "Diff", "Mismatch",
-    "CheckReport", "CachedData", "RegistryComparison",
+    "RegistryError", "UnknownWriterError", "RegistryDoc", "RegistryPayload", "RegistryWriter",
+    "Diff", "Mismatch", "CheckReport", "CachedData", "RegistryComparison",
     "DEFAULT_REGISTRY_DIR", "MANIFEST_NAME", "ENVELOPE_SCHEMA_NAME", "PROVENANCE_PACKAGES",
     "canonical_dumps", "file_sha256", "bytes_sha256", "arrays_sha256", "config_hash",
     "make_provenance", "write_registry", "read_registry", "write_data_file",

@@ -279,10 +279,12 @@ class _CellBound:
     cell border may be assigned to the neighbouring cell, and the kNN distances carry
     rounding of order 1e-16 relative; so a certificate is never wrong, and a failure
     proves nothing (the probe is then queried). The filter's result is therefore that of
-    querying every probe (tested against a brute-force filter and by a property test). The cell side is ``fraction`` × the median R_k (0.35, reach 2:
-    96% of the probes the triangle bound leaves open are certified at 100k nodes of the
-    benchmark data), enlarged if the grid would exceed ``max_cells`` cells; building the
-    table costs O(P + cells), with no query.
+    querying every probe (tested against a brute-force filter and by a property test).
+
+    The cell side ``g_hint`` is :data:`CELL_FRACTION` (0.35) × the median R_k, with reach
+    2: at 100k nodes of the benchmark data this certifies 96% of the probes the triangle
+    bound leaves open. The side is enlarged if the grid would exceed ``max_cells`` cells.
+    Building the table costs O(P + cells), with no query.
     """
 
     def __init__(self, pts: np.ndarray, rk1: np.ndarray, g_hint: float, reach: int = 2,
@@ -305,7 +307,8 @@ class _CellBound:
         for pp in range(r + 1):
             for q in range(r + 1):
                 m = rows[q]
-                blk = m[r:r + n[0]] if pp == 0 else np.minimum(m[r - pp:r - pp + n[0]], m[r + pp:r + pp + n[0]])
+                blk = (m[r:r + n[0]] if pp == 0
+                       else np.minimum(m[r - pp:r - pp + n[0]], m[r + pp:r + pp + n[0]]))
                 np.minimum(u, blk + g * np.hypot(pp + 1, q + 1), out=u)
         # slack: cell assignment can be off by O(ulp(|coordinate|)), distances by 1e-16 rel.
         scale = float(np.max(np.abs(np.concatenate([lo, hi]))))
