@@ -37,6 +37,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from topogates.carrier import (_check_coords, _check_index_array, _check_int, _check_real,
+                               _check_real_dtype, _is_int)
 from topogates.envs.pointmaze import PD_GAINS, UNITS, pd_action
 
 __all__ = ["PlannerConfig", "Planner", "lookahead_waypoints", "rollout", "increments",
@@ -48,7 +50,13 @@ THREE_STATES = ("plateau", "forward", "bounce")
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Planner parameters, fixed from the paper with the unit conversion of ``UNITS``."""
+    """Planner parameters, fixed from the paper with the unit conversion of ``UNITS``.
+
+    Checked at construction, ValueError naming the field: ``lookahead``,
+    ``stall_displacement`` positive finite reals; ``stall_window`` an integer >= 1;
+    ``gains`` two finite reals kp > 0, kd >= 0; ``state_dims`` distinct integer indices
+    starting (0, 1). A bool or str is refused where a number is, a float where an
+    integer is (never truncated)."""
 
     lookahead: float = UNITS.lookahead       # ℓ = 2.0 OGBench units → 0.5 (d_η graph distance)
     state_dims: tuple = (0, 1, 2, 3)         # observation dims the carrier was built on
@@ -57,12 +65,21 @@ class PlannerConfig:
     stall_displacement: float = UNITS.stall_displacement  # xy displacement over the window
 
     def __post_init__(self):
-        if not (np.isfinite(self.lookahead) and self.lookahead > 0):
-            raise ValueError(f"lookahead: must be a positive number, got {self.lookahead!r}")
-        if self.stall_window < 1 or not self.stall_displacement > 0:
-            raise ValueError("stall_window must be >= 1 and stall_displacement > 0")
-        dims = tuple(int(d) for d in self.state_dims)
-        if len(dims) < 2 or dims[:2] != (0, 1) or len(set(dims)) != len(dims):
+        # each field named; bool, str and float-for-int refused (never truncated)
+        _check_real("lookahead", self.lookahead, positive=True)
+        _check_int("stall_window", self.stall_window, 1)
+        _check_real("stall_displacement", self.stall_displacement, positive=True)
+        gains = self.gains
+        if isinstance(gains, (str, bytes)) or not np.iterable(gains) or len(tuple(gains)) != 2:
+            raise ValueError(f"gains: expected the two PD gains (kp, kd), got {gains!r}")
+        _check_real("gains[0] (kp)", tuple(gains)[0], positive=True)
+        _check_real("gains[1] (kd)", tuple(gains)[1], nonnegative=True)
+        sd = self.state_dims
+        if isinstance(sd, (str, bytes)) or not np.iterable(sd) or not all(_is_int(d) for d in sd):
+            raise ValueError(f"state_dims: expected integer dimension indices (not bool or float), "
+                             f"got {sd!r}")
+        dims = tuple(int(d) for d in sd)
+        if len(dims) < 2 or dims[:2] != (0, 1) or len(set(dims)) != len(dims) or min(dims) < 0:
             raise ValueError(f"state_dims: must start with the xy dims (0, 1) and be distinct, "
                              f"got {self.state_dims!r}")
         object.__setattr__(self, "state_dims", dims)
@@ -83,16 +100,22 @@ def lookahead_waypoints(radial: np.ndarray, parent: np.ndarray, goal_nodes: np.n
     decreases along parents (T1 (c)), the first ``cur`` meeting the drop is the shallowest.
     Returns −1 where the chain reaches a goal node first, where the ℓ-drop node is a goal
     node (terminal docking), at goal nodes, and at nodes with r = +inf.
+
+    Raises ValueError naming the argument for: ``radial`` not a real 1-D array (NaN
+    refused, +inf allowed), ``parent`` not integer node ids in [−1, P) of radial's shape,
+    ``goal_nodes`` not integer node ids in [0, P), ``ell`` not a positive finite real.
     """
+    _check_real_dtype("radial", np.asarray(radial).dtype)
     r = np.asarray(radial, float)
-    par = np.asarray(parent, np.int64)
+    if r.ndim != 1 or np.isnan(r).any():
+        raise ValueError(f"radial: expected a 1-D array without NaN, got shape {r.shape}")
     P = r.size
-    if par.shape != (P,):
-        raise ValueError(f"parent: shape {par.shape} != radial shape {(P,)}")
-    if not (np.isfinite(ell) and ell > 0):
-        raise ValueError(f"ell: must be a positive number, got {ell!r}")
+    if np.shape(parent) != (P,):
+        raise ValueError(f"parent: shape {np.shape(parent)} != radial shape {(P,)}")
+    par = np.asarray(_check_index_array("parent", parent, P, lo=-1), np.int64)
+    _check_real("ell", ell, positive=True)
     goal = np.zeros(P, bool)
-    goal[np.asarray(goal_nodes, np.int64)] = True
+    goal[np.asarray(_check_index_array("goal_nodes", goal_nodes, P), np.int64)] = True
     out = np.full(P, -1, np.int64)
     cur = par.copy()
     active = (~goal) & np.isfinite(r) & (cur >= 0)
@@ -117,7 +140,13 @@ def lookahead_waypoints(radial: np.ndarray, parent: np.ndarray, goal_nodes: np.n
 
 @dataclass(frozen=True, eq=False)
 class Planner:
-    """``def:planner`` on a carrier: anchor tree in d_η, waypoint table, docking."""
+    """``def:planner`` on a carrier: anchor tree in d_η, waypoint table, docking.
+
+    Construction checks the arrays (ValueError naming the field, never an ``assert``, so
+    the checks hold under ``python -O``): ``coords`` a finite real (P, D) array within
+    :data:`topogates.carrier.MAX_EXTENT`, ``weights`` (D,) finite >= 0, ``xy`` (P, 2)
+    finite, ``radial`` (P,) without NaN, ``waypoint_table`` (P,) integer node ids or −1,
+    D = len(config.state_dims)."""
 
     coords: np.ndarray        # (P, D) η̃ ⊙ x_u
     weights: np.ndarray       # (D,) η̃
@@ -127,11 +156,30 @@ class Planner:
     config: PlannerConfig = field(default_factory=PlannerConfig)
 
     def __post_init__(self):
-        P = self.coords.shape[0]
-        for n in ("xy", "radial", "waypoint_table"):
-            assert getattr(self, n).shape[0] == P, f"Planner.{n}: length != P={P}"
-        assert self.coords.shape[1] == len(self.config.state_dims) == self.weights.shape[0], \
-            "Planner: coords / weights / config.state_dims disagree on the state dimension"
+        # ValueError, not assert: the checks must survive ``python -O``
+        if not isinstance(self.config, PlannerConfig):
+            raise ValueError(f"Planner.config: expected a PlannerConfig, got {type(self.config).__name__}")
+        coords = _check_coords("Planner.coords", self.coords)
+        P, D = coords.shape
+        for n in ("weights", "xy", "radial", "waypoint_table"):
+            v = getattr(self, n)
+            if not isinstance(v, np.ndarray):
+                raise ValueError(f"Planner.{n}: expected a numpy array, got {type(v).__name__}")
+            _check_real_dtype(f"Planner.{n}", v.dtype)
+        for n, shape in (("xy", (P, 2)), ("radial", (P,)), ("waypoint_table", (P,))):
+            if getattr(self, n).shape != shape:
+                raise ValueError(f"Planner.{n}: shape {getattr(self, n).shape} != {shape} (P={P})")
+        if D != len(self.config.state_dims) or self.weights.shape != (D,):
+            raise ValueError(f"Planner: coords ({D} columns) / weights (shape {self.weights.shape}) / "
+                             f"config.state_dims ({len(self.config.state_dims)}) disagree on the "
+                             "state dimension")
+        if not (np.all(np.isfinite(self.weights)) and np.all(self.weights >= 0)):
+            raise ValueError("Planner.weights: expected finite weights >= 0")
+        if not np.all(np.isfinite(self.xy)):
+            raise ValueError("Planner.xy: contains NaN or inf")
+        if np.isnan(self.radial).any():
+            raise ValueError("Planner.radial: contains NaN")
+        _check_index_array("Planner.waypoint_table", self.waypoint_table, P, lo=-1)
         object.__setattr__(self, "_tree", cKDTree(self.coords))
         object.__setattr__(self, "_dims", np.asarray(self.config.state_dims, np.int64))
 
@@ -155,20 +203,43 @@ class Planner:
 
     def anchor(self, observations) -> np.ndarray:
         """q(s) for (N, ≥D) observations: nearest node in d_η over ``config.state_dims``
-        (ties: cKDTree's order)."""
-        s = np.atleast_2d(np.asarray(observations, float))[:, self._dims]
-        return self._tree.query(s * self.weights, k=1)[1].astype(np.int64)
+        (ties: cKDTree's order). ValueError naming ``observations`` for a non-real dtype,
+        too few columns, NaN/inf, or a state too far from every node (the distance
+        overflows)."""
+        obs = np.asarray(observations)
+        _check_real_dtype("observations", obs.dtype)
+        s = np.atleast_2d(obs.astype(float, copy=False))
+        if s.ndim != 2 or s.shape[1] <= self._dims.max():
+            raise ValueError(f"observations: expected (N, > {int(self._dims.max())}) states, "
+                             f"got shape {obs.shape}")
+        s = s[:, self._dims]
+        if not np.all(np.isfinite(s)):
+            raise ValueError("observations: contains NaN or inf")
+        q = self._tree.query(s * self.weights, k=1)[1].astype(np.int64)
+        if np.any(q >= self.coords.shape[0]):     # cKDTree: "no neighbour" (inf distance)
+            raise ValueError("observations: a state is too far from every carrier node "
+                             "(its d_η distance overflows)")
+        return q
 
     def target(self, observation, goal_xy) -> tuple[np.ndarray, int, int]:
-        """(target xy, q, w) at an observation; w = −1 means terminal docking (target = goal)."""
-        s = np.asarray(observation, float)[self._dims]
+        """(target xy, q, w) at an observation; w = −1 means terminal docking (target = goal).
+        ValueError naming ``observation`` as in :meth:`anchor` (NaN/inf: cKDTree's error)."""
+        obs = np.asarray(observation)
+        _check_real_dtype("observation", obs.dtype)
+        s = obs.astype(float, copy=False)[self._dims]
         q = int(self._tree.query(s * self.weights, k=1)[1])
+        if q >= self.coords.shape[0]:                 # cKDTree: "no neighbour" (inf distance)
+            raise ValueError("observation: too far from every carrier node (its d_η distance "
+                             "overflows)")
         w = int(self.waypoint_table[q])
         return (np.asarray(goal_xy, float) if w < 0 else self.xy[w]), q, w
 
 
 def rollout(env, planner: Planner, start_cell, goal_cell, seed: int, horizon: int) -> dict:
-    """One episode of the pure planner (layout in the module docstring)."""
+    """One episode of the pure planner (layout in the module docstring). ``seed`` and
+    ``horizon``: integers >= 0 (ValueError naming them; a float is refused, not truncated)."""
+    _check_int("seed", seed, 0)
+    _check_int("horizon", horizon, 0)
     obs, goal = env.reset(start_cell, goal_cell, seed=seed)
     states, anchors, wps, targets = [obs], [], [], []
     success = False
