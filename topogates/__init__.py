@@ -11,7 +11,16 @@ and the gate readout of Algorithm ``alg:discovery`` lines 1-5.
 
 The package never imports the verification harness (``theorems/``, ``audits/``)
 and no discovery function takes a maze map.
+
+Importing the package pins the floating-point kernel environment first
+(:func:`topogates.numerics.configure`, before anything can import torch), so every entry
+point -- ``verify.py``, pytest, the benchmarks, worker processes -- trains under the same
+numerics; ``topogates.numerics`` says what is pinned and why.
 """
+from topogates.numerics import configure as _configure_numerics
+
+_configure_numerics()
+
 from topogates.metric import rectitude, transport_weights, d_eta
 from topogates.carrier import Carrier, FilterStats, build_carrier, radial_coordinate
 from topogates.persistence import Bar, sublevel_persistence, prominence, kneedle_elbow

@@ -310,8 +310,11 @@ def carrier_hash(carrier) -> str:
 
 
 def _default_key(chash: str, config: EmbeddingConfig) -> str:
-    blob = json.dumps({"carrier": chash, "config": config.to_json(), "torch": torch.__version__},
-                      sort_keys=True)
+    from topogates.numerics import numerics_key
+    # the kernel configuration is part of the key: a checkpoint trained under one CPU
+    # capability / BLAS mode is never served to another (topogates.numerics)
+    blob = json.dumps({"carrier": chash, "config": config.to_json(), "torch": torch.__version__,
+                       "numerics": numerics_key()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
