@@ -9,9 +9,22 @@
     python verify.py --regenerate [NAME ...]   rewrite registries from generated data
     python verify.py --all --json out.json --report report/ --seed 3 -j 2
 
-Exit status: 0 nothing FAILed (REFUTED, SKIP, TODO and paper 'differs' do not fail),
-1 something FAILed, 2 the harness could not run (bad registry, missing dependency,
-unknown claim pattern) -- with a message naming the file and the field.
+Verdicts: PASS, FAIL, REFUTED (a pinned counterexample), INCONCLUSIVE (the check ran
+but neither certifies nor refutes here; a reason category and a reason), SKIP, TODO.
+
+Exit status: 0 nothing FAILed (REFUTED, INCONCLUSIVE, SKIP, TODO and paper 'differs' do
+not fail), 1 something FAILed, 2 the harness could not run -- bad registry, missing
+dependency (named, with its pip command), an --only pattern that matches no claim,
+contradictory flags (--all with --quick or --only; --check with --regenerate; --list
+with a run, --check or --regenerate; --regenerate with --quick; --json / --report
+without anything that writes them), an output path that cannot be written or lies in
+the registries -- with a one-line message naming the file, the field or the flag.
+
+Output paths (--json FILE, --report DIR) are checked before any claim runs: never
+inside the registry directory (--registry-dir, and the repo's registries/), a file
+for --json and a directory for --report, writable; outside the working directory only
+the directory that holds the output is created unless --mkdir. --json is written
+atomically (a failed write leaves the previous file).
 
 Thin CLI: argument handling and printing only; orchestration is in audits/runner.py,
 claims in theorems/, registry I/O in theorems/store.py.
@@ -48,6 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="machine-readable results to FILE (with --list: JSON to stdout)")
     out.add_argument("--report", metavar="DIR", help="report: DIR/report.html (self-contained), "
                                                        "DIR/report.md + figures/, DIR/results.json")
+    out.add_argument("--mkdir", action="store_true",
+                     help="create missing parent directories of --json FILE / --report DIR "
+                          "outside the working directory (without it only the output's own "
+                          "directory is created there; inside the working directory always)")
     run = p.add_argument_group("how")
     run.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     run.add_argument("-j", "--jobs", type=int, default=1, help="parallel claims (processes)")
@@ -71,6 +88,56 @@ def _import_failure(exc: BaseException) -> str:
     return f"{where}: {type(exc).__name__}: {exc}"
 
 
+def _run_requested(args: argparse.Namespace) -> bool:
+    return args.all or args.quick or bool(args.only and not args.list)
+
+
+def _flag_problem(args: argparse.Namespace) -> str | None:
+    """The first contradictory combination of flags (one line), or None."""
+    regen = args.regenerate is not None
+    if args.all and args.quick:
+        return "--all and --quick are two run modes; give one"
+    if args.all and args.only:
+        return ("--all runs every claim, --only selects some: give --only alone (it runs in "
+                "mode 'all') or --only with --quick")
+    if args.check and regen:
+        return "--check validates only; it cannot be combined with --regenerate"
+    if args.list:
+        for flag, given in (("--all", args.all), ("--quick", args.quick), ("--check", args.check),
+                            ("--regenerate", regen), ("--report", args.report is not None)):
+            if given:
+                return f"--list only lists the claims; it cannot be combined with {flag}"
+    if regen and args.quick:
+        return ("--regenerate writes the frozen registries at full size; it cannot be combined "
+                "with --quick (regenerate first, then run --quick)")
+    if not _run_requested(args) and not args.list:
+        if args.report is not None:
+            return "--report needs a run (--all, --quick or --only)"
+        if args.json is not None and (args.check or regen):
+            return "--json needs a run (--all, --quick or --only) or --list"
+    return None
+
+
+def _validate_outputs(args: argparse.Namespace, registry_dir: Path) -> str | None:
+    """Why --json FILE / --report DIR cannot be written (one line), or None. Writes nothing.
+
+    Refuses paths in ``registry_dir`` or the repo's registries/ (see runner.output_problem)."""
+    from audits import runner
+    from theorems import store
+    protected = (Path(registry_dir), Path(store.DEFAULT_REGISTRY_DIR))
+    outputs = []
+    if args.json is not None and args.json != "-":
+        outputs.append(("--json", args.json, False))
+    if args.report is not None:
+        outputs.append(("--report", args.report, True))
+    for flag, path, is_dir in outputs:
+        problem = runner.output_problem(flag, path, is_dir=is_dir, protected=protected,
+                                        mkdir=args.mkdir)
+        if problem:
+            return problem
+    return None
+
+
 def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
     """Entry point. ``registry`` (a ClaimRegistry) and ``declared`` (DeclaredClaim list)
     are injectable for tests; by default theorems.CLAIMS and CLAIMS.md / the inventory."""
@@ -86,20 +153,28 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help -> 0, usage error -> 2
         return int(exc.code or 0)
+    problem = _flag_problem(args)
+    if problem:
+        _err(problem)
+        return 2
 
     try:
         from audits import runner
         from theorems.claims import Context, declared_claims
         from theorems import store
     except ImportError as exc:
-        _err(f"missing dependency: {_import_failure(exc)}")
+        _err(f"missing dependency: {_import_failure(exc)} (install the project's dependencies: "
+             f"pip install -e .)")
         return 2
     if registry is None:
         try:
             import theorems
             registry = theorems.load_claims()
         except Exception as exc:  # noqa: BLE001 - a theorem module that fails to import
-            _err(f"cannot import the theorem modules: {_import_failure(exc)}")
+            dep = isinstance(exc, ModuleNotFoundError) and \
+                (exc.name or "").split(".")[0] in runner.DEPENDENCIES
+            _err(runner.missing_dependency_line(exc.name, _import_failure(exc)) if dep else
+                 f"cannot import the theorem modules: {_import_failure(exc)}")
             return 2
     if declared is None:
         try:
@@ -113,7 +188,7 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
             _err(p)
         return 2
 
-    run_requested = args.all or args.quick or bool(args.only and not args.list)
+    run_requested = _run_requested(args)
     if not (args.list or args.check or args.regenerate is not None or run_requested):
         parser.print_usage(sys.stderr)
         _err("nothing to do: give --all, --quick, --only, --list, --check or --regenerate")
@@ -130,7 +205,15 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
             if args.json == "-":
                 sys.stdout.write(text)
             else:
-                Path(args.json).write_text(text, encoding="utf-8")
+                problem = _validate_outputs(args, args.registry_dir or store.DEFAULT_REGISTRY_DIR)
+                if problem:
+                    _err(problem)
+                    return 2
+                try:
+                    runner.write_text_atomic(Path(args.json), text)
+                except OSError as exc:
+                    _err(f"--json {args.json}: cannot write: {exc}")
+                    return 2
         else:
             print(runner.render_list(rows))
         return 0
@@ -162,6 +245,26 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
     ctx = Context(seed=args.seed, mode=mode, profile=profile, max_examples=args.max_examples,
                   quiet=args.quiet, **ctx_kw)
 
+    # everything that can refuse the run is checked before anything runs or is written
+    problem = _validate_outputs(args, ctx.registry_dir)
+    if problem:
+        _err(problem)
+        return 2
+    rows = None
+    if run_requested:
+        try:
+            rows = runner.plan(registry, declared, args.only or None)
+        except runner.PatternError as exc:
+            _err(str(exc))
+            return 2
+    needed = runner.RUN_DEPENDENCIES if (run_requested or args.regenerate is not None) else \
+        runner.CHECK_DEPENDENCIES
+    missing = runner.dependency_problems(needed)
+    if missing:
+        for line in missing:
+            _err(line)
+        return 2
+
     if args.check:
         rep = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
         for e in rep.errors:
@@ -190,11 +293,6 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
         if not run_requested:
             return 0
 
-    try:
-        rows = runner.plan(registry, declared, args.only or None)
-    except runner.PatternError as exc:
-        _err(str(exc))
-        return 2
     check = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
     for e in check.errors:
         _err(f"registry: {e}")
@@ -207,7 +305,8 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
     code = runner.exit_code(results, len(check.errors))
     for r in results:
         if r.harness_error:
-            _err(f"{r.id}: harness could not run it: {r.error}")
+            hint = runner.dependency_hint(r.error)
+            _err(f"{r.id}: harness could not run it: {hint or r.error}")
     meta = {"command": "python verify.py " + shlex.join(argv), "seed": ctx.seed,
             "mode": ctx.mode, "profile": profile, "jobs": args.jobs, "exit_code": code,
             "registry_check": {"errors": [str(e) for e in check.errors],
@@ -217,10 +316,19 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
             sys.stdout.write(json.dumps(runner.results_json(results, meta), indent=1,
                                         sort_keys=True, ensure_ascii=False) + "\n")
         else:
-            print(f"results: {runner.write_json(Path(args.json), results, meta)}", file=sys.stderr)
+            try:
+                print(f"results: {runner.write_json(Path(args.json), results, meta)}",
+                      file=sys.stderr)
+            except OSError as exc:
+                _err(f"--json {args.json}: cannot write: {exc}")
+                return 2
     if args.report:
-        page = runner.write_report(Path(args.report), results, meta, ctx=ctx, registry=registry,
-                                   declared=declared)
+        try:
+            page = runner.write_report(Path(args.report), results, meta, ctx=ctx,
+                                       registry=registry, declared=declared)
+        except OSError as exc:
+            _err(f"--report {args.report}: cannot write: {exc}")
+            return 2
         print(f"report: {page} (+ report.md, figures/, results.json)", file=sys.stderr)
     return code
 

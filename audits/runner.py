@@ -1,18 +1,25 @@
 """Orchestration behind ``verify.py``: select claims, run them (optionally in a process
 pool), render the table / JSON / Markdown report, and decide the exit code.
 
-Exit codes: 0 nothing FAILed (REFUTED, SKIP, TODO and paper-number disagreements do
-not fail); 1 something FAILed; 2 the harness could not run (bad registry, missing
-dependency, unknown claim pattern, claim declaration problem).
+Verdicts, in this order: PASS, FAIL, REFUTED, INCONCLUSIVE (the check ran but can
+neither certify nor refute here: a reason category and a reason), SKIP, TODO.
+
+Exit codes: 0 nothing FAILed (REFUTED, INCONCLUSIVE, SKIP, TODO and paper-number
+disagreements do not fail); 1 something FAILed; 2 the harness could not run (bad
+registry, missing dependency, unknown claim pattern, claim declaration problem,
+contradictory flags, an output path that cannot be written or lies in the registries).
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import importlib
 import json
 import multiprocessing
+import os
 import re
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,9 +30,13 @@ from theorems.claims import (Claim, ClaimRegistry, Context, DeclaredClaim, Resul
 
 __all__ = ["Row", "plan", "ordered_ids", "run_rows", "progress_line", "render_table",
            "summary_counts", "summary_lines", "exit_code", "results_json", "write_json",
-           "write_report", "list_rows", "render_list", "PatternError", "VERDICT_ORDER"]
+           "write_report", "list_rows", "render_list", "PatternError", "VERDICT_ORDER",
+           "verdict_note", "write_text_atomic", "output_problem", "DEPENDENCIES",
+           "RUN_DEPENDENCIES", "CHECK_DEPENDENCIES", "missing_dependency_line",
+           "dependency_problems", "dependency_hint"]
 
-VERDICT_ORDER = (Verdict.PASS, Verdict.FAIL, Verdict.REFUTED, Verdict.SKIP, Verdict.TODO)
+VERDICT_ORDER = (Verdict.PASS, Verdict.FAIL, Verdict.REFUTED, Verdict.INCONCLUSIVE, Verdict.SKIP,
+                 Verdict.TODO)
 
 
 class PatternError(ValueError):
@@ -66,11 +77,16 @@ def plan(registry: ClaimRegistry, declared: Sequence[DeclaredClaim],
          patterns: Sequence[str] | None = None) -> list[Row]:
     """Rows (declared ∪ registered) selected by ``patterns`` (all when None).
 
-    Raises PatternError naming every pattern that matches nothing."""
+    Each pattern may hold several, comma-separated (``'T1,T3.lem.*'``). Raises
+    PatternError naming every one that matches nothing, also beside one that matches;
+    an option with no pattern at all (``--only ''``) matches nothing."""
     decl = {d.id: d for d in declared}
     ids = ordered_ids([d.id for d in declared], registry.ids())
     if patterns:
-        missing = [p for p in patterns if not select_ids(ids, [p])]
+        missing = []
+        for opt in patterns:
+            pieces = [p.strip() for p in str(opt).split(",") if p.strip()]
+            missing += [p for p in pieces if not select_ids(ids, [p])] if pieces else [str(opt)]
         if missing:
             raise PatternError(f"--only {', '.join(repr(p) for p in missing)}: matches no "
                                f"claim ID (see `python verify.py --list`)")
@@ -93,11 +109,27 @@ def _fmt_seconds(s: float) -> str:
     return f"{s:.1f}s" if s < 100 else f"{s:.0f}s"
 
 
+def verdict_note(r: Result) -> str | None:
+    """What stands in for the measured value: the SKIP reason, or the INCONCLUSIVE
+    reason category and reason (``premise: gap 0.1 below ...``); None otherwise."""
+    e = r.evidence
+    if e is None:
+        return None
+    if r.verdict is Verdict.SKIP:
+        return f"skip: {e.skip_reason}"
+    if r.verdict is Verdict.INCONCLUSIVE and e.inconclusive is not None:
+        inc = e.inconclusive
+        return f"{inc.get('category', '?')}: {inc.get('reason', '')}".rstrip()
+    return None
+
+
 def progress_line(i: int, n: int, r: Result) -> str:
     w = len(str(n))
     tried = ""
     if r.evidence is not None:
         tried = r.evidence.skip_reason if r.verdict is Verdict.SKIP else r.evidence.tried
+        if r.verdict is Verdict.INCONCLUSIVE:
+            tried = f"{tried}  ({verdict_note(r)})"
     if r.error:
         tried = f"{tried}  [{r.error}]" if tried else f"[{r.error}]"
     return f"[{i:>{w}}/{n}] {r.id} {r.verdict.value} {_fmt_seconds(r.seconds)}  {tried}".rstrip()
@@ -167,8 +199,9 @@ def render_table(results: Sequence[Result]) -> str:
     for r in results:
         secs = "" if r.verdict is Verdict.TODO else f"{r.seconds:.1f}"
         measured = r.evidence.measured if r.evidence is not None else None
-        if r.verdict is Verdict.SKIP and r.evidence is not None:
-            measured = f"skip: {r.evidence.skip_reason}"
+        note = verdict_note(r)
+        if note is not None:
+            measured = note
         elif r.error and measured is None:
             measured = r.error
         rows.append((r.id, r.kind, r.verdict.value, _compact(measured, 40),
@@ -198,6 +231,8 @@ def summary_lines(results: Sequence[Result]) -> list[str]:
 
 
 def exit_code(results: Sequence[Result], harness_problems: int = 0) -> int:
+    """2 on a harness problem, else 1 if anything FAILed, else 0 (INCONCLUSIVE, REFUTED,
+    SKIP and TODO do not fail the run)."""
     if harness_problems or any(r.harness_error for r in results):
         return 2
     return 1 if any(r.verdict is Verdict.FAIL for r in results) else 0
@@ -213,11 +248,142 @@ def _dump(doc: Any) -> str:
     return json.dumps(doc, indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def write_json(path: Path, results: Sequence[Result], meta: dict) -> Path:
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same directory and
+    ``os.replace``: a failed write leaves the previous file (or none), never a partial one.
+    A path that exists and is not a regular file (``/dev/stdout``, a FIFO) is written in
+    place. Creates missing parent directories (validate with :func:`output_problem`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(_dump(results_json(results, meta)), encoding="utf-8")
+    if path.exists() and not path.is_file():
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        return path
+    if path.exists():
+        mode = path.stat().st_mode & 0o7777
+    else:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
     return path
+
+
+def write_json(path: Path, results: Sequence[Result], meta: dict) -> Path:
+    return write_text_atomic(Path(path), _dump(results_json(results, meta)))
+
+
+# --------------------------------------------------------------------------- output paths
+
+
+def _within(path: Path, root: Path) -> bool:
+    return path == root or root in path.parents
+
+
+def output_problem(flag: str, path: Path | str, *, is_dir: bool, protected: Iterable[Path] = (),
+                   mkdir: bool = False, cwd: Path | None = None) -> str | None:
+    """Why ``path`` cannot take an output of verify (None when it can). Writes nothing.
+
+    ``is_dir``: the output is a directory (``--report DIR``), else a file (``--json FILE``).
+    Refused: a path inside (or equal to) a ``protected`` directory (the registries; paths
+    are compared resolved, so symlinks and ``..`` do not get around it); a file output
+    that names a directory, or a directory output that is an existing non-directory;
+    an ancestor that is not a directory; a place that is not writable (probed with a
+    temporary file, which also works as root). Outside ``cwd`` (default: the working
+    directory) only the directory that holds the output may be created (``--report DIR``
+    itself, the directory of ``--json FILE``); deeper missing parents need ``mkdir``.
+    """
+    raw = str(path)
+    target = Path(os.path.abspath(os.fspath(path))).resolve()
+    for reg in protected:
+        reg = Path(reg).resolve()
+        if _within(target, reg):
+            return (f"{flag} {raw}: is inside the registry directory {reg}; registries are "
+                    f"written only by --regenerate (write the output elsewhere)")
+    if is_dir:
+        if target.exists() and not target.is_dir():
+            return f"{flag} {raw}: exists and is not a directory ({flag} takes a directory)"
+        home = target
+    else:
+        if raw.endswith(("/", os.sep)) or target.is_dir():
+            return f"{flag} {raw}: is a directory ({flag} takes a file name)"
+        if target.exists() and not os.access(target, os.W_OK):
+            return f"{flag} {raw}: is not writable"
+        home = target.parent
+    anc = home
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        return f"{flag} {raw}: {anc} is not a directory"
+    here = Path(os.getcwd() if cwd is None else cwd).resolve()
+    if anc not in (home, home.parent) and not mkdir and not _within(home, here):
+        return (f"{flag} {raw}: parent directory {home.parent} does not exist (create it, or "
+                f"pass --mkdir; missing parents are created unasked only inside the working "
+                f"directory)")
+    if not (target.exists() and not target.is_file()):  # a device (/dev/null) is written in place
+        try:
+            with tempfile.NamedTemporaryFile(dir=anc, prefix=".verify-probe-"):
+                pass
+        except OSError as exc:
+            return f"{flag} {raw}: {anc} is not writable ({exc.strerror or exc})"
+    return None
+
+
+# --------------------------------------------------------------------------- dependencies
+
+#: import name -> pip requirement of the project's declared dependencies (pyproject.toml)
+DEPENDENCIES = {"numpy": "numpy", "scipy": "scipy", "networkx": "networkx", "gudhi": "gudhi",
+                "jsonschema": "jsonschema", "hypothesis": "hypothesis", "pandas": "pandas",
+                "kneed": "kneed", "ot": "POT", "torch": "torch==2.13.0", "mujoco": "mujoco",
+                "gymnasium_robotics": "gymnasium-robotics", "matplotlib": "matplotlib"}
+#: imported lazily (inside checks, hypothesis properties, the registry check), so that a
+#: missing one would surface as a FAIL (a crashed hypothesis example) or a traceback:
+#: verify imports them before it runs (RUN_) or checks (CHECK_) anything
+RUN_DEPENDENCIES = ("gudhi", "ot", "jsonschema")
+CHECK_DEPENDENCIES = ("jsonschema",)
+
+
+def missing_dependency_line(module: str, reason: str) -> str:
+    """One line naming the package (and its import name when different) and the pip command."""
+    top = module.split(".")[0]
+    req = DEPENDENCIES.get(top, top)
+    dist = re.split(r"[=<>!~\[ ]", req, maxsplit=1)[0]
+    name = dist if dist.lower() == top.lower() else f"{dist} (import name '{top}')"
+    return (f"missing dependency: {name} cannot be imported ({reason}); install it with "
+            f"`pip install {req}` (or `pip install -e .` for every dependency)")
+
+
+def dependency_problems(modules: Iterable[str] = RUN_DEPENDENCIES) -> list[str]:
+    """A :func:`missing_dependency_line` for every module of ``modules`` that does not import."""
+    out = []
+    for m in modules:
+        try:
+            importlib.import_module(m)
+        except Exception as exc:  # noqa: BLE001 - ImportError, or a broken extension module
+            out.append(missing_dependency_line(m, f"{type(exc).__name__}: {exc}"))
+    return out
+
+
+_NO_MODULE = re.compile(r"No module named '([^']+)'|import of (\S+) halted")
+
+
+def dependency_hint(error: str | None) -> str | None:
+    """The :func:`missing_dependency_line` for an error text such as ``ModuleNotFoundError:
+    No module named 'kneed'`` when the module is a declared dependency; else None."""
+    m = _NO_MODULE.search(error or "")
+    if m is None:
+        return None
+    top = (m.group(1) or m.group(2)).split(".")[0]
+    return missing_dependency_line(top, error) if top in DEPENDENCIES else None
 
 
 def write_report(directory: Path, results: Sequence[Result], meta: dict, *, ctx: Context | None = None,

@@ -462,7 +462,8 @@ def test_write_read_roundtrip_and_manifest(regdir):
     reg = store.read_registry("toy", registry_dir=regdir)
     assert reg.values == _toy_values() and reg.tolerances["shares[*]"]["atol"] == 1e-3
     manifest = (regdir / store.MANIFEST_NAME).read_text()
-    assert manifest == f"{store.file_sha256(path)}  toy.json\n"
+    assert manifest == "".join(f"{store.file_sha256(regdir / rel)}  {rel}\n" for rel in
+                               ("schemas/_envelope.schema.json", "schemas/toy.schema.json", "toy.json"))
     if shutil.which("sha256sum"):
         ok = subprocess.run(["sha256sum", "-c", store.MANIFEST_NAME], cwd=regdir,
                             capture_output=True, text=True)
@@ -672,7 +673,7 @@ def test_cli_run_exit_codes_table_and_summary(capsys, ctx):
     base = ["--registry-dir", str(ctx.registry_dir), "--cache-dir", str(ctx.cache_dir)]
     code, out, err = _main(capsys, ["--all", *base], reg)
     assert code == 1                                        # Z.toy.fail and Z.toy.raises
-    assert "PASS 3  FAIL 2  REFUTED 1  SKIP 2  TODO 1" in out
+    assert "PASS 3  FAIL 2  REFUTED 1  INCONCLUSIVE 0  SKIP 2  TODO 1" in out
     assert "paper numbers: agrees 1, differs 1" in out
     assert "Z.toy.todo" in out and "TODO" in out
     assert "[1/8] Z.toy.pass PASS" in err and "20 hypothesis examples" in err
@@ -680,7 +681,7 @@ def test_cli_run_exit_codes_table_and_summary(capsys, ctx):
     # only non-failing claims: REFUTED, SKIP, TODO and 'differs' do not fail
     code, out, err = _main(capsys, ["--quick", *base, *sum((["--only", i] for i in PASSING_IDS), []),
                                     "--only", "Z.toy.todo"], reg)
-    assert code == 0 and "PASS 3  FAIL 0  REFUTED 1  SKIP 1  TODO 1" in out
+    assert code == 0 and "PASS 3  FAIL 0  REFUTED 1  INCONCLUSIVE 0  SKIP 1  TODO 1" in out
     assert "differs" in out and "agrees" in out
     code, out, err = _main(capsys, ["--only", "Z.toy.fail", *base], reg)
     assert code == 1 and "FAIL 1" in out and "Z.toy.pass" not in out
@@ -690,7 +691,7 @@ def test_cli_all_with_no_claims_is_all_todo(capsys, ctx):
     declared = [DeclaredClaim("T1.a.b", "P"), DeclaredClaim("T2.c.d", "E")]
     code, out, err = _main(capsys, ["--all", "--registry-dir", str(ctx.registry_dir)],
                            ClaimRegistry(), declared)
-    assert code == 0 and "PASS 0  FAIL 0  REFUTED 0  SKIP 0  TODO 2" in out
+    assert code == 0 and "PASS 0  FAIL 0  REFUTED 0  INCONCLUSIVE 0  SKIP 0  TODO 2" in out
 
 
 def test_cli_list_only_and_unknown_pattern(capsys, ctx):
@@ -731,7 +732,7 @@ def test_cli_json_and_report(capsys, ctx, tmp_path):
     assert by_id["Z.toy.todo"]["verdict"] == "TODO"
     md = (rdir / "report.md").read_text()
     assert "| `Z.toy.pass` |" in md and "## Details" in md and "toy crash" in md
-    assert "PASS | FAIL | REFUTED | SKIP | TODO" in md
+    assert "PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP | TODO" in md
     assert json.loads((rdir / "results.json").read_text())["summary"] == doc["summary"]
 
 

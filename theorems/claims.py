@@ -19,6 +19,7 @@ Verdict derivation (:func:`derive_verdict`), in this order::
 
     evidence.skip_reason is not None   -> SKIP
     evidence.refuted                   -> REFUTED   (needs a pinned counterexample)
+    evidence.inconclusive is not None  -> INCONCLUSIVE (a reason category + a reason)
     evidence.passed                    -> PASS
     otherwise                          -> FAIL
     the check raised                   -> FAIL      (traceback summary in details)
@@ -55,7 +56,7 @@ __all__ = [
     "ClaimDeclarationError", "SkipClaim", "REGISTRY", "claim", "run_claim",
     "derive_verdict", "DeclaredClaim", "declared_claims", "declared_claim_ids",
     "parse_claims_md", "resolve_code_path", "within", "printed_tolerance",
-    "to_jsonable", "KINDS",
+    "to_jsonable", "KINDS", "INCONCLUSIVE_CATEGORIES",
 ]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -94,6 +95,11 @@ class Evidence:
     explanation:    prose, in the paper's terms
     details:        anything else (JSON-able), e.g. per-seed numbers
     skip_reason:    set -> verdict SKIP
+    inconclusive:   set -> verdict INCONCLUSIVE: ``{"category": one of
+                    INCONCLUSIVE_CATEGORIES, "reason": prose}``; the check ran, but
+                    what it found neither certifies nor refutes the statement here
+    control:        for an empirical check, the same check on input where the
+                    statement should fail: ``{"what", "result", "discriminates"}``
     """
 
     passed: bool
@@ -107,6 +113,8 @@ class Evidence:
     explanation: str = ""
     details: dict = field(default_factory=dict)
     skip_reason: str | None = None
+    inconclusive: Mapping[str, str] | None = None
+    control: Mapping[str, Any] | None = None
 
     @classmethod
     def skip(cls, reason: str, **kw: Any) -> "Evidence":
@@ -114,10 +122,20 @@ class Evidence:
         return cls(passed=False, measured=None, tried="not run", skip_reason=reason, **kw)
 
 
+#: why a check that ran gives neither PASS nor REFUTED (DESIGN.md, "Verdicts")
+INCONCLUSIVE_CATEGORIES = {
+    "premise": "premise not met at our operating point",
+    "vacuous": "the stated bound is vacuous at our sizes",
+    "not_significant": "not significant",
+    "cannot_discriminate": "the check cannot discriminate here",
+}
+
+
 class Verdict(str, enum.Enum):
     PASS = "PASS"
     FAIL = "FAIL"
     REFUTED = "REFUTED"
+    INCONCLUSIVE = "INCONCLUSIVE"
     SKIP = "SKIP"
     TODO = "TODO"
 
@@ -126,11 +144,14 @@ class Verdict(str, enum.Enum):
 
 
 def derive_verdict(ev: Evidence) -> Verdict:
-    """SKIP if skip_reason; REFUTED if refuted; PASS if passed; else FAIL."""
+    """SKIP if skip_reason; REFUTED if refuted; INCONCLUSIVE if inconclusive; PASS if
+    passed; else FAIL."""
     if ev.skip_reason is not None:
         return Verdict.SKIP
     if ev.refuted:
         return Verdict.REFUTED
+    if ev.inconclusive is not None:
+        return Verdict.INCONCLUSIVE
     if ev.passed:
         return Verdict.PASS
     return Verdict.FAIL
@@ -152,6 +173,20 @@ def _evidence_problems(ev: Evidence) -> list[str]:
         problems.append("Evidence.tried must say how much was tried")
     if not isinstance(ev.details, dict):
         problems.append("Evidence.details must be a dict")
+    if ev.inconclusive is not None:
+        inc = ev.inconclusive
+        if not isinstance(inc, Mapping) or inc.get("category") not in INCONCLUSIVE_CATEGORIES \
+                or not inc.get("reason"):
+            problems.append(f"Evidence.inconclusive must be {{'category': one of "
+                            f"{sorted(INCONCLUSIVE_CATEGORIES)}, 'reason': str}}, got {inc!r}")
+        if ev.refuted:
+            problems.append("Evidence.inconclusive and refuted=True contradict each other")
+    if ev.control is not None:
+        ctl = ev.control
+        if not isinstance(ctl, Mapping) or not {"what", "result", "discriminates"} <= set(ctl) \
+                or not isinstance(ctl.get("discriminates"), (bool, np.bool_)):
+            problems.append("Evidence.control must be {'what': str, 'result': ..., "
+                            "'discriminates': bool}")
     return problems
 
 
@@ -473,6 +508,8 @@ class Result:
             "agrees": self.agrees, "refuted": bool(e.refuted) if e else False,
             "counterexample": e.counterexample if e else None,
             "explanation": e.explanation if e else "", "skip_reason": e.skip_reason if e else None,
+            "inconclusive": dict(e.inconclusive) if e and e.inconclusive else None,
+            "control": dict(e.control) if e and e.control else None,
             "details": e.details if e else {}, "seconds": round(self.seconds, 3),
             "error": self.error, "harness_error": self.harness_error,
         })
