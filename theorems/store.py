@@ -7,23 +7,74 @@ Layout (``registry_dir`` defaults to ``<repo>/registries``)::
       schemas/_envelope.schema.json   common envelope (JSON Schema 2020-12)
       schemas/<name>.schema.json  full-document schema of registry <name> (hand-written)
       data/...                    optional committed data files (hashed in the manifest)
-      MANIFEST.sha256             "<sha256>  <path relative to registries/>", sorted
+      MANIFEST.sha256             "<sha256>  <path relative to registries/>", sorted, for
+                                  every registry, data file and schema (schemas/*.json)
                                   (``cd registries && sha256sum -c MANIFEST.sha256`` works)
+      .MANIFEST.lock              flock'ed around every write (gitignored)
+      .pending/<name>.json        write journal, present only while a write is in flight
+                                  or after one was killed (gitignored)
 
 Envelope::
 
     {"name": <stem>, "schema_version": int,
      "provenance": {"git_commit", "git_dirty", "python", "platform",
-                    "packages": {dist: version}, "config", "seeds", "data_sha256"},
+                    "packages": {dist: version}, "config", "seeds", "data_sha256",
+                    "numerics": {...},                  # topogates.numerics.numerics_info()
+                    "code_sha256": {"topogates/carrier.py": sha256, ...}},  # writer's code
      "values": {...},
      "tolerances": {"<path in values>": {"atol": a, "rtol": r}, ...}}
+
+``numerics`` and ``code_sha256`` are optional in the envelope schema (registries frozen
+before they existed still validate; ``check_all`` warns that they predate code hashing).
 
 Serialisation is canonical (sorted keys, indent=1, ASCII, floats by repr, no NaN,
 trailing newline) and carries no timestamp: two regenerations at the same commit
 and config give identical bytes. Writes are atomic (temp file in the same directory
 + ``os.replace``) and validate before touching anything. The manifest keeps the
 recorded hash of every *other* file as it was (a hand edit of another registry is
-never blessed by an unrelated regeneration).
+never blessed by an unrelated regeneration; the one exception is the completion of an
+interrupted write, below).
+
+Provenance of the code (``provenance.code_sha256``, :func:`writer_code_sha256`): sha256 of
+the raw bytes (no newline normalisation: a CRLF checkout hashes differently and so reads
+as stale, which errs on the safe side) of the writer function's module and of every module
+of the project packages (:data:`CODE_PACKAGES`: ``topogates``, ``theorems``) it imports,
+transitively. Imports are found statically (``ast``): every ``import`` / ``from ... import``
+statement anywhere in a module, including inside functions and ``if TYPE_CHECKING:``
+blocks; relative imports are resolved; ``from pkg import name`` counts ``pkg/name.py`` when
+that is a submodule, else ``pkg/__init__.py``. A package ``__init__.py`` counts only when it
+is imported by name (``import topogates``, ``from topogates import build_carrier``), not as
+the side effect of importing one of its submodules (``from topogates.persistence import
+kneedle_elbow``): ``topogates/__init__.py`` only re-exports (and pins the numerics, which
+``provenance.numerics`` records). Dynamic imports (``importlib.import_module``) are not
+seen. Excluded (:data:`CODE_EXCLUDED`; neither hashed nor followed) are the harness modules
+that compute no registry value: ``theorems/__init__.py`` (lazy claim loading),
+``theorems/claims.py`` (claim registry, Context, verdicts), ``theorems/store.py`` (this
+file) and ``theorems/rederive.py`` (the claims' frozen-vs-recomputed comparison helpers:
+imported by most theorem modules, called only from claims, never by a writer; counting it
+would mark every registry stale on an edit of a diff message). Nothing else is excluded:
+``theorems/properties.py`` runs the counterexample searches whose results registries pin
+(t3_elbow), ``theorems/oracles.py`` and ``theorems/strategies.py`` compute or generate
+inputs, ``topogates/numerics.py`` decides the kernels. Caveat: ``theorems/claims.py`` holds
+``Context``'s seed derivation, which writers use; an edit there is not reported as
+staleness. ``check_all`` warns (never errs) about a registry whose writer's closure changed
+since it was frozen, or that has no ``code_sha256`` (:func:`stale_registries`).
+
+Schemas are hashed in the manifest too: a write refreshes the entries of the two schemas
+it validated against, ``check_all`` (and ``read_registry``) err on a schema edited since,
+and a manifest without any ``schemas/`` entry (written before schema hashing) is a warning.
+
+Concurrent and interrupted writes. Every write (registry or data file) takes an exclusive
+``fcntl.flock`` on ``registries/.MANIFEST.lock`` for its whole read-modify-write of the
+manifest, so two regenerations of different registries never lose each other's entry.
+Under the lock a write (1) removes stray ``.*.tmp`` files of killed atomic writes, (2)
+records a journal ``.pending/<name>.json`` with the sha256 of every file it is about to
+write or bless, (3) writes the file(s), (4) rewrites the manifest, (5) removes the journal.
+A process killed between (3) and (4) leaves a journal whose hash matches the new file:
+``check_all`` / ``read_registry`` explain the state ("interrupted regeneration of X ...")
+and the next write of any registry completes it (blesses exactly the journaled bytes, and
+only while the file still has them). Readers (``check_all``, ``read_registry``) take the
+lock shared, so they never see a write half done.
 
 Tolerance keys are paths inside ``values`` ("descent.median", "shares[2]") or patterns
 over such paths: ``[*]`` any list index, ``*`` one key ("per_seed.*.median"), ``**``
@@ -32,6 +83,8 @@ matching pattern wins, and a value with no tolerance must match exactly.
 """
 from __future__ import annotations
 
+import ast
+import contextlib
 import dataclasses
 import hashlib
 import importlib.metadata
@@ -50,6 +103,11 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
+try:  # POSIX; elsewhere writes are not locked against each other
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None  # type: ignore[assignment]
+
 from theorems.claims import REGISTRY, REPO_ROOT, ClaimDeclarationError, ClaimRegistry
 
 __all__ = [
@@ -60,7 +118,9 @@ __all__ = [
     "make_provenance", "write_registry", "read_registry", "write_data_file",
     "read_manifest", "validate_document", "compare", "check_all",
     "registry_writer", "regenerate", "recompute", "check_against_registry", "cached_arrays",
-    "schema_template",
+    "schema_template", "recompute_and_compare", "writer_code_sha256", "module_dependencies",
+    "stale_registries", "StaleRegistry", "numerics_provenance",
+    "LOCK_NAME", "PENDING_DIR", "CODE_ROOT", "CODE_PACKAGES", "CODE_EXCLUDED",
 ]
 
 DEFAULT_REGISTRY_DIR = REPO_ROOT / "registries"
@@ -69,6 +129,13 @@ ENVELOPE_SCHEMA_NAME = "_envelope.schema.json"
 PROVENANCE_PACKAGES = ("numpy", "scipy", "networkx", "gudhi", "POT", "kneed", "pandas",
                        "torch", "mujoco", "gymnasium-robotics", "jsonschema", "hypothesis",
                        "topogates")
+LOCK_NAME = ".MANIFEST.lock"
+PENDING_DIR = ".pending"
+#: code hashing (see the module docstring): file paths are relative to CODE_ROOT
+CODE_ROOT = REPO_ROOT
+CODE_PACKAGES: tuple[str, ...] = ("topogates", "theorems")
+CODE_EXCLUDED: tuple[str, ...] = ("theorems/__init__.py", "theorems/claims.py", "theorems/store.py",
+                                   "theorems/rederive.py")
 
 
 def _display(path: Path) -> str:
@@ -204,22 +271,145 @@ def _package_versions(names: Iterable[str] = PROVENANCE_PACKAGES) -> dict[str, s
     return out
 
 
+#: fields of numerics_info() left out of provenance: they describe what earlier code of
+#: the same process did (a training function switches deterministic algorithms on), not
+#: the machine, so they would make a registry's bytes depend on the order of regeneration
+_NUMERICS_PROCESS_STATE = ("deterministic",)
+
+
+def numerics_provenance() -> dict:
+    """``topogates.numerics.numerics_info()`` (mode, pinned environment, CPU capability,
+    torch and numpy BLAS, thread count, machine) minus process-history fields. Same
+    machine and environment -> same dict; another CPU family or BLAS -> another dict."""
+    from topogates.numerics import numerics_info
+    info = dict(numerics_info())
+    for k in _NUMERICS_PROCESS_STATE:
+        info.pop(k, None)
+    return info
+
+
+_AUTO_PROVENANCE = ("git_commit", "git_dirty", "python", "platform", "packages", "numerics")
+
+
 def make_provenance(config: Mapping[str, Any] | None = None, seeds: Any = (),
-                    data_sha256: Any = None, **extra: Any) -> dict:
+                    data_sha256: Any = None, *, code_sha256: Mapping[str, str] | None = None,
+                    **extra: Any) -> dict:
     """Provenance block: git commit/dirty (registries/ and .cache/ excluded from the
     dirty check, since regeneration writes there), Python, platform, package versions,
-    plus the experiment's config, seeds and data hash. No timestamp."""
+    the numerics in force (:func:`numerics_provenance`), plus the experiment's config,
+    seeds and data hash, and (from ``regenerate``) the writer's ``code_sha256``
+    (:func:`writer_code_sha256`). No timestamp."""
     commit, dirty = _git_state()
-    return {
+    out = {
         "git_commit": commit, "git_dirty": dirty,
         "python": f"{platform.python_implementation()} {platform.python_version()}",
         "platform": platform.platform(),
         "packages": _package_versions(),
+        "numerics": numerics_provenance(),
         "config": dict(config or {}),
         "seeds": list(seeds) if not isinstance(seeds, Mapping) else dict(seeds),
         "data_sha256": data_sha256,
         **extra,
     }
+    if code_sha256 is not None:
+        out["code_sha256"] = dict(code_sha256)
+    return out
+
+
+# --------------------------------------------------------------------------- code hashes
+
+
+def _rel_key(path: Path, root: Path) -> str:
+    try:
+        return path.resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def _project_module_file(modname: str, root: Path, packages: Iterable[str]) -> Path | None:
+    """File of project module ``modname`` (``a.b`` -> root/a/b.py or root/a/b/__init__.py)."""
+    parts = modname.split(".")
+    if not modname or parts[0] not in tuple(packages) or not all(parts):
+        return None
+    base = Path(root).joinpath(*parts)
+    for cand in (base.parent / f"{parts[-1]}.py", base / "__init__.py"):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _imported_modules(path: Path, modname: str, root: Path, packages: tuple[str, ...]) -> set[str]:
+    """Project modules named by the import statements of ``path`` (module ``modname``)."""
+    try:
+        tree = ast.parse(Path(path).read_bytes(), filename=str(path))
+    except (SyntaxError, ValueError):
+        return set()  # still hashed; a module that does not parse has no imports to follow
+    is_pkg = Path(path).name == "__init__.py"
+    here = modname.split(".") if is_pkg else modname.split(".")[:-1]
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                if node.level - 1 > len(here):
+                    continue
+                pkg = here[: len(here) - (node.level - 1)]
+                base = ".".join(pkg + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            for a in node.names:
+                sub = f"{base}.{a.name}" if base else a.name
+                if a.name != "*" and _project_module_file(sub, root, packages) is not None:
+                    out.add(sub)
+                elif base:
+                    out.add(base)
+    return {m for m in out if _project_module_file(m, root, packages) is not None}
+
+
+def module_dependencies(modname: str, *, path: Path | str | None = None) -> list[Path]:
+    """Files of ``modname`` and of the project modules it imports, transitively (see the
+    module docstring for the rules and :data:`CODE_EXCLUDED`). ``path`` locates a module
+    outside the project packages (a test's writer)."""
+    root, packages = Path(CODE_ROOT), tuple(CODE_PACKAGES)
+    excluded = set(CODE_EXCLUDED)
+    start = Path(path) if path is not None else _project_module_file(modname, root, packages)
+    if start is None:
+        mod = sys.modules.get(modname)
+        f = getattr(mod, "__file__", None)
+        start = Path(f) if f and str(f).endswith(".py") else None
+    if start is None or not start.is_file():
+        return []
+    seen: dict[Path, None] = {}
+    todo = [(modname, start)]
+    while todo:
+        name, file = todo.pop()
+        if file in seen or _rel_key(file, root) in excluded:
+            continue
+        seen[file] = None
+        for dep in sorted(_imported_modules(file, name, root, packages)):
+            f = _project_module_file(dep, root, packages)
+            if f is not None and f not in seen:
+                todo.append((dep, f))
+    return sorted(seen, key=lambda p: _rel_key(p, root))
+
+
+def writer_code_sha256(func: Callable) -> dict[str, str]:
+    """``{"topogates/carrier.py": sha256 of its raw bytes, ...}`` for a registry writer:
+    its module plus the project modules it imports, transitively (module docstring)."""
+    modname = getattr(func, "__module__", None) or ""
+    path = None
+    if _project_module_file(modname, Path(CODE_ROOT), CODE_PACKAGES) is None:
+        try:
+            import inspect
+            src = inspect.getsourcefile(func)
+            path = Path(src) if src else None
+        except TypeError:
+            path = None
+        if path is None:
+            return {}
+    root = Path(CODE_ROOT)
+    return {_rel_key(f, root): file_sha256(f) for f in module_dependencies(modname, path=path)}
 
 
 # --------------------------------------------------------------------------- schemas
@@ -345,14 +535,145 @@ def read_manifest(registry_dir: Path | None = None) -> dict[str, str]:
 
 
 def _covered_files(registry_dir: Path) -> list[str]:
-    """Files the manifest must cover: top-level *.json registries and data/**."""
+    """Files the manifest covers: top-level *.json registries, schemas/*.json and data/**.
+    Dot files and dot directories (``.*.tmp`` of atomic writes, the lock, ``.pending/``)
+    are never covered."""
     registry_dir = Path(registry_dir)
-    rels = [p.name for p in registry_dir.glob("*.json") if p.is_file()]
+    rels = [p.name for p in registry_dir.glob("*.json") if p.is_file() and not p.name.startswith(".")]
+    sdir = _schemas_dir(registry_dir)
+    if sdir.is_dir():
+        rels += [f"schemas/{p.name}" for p in sdir.glob("*.json")
+                 if p.is_file() and not p.name.startswith(".")]
     data = registry_dir / "data"
     if data.is_dir():
         rels += [p.relative_to(registry_dir).as_posix() for p in data.rglob("*")
-                 if p.is_file() and not p.name.startswith(".")]
+                 if p.is_file() and not any(part.startswith(".")
+                                            for part in p.relative_to(data).parts)]
     return sorted(rels)
+
+
+def _is_schema_rel(rel: str) -> bool:
+    return rel.startswith("schemas/")
+
+
+@contextlib.contextmanager
+def _manifest_lock(registry_dir: Path, *, shared: bool = False):
+    """flock on ``registries/.MANIFEST.lock`` (released when the process dies): exclusive
+    for a write; ``shared`` for a reader (check_all, read_registry), so that it never sees
+    a write half done. A reader never creates the lock file: no lock file, no writer."""
+    registry_dir = Path(registry_dir)
+    lock = registry_dir / LOCK_NAME
+    if shared:
+        try:
+            fd = os.open(lock, os.O_RDONLY)
+        except OSError:
+            yield
+            return
+    else:
+        registry_dir.mkdir(parents=True, exist_ok=True)
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _stray_tmp_files(registry_dir: Path) -> list[Path]:
+    """``.*.tmp`` left by atomic writes that were killed (only call under the lock: then no
+    write is in flight)."""
+    registry_dir = Path(registry_dir)
+    dirs = [registry_dir, _schemas_dir(registry_dir), registry_dir / PENDING_DIR]
+    data = registry_dir / "data"
+    if data.is_dir():
+        dirs += [data] + [d for d in data.rglob("*") if d.is_dir()]
+    return sorted(p for d in dirs if d.is_dir() for p in d.glob(".*.tmp") if p.is_file())
+
+
+def _journal_path(registry_dir: Path, label: str) -> Path:
+    safe = label if re.match(r"^[a-z0-9][a-z0-9_\-]*$", label) else \
+        "data-" + bytes_sha256(label.encode())[:16]
+    return Path(registry_dir) / PENDING_DIR / f"{safe}.json"
+
+
+def _read_journals(registry_dir: Path) -> list[tuple[Path, dict | None]]:
+    """[(journal path, {"name", "kind", "target", "files": {rel: sha256}} or None if unreadable)]."""
+    pdir = Path(registry_dir) / PENDING_DIR
+    out: list[tuple[Path, dict | None]] = []
+    for p in sorted(pdir.glob("*.json")) if pdir.is_dir() else []:
+        if p.name.startswith("."):
+            continue
+        try:
+            doc = json.loads(p.read_text(encoding="utf-8"))
+            ok = isinstance(doc, dict) and isinstance(doc.get("files"), dict) and \
+                isinstance(doc.get("target"), str) and isinstance(doc.get("name"), str)
+        except (OSError, ValueError):
+            doc, ok = None, False
+        out.append((p, doc if ok else None))
+    return out
+
+
+def _file_matches(registry_dir: Path, rel: str, digest: str) -> bool:
+    f = Path(registry_dir) / rel
+    return f.is_file() and file_sha256(f) == digest
+
+
+def _interrupted(registry_dir: Path, manifest: Mapping[str, str] | None) -> dict[str, dict]:
+    """{target rel: journal} for writes that wrote their target but not the manifest."""
+    out = {}
+    for _, j in _read_journals(registry_dir):
+        if j is None:
+            continue
+        digest = j["files"].get(j["target"])
+        if digest and _file_matches(registry_dir, j["target"], digest) and \
+                (manifest or {}).get(j["target"]) != digest:
+            out[j["target"]] = j
+    return out
+
+
+def _interrupted_message(j: Mapping[str, Any]) -> str:
+    if j.get("kind") == "registry":
+        return (f"interrupted regeneration of {j['name']}: the registry was written but the "
+                f"manifest was not updated; run python verify.py --regenerate {j['name']}")
+    return (f"interrupted write of {j['target']}: the file was written but the manifest was "
+            f"not updated; the next registry write completes it")
+
+
+def _commit(registry_dir: Path, label: str, kind: str, target: str,
+            files: Mapping[str, bytes], bless: Mapping[str, str]) -> None:
+    """Under the manifest lock: clean stray temp files, journal, write ``files``
+    ({rel: bytes}), update the manifest with their hashes and ``bless`` ({rel: sha256}
+    of files not rewritten, e.g. the schemas validated against), complete interrupted
+    writes, drop the journals. A corrupt manifest aborts before anything is written."""
+    registry_dir = Path(registry_dir)
+    hashes = {rel: bytes_sha256(data) for rel, data in files.items()}
+    with _manifest_lock(registry_dir):
+        read_manifest(registry_dir)  # a corrupt manifest aborts before anything is written
+        for p in _stray_tmp_files(registry_dir):
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+        updates: dict[str, str] = {}
+        done = []
+        for jpath, j in _read_journals(registry_dir):
+            done.append(jpath)
+            if j is not None:  # complete an interrupted write: bless exactly its bytes
+                updates.update({rel: h for rel, h in j["files"].items()
+                                if isinstance(rel, str) and isinstance(h, str)
+                                and _file_matches(registry_dir, rel, h)})
+        journal = _journal_path(registry_dir, label)
+        _atomic_write(journal, canonical_dumps({"name": label, "kind": kind, "target": target,
+                                                "files": {**bless, **hashes}}).encode("ascii"))
+        for rel, data in files.items():
+            _atomic_write(registry_dir / rel, data)
+        updates.update(bless)
+        updates.update(hashes)
+        _update_manifest(registry_dir, updates)
+        for p in {*done, journal}:
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+        with contextlib.suppress(OSError):
+            (registry_dir / PENDING_DIR).rmdir()
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -407,8 +728,10 @@ def write_registry(name: str, values: Mapping[str, Any], provenance: Mapping[str
     """Validate, write ``<registry_dir>/<name>.json`` atomically, update the manifest.
 
     ``provenance`` must hold ``config``, ``seeds`` and ``data_sha256``; the git, Python,
-    platform and package fields are filled in when absent (see make_provenance). Any
-    error raises RegistryError before the existing file or manifest is touched.
+    platform, package and numerics fields are filled in when absent (see make_provenance).
+    Any error raises RegistryError before the existing file or manifest is touched. The
+    manifest entries of the two schemas the document was validated against are refreshed
+    too, and the write is locked and journaled (module docstring).
     """
     registry_dir = Path(registry_dir or DEFAULT_REGISTRY_DIR)
     path = registry_dir / f"{name}.json"
@@ -417,9 +740,10 @@ def write_registry(name: str, values: Mapping[str, Any], provenance: Mapping[str
     if missing:
         raise RegistryError(path, "$.provenance", f"missing {missing} (experiment config, "
                                                   f"seeds and data hash are required)")
-    auto = make_provenance()
-    for k in ("git_commit", "git_dirty", "python", "platform", "packages"):
-        prov.setdefault(k, auto[k])
+    if any(k not in prov for k in _AUTO_PROVENANCE):
+        auto = make_provenance()
+        for k in _AUTO_PROVENANCE:
+            prov.setdefault(k, auto[k])
     doc = _to_registry_json({"name": name, "schema_version": schema_version,
                              "provenance": prov, "values": dict(values),
                              "tolerances": dict(tolerances or {})}, path)
@@ -430,9 +754,10 @@ def write_registry(name: str, values: Mapping[str, Any], provenance: Mapping[str
     if json.loads(text) != doc:  # pragma: no cover - canonical form must round-trip
         raise RegistryError(path, "$", "canonical serialisation does not round-trip")
     data = text.encode("ascii")
-    read_manifest(registry_dir)  # a corrupt manifest aborts before anything is written
-    _atomic_write(path, data)
-    _update_manifest(registry_dir, {path.name: bytes_sha256(data)})
+    sdir = _schemas_dir(registry_dir)
+    bless = {f"schemas/{p.name}": file_sha256(p)          # the schemas it was validated against
+             for p in (sdir / ENVELOPE_SCHEMA_NAME, sdir / f"{name}.schema.json")}
+    _commit(registry_dir, name, "registry", path.name, {path.name: data}, bless)
     return path
 
 
@@ -442,9 +767,7 @@ def write_data_file(relpath: str, data: bytes, *, registry_dir: Path | None = No
     rel = Path("data") / relpath
     if rel.is_absolute() or ".." in rel.parts:
         raise RegistryError(registry_dir / rel, None, "data path must stay under registries/data/")
-    read_manifest(registry_dir)
-    _atomic_write(registry_dir / rel, data)
-    _update_manifest(registry_dir, {rel.as_posix(): bytes_sha256(data)})
+    _commit(registry_dir, rel.as_posix(), "data", rel.as_posix(), {rel.as_posix(): data}, {})
     return registry_dir / rel
 
 
@@ -453,8 +776,12 @@ def _regen_hint(name: str) -> str:
 
 
 def _verify_file(path: Path, name: str, registry_dir: Path,
-                 manifest: Mapping[str, str] | None) -> tuple[dict | None, list[RegistryError]]:
-    """Parse -> schema -> manifest hash; all problems of one registry file."""
+                 manifest: Mapping[str, str] | None,
+                 interrupted: Mapping[str, Mapping[str, Any]] | None = None,
+                 ) -> tuple[dict | None, list[RegistryError]]:
+    """Parse -> schema -> manifest hash; all problems of one registry file.
+    ``interrupted`` ({rel: journal}, see :func:`_interrupted`) explains a hash the manifest
+    does not know as the interrupted write it is."""
     try:
         doc = _load_json(path)
     except RegistryError as exc:
@@ -464,7 +791,10 @@ def _verify_file(path: Path, name: str, registry_dir: Path,
         digest = file_sha256(path)
         recorded = manifest.get(path.name)
         mpath = _manifest_path(registry_dir)
-        if recorded is None:
+        journal = (interrupted or {}).get(path.name)
+        if journal is not None and recorded != digest:
+            errors.append(RegistryError(path, None, _interrupted_message(journal)))
+        elif recorded is None:
             errors.append(RegistryError(path, None, f"not listed in {_display(mpath)} "
                                                     f"(written by hand? {_regen_hint(name)})"))
         elif recorded != digest:
@@ -476,6 +806,43 @@ def _verify_file(path: Path, name: str, registry_dir: Path,
     return doc, errors
 
 
+def _schema_rels(names: Iterable[str]) -> list[str]:
+    """Manifest paths of the schemas registries ``names`` are validated against."""
+    names = list(names)
+    return ([f"schemas/{ENVELOPE_SCHEMA_NAME}"] if names else []) + \
+        [f"schemas/{n}.schema.json" for n in names]
+
+
+def _schema_manifest_errors(registry_dir: Path, manifest: Mapping[str, str], rels: Iterable[str],
+                            *, only_listed: bool = False) -> list[RegistryError]:
+    """Schema files ``rels`` against the manifest: a listed schema whose bytes changed is
+    an error (loosening a schema would let invalid values through unnoticed); an unlisted
+    one is an error unless ``only_listed``."""
+    errors = []
+    for rel in rels:
+        spath = Path(registry_dir) / rel
+        if not spath.is_file():
+            continue  # reported as a missing schema elsewhere
+        stem = rel[len("schemas/"):]
+        stem = stem[:-len(".schema.json")] if stem.endswith(".schema.json") else stem
+        envelope = stem == ENVELOPE_SCHEMA_NAME
+        which = "every registry" if envelope else f"registry {stem}"
+        fix = "python verify.py --regenerate" + ("" if envelope else f" {stem}")
+        recorded = manifest.get(rel)
+        if recorded is None:
+            if not only_listed:
+                errors.append(RegistryError(spath, None, f"not listed in {MANIFEST_NAME}, but "
+                                                         f"{which} was frozen under it; review "
+                                                         f"it, then regenerate with {fix}"))
+        elif file_sha256(spath) != recorded:
+            errors.append(RegistryError(spath, None, f"sha256 does not match {MANIFEST_NAME}: "
+                                                     f"schema of {which} edited since it was "
+                                                     f"frozen (a loosened schema lets invalid "
+                                                     f"values through); review the change, "
+                                                     f"then regenerate with {fix}"))
+    return errors
+
+
 def read_registry(name: str, *, registry_dir: Path | None = None) -> RegistryDoc:
     """Read and verify a registry (JSON, envelope + per-registry schema, manifest hash).
 
@@ -484,14 +851,19 @@ def read_registry(name: str, *, registry_dir: Path | None = None) -> RegistryDoc
     path = registry_dir / f"{name}.json"
     if not path.is_file():
         raise RegistryError(path, None, f"registry {name!r} is missing; {_regen_hint(name)}")
-    manifest = read_manifest(registry_dir)
-    doc, errors = _verify_file(path, name, registry_dir, manifest)
+    with _manifest_lock(registry_dir, shared=True):
+        manifest = read_manifest(registry_dir)
+        doc, errors = _verify_file(path, name, registry_dir, manifest,
+                                   _interrupted(registry_dir, manifest))
+        errors += _schema_manifest_errors(registry_dir, manifest, _schema_rels([name]),
+                                          only_listed=True)
+        digest = file_sha256(path)
     if errors:
         raise errors[0]
     assert doc is not None
     return RegistryDoc(name=doc["name"], schema_version=doc["schema_version"],
                        provenance=doc["provenance"], values=doc["values"],
-                       tolerances=doc["tolerances"], path=path, sha256=file_sha256(path))
+                       tolerances=doc["tolerances"], path=path, sha256=digest)
 
 
 # --------------------------------------------------------------------------- diffs
@@ -579,11 +951,14 @@ def _is_num(x: Any) -> bool:
 
 
 def compare(expected: Any, actual: Any, tolerances: Mapping[str, Mapping[str, float]] | None = None,
-            *, limit: int = 10) -> Diff:
+            *, limit: int = 10, root: str = "$") -> Diff:
     """Leafwise comparison of ``expected`` (frozen) with ``actual`` (recomputed).
 
     Numbers agree when |a−e| ≤ atol + rtol·|e| (tolerance looked up by path);
-    everything else (strings, bools, null, structure) must be equal."""
+    everything else (strings, bools, null, structure) must be equal. Mismatch paths
+    start with ``root`` ("$.values" names a field of the registry document, e.g.
+    ``$.values.elbow_counterexample.tau``); tolerances are looked up by the path
+    relative to what was given, whatever ``root`` is."""
     tolerances = tolerances or {}
     stats = {"n": 0, "bad": 0, "abs": 0.0, "rel": 0.0}
     found: list[Mismatch] = []
@@ -591,7 +966,7 @@ def compare(expected: Any, actual: Any, tolerances: Mapping[str, Mapping[str, fl
     def bad(m: Mismatch) -> None:
         stats["bad"] += 1
         if len(found) < limit:
-            found.append(m)
+            found.append(dataclasses.replace(m, path=root + m.path[1:]) if root != "$" else m)
 
     def walk(e: Any, a: Any, path: str) -> None:
         if isinstance(e, Mapping) and isinstance(a, Mapping):
@@ -733,9 +1108,10 @@ def regenerate(names: Iterable[str] | None, ctx, *,
         raise UnknownWriterError(f"no registry writer named {unknown}; known: {sorted(writers)}")
     out = []
     for n in names:
+        code = writer_code_sha256(writers[n].func)   # the code about to run
         payload = recompute(n, ctx, registry=registry)
         prov = make_provenance(config=payload.config, seeds=payload.seeds,
-                               data_sha256=payload.data_sha256)
+                               data_sha256=payload.data_sha256, code_sha256=code)
         path = write_registry(n, payload.values, prov, payload.tolerances,
                               registry_dir=ctx.registry_dir,
                               schema_version=payload.schema_version)
@@ -761,12 +1137,21 @@ def check_against_registry(name: str, ctx, *,
     fresh_values = _to_registry_json(dict(fresh.values), frozen.path, "$.values")
     fresh_config = _to_registry_json(dict(fresh.config), frozen.path, "$.provenance.config")
     fresh_data = _to_registry_json(fresh.data_sha256, frozen.path, "$.provenance.data_sha256")
-    diff = compare(frozen.values, fresh_values, frozen.tolerances)
+    diff = compare(frozen.values, fresh_values, frozen.tolerances, root="$.values")
     frozen_data = frozen.provenance.get("data_sha256")
     data_ok = None if frozen_data is None or fresh_data is None else frozen_data == fresh_data
     return RegistryComparison(diff, frozen, fresh,
                               config_matches=frozen.provenance.get("config") == fresh_config,
                               data_matches=data_ok)
+
+
+def recompute_and_compare(name: str, ctx, *, registry: ClaimRegistry | None = None) -> Diff:
+    """Re-derive registry ``name`` with its writer and compare every stored value with
+    the recomputation under the frozen tolerances. A value edited in the JSON (even with
+    its manifest line refreshed) shows as a mismatch at its document path, e.g.
+    ``$.values.elbow_counterexample.tau`` in ``Diff.summary()``. Config and data-hash
+    agreement: :func:`check_against_registry`."""
+    return check_against_registry(name, ctx, registry=registry).diff
 
 
 # --------------------------------------------------------------------------- check_all
@@ -783,13 +1168,81 @@ class CheckReport:
         return not self.errors
 
 
+@dataclass(frozen=True)
+class StaleRegistry:
+    """A registry whose writer's code is not (provably) the code that froze it."""
+
+    name: str
+    path: Path
+    writer: str                     # "module.qualname" of the writer function
+    changed: tuple[str, ...] = ()   # recorded files whose bytes changed
+    added: tuple[str, ...] = ()     # files the writer depends on now, not recorded
+    removed: tuple[str, ...] = ()   # recorded files that no longer exist
+    predates: bool = False          # no provenance.code_sha256 (frozen before code hashing)
+
+    @property
+    def message(self) -> str:
+        where, fix = _display(self.path), f"regenerate with python verify.py --regenerate {self.name}"
+        if self.predates:
+            return (f"{where}: predates code hashing (no provenance.code_sha256): cannot tell "
+                    f"whether writer {self.writer} changed since it was frozen; {fix}")
+        parts = []
+        if self.changed:
+            parts.append(f"depends on {', '.join(self.changed)}, changed since the registry was frozen")
+        if self.removed:
+            parts.append(f"depended on {', '.join(self.removed)}, which no longer exists")
+        if self.added:
+            parts.append(f"now depends on {', '.join(self.added)}, not recorded when the "
+                         f"registry was frozen")
+        return f"{where}: stale: writer {self.writer} {'; '.join(parts)}; {fix}"
+
+
+def stale_registries(registry_dir: Path | None, writers: Mapping[str, Any]) -> list[StaleRegistry]:
+    """Registries (with a writer in ``writers``) whose ``provenance.code_sha256`` differs
+    from the writer's code now (:func:`writer_code_sha256`), or that have none. Files that
+    do not parse are skipped (``check_all`` reports them as errors)."""
+    registry_dir = Path(registry_dir or DEFAULT_REGISTRY_DIR)
+    out = []
+    for name in sorted(writers):
+        func = getattr(writers[name], "func", None)
+        path = registry_dir / f"{name}.json"
+        if func is None or not path.is_file():
+            continue
+        try:
+            doc = _load_json(path)
+        except RegistryError:
+            continue
+        prov = doc.get("provenance") if isinstance(doc, dict) else None
+        if not isinstance(prov, dict):
+            continue
+        wname = f"{getattr(func, '__module__', '?')}.{getattr(func, '__qualname__', '?')}"
+        recorded = prov.get("code_sha256")
+        if not isinstance(recorded, dict):
+            out.append(StaleRegistry(name, path, wname, predates=True))
+            continue
+        now = writer_code_sha256(func)
+        root = Path(CODE_ROOT)
+        removed = tuple(sorted(r for r in recorded if r not in now and not (root / r).is_file()))
+        changed = tuple(sorted(r for r in recorded if r not in removed and
+                               (now.get(r) or ((root / r).is_file() and file_sha256(root / r)))
+                               != recorded[r]))
+        added = tuple(sorted(r for r in now if r not in recorded))
+        if changed or added or removed:
+            out.append(StaleRegistry(name, path, wname, changed, added, removed))
+    return out
+
+
 def check_all(registry_dir: Path | None = None, claims: Iterable[Any] | None = None,
               writers: Mapping[str, Any] | None = None) -> CheckReport:
     """Validate every registry, schema and the manifest without recomputing anything.
 
     Errors: unparsable/invalid schema, registry failing its schemas, manifest entries
-    missing/mismatching/unlisted, a registry a claim reads that does not exist, a
-    writer without a schema. Warnings: registries no claim reads."""
+    missing/mismatching/unlisted (schemas included: an edited schema is named), an
+    interrupted write (registry written, manifest not), a registry a claim reads that
+    does not exist, a writer without a schema. Warnings: registries no claim reads,
+    stale registries (writer code changed since frozen, or frozen before code hashing;
+    :func:`stale_registries`), a manifest that predates schema hashing, leftover write
+    journals. Warnings never change verify's exit code."""
     registry_dir = Path(registry_dir or DEFAULT_REGISTRY_DIR)
     if claims is None or writers is None:
         from theorems import load_claims
@@ -797,6 +1250,11 @@ def check_all(registry_dir: Path | None = None, claims: Iterable[Any] | None = N
         claims = REGISTRY if claims is None else claims
         writers = REGISTRY.writers if writers is None else writers
     claims = list(claims)
+    with _manifest_lock(registry_dir, shared=True):   # never a write half done
+        return _check_all(registry_dir, claims, writers)
+
+
+def _check_all(registry_dir: Path, claims: list, writers: Mapping[str, Any]) -> CheckReport:
     rep = CheckReport()
     sdir = _schemas_dir(registry_dir)
     if not (sdir / ENVELOPE_SCHEMA_NAME).is_file():
@@ -813,25 +1271,59 @@ def check_all(registry_dir: Path | None = None, claims: Iterable[Any] | None = N
         manifest = None
     covered = _covered_files(registry_dir) if registry_dir.is_dir() else []
     mpath = _manifest_path(registry_dir)
+    names = [rel[:-5] for rel in covered if rel.endswith(".json") and "/" not in rel]
+    interrupted = _interrupted(registry_dir, manifest) if manifest is not None else {}
     if manifest is not None:
-        if covered and not mpath.is_file():
+        if [rel for rel in covered if not _is_schema_rel(rel)] and not mpath.is_file():
             rep.errors.append(RegistryError(mpath, None, "missing, but registries exist; "
                                                          "regenerate them"))
         for rel in sorted(set(manifest) - set(covered)):
             rep.errors.append(RegistryError(mpath, None, f"lists {rel}, which does not exist"))
         for rel in covered:
-            if rel.endswith(".json") and "/" not in rel:
-                continue  # registries are checked below
-            if rel not in manifest:
+            if (rel.endswith(".json") and "/" not in rel) or _is_schema_rel(rel):
+                continue  # registries and schemas are checked below
+            if rel in interrupted:
+                rep.errors.append(RegistryError(registry_dir / rel, None,
+                                                _interrupted_message(interrupted[rel])))
+            elif rel not in manifest:
                 rep.errors.append(RegistryError(registry_dir / rel, None, f"not listed in {MANIFEST_NAME}"))
             elif file_sha256(registry_dir / rel) != manifest[rel]:
                 rep.errors.append(RegistryError(registry_dir / rel, None,
                                                 f"sha256 does not match {MANIFEST_NAME}"))
-    names = [rel[:-5] for rel in covered if rel.endswith(".json") and "/" not in rel]
+        if mpath.is_file():
+            required = _schema_rels(names)
+            listed = sorted(rel for rel in manifest if _is_schema_rel(rel) and rel not in required)
+            if names and not any(_is_schema_rel(rel) for rel in manifest):
+                rep.warnings.append(f"{_display(mpath)}: predates schema hashing (no schemas/ "
+                                    f"entries): an edited schema goes unnoticed until the "
+                                    f"registries are regenerated with python verify.py --regenerate")
+            else:
+                rep.errors.extend(_schema_manifest_errors(registry_dir, manifest, required))
+            rep.errors.extend(_schema_manifest_errors(registry_dir, manifest, listed,
+                                                      only_listed=True))
     for name in names:
-        _, errs = _verify_file(registry_dir / f"{name}.json", name, registry_dir, manifest)
+        _, errs = _verify_file(registry_dir / f"{name}.json", name, registry_dir, manifest,
+                               interrupted)
         rep.errors.extend(errs)
         rep.registries.append(name)
+    for jpath, j in _read_journals(registry_dir):
+        if j is None:
+            rep.warnings.append(f"{_display(jpath)}: unreadable write journal; the next "
+                                f"registry write removes it")
+        elif j["target"] in interrupted:
+            continue  # an error above
+        elif manifest is not None and manifest.get(j["target"]) == j["files"].get(j["target"]):
+            rep.warnings.append(f"{_display(jpath)}: journal of a completed write of "
+                                f"{j['target']}; the next registry write removes it")
+        else:
+            what = f"regeneration of {j['name']}" if j.get("kind") == "registry" else \
+                f"write of {j['target']}"
+            rep.warnings.append(f"interrupted {what} stopped before the "
+                                f"{'registry' if j.get('kind') == 'registry' else 'file'} was "
+                                f"written: it and the manifest are as before "
+                                f"({_display(jpath)} is removed by the next registry write)")
+    for stale in stale_registries(registry_dir, writers):
+        rep.warnings.append(stale.message)
     read_by: dict[str, list[str]] = {}
     for c in claims:
         if getattr(c, "registry", None):
