@@ -313,3 +313,105 @@ def test_input_checks_survive_python_O():
     lines = dict(line.split(" ", 1) for line in out.stdout.strip().splitlines())
     assert lines["carrier"].startswith("ValueError Carrier.xy: length"), out.stdout
     assert lines["planner"].startswith("ValueError Planner.xy: shape"), out.stdout
+
+
+# ---------------------------------------------------------------- 6. topogates.metric, called directly
+# build_carrier checks its input before calling these; called directly (they are public and
+# exported by topogates), they cast complex input with only a ComplexWarning, parse strings,
+# take bools for numbers and return NaN for non-finite input. Each case failed before.
+from topogates.metric import as_trajectories, d_eta, rectitude, transport_weights  # noqa: E402
+
+_NON_REAL = [(complex, "complex"), (bool, "boolean"), (str, "string"), (object, "object")]
+
+
+@pytest.mark.parametrize("dtype, what", _NON_REAL)
+@pytest.mark.parametrize("func", [as_trajectories, rectitude])
+def test_metric_trajectories_of_a_non_real_dtype_are_refused(trajs, func, dtype, what):
+    """Before: complex → ComplexWarning, imaginary part dropped; bool, str, object cast."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"^trajectories\[0\]: expected real numbers, got an? {what}"):
+            func([t.astype(dtype) for t in trajs])
+        if dtype is not object:             # (an object array's .tolist() is Python floats)
+            with pytest.raises(ValueError, match=rf"^trajectories\[0\]: expected real numbers, got an? {what}"):
+                func([t.astype(dtype).tolist() for t in trajs])           # nested lists
+        with pytest.raises(ValueError, match=rf"^trajectories: expected real numbers, got an? {what}"):
+            func(np.stack(trajs).astype(dtype))                           # one (N, T, D) array
+
+
+@pytest.mark.parametrize("dtype, what", _NON_REAL)
+def test_transport_weights_eta_of_a_non_real_dtype_is_refused(dtype, what):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"^eta: expected real numbers, got an? {what}"):
+            transport_weights(np.array([0.25, 1.0]).astype(dtype))
+
+
+@pytest.mark.parametrize("dtype, what", _NON_REAL)
+@pytest.mark.parametrize("arg", ["x", "y", "weights"])
+def test_d_eta_arguments_of_a_non_real_dtype_are_refused(arg, dtype, what):
+    args = dict(x=np.array([0.0, 1.0]), y=np.array([1.0, 1.0]), weights=np.array([0.5, 1.0]))
+    args[arg] = args[arg].astype(dtype)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"^{arg}: expected real numbers, got an? {what}"):
+            d_eta(**args)
+
+
+@pytest.mark.parametrize("sigma", ["0.5", b"0.5", True, np.bool_(True), None, [0.5], 0.5 + 0j])
+def test_transport_weights_sigma_must_be_a_real_number(sigma):
+    """Before: "0.5" and b"0.5" parsed, True taken as σ = 1; None, [0.5], 0.5+0j a TypeError."""
+    with pytest.raises(ValueError, match="^sigma: expected a real number"):
+        transport_weights(np.array([0.25, 1.0]), sigma)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("arg", ["x", "y", "weights"])
+def test_d_eta_non_finite_entries_are_refused(arg, bad):
+    """Before: d_η = NaN (or inf), no error."""
+    args = dict(x=np.array([0.0, 1.0]), y=np.array([1.0, 1.0]), weights=np.array([0.5, 1.0]))
+    args[arg] = args[arg].copy()
+    args[arg][0] = bad
+    with pytest.raises(ValueError, match=rf"^{arg}: "):
+        d_eta(**args)
+
+
+def test_d_eta_shapes_and_negative_weights_are_named():
+    x, w = np.zeros((4, 2)), np.array([0.5, 1.0])
+    with pytest.raises(ValueError, match=r"^weights: expected a 1-D array"):     # before: d = 0.5
+        d_eta(np.zeros(2), np.ones(2), np.array([-1.0, 0.0]))
+    with pytest.raises(ValueError, match=r"^weights: expected a 1-D array"):     # before: broadcast
+        d_eta(x, x, np.ones((4, 2)))
+    with pytest.raises(ValueError, match=r"^x: expected shape \(\.\.\., 2\)"):   # before: unnamed
+        d_eta(np.zeros(3), np.zeros(2), w)
+    with pytest.raises(ValueError, match=r"^y: expected shape \(\.\.\., 2\)"):   # before: AxisError
+        d_eta(np.zeros(2), 0.0, w)
+    with pytest.raises(ValueError, match=r"^x, y: shapes \(4, 2\) and \(3, 2\)"):
+        d_eta(x, np.zeros((3, 2)), w)
+
+
+def test_rectitude_overflowing_sums_are_refused():
+    """Finite states whose total variation overflows to inf. Before, with only a
+    RuntimeWarning: η = 0 where the exact η is 1/3 (net finite, total variation inf), and
+    η = NaN where it is 1 (both inf)."""
+    with pytest.raises(ValueError, match="^trajectories: coordinates too large"):
+        rectitude([np.array([[0.0], [1e308], [-1e308]])])
+    with pytest.raises(ValueError, match="^trajectories: coordinates too large"):
+        rectitude([np.array([[-1e308, 0.0], [1e308, 1.0]])])
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("ab", r"^trajectories: expected a sequence"),      # before: "could not convert string"
+    (5, r"^trajectories: expected a sequence"),         # before: TypeError
+    (np.array(5.0), r"^trajectories: expected a sequence"),   # before: TypeError from len()
+    ([[[0.0, 1.0], [2.0]]], r"^trajectories\[0\]: not a rectangular"),   # before: unnamed
+])
+def test_as_trajectories_containers_are_named(bad, match):
+    with pytest.raises(ValueError, match=match):
+        as_trajectories(bad)
+
+
+def test_as_trajectories_name_must_be_a_string(trajs):
+    """Before: any object accepted as the name used in the error messages."""
+    with pytest.raises(ValueError, match="^name: expected a string"):
+        as_trajectories(trajs, name=3)

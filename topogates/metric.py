@@ -5,6 +5,8 @@ Paper: ``def:eta`` (eq. ``eq:eta-app``), ``def:deta`` (eq. ``eq:deta-app``),
 """
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Sequence
 
 import numpy as np
@@ -16,22 +18,70 @@ __all__ = ["rectitude", "transport_weights", "d_eta", "as_trajectories"]
 ETA_EPS = 1e-12
 
 
+def _check_real_dtype(name, dtype):
+    """Refuse every dtype but (unsigned) integers and floats: complex (numpy would drop the
+    imaginary part with only a ComplexWarning), bool, strings (numpy parses "1.5"), object.
+    (The same check as ``topogates.carrier._check_real_dtype``; carrier imports this module,
+    so it is not imported from there.)"""
+    if dtype.kind not in "iuf":
+        what = {"c": "a complex", "b": "a boolean", "U": "a string", "S": "a bytes",
+                "O": "an object"}.get(dtype.kind, "a non-numeric")
+        raise ValueError(f"{name}: expected real numbers, got {what} dtype ({dtype})")
+
+
+def _real_array(name, x) -> np.ndarray:
+    """``x`` as a float64 array, refusing non-real dtypes before any cast (no copy for a
+    float64 array, and the same values as ``np.asarray(x, dtype=np.float64)``)."""
+    if isinstance(x, (str, bytes)):
+        raise ValueError(f"{name}: expected real numbers, got a string {x!r}")
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError) as e:       # ragged nested lists
+        raise ValueError(f"{name}: not a rectangular array of real numbers ({e})") from None
+    _check_real_dtype(name, a.dtype)
+    return a.astype(np.float64, copy=False)
+
+
+def _check_real(name, value):
+    """A finite real scalar: int, float or numpy real; not a bool, not a string."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name}: expected a real number, got {value!r}")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:                      # an int beyond the float range
+        finite = False
+    if not finite:
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+
+
 def as_trajectories(trajectories, *, name: str = "trajectories") -> list[np.ndarray]:
     """Validate a sequence of ``(T_i, D)`` float arrays and return them as float64.
 
-    Raises ``ValueError`` naming ``name`` for: an empty sequence, a trajectory that is
-    not 2-D, has fewer than 2 states, contains NaN/inf, or whose D differs from the
-    first trajectory's.
+    Raises ``ValueError`` naming ``name`` for: an empty sequence or one that is not a
+    sequence (a string, a number), a trajectory that is not 2-D (or a ragged nested list),
+    has fewer than 2 states, is of a complex, boolean, string or object dtype (refused
+    before any cast: numpy would drop an imaginary part with only a ComplexWarning, and
+    parse strings), contains NaN/inf, or whose D differs from the first trajectory's.
     """
-    if trajectories is None or (hasattr(trajectories, "__len__") and len(trajectories) == 0):
+    if not isinstance(name, str):
+        raise ValueError(f"name: expected a string, got {name!r}")
+    if trajectories is None:
         raise ValueError(f"{name}: empty input (need at least one trajectory)")
-    if isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
-        raise ValueError(f"{name}: expected a sequence of (T_i, D) arrays, got one 2-D array; "
-                         "wrap it in a list")
+    if isinstance(trajectories, (str, bytes)) or not np.iterable(trajectories):
+        raise ValueError(f"{name}: expected a sequence of (T_i, D) arrays, got {trajectories!r:.80}")
+    if hasattr(trajectories, "__len__") and len(trajectories) == 0:
+        raise ValueError(f"{name}: empty input (need at least one trajectory)")
+    if isinstance(trajectories, np.ndarray):
+        if trajectories.ndim == 2:
+            raise ValueError(f"{name}: expected a sequence of (T_i, D) arrays, got one 2-D array; "
+                             "wrap it in a list")
+        if not (trajectories.dtype.kind == "O" and trajectories.ndim == 1):
+            # (a 1-D object array may hold ragged trajectories: each is checked below)
+            _check_real_dtype(name, trajectories.dtype)
     out: list[np.ndarray] = []
     dim = None
     for i, tr in enumerate(trajectories):
-        a = np.asarray(tr, dtype=np.float64)
+        a = _real_array(f"{name}[{i}]", tr)
         if a.ndim != 2:
             raise ValueError(f"{name}[{i}]: expected a 2-D (T, D) array, got shape {a.shape}")
         if a.shape[0] < 2:
@@ -72,13 +122,23 @@ def rectitude(trajectories: Sequence[np.ndarray]) -> np.ndarray:
         moves) gets η_d = 0 — a frozen dimension (``lem:deta``, last paragraph).
         By the triangle inequality η_d ≤ 1; the result is clipped to [0, 1] only to
         remove floating-point excess of order 1e-16.
+
+    Raises
+    ------
+    ValueError
+        for trajectories that :func:`as_trajectories` refuses, or so large that a sum
+        overflows to inf (η would be NaN, or 0 for a moving dimension).
     """
     trajs = as_trajectories(trajectories)
     net = np.zeros(trajs[0].shape[1])
     tv = np.zeros_like(net)
-    for a in trajs:
-        net += np.abs(a[-1] - a[0])                       # net displacement
-        tv += np.abs(np.diff(a, axis=0)).sum(axis=0)      # total variation
+    with np.errstate(over="ignore", invalid="ignore"):
+        for a in trajs:
+            net += np.abs(a[-1] - a[0])                       # net displacement
+            tv += np.abs(np.diff(a, axis=0)).sum(axis=0)      # total variation
+    if not (np.all(np.isfinite(net)) and np.all(np.isfinite(tv))):
+        raise ValueError("trajectories: coordinates too large: the total variation overflows "
+                         "to inf; rescale the data")
     eta = np.where(tv > ETA_EPS, net / np.maximum(tv, ETA_EPS), 0.0)
     return np.clip(eta, 0.0, 1.0)
 
@@ -86,11 +146,14 @@ def rectitude(trajectories: Sequence[np.ndarray]) -> np.ndarray:
 def transport_weights(eta: np.ndarray, sigma: float = 0.5) -> np.ndarray:
     r"""Softened transport weights η̃_d = η_d^σ (``def:eta``; the paper takes σ = 1/2).
 
-    ``sigma`` must lie in (0, 1]. A frozen dimension (η_d = 0) keeps weight 0.
+    ``sigma`` must be a real number (bool and str refused) in (0, 1]; ``eta`` a 1-D
+    real array (complex, bool, str, object dtypes refused) with entries in [0, 1]. A frozen
+    dimension (η_d = 0) keeps weight 0.
     """
-    eta = np.asarray(eta, dtype=np.float64)
+    _check_real("sigma", sigma)
     if not (0.0 < float(sigma) <= 1.0):
         raise ValueError(f"sigma: must lie in (0, 1], got {sigma!r}")
+    eta = _real_array("eta", eta)
     if eta.ndim != 1 or not np.all(np.isfinite(eta)) or np.any(eta < 0) or np.any(eta > 1):
         raise ValueError("eta: expected a 1-D array with entries in [0, 1]")
     return eta ** float(sigma)
@@ -99,11 +162,28 @@ def transport_weights(eta: np.ndarray, sigma: float = 0.5) -> np.ndarray:
 def d_eta(x: np.ndarray, y: np.ndarray, weights: np.ndarray) -> np.ndarray:
     r"""Transport-weighted distance d_η(x, y) = ‖A (x − y)‖, A = diag(η̃) (eq. ``eq:deta-app``).
 
-    Broadcasts over leading axes: ``x`` and ``y`` of shape (..., D).
-    A metric when every η̃_d > 0, a semi-metric with frozen dimensions (``lem:deta``).
+    Broadcasts over leading axes: ``x`` and ``y`` of shape (..., D), ``weights`` of shape
+    (D,). A metric when every η̃_d > 0, a semi-metric with frozen dimensions (``lem:deta``).
+
+    Raises ``ValueError`` naming the argument for a complex, boolean, string or object
+    dtype, NaN or inf entries, ``weights`` not 1-D or with a negative entry, ``x``/``y``
+    whose last axis is not of length D, or leading axes that do not broadcast.
     """
-    w = np.asarray(weights, dtype=np.float64)
-    diff = (np.asarray(x, dtype=np.float64) - np.asarray(y, dtype=np.float64)) * w
+    w = _real_array("weights", weights)
+    if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"weights: expected a 1-D array of finite entries >= 0, got shape {w.shape}")
+    xa, ya = _real_array("x", x), _real_array("y", y)
+    for name, a in (("x", xa), ("y", ya)):
+        if a.ndim == 0 or a.shape[-1] != w.shape[0]:
+            raise ValueError(f"{name}: expected shape (..., {w.shape[0]}) to match weights, "
+                             f"got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: contains NaN or inf")
+    try:
+        np.broadcast_shapes(xa.shape, ya.shape)
+    except ValueError:
+        raise ValueError(f"x, y: shapes {xa.shape} and {ya.shape} do not broadcast") from None
+    diff = (xa - ya) * w
     # scaled 2-norm: squaring tiny components (η̃ ~ 1e-200) would underflow to 0 and
     # make d_η(x, y) = 0 for x ≠ y (found by T1.deta.metric); scaling by max |diff| keeps
     # positive definiteness in floating point.
