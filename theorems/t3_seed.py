@@ -41,10 +41,32 @@ Choices (the paper is silent on them; fixed before the first measurement):
   different bin was selected. This is a property of the readout, recorded, not tuned.
 * **Gate radius.** The verdict uses the paper's lower value 1.5 (``UNITS.gate_radius`` =
   0.375 cells); the fraction within 2.0 is reported as well.
-* **Verdict.** The paper's statement is checked on task 2 ("all five task-2 gates
-  re-localize under both retrains"); task 5, where the paper itself reports 6/8 and 8/8,
-  is measured and reported but does not enter the verdict. ``--quick`` recomputes task 2
-  only and reads task 5 from the frozen registry.
+* **Verdict** (fixed before the 8-retrain sweep was first run; the earlier 2-retrain form
+  gave 1 of 2 and its verdict moved with the CPU's kernels, issue #13). The paper's
+  evidence is two retrains; a verdict that a second machine can reproduce needs more. On
+  the verdict task (medium task 2) ψθ is retrained under seeds 1–8 (:data:`VERDICT_SEEDS`)
+  and X = the number of retrains in which *every* seed-0 load-bearing gate re-localizes
+  within the gate radius. Read as "a fresh retrain re-localizes the load-bearing set more
+  often than not" (p > 1/2; the paper gives no rate, this reading is ours), with exact
+  one-sided binomial tests at α = 0.05 (``scipy.stats.binomtest``): PASS when X is
+  significantly above K/2 (X ≥ 7 of 8) *and* the control below does not pass; REFUTED when
+  X is significantly below (X ≤ 1 of 8); otherwise INCONCLUSIVE (not significant). The
+  Clopper–Pearson interval of p is reported.
+* **Control** (the same rule on input where the statement should fail): every retrain's
+  gate set is replaced by the same number of gates at shells drawn uniformly from the
+  measured, non-trivial shells of the carrier (:data:`N_NULL` draws per retrain; a gate's xy
+  is its shell's median, so the null gates sit where real gates could). The control
+  discriminates when the rule does not PASS on it.
+* **Frozen vs live.** When the live numerics (``topogates.numerics.numerics_key``) equal the
+  ones the registry was frozen under, the live readout must equal the frozen one (xy to
+  :data:`XY_ATOL`): a difference is a regression. Under other numerics (another CPU
+  capability, BLAS or platform) a retrain is a draw from the same seed-to-seed
+  distribution, so the comparison is of outcomes: the live and frozen counts X (and the
+  pooled number of re-localized gates) must be consistent under Fisher's exact test at
+  α = 0.01; the tolerance is derived from the binomial retrain-to-retrain spread, and the
+  weight difference is reported, never a FAIL by itself.
+* Task 5, where the paper itself reports 6/8 and 8/8, is measured on seeds 0–2 and reported;
+  it does not enter the verdict. ``--quick`` reads the frozen registry and trains nothing.
 """
 from __future__ import annotations
 
@@ -52,33 +74,45 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from scipy import stats
 
-from theorems.claims import Evidence, SkipClaim, claim, within
+from theorems.claims import Evidence, claim, within
 from theorems.store import RegistryPayload, read_registry, registry_writer
 from theorems.t5_cascade import Experiment, build_carriers, load_dplus
 from topogates.envs.pointmaze import UNITS
 from topogates.gates import discover_gates
+from topogates.numerics import key_from_info, numerics_key
+from topogates.shells import shell_assign
 
 __all__ = ["nearest_deviation", "relocalization", "seed_readout", "task_summary",
-           "TASKS", "SEEDS", "VERDICT_TASK"]
+           "retrain_statistic", "decide", "null_control", "outcome_consistency",
+           "TASKS", "SEEDS", "VERDICT_SEEDS", "VERDICT_TASK"]
 
 MAZE = "medium"
 TASKS = (2, 5)
-SEEDS = (0, 1, 2)               # seed 0 = the base field; 1, 2 = the fresh retrains
+SEEDS = (0, 1, 2)               # task 5 (reported): seed 0 = the base field; 1, 2 = the retrains
 VERDICT_TASK = 2
+VERDICT_SEEDS = tuple(range(9))  # task 2 (the verdict): base 0 + 8 retrains
+TASK_SEEDS = {2: VERDICT_SEEDS, 5: SEEDS}
 PAPER_RADII = (1.5, 2.0)        # OGBench units (rem:t3-constants)
 RADIUS = UNITS.gate_radius      # 1.5 OGBench units in cell units (0.375)
 EXP = Experiment(mazes=(MAZE,), seeds=(0,), episodes=10, conditions=("position",))
-XY_ATOL = 1e-4                  # frozen-vs-live tolerance on gate xy / deviations (cells)
+XY_ATOL = 1e-4                  # same-numerics tolerance on gate xy / deviations (cells)
+P0 = 0.5                        # the rate the verdict tests against (module docstring)
+ALPHA = 0.05                    # one-sided exact binomial tests of the verdict
+ALPHA_DRIFT = 0.01              # Fisher exact test, frozen vs live outcomes (other numerics)
+N_NULL = 200                    # null draws per retrain (control)
+NULL_SEED = 20261216            # the control's Generator seed (fixed)
 #: paper medians (OGBench units), task 2 then task 5, per retrain
 REFERENCE = {"2": [0.17, 0.27], "5": [0.21, 0.385]}
 #: fixed in advance: our field is not the paper's, agreement only in magnitude is asked
 REF_TOL = {"atol": 0.25, "rtol": 0.0}
 
-EXPLANATION = ("Under a fresh retrain of ψθ (same data, same configuration, another seed) a "
-               "seed-0 load-bearing gate of medium task 2 has no gate of the retrained field "
-               "within the gate radius 1.5–2.0 OGBench units, so the load-bearing gate set is "
-               "not reproducible on the seed axis for this field.")
+EXPLANATION = ("Over {K} fresh retrains of ψθ (same data and configuration, another seed) only "
+               "{X} re-localize every seed-0 load-bearing gate of medium task 2 within the gate "
+               "radius 1.5 OGBench units: significantly fewer than half (exact binomial "
+               "p = {p:.3g}), so on this field the load-bearing gate set is not reproducible on the "
+               "seed axis.")
 
 
 # =========================================================================== matching
@@ -125,6 +159,16 @@ def _config(seed: int):
     return replace(EmbeddingConfig(), seed=int(seed))
 
 
+def shell_sites(carrier, readout) -> dict:
+    """Where a gate can sit: the xy median of every measured shell outside the trivial
+    zones (``Gate.xy`` is exactly this median for the gate's shell). Field-independent:
+    the shells are bins of the carrier's radial coordinate."""
+    labels = shell_assign(carrier.radial, readout.edges)
+    zone = set(readout.zones["goal_bins"]) | set(readout.zones["start_bins"])
+    bins = [b for b in np.flatnonzero(np.isfinite(readout.profile)) if int(b) not in zone]
+    return {int(b): [float(v) for v in np.median(carrier.xy[labels == b], axis=0)] for b in bins}
+
+
 def seed_readout(ctx, carrier, seed: int, *, discover=discover_gates) -> dict:
     """ψθ (seed) on ``carrier`` → effective space → gates (JSON-able) + training metadata."""
     from topogates import embedding as E
@@ -138,6 +182,7 @@ def seed_readout(ctx, carrier, seed: int, *, discover=discover_gates) -> dict:
                 gates=[dict(bin=int(g.bin), persistence=float(g.persistence),
                             xy=[float(v) for v in g.xy], marginal=bool(g.marginal)) for g in ro.gates],
                 train=dict(steps=int(rep.steps), val_total=float(rep.val["total"])),
+                _sites=shell_sites(carrier, ro) if seed == 0 else None,
                 _seconds=dict(train=t_train, optimisation=float(rep.seconds), total=time.perf_counter() - t0,
                               from_cache=bool(getattr(rep, "from_cache", False))))
 
@@ -145,15 +190,17 @@ def seed_readout(ctx, carrier, seed: int, *, discover=discover_gates) -> dict:
 _MEMO: dict = {}
 
 
-def _readouts(ctx, tasks, discover=discover_gates, seeds=SEEDS) -> dict:
-    """{task: [readout per seed of ``seeds``]}; memoised per (cache dir, task, seed) for
-    the default ``discover`` (training is deterministic and checkpoints content-keyed)."""
+def _readouts(ctx, tasks, discover=discover_gates, seeds=None) -> dict:
+    """{task: [readout per seed]} (``seeds`` default :data:`TASK_SEEDS`); memoised per
+    (cache dir, numerics, task, seed) for the default ``discover`` (training is deterministic
+    under fixed numerics and checkpoints are content-keyed)."""
     carriers, _ = _carriers(ctx)
+    nk = tuple(sorted(numerics_key().items()))
     out = {}
     for t in tasks:
         rows = []
-        for s in seeds:
-            key = (str(ctx.cache_dir), t, s)
+        for s in (TASK_SEEDS[t] if seeds is None else seeds):
+            key = (str(ctx.cache_dir), nk, t, s)
             if discover is discover_gates and key in _MEMO:
                 rows.append(_MEMO[key])
                 continue
@@ -176,32 +223,103 @@ def task_summary(rows: list, *, radius: float = RADIUS, matcher=nearest_deviatio
                           for o in other[1:]})
 
 
-def _pin(summ: dict) -> dict | None:
-    """First (retrain, seed-0 load-bearing gate) with δ > radius on the verdict task."""
-    base = [g for g in summ["seeds"][0]["gates"] if not g["marginal"]]
-    for s, rel in summ["retrains"].items():
-        for g, d in zip(base, rel["deviation"]):
-            if d > RADIUS:
-                return dict(maze=MAZE, task=VERDICT_TASK, retrain_seed=int(s), gate_xy=g["xy"],
-                            gate_bin=g["bin"], deviation=float(d),
-                            deviation_ogbench=float(d / UNITS.scale), radius=RADIUS)
-    return None
+# =========================================================================== statistics
+def retrain_statistic(summ: dict) -> dict:
+    """X = #retrains re-localizing every load-bearing gate, K retrains, pooled gate counts."""
+    rel = list(summ["retrains"].values())
+    K = len(rel)
+    X = sum(bool(r["all_within"]) for r in rel)
+    gates = sum(r["n_load_bearing"] for r in rel)
+    within_ = sum(r["n_within"] for r in rel)
+    return dict(X=int(X), K=int(K), gates=int(gates), gates_within=int(within_),
+                n_load_bearing=int(rel[0]["n_load_bearing"]) if rel else 0)
+
+
+def decide(X: int, K: int, *, p0: float = P0, alpha: float = ALPHA) -> dict:
+    """The verdict rule of the module docstring: exact one-sided binomial tests of X ~ Bin(K, p)
+    against p0; 'above' / 'below' / 'not significant', with the Clopper–Pearson 95% interval."""
+    if K < 1:
+        return dict(decision="no retrains", p_above=None, p_below=None, ci95=None)
+    up = stats.binomtest(X, K, p0, alternative="greater").pvalue
+    lo = stats.binomtest(X, K, p0, alternative="less").pvalue
+    ci = stats.binomtest(X, K).proportion_ci(confidence_level=0.95, method="exact")
+    decision = "above" if up < alpha else ("below" if lo < alpha else "not significant")
+    return dict(decision=decision, p_above=float(up), p_below=float(lo),
+                ci95=[float(ci.low), float(ci.high)], p0=p0, alpha=alpha)
+
+
+def null_control(summ: dict, sites: dict, *, radius: float = RADIUS, matcher=nearest_deviation,
+                 n_null: int = N_NULL, seed: int = NULL_SEED) -> dict:
+    """The rule on null retrains: each retrain's gates replaced by as many gates at shells
+    drawn uniformly (without replacement) from ``sites``. Returns the null rate of
+    'every load-bearing gate re-localizes' and the rule's decision on a null of K retrains
+    at that rate (the expected count, rounded)."""
+    rng = np.random.default_rng(seed)
+    base = summ["seeds"][0]
+    ref = [g["xy"] for g in base["gates"] if not g["marginal"]]
+    site_xy = np.asarray(list(sites.values()), dtype=float)
+    hits, n = 0, 0
+    for row in summ["seeds"][1:]:
+        k = min(len(row["gates"]), len(site_xy))
+        for _ in range(n_null):
+            pick = site_xy[rng.choice(len(site_xy), size=k, replace=False)] if k else np.zeros((0, 2))
+            dev = np.asarray(matcher(ref, pick), dtype=float)
+            hits += bool(ref) and bool(np.all(dev <= radius))
+            n += 1
+    rate = hits / n if n else float("nan")
+    K = len(summ["seeds"]) - 1
+    null_X = int(round(rate * K)) if n else 0
+    d = decide(null_X, K)
+    return dict(what=f"each retrain's gates replaced by as many random shell sites ({n_null} draws per "
+                     f"retrain, {len(site_xy)} measured non-trivial shells)",
+                result=dict(null_rate=rate, expected_X=null_X, K=K, decision=d["decision"]),
+                discriminates=bool(d["decision"] != "above"))
+
+
+def outcome_consistency(frozen_stat: dict, live_stat: dict, *, alpha: float = ALPHA_DRIFT) -> dict:
+    """Frozen vs live under other numerics: Fisher's exact test on X/K and on the pooled
+    re-localized gates; consistent when both p ≥ alpha (the binomial seed spread)."""
+    def fisher(a, n, b, m):
+        if n == 0 or m == 0:
+            return 1.0
+        return float(stats.fisher_exact([[a, n - a], [b, m - b]]).pvalue)
+    p_x = fisher(frozen_stat["X"], frozen_stat["K"], live_stat["X"], live_stat["K"])
+    p_g = fisher(frozen_stat["gates_within"], frozen_stat["gates"],
+                 live_stat["gates_within"], live_stat["gates"])
+    return dict(p_retrains=p_x, p_gates=p_g, alpha=alpha, consistent=bool(p_x >= alpha and p_g >= alpha),
+                tolerance=("Fisher exact test at alpha=0.01 of the frozen and live counts: retrains that "
+                           "re-localize every gate (X of K) and re-localized gates pooled over retrains; "
+                           "derived from the binomial retrain-to-retrain spread"))
+
+
+def _pin(summ: dict, stat: dict, dec: dict) -> dict:
+    """Counterexample of a statistical refutation: the count and, per retrain, its worst gate."""
+    worst = {s: dict(max_deviation_ogbench=float(max(r["deviation_ogbench"])) if r["deviation_ogbench"] else None,
+                     all_within=bool(r["all_within"])) for s, r in summ["retrains"].items()}
+    return dict(maze=MAZE, task=VERDICT_TASK, X=stat["X"], K=stat["K"], p_below=dec["p_below"],
+                radius=RADIUS, radius_ogbench=PAPER_RADII[0], per_retrain=worst)
 
 
 # =========================================================================== registry
 @registry_writer("t3_seed_robustness",
-                 description="T3 seed axis: gates of ψθ retrains (seeds 0,1,2) on medium tasks 2, 5")
+                 description="T3 seed axis: gates of ψθ retrains (task 2: seeds 0–8; task 5: 0–2) on medium")
 def write_t3_seed(ctx):
     rd = _readouts(ctx, TASKS)
-    _, sha = _carriers(ctx)
+    carriers, sha = _carriers(ctx)
     tasks = {str(t): task_summary(rd[t]) for t in TASKS}
+    v = tasks[str(VERDICT_TASK)]
+    stat = retrain_statistic(v)
     return RegistryPayload(
         values=dict(maze=MAZE, gate_radius=RADIUS, paper_gate_radii_ogbench=list(PAPER_RADII),
-                    tasks=tasks, counterexample=_pin(tasks[str(VERDICT_TASK)])),
-        config=dict(experiment=EXP.key(), seeds=list(SEEDS), embedding=_config(0).to_json(),
-                    estimator="bulk", matcher="nearest_deviation (all retrain survivors)",
-                    discover="topogates.gates.discover_gates(defaults)"),
-        seeds=list(SEEDS), data_sha256={str(t): sha[t] for t in TASKS}, tolerances={})
+                    tasks=tasks, statistic=stat, decision=decide(stat["X"], stat["K"]),
+                    control=null_control(v, rd[VERDICT_TASK][0]["_sites"])),
+        config=dict(experiment=EXP.key(), seeds={str(t): list(TASK_SEEDS[t]) for t in TASKS},
+                    embedding=_config(0).to_json(), estimator="bulk",
+                    matcher="nearest_deviation (all retrain survivors)",
+                    discover="topogates.gates.discover_gates(defaults)",
+                    rule=dict(p0=P0, alpha=ALPHA, n_null=N_NULL, null_seed=NULL_SEED)),
+        seeds={str(t): list(TASK_SEEDS[t]) for t in TASKS}, data_sha256={str(t): sha[t] for t in TASKS},
+        tolerances={})
 
 
 def _drift(frozen: dict, live: dict) -> list:
@@ -222,50 +340,81 @@ def _drift(frozen: dict, live: dict) -> list:
     return bad
 
 
-def _confirm(pin: dict, summ: dict) -> tuple[bool, str]:
-    """The pinned gate is a live seed-0 load-bearing gate and its live δ exceeds the radius."""
-    base = [g for g in summ["seeds"][0]["gates"] if not g["marginal"]]
-    idx = [i for i, g in enumerate(base) if np.allclose(g["xy"], pin["gate_xy"], atol=XY_ATOL)]
-    if not idx:
-        return False, "the pinned gate is not a live seed-0 load-bearing gate"
-    rel = summ["retrains"].get(str(pin["retrain_seed"]))
-    if rel is None:
-        return False, "the pinned retrain was not run"
-    d = rel["deviation"][idx[0]]
-    if not d > pin["radius"]:
-        return False, f"live deviation {d:.4f} ≤ radius {pin['radius']}"
-    return True, f"live deviation {d:.4f} cells = {d / UNITS.scale:.3f} OGBench > radius"
+def _frozen_numerics(frozen_doc) -> dict | None:
+    info = (frozen_doc.provenance or {}).get("numerics")
+    return key_from_info(info) if isinstance(info, dict) else None
 
 
 # =========================================================================== claim
 @claim("T3.seed_robustness", kind="E", paper="rem:t3-constants (Field dependence, seed axis)",
-       statement="under two fresh retrains of ψθ every seed-0 load-bearing gate (medium task 2) re-localizes within the gate radius (1.5 OGBench units); median xy deviation 0.17/0.27 (task 5: 0.21/0.385)",
+       statement="under fresh retrains of ψθ every seed-0 load-bearing gate (medium task 2) re-localizes within the gate radius (1.5 OGBench units); median xy deviation 0.17/0.27 (task 5: 0.21/0.385)",
        code=("topogates.embedding.train_embedding", "topogates.embedding.effective_space",
-             "topogates.gates.discover_gates", "theorems.t3_seed.relocalization"),
-       registry="t3_seed_robustness", reference=REFERENCE, tolerance=REF_TOL)
+             "topogates.gates.discover_gates", "theorems.t3_seed.relocalization",
+             "theorems.t3_seed.decide", "theorems.t3_seed.null_control"),
+       registry="t3_seed_robustness", reference=REFERENCE, tolerance=REF_TOL,
+       tolerance_reason="our field is not the paper's: agreement in magnitude only (±0.25 OGBench units)")
 def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviation,
                        retrain_task: dict | None = None):
     """``retrain_task`` maps a task to the task whose retrains it is compared against
     (default: itself; a test injects another task's gates)."""
     ctx.require("torch")
     try:
-        frozen = read_registry("t3_seed_robustness", registry_dir=ctx.registry_dir).values
+        doc = read_registry("t3_seed_robustness", registry_dir=ctx.registry_dir)
     except Exception as exc:  # noqa: BLE001 - missing / invalid registry
         return Evidence(passed=False, measured=f"registry unreadable: {exc}", tried="nothing")
-    live_tasks = (VERDICT_TASK,) if ctx.quick else TASKS
+    frozen = doc.values
+    if "statistic" not in frozen:
+        return Evidence(passed=False, measured="registry predates the retrain statistic; regenerate "
+                        "it (python verify.py --regenerate t3_seed_robustness)", tried="nothing")
+    live_nk, frozen_nk = numerics_key(), _frozen_numerics(doc)
+    same_numerics = frozen_nk is not None and frozen_nk == live_nk
     retrain_task = dict(retrain_task or {})
-    rd = _readouts(ctx, live_tasks, discover)
-    extra = sorted({retrain_task[t] for t in live_tasks if retrain_task.get(t, t) != t} - set(live_tasks))
-    if extra:  # another task's retrains only (seeds 1, 2) are needed
-        rd.update({t: [None, *rows] for t, rows in _readouts(ctx, extra, discover, SEEDS[1:]).items()})
-    summ, drift, seconds = {}, [], {}
-    for t in TASKS:
-        if t in live_tasks:
-            summ[str(t)] = task_summary(rd[t], matcher=matcher, retrain_rows=rd[retrain_task.get(t, t)])
-            drift += [f"task {t} {p}" for p in _drift(frozen["tasks"][str(t)], summ[str(t)])]
-            seconds[str(t)] = [r["_seconds"] for r in rd[t]]
+    problems, comparison, seconds = [], {}, {}
+    if ctx.quick:
+        summ = {t: frozen["tasks"][t] for t in frozen["tasks"]}
+        sites = None
+        live_txt = "--quick: frozen registry only (no retraining)"
+    else:
+        rd = _readouts(ctx, TASKS, discover)
+        extra = sorted({retrain_task[t] for t in TASKS if retrain_task.get(t, t) != t} - set(TASKS))
+        if extra:
+            rd.update(_readouts(ctx, extra, discover, SEEDS))
+        summ = {}
+        for t in TASKS:
+            src = rd[retrain_task.get(t, t)]
+            rows = rd[t]
+            retr = [r for r in src[1:] if r["seed"] in TASK_SEEDS[t]]
+            summ[str(t)] = task_summary(rows, matcher=matcher, retrain_rows=[rows[0], *retr])
+            seconds[str(t)] = [r["_seconds"] for r in rows]
+        sites = rd[VERDICT_TASK][0]["_sites"]
+        live_stat = retrain_statistic(summ[str(VERDICT_TASK)])
+        if same_numerics:
+            drift = [f"task {t} {p}" for t in summ for p in _drift(frozen["tasks"][t], summ[t])]
+            comparison = dict(mode="same numerics as the frozen run: exact", drift=drift)
+            if drift:
+                problems.append(f"same numerics as the frozen run, yet the live readout differs: {drift}")
         else:
-            summ[str(t)] = frozen["tasks"][str(t)]
+            cons = outcome_consistency(frozen["statistic"], live_stat)
+            comparison = dict(mode="other numerics than the frozen run: outcomes (weights differ, "
+                                   "reported only)", frozen_numerics=frozen_nk, live_numerics=live_nk,
+                              frozen=frozen["statistic"], live=live_stat, **cons)
+            if not cons["consistent"]:
+                problems.append(f"live outcomes inconsistent with the frozen ones beyond the seed spread: "
+                                f"frozen X={frozen['statistic']['X']}/{frozen['statistic']['K']}, "
+                                f"live X={live_stat['X']}/{live_stat['K']} (Fisher p={cons['p_retrains']:.3g}); "
+                                f"gates {frozen['statistic']['gates_within']}/{frozen['statistic']['gates']} vs "
+                                f"{live_stat['gates_within']}/{live_stat['gates']} (p={cons['p_gates']:.3g})")
+        live_txt = comparison["mode"]
+    v = summ[str(VERDICT_TASK)]
+    stat = retrain_statistic(v)
+    dec = decide(stat["X"], stat["K"])
+    control = null_control(v, sites, matcher=matcher) if sites is not None else frozen["control"]
+    # the stored numbers the verdict rests on, re-derived from the stored readouts every run
+    f_stat = retrain_statistic(frozen["tasks"][str(VERDICT_TASK)])
+    for key, fresh in (("statistic", f_stat), ("decision", decide(f_stat["X"], f_stat["K"]))):
+        if frozen[key] != fresh:
+            problems.append(f"$.values.{key}: stored {frozen[key]!r}, re-derived from the stored "
+                            f"readouts {fresh!r}")
     measured = {t: [summ[t]["retrains"][str(s)]["median_ogbench"] for s in SEEDS[1:]] for t in summ}
     agrees = all(within(measured[t][i], REFERENCE[t][i], REF_TOL["atol"])
                  for t in REFERENCE for i in range(2) if measured[t][i] is not None)
@@ -273,32 +422,38 @@ def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviatio
         per_task={t: dict(m_eff=[r["m_eff"] for r in s["seeds"]],
                           train_steps=[r["train"]["steps"] for r in s["seeds"]],
                           n_gates=[len(r["gates"]) for r in s["seeds"]],
-                          **{f"retrain_{k}": dict(deviation_ogbench=v["deviation_ogbench"],
-                                                  fraction_within=v["fraction_within"],
-                                                  fraction_within_2=v["fraction_within_2"],
-                                                  median_ogbench=v["median_ogbench"])
-                             for k, v in s["retrains"].items()})
+                          retrains={k: dict(deviation_ogbench=x["deviation_ogbench"],
+                                            fraction_within=x["fraction_within"],
+                                            all_within=x["all_within"],
+                                            median_ogbench=x["median_ogbench"])
+                                    for k, x in s["retrains"].items()})
                   for t, s in summ.items()},
-        live_tasks=list(live_tasks), seconds=seconds, gate_radius_cells=RADIUS)
-    tried = (f"medium tasks {list(TASKS)} (live: {list(live_tasks)}), ψθ seeds {list(SEEDS)}, "
-             f"default EmbeddingConfig (≤ 2000 steps, early stopping, 1 thread)")
-    if drift:
-        return Evidence(passed=False, measured=f"live readout differs from the frozen registry: {drift}",
-                        tried=tried, reference=REFERENCE, tolerance=REF_TOL, agrees=agrees,
-                        details=details)
-    v = summ[str(VERDICT_TASK)]
-    holds = all(r["all_within"] for r in v["retrains"].values())
-    if holds:
-        return Evidence(passed=True, measured=measured, tried=tried, reference=REFERENCE,
-                        tolerance=REF_TOL, agrees=agrees, details=details)
-    pin = frozen.get("counterexample")
-    if pin is None:
-        return Evidence(passed=False, measured="statement fails live but no counterexample is pinned",
-                        tried=tried, details=details)
-    ok, why = _confirm(pin, v)
-    if not ok:
-        return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
-                        tried=tried, counterexample=pin, details=details)
-    return Evidence(passed=False, refuted=True, counterexample=pin, explanation=EXPLANATION,
-                    measured=measured, tried=tried + f"; pinned counterexample re-checked: {why}",
-                    reference=REFERENCE, tolerance=REF_TOL, agrees=agrees, details=details)
+        statistic=stat, decision=dec, frozen_vs_live=comparison, seconds=seconds,
+        gate_radius_cells=RADIUS, numerics=live_nk)
+    shown = {"X (retrains re-localizing every gate) / K": f"{stat['X']}/{stat['K']}",
+             "p CI95": [round(c, 3) for c in dec["ci95"]], "decision vs p0=1/2": dec["decision"],
+             "median deviation (OGBench), retrains 1, 2": measured, "frozen vs live": live_txt}
+    tried = (f"medium task 2: ψθ seeds {list(VERDICT_SEEDS)} (8 retrains); task 5: seeds {list(SEEDS)}; "
+             f"default EmbeddingConfig (≤ 2000 steps, early stopping, 1 thread); control: "
+             f"{N_NULL} null gate sets per retrain")
+    common = dict(tried=tried, reference=REFERENCE, tolerance=REF_TOL, agrees=agrees, details=details,
+                  control=control)
+    if problems:
+        return Evidence(passed=False, measured={**shown, "problems": problems}, **common)
+    if dec["decision"] == "above":
+        if not control["discriminates"]:
+            return Evidence(passed=True, measured=shown, inconclusive=dict(
+                category="cannot_discriminate",
+                reason="the rule also passes on random gate sets of the same size: the gate radius "
+                       "does not separate re-localization from chance here"), **common)
+        return Evidence(passed=True, measured=shown, **common)
+    if dec["decision"] == "below":
+        return Evidence(passed=False, refuted=True, measured=shown, counterexample=_pin(v, stat, dec),
+                        explanation=EXPLANATION.format(K=stat["K"], X=stat["X"], p=dec["p_below"]), **common)
+    return Evidence(passed=False, measured=shown, inconclusive=dict(
+        category="not_significant",
+        reason=(f"{stat['X']} of {stat['K']} retrains re-localize every load-bearing gate: neither "
+                f"significantly more nor fewer than half (one-sided exact binomial p = "
+                f"{dec['p_above']:.3g} / {dec['p_below']:.3g}; CI95 of the rate "
+                f"[{dec['ci95'][0]:.2f}, {dec['ci95'][1]:.2f}]); the retrain-to-retrain spread spans the verdict")),
+        **common)
