@@ -157,6 +157,12 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
     if problem:
         _err(problem)
         return 2
+    try:  # pin the kernel environment before anything can import torch (topogates.numerics)
+        from topogates.numerics import configure
+        configure()
+    except ValueError as exc:  # NumericsError: e.g. an unknown TOPOGATES_NUMERICS value
+        _err(str(exc))
+        return 2
 
     try:
         from audits import runner
@@ -307,8 +313,10 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
         if r.harness_error:
             hint = runner.dependency_hint(r.error)
             _err(f"{r.id}: harness could not run it: {hint or r.error}")
+    from topogates.numerics import numerics_info
     meta = {"command": "python verify.py " + shlex.join(argv), "seed": ctx.seed,
             "mode": ctx.mode, "profile": profile, "jobs": args.jobs, "exit_code": code,
+            "numerics": numerics_info(),
             "registry_check": {"errors": [str(e) for e in check.errors],
                                "warnings": check.warnings}}
     if args.json is not None:

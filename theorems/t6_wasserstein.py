@@ -378,8 +378,9 @@ def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: boo
         S += split_trajectories(d["states"], d["lengths"])
         A += np.split(acts, np.cumsum(d["lengths"] - 1)[:-1])
     from importlib.metadata import version
+    from topogates.numerics import numerics_key
     key = dict(data={f"{MAZE}/{k}": dplus_sha[f"{MAZE}/{k}"] for k in POOL_TASKS}, gcbc=GCBC_CFG.as_dict(),
-               torch=version("torch"))
+               torch=version("torch"), numerics=numerics_key())
 
     def train():
         out = train_gcbc(S, A, GCBC_CFG, log=ctx.log)
@@ -487,30 +488,27 @@ def rules_success(ctx, *, interface=interface_means, monotone=monotone_violation
     and compared episode by episode with the frozen outcomes."""
     frozen = read_registry("t6_success", registry_dir=ctx.registry_dir)
     fv = frozen.values
+    problems = rederive_success(fv)          # the stored numbers the verdict rests on
     sr = {r: v["sr_by_seed"] for r, v in fv["rules"].items()}
     means = {r: v["sr_mean"] for r, v in fv["rules"].items()}
     w1 = interface(ctx)
     viol = monotone(w1, sr, np.random.default_rng(TABLE_SEED))
-    live_txt = "not rerun (--quick)"
-    live_ok = True
+    live_txt, live_cmp = "not rerun (--quick)", None
     if not ctx.quick:
         live = runner(ctx, (0,), LIVE_EPISODES)
-        bad = [r for r in SUCCESS_RULES
-               if live["rules"][r]["success"][0] != fv["rules"][r]["success"][0][:LIVE_EPISODES]]
-        frozen_gcbc = (frozen.provenance.get("data_sha256") or {}).get("gcbc")
-        live_gcbc = live.get("executor", {}).get("sha")
-        same_ex = None if frozen_gcbc is None or live_gcbc is None else live_gcbc == frozen_gcbc
-        live_ok = not bad and same_ex is not False
-        live_txt = ("live episodes reproduce the frozen outcomes" if not bad
-                    else f"live episodes DIFFER from the frozen ones for {bad}") + \
-            {True: "; executor weights identical to the frozen run's", False: "; executor weights DIFFER from the frozen run's",
-             None: ""}[same_ex]
+        live_cmp = compare_live_outcomes(fv, frozen.provenance, live)
+        problems += live_cmp["problems"]
+        live_txt = live_cmp["summary"]
     paper_order = {"loose > synth": means["loose"] > means["synth"],
                    "synth ≳ retarget": means["synth"] >= means["retarget"],
                    "retarget > off": means["retarget"] > means["off"]}
     rho = float(stats.spearmanr([w1[r] for r in SUCCESS_RULES], [means[r] for r in SUCCESS_RULES]).statistic)
+    if problems:
+        return Evidence(passed=False, measured={"problems": problems, "live": live_txt},
+                        tried=f"frozen registry re-derived; live: seed group 0 × {LIVE_EPISODES} episodes",
+                        details={"live_comparison": live_cmp})
     return Evidence(
-        passed=bool(not viol and live_ok),
+        passed=bool(not viol),
         measured={"SR % (mean over seeds [95% CI])": {r: f"{means[r]:.1f} [{fv['rules'][r]['ci95'][0]:.1f}, {fv['rules'][r]['ci95'][1]:.1f}]"
                                                       for r in SUCCESS_RULES},
                   "W1 per rule": {r: round(w1[r], 4) for r in SUCCESS_RULES},
@@ -525,4 +523,63 @@ def rules_success(ctx, *, interface=interface_means, monotone=monotone_violation
                      "the paper's strict ordering is reported under 'paper's strict ordering' and reproduces only if all "
                      "three relations hold."),
         details={"per_rule": {r: {k: v for k, v in fv["rules"][r].items() if k != "success"} for r in fv["rules"]},
-                 "violations": viol, "executor": fv["executor"]})
+                 "violations": viol, "executor": fv["executor"], "live_comparison": live_cmp})
+
+
+def rederive_success(fv: dict) -> list:
+    """sr_by_seed, sr_mean and ci95 of every rule re-derived from the stored per-episode
+    outcomes (the numbers the verdict rests on); one message per mismatch, naming its path."""
+    out = []
+    rng = np.random.default_rng(TABLE_SEED)     # drawn in the writer's rule order
+    for r in SUCCESS_RULES:
+        v = fv["rules"][r]
+        sr_ = [100.0 * float(np.mean(x)) for x in v["success"]]
+        fresh = dict(sr_by_seed=sr_, sr_mean=float(np.mean(sr_)), ci95=seed_bootstrap_ci(sr_, rng))
+        for k, val in fresh.items():
+            if not np.allclose(np.asarray(v[k], float), np.asarray(val, float), rtol=1e-9, atol=1e-9):
+                out.append(f"$.values.rules.{r}.{k}: stored {v[k]!r}, re-derived from the stored "
+                           f"episode outcomes {val!r}")
+    return out
+
+
+def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: float = 0.01) -> dict:
+    """Live episodes (seed group 0, the first LIVE_EPISODES) against the frozen ones.
+
+    Same numerics as the frozen run (``topogates.numerics.numerics_key``): the executor's
+    weights and every episode outcome must be identical (a difference is a regression).
+    Other numerics: the weights may differ (reported, never a FAIL by itself); per rule, the
+    live success count must be consistent with the frozen outcomes of that rule (all seed
+    groups) under Fisher's exact test at ``alpha`` -- a tolerance derived from the
+    episode-to-episode binomial spread, not from bits."""
+    from topogates.numerics import key_from_info, numerics_key
+    info = (provenance or {}).get("numerics")
+    frozen_nk = key_from_info(info) if isinstance(info, dict) else None
+    same = frozen_nk is not None and frozen_nk == numerics_key()
+    frozen_gcbc = (provenance.get("data_sha256") or {}).get("gcbc")
+    same_w = None if frozen_gcbc is None else live.get("executor", {}).get("sha") == frozen_gcbc
+    per, problems = {}, []
+    for r in SUCCESS_RULES:
+        lv = list(live["rules"][r]["success"][0])
+        fz = list(fv["rules"][r]["success"][0][:LIVE_EPISODES])
+        pool = [x for g in fv["rules"][r]["success"] for x in g]
+        p = float(stats.fisher_exact([[sum(lv), len(lv) - sum(lv)],
+                                      [sum(pool), len(pool) - sum(pool)]]).pvalue)
+        per[r] = dict(live=sum(lv), frozen_same_episodes=sum(fz), n=len(lv), frozen_pool=f"{sum(pool)}/{len(pool)}",
+                      fisher_p=p, identical=lv == fz)
+        if same and lv != fz:
+            problems.append(f"rule {r}: same numerics as the frozen run, yet live episodes differ "
+                            f"({lv} vs {fz})")
+        elif not same and p < alpha:
+            problems.append(f"rule {r}: live {sum(lv)}/{len(lv)} successes inconsistent with the frozen "
+                            f"{sum(pool)}/{len(pool)} (Fisher p = {p:.3g} < {alpha})")
+    if same and same_w is False:
+        problems.append("same numerics as the frozen run, yet the executor weights differ")
+    identical = all(v["identical"] for v in per.values())
+    summary = (("same numerics: " if same else "other numerics: ")
+               + ("live episodes reproduce the frozen outcomes" if identical
+                  else "live success counts " + ("differ" if problems else "consistent with the frozen ones (Fisher)"))
+               + {True: "; executor weights identical", False: "; executor weights differ (information)",
+                  None: ""}[same_w])
+    return dict(same_numerics=same, weights_identical=same_w, per_rule=per, problems=problems,
+                summary=summary, tolerance=f"Fisher exact test per rule at alpha={alpha} (other numerics); "
+                                           f"identity (same numerics)")
