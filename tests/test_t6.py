@@ -270,3 +270,48 @@ def test_gcbc_is_deterministic_and_numpy_policy_matches_torch():
     with torch.no_grad():
         ref = net(torch.from_numpy(x)).numpy()
     assert np.allclose(GCBCPolicy(o1["state"])(x[:4], x[4:]), ref, atol=1e-12)
+
+
+# ---------------------------------------------------------------- T6.rules.success: outcomes across numerics
+def _frozen_t6():
+    import json
+    return json.loads((REGISTRIES / "t6_success.json").read_text())
+
+
+def _live_from(fv, flip=0, sha="w"):
+    rules = {}
+    for r, v in fv["rules"].items():
+        eps = list(v["success"][0][:10])
+        for i in range(flip):
+            eps[i] = 1 - eps[i]
+        rules[r] = {"success": [eps]}
+    return {"rules": rules, "executor": {"sha": sha}}
+
+
+def test_stored_success_rates_are_rederived_from_episode_outcomes():
+    from theorems.t6_wasserstein import rederive_success
+    fv = _frozen_t6()["values"]
+    assert rederive_success(fv) == []
+    fv["rules"]["off"]["sr_mean"] += 1.0                      # a hand edit of the number the verdict uses
+    assert any("$.values.rules.off.sr_mean" in m for m in rederive_success(fv))
+
+
+def test_live_outcomes_exact_under_same_numerics_statistical_under_others(monkeypatch):
+    import theorems.t6_wasserstein as t6
+    import topogates.numerics as N
+    doc = _frozen_t6()
+    fv, prov = doc["values"], dict(doc["provenance"])
+    prov["numerics"] = N.numerics_info()
+    prov["data_sha256"] = {**(prov.get("data_sha256") or {}), "gcbc": "w"}
+    same_ok = t6.compare_live_outcomes(fv, prov, _live_from(fv))
+    assert same_ok["same_numerics"] and not same_ok["problems"]
+    # one flipped episode is a regression under the same numerics ...
+    assert t6.compare_live_outcomes(fv, prov, _live_from(fv, flip=1))["problems"]
+    # ... and other weights too
+    assert t6.compare_live_outcomes(fv, prov, _live_from(fv, sha="other"))["problems"]
+    # under other numerics other weights are information, one episode is within the spread
+    other = {**prov, "numerics": {**prov["numerics"], "cpu_capability": "OTHER"}}
+    r = t6.compare_live_outcomes(fv, other, _live_from(fv, flip=1, sha="other"))
+    assert not r["same_numerics"] and r["weights_identical"] is False and not r["problems"], r
+    # but not a collapse of the success rate
+    assert t6.compare_live_outcomes(fv, other, _live_from(fv, flip=10))["problems"]
