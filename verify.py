@@ -172,6 +172,7 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
         _err(f"missing dependency: {_import_failure(exc)} (install the project's dependencies: "
              f"pip install -e .)")
         return 2
+    real_claims = registry is None  # README agreement is checked only for the real claims
     if registry is None:
         try:
             import theorems
@@ -319,6 +320,10 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
             "numerics": numerics_info(),
             "registry_check": {"errors": [str(e) for e in check.errors],
                                "warnings": check.warnings}}
+    if mode == "all" and not args.only and real_claims:  # is README.md's findings block true?
+        from audits.readme import agreement_lines
+        for line in agreement_lines(runner.results_json(results, meta)):
+            print(line, file=table_out)
     if args.json is not None:
         if args.json == "-":
             sys.stdout.write(json.dumps(runner.results_json(results, meta), indent=1,
