@@ -10,8 +10,11 @@ Writes, from one list of claim results::
     DIR/results.json     the machine-readable results (audits.runner.results_json)
 
 Sections: summary counts (a FAIL banner when anything FAILs), the claim table (verdict,
-measured, paper label / reference, tolerance, agrees/differs), details of every FAIL /
-REFUTED / SKIP claim (explanation, pinned counterexample, traceback), TODO claims, the
+measured -- or the SKIP / INCONCLUSIVE reason --, paper label / reference, tolerance,
+agrees/differs, whether the claim's negative control discriminates), details of every FAIL /
+REFUTED / INCONCLUSIVE / SKIP claim and of every claim with a negative control
+(explanation, INCONCLUSIVE category and reason, the control, pinned counterexample,
+traceback), TODO claims, the
 figures (each caption names the claims it supports and the command that regenerates it),
 the theorem-to-code map (:mod:`audits.theorem_map`), the paper-arithmetic audit
 (:mod:`theorems.paper_arithmetic`, disagreements first) and the most recent saved
@@ -33,14 +36,14 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
-from theorems.claims import REPO_ROOT, Context, Result, Verdict, to_jsonable
+from theorems.claims import INCONCLUSIVE_CATEGORIES, REPO_ROOT, Context, Result, Verdict, to_jsonable
 
 __all__ = ["write_report", "build_blocks", "to_markdown", "to_html", "M", "H", "P", "Table", "Code",
            "Fig", "Details", "Banner", "mutation_summary_path"]
 
-VERDICTS = ("PASS", "FAIL", "REFUTED", "SKIP", "TODO")
+VERDICTS = ("PASS", "FAIL", "REFUTED", "INCONCLUSIVE", "SKIP", "TODO")
 MUTATION_COMMAND = "python -m audits.mutation -j 2"
 
 
@@ -152,8 +155,9 @@ def _summary(results: Sequence[Result], meta: dict) -> list:
         out.append(Banner("fail", M(f"**{len(fails)} claim{'s' if len(fails) != 1 else ''} FAIL**: "
                                     + ", ".join(f"[{_code(i)}](#{_anchor(i)})" for i in fails))))
     else:
-        out.append(Banner("ok", M(f"No claim FAILs ({len(results)} claims: {v['PASS']} PASS, "
-                                  f"{v['REFUTED']} REFUTED, {v['SKIP']} SKIP, {v['TODO']} TODO).")))
+        out.append(Banner("ok", M(f"No claim FAILs ({len(results)} claims: {v.get('PASS', 0)} PASS, "
+                                  f"{v.get('REFUTED', 0)} REFUTED, {v.get('INCONCLUSIVE', 0)} INCONCLUSIVE, "
+                                  f"{v.get('SKIP', 0)} SKIP, {v.get('TODO', 0)} TODO).")))
     herr = [r.id for r in results if r.harness_error]
     if herr:
         out.append(Banner("fail", M("**Harness errors** (verify exits 2): " + ", ".join(_code(i) for i in herr))))
@@ -165,35 +169,78 @@ def _summary(results: Sequence[Result], meta: dict) -> list:
                   row_class=["summary" + (" has-fail" if v["FAIL"] else "")]),
             P(f"Paper numbers: agrees {s['paper']['agrees']}, differs {s['paper']['differs']}. "
               f"REFUTED means the paper's statement, encoded faithfully, is false (a pinned "
-              f"counterexample, re-checked every run); 'differs' means our measurement is outside "
-              f"the tolerance declared for the paper's printed number -- neither fails the run.")]
+              f"counterexample, re-checked every run); INCONCLUSIVE means the check ran but what it "
+              f"found neither certifies nor refutes the statement here (the reason is shown); "
+              f"'differs' means our measurement is outside the tolerance declared for the paper's "
+              f"printed number -- none of these fails the run. 'control discriminates': the same "
+              f"check on input where the statement should fail does (yes) or does not (no) tell "
+              f"the two apart; empty when the claim has no control.")]
     if rc.get("warnings"):
         out.append(P("Registry check warnings: " + "; ".join(map(str, rc["warnings"]))))
     return out
 
 
+def _control(r: Result) -> dict | None:
+    e = r.evidence
+    return dict(e.control) if e is not None and e.control else None
+
+
+def _control_cell(r: Result) -> Any:
+    """yes / **no** (linked to the claim's details), or "" without a control."""
+    ctl = _control(r)
+    if ctl is None:
+        return ""
+    word = "yes" if ctl.get("discriminates") else "**no**"
+    return M(f"[{word}](#detail-{_anchor(r.id)})")
+
+
 def _claims_table(results: Sequence[Result]) -> list:
+    from audits.runner import verdict_note
     rows, cls, anchors = [], [], []
     for r in results:
         e = r.evidence
         measured = e.measured if e is not None else None
-        if r.verdict is Verdict.SKIP and e is not None:
-            measured = f"skip: {e.skip_reason}"
+        note = verdict_note(r)
+        if note is not None:
+            measured = note
         elif r.error and measured is None:
             measured = r.error
         rows.append([M(_code(r.id)), r.kind, M(f"**{r.verdict.value}**"), _compact(measured, 90),
                      e.tried if e is not None else "", r.claim.paper if r.claim is not None else "",
-                     _compact(r.reference, 40), _compact(r.tolerance, 30), _agree(r),
+                     _compact(r.reference, 40), _compact(r.tolerance, 30), _agree(r), _control_cell(r),
                      "" if r.verdict is Verdict.TODO else f"{r.seconds:.1f}"])
         cls.append(f"v-{r.verdict.value}")
         anchors.append(_anchor(r.id))
     return [H(2, "Claims", "claims"),
             Table(["ID", "kind", "verdict", "measured", "tried", "paper", "reference", "tolerance",
-                   "agrees", "s"], rows, row_class=cls, anchors=anchors, cls="claims")]
+                   "agrees", "control discriminates", "s"], rows, row_class=cls, anchors=anchors,
+                  cls="claims")]
+
+
+_DETAIL_VERDICTS = (Verdict.FAIL, Verdict.REFUTED, Verdict.INCONCLUSIVE, Verdict.SKIP)
+
+
+def _inconclusive_block(inc: Any) -> P:
+    inc = dict(inc) if isinstance(inc, Mapping) else {}
+    cat = str(inc.get("category", "?"))
+    desc = INCONCLUSIVE_CATEGORIES.get(cat, "unknown category")
+    return P(M(f"**Inconclusive** — {_code(cat)} ({_escape_inline(desc)}): "
+               + _escape_inline(inc.get("reason", ""))))
+
+
+def _control_blocks(ctl: dict) -> list:
+    disc = bool(ctl.get("discriminates"))
+    res = ctl.get("result")
+    verdict = "it discriminates" if disc else "**it does not discriminate**"
+    head = P(M(f"**Control** (the same check on input where the statement should fail): "
+               f"{_escape_inline(ctl.get('what', ''))} — {verdict}."))
+    if isinstance(res, str) and "\n" not in res and len(res) <= 200:
+        return [head, P(M("Control result: " + _code(res)))]
+    return [head, P("Control result:"), Code(_dump(res), "json")]
 
 
 def _details(results: Sequence[Result]) -> list:
-    det = [r for r in results if r.verdict in (Verdict.FAIL, Verdict.REFUTED, Verdict.SKIP)]
+    det = [r for r in results if r.verdict in _DETAIL_VERDICTS or _control(r) is not None]
     out: list = []
     if det:
         out.append(H(2, "Details", "details"))
@@ -208,8 +255,14 @@ def _details(results: Sequence[Result]) -> list:
         if e is not None:
             if e.skip_reason:
                 out.append(P(f"Skipped: {e.skip_reason}"))
+            if r.verdict is Verdict.INCONCLUSIVE and e.inconclusive is not None:
+                out.append(_inconclusive_block(e.inconclusive))
+                if e.measured is not None:     # the claim table shows the reason instead
+                    out.append(P(M("Measured: " + _code(_compact(e.measured, 300)))))
             if e.explanation:
                 out.append(P(e.explanation))
+            if _control(r) is not None:
+                out += _control_blocks(_control(r))
             if e.counterexample is not None:
                 out += [P("Counterexample (pinned, re-checked every run):"), Code(_dump(e.counterexample), "json")]
             tb = e.details.get("traceback") if isinstance(e.details, dict) else None
@@ -246,8 +299,8 @@ def _theorem_map(results: Sequence[Result], registry, declared, registry_dir: Pa
     gmap = tm.build_map(static, verdicts, registry=registry)
     t = gmap["totals"]
     out.append(P(f"{t['stated']} claims stated, {t['implemented']} implemented: PASS {t['PASS']}, FAIL "
-                 f"{t['FAIL']}, REFUTED {t['REFUTED']}, SKIP {t['SKIP']}, not run {t['not run']}, TODO "
-                 f"{t['TODO']}. Dependency graph (from the proofs, Appendix B): {t['nodes']} nodes, "
+                 f"{t['FAIL']}, REFUTED {t['REFUTED']}, INCONCLUSIVE {t['INCONCLUSIVE']}, SKIP {t['SKIP']}, "
+                 f"not run {t['not run']}, TODO {t['TODO']}. Dependency graph (from the proofs, Appendix B): {t['nodes']} nodes, "
                  f"{t['nodes checked']} checked (the node and everything it uses pass), "
                  f"{t['nodes unencoded']} stated in the paper with no claim ID. Verdicts of this run; "
                  f"claims not in this run count as 'not run'."))
@@ -262,11 +315,12 @@ def _theorem_map(results: Sequence[Result], registry, declared, registry_dir: Pa
         c = n["counts"]
         st = n["status"] + (" (rests on refuted)" if n["rests_on_refuted"] else "")
         rows.append([M(_code(n["label"])), n["title"], ", ".join(n["uses"]) or "—", c["stated"], c["implemented"],
-                     c["PASS"], c["FAIL"], c["REFUTED"], c["SKIP"] + c["not run"], c["TODO"], M(f"**{st}**"),
+                     c["PASS"], c["FAIL"], c["REFUTED"], c["INCONCLUSIVE"], c["SKIP"] + c["not run"], c["TODO"],
+                     M(f"**{st}**"),
                      ", ".join(n["blocked_by"]) or "—"])
         cls.append("n-" + n["status"].replace(" ", "-"))
-    out.append(Table(["node", "result", "uses", "stated", "impl.", "PASS", "FAIL", "REFUTED", "SKIP/not run",
-                      "TODO", "status", "blocked by"], rows, row_class=cls))
+    out.append(Table(["node", "result", "uses", "stated", "impl.", "PASS", "FAIL", "REFUTED", "INCONCLUSIVE",
+                      "SKIP/not run", "TODO", "status", "blocked by"], rows, row_class=cls))
     crow = []
     for r in static["claims"]:
         code = ", ".join(_code(c["path"]) + ("" if c["state"] == "ok" else f" ({c['state']})")
@@ -487,10 +541,11 @@ pre{background:#f7f7f7;border:1px solid #e2e2e2;padding:.6rem;overflow-x:auto;fo
 tr.v-PASS td:nth-child(3){color:#1c7c1c}
 tr.v-FAIL td{background:#fde2e1}tr.v-FAIL td:nth-child(3){color:#b00000;font-size:1.1em}
 tr.v-REFUTED td:nth-child(3){color:#8e3ab8}tr.v-SKIP td:nth-child(3){color:#8a6d00}
+tr.v-INCONCLUSIVE td:nth-child(3){color:#c05a00}
 tr.v-TODO td{color:#888}
 tr.summary td{font-size:1.2em;text-align:center}tr.summary.has-fail td:nth-child(2){background:#fde2e1;
 color:#b00000;font-weight:bold}
-tr.differs td{background:#fff1d6}tr.n-failing td{background:#fde2e1}tr.n-checked td:nth-child(11){color:#1c7c1c}
+tr.differs td{background:#fff1d6}tr.n-failing td{background:#fde2e1}tr.n-checked td:nth-child(12){color:#1c7c1c}
 tr.m-survived td,tr.m-stale td{background:#fff1d6}
 figure{margin:1rem 0 2rem;border:1px solid #e2e2e2;padding:.5rem;border-radius:4px}
 figure img{max-width:100%;height:auto;display:block;margin:0 auto}

@@ -61,10 +61,10 @@ property claim. A test that names a claim only in a statement without a verdict 
 Status of a graph node (:func:`build_map`), derived from claim verdicts
 -----------------------------------------------------------------------
 Counts per node: stated (claim IDs encoding it), implemented (registered), PASS, FAIL,
-REFUTED, SKIP, TODO, not run. The node's own state is ``unencoded`` (the paper states
-it, no claim ID exists), ``failing`` (a FAIL), ``refuted`` (a REFUTED), ``incomplete``
-(TODO / SKIP / not run), else ``pass``. A node is **checked** only when its own state is
-``pass`` and every node it uses is checked; a ``pass`` node resting on a node that is
+REFUTED, INCONCLUSIVE, SKIP, TODO, not run. The node's own state is ``unencoded`` (the
+paper states it, no claim ID exists), ``failing`` (a FAIL), ``refuted`` (a REFUTED),
+``incomplete`` (INCONCLUSIVE / TODO / SKIP / not run), else ``pass``. A node is
+**checked** only when its own state is ``pass`` and every node it uses is checked; a ``pass`` node resting on a node that is
 not checked is ``blocked``, with the blocking nodes listed and ``rests_on_refuted`` set
 when a refuted result lies anywhere below it. Dependency cycles are reported (no node on
 a cycle can be checked).
@@ -183,12 +183,15 @@ PAPER_GRAPH: tuple[Node, ...] = (
          ("thm:t2",)),                               # ε_r = ε_T2
     Node("rem:cascade", "cascading gates merge", ("T3.rem.cascade",), ("lem:gate-valley",)),
     Node("lem:mech-inv", "mechanism invariance of the certified gate set",
-         ("T3.mechinv.e1", "T3.mechinv.swap"), ("thm:t3-app",)),   # (a) = T3(b), (b) via T3(d)
+         ("T3.mechinv.e1", "T3.mechinv.swap", "T3.mechinv.live", "T3.mechinv.necessity"),
+         ("thm:t3-app",)),                           # (a) = T3(b), (b) via T3(d)
     Node("app:h1", "multiscale persistent H1, winding-number route lock",
          ("T3.h1.annulus", "T3.h1.maze", "T3.h1.winding")),
     Node("sec:method-recursion", "recursive gate hierarchy", ("T3.hierarchy",), ("thm:t3-app",)),
     Node("app:layout", "layout perturbation: the carrier is the sole mediator",
          ("X.layout.N", "X.layout.AB")),
+    Node("app:transfer", "frozen gate transfer across embodiments (tab:transfer)",
+         ("X.transfer.frozen",), ("lem:mech-inv",)),
     # T4 (sec:t4)
     Node("lem:jac-bound", "Jacobian operator-norm bound", ("T4.lem.jac_bound",)),
     Node("thm:t4-second", "second-moment closure (P_eff)", ("T4.second_moment",),
@@ -649,6 +652,8 @@ def gate_problems(static: Mapping) -> list[dict]:
 # --------------------------------------------------------------------------- graph status
 
 _OWN_ORDER = ("failing", "refuted", "incomplete", "pass")
+#: the verdicts a registered claim's run can have (anything else counts as "not run")
+_RUN_VERDICTS = ("PASS", "FAIL", "REFUTED", "INCONCLUSIVE", "SKIP")
 
 
 def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
@@ -656,7 +661,7 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
               graph: Sequence[Node] = PAPER_GRAPH) -> dict:
     """Graph nodes with counts and derived status (rule in the module docstring).
 
-    ``verdicts``: claim ID → "PASS"/"FAIL"/"REFUTED"/"SKIP"/"TODO" (e.g. from a
+    ``verdicts``: claim ID → "PASS"/"FAIL"/"REFUTED"/"INCONCLUSIVE"/"SKIP"/"TODO" (e.g. from a
     ``verify.py --json`` file); None → every implemented claim counts as not run."""
     verdicts = dict(verdicts or {})
     rows = {r["id"]: r for r in static["claims"]}
@@ -677,7 +682,7 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
     nodes: dict[str, dict] = {}
     for label, cids in members.items():
         counts = {"stated": len(cids), "implemented": 0, "PASS": 0, "FAIL": 0, "REFUTED": 0,
-                  "SKIP": 0, "TODO": 0, "not run": 0, "out of scope": 0}
+                  "INCONCLUSIVE": 0, "SKIP": 0, "TODO": 0, "not run": 0, "out of scope": 0}
         for cid in cids:
             r = rows[cid]
             if r["status"] == "out of scope":
@@ -688,14 +693,15 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
                 continue
             counts["implemented"] += 1
             v = verdicts.get(cid)
-            counts[v if v in ("PASS", "FAIL", "REFUTED", "SKIP") else "not run"] += 1
+            counts[v if v in _RUN_VERDICTS else "not run"] += 1
         if counts["stated"] == 0:
             own = "unencoded"
         elif counts["FAIL"]:
             own = "failing"
         elif counts["REFUTED"]:
             own = "refuted"
-        elif counts["TODO"] or counts["SKIP"] or counts["not run"] or counts["out of scope"]:
+        elif (counts["INCONCLUSIVE"] or counts["TODO"] or counts["SKIP"] or counts["not run"]
+              or counts["out of scope"]):
             own = "incomplete"
         else:
             own = "pass"
@@ -731,7 +737,7 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
         claims[cid] = {"verdict": verdicts.get(cid, "TODO" if r["status"] != "registered" else "not run"),
                        "node": r["node"]}
     totals = {k: sum(n["counts"][k] for n in nodes.values())
-              for k in ("stated", "implemented", "PASS", "FAIL", "REFUTED", "SKIP", "TODO", "not run")}
+              for k in ("stated", "implemented", *_RUN_VERDICTS, "TODO", "not run")}
     totals["nodes"] = len(nodes)
     totals["nodes checked"] = sum(n["checked"] for n in nodes.values())
     totals["nodes unencoded"] = sum(n["own"] == "unencoded" for n in nodes.values())
@@ -784,8 +790,8 @@ def render_markdown(static: Mapping, graph_map: Mapping, meta: Mapping | None = 
     t = graph_map["totals"]
     out += ["## Summary", "",
             f"{t['stated']} claims stated, {t['implemented']} implemented: PASS {t['PASS']}, "
-            f"FAIL {t['FAIL']}, REFUTED {t['REFUTED']}, SKIP {t['SKIP']}, not run {t['not run']}, "
-            f"TODO {t['TODO']}. Graph: {t['nodes']} nodes, {t['nodes checked']} checked, "
+            f"FAIL {t['FAIL']}, REFUTED {t['REFUTED']}, INCONCLUSIVE {t['INCONCLUSIVE']}, SKIP {t['SKIP']}, "
+            f"not run {t['not run']}, TODO {t['TODO']}. Graph: {t['nodes']} nodes, {t['nodes checked']} checked, "
             f"{t['nodes unencoded']} stated in the paper with no claim ID.", ""]
     if graph_map.get("cycles"):
         out += ["Dependency cycles (no node on them can be checked): " +
@@ -794,14 +800,15 @@ def render_markdown(static: Mapping, graph_map: Mapping, meta: Mapping | None = 
     out += [f"CI gate (dangling code references, registered claims without a negative test): "
             f"**{'FAIL' if gates else 'ok'}** ({len(gates)} problems).", ""]
     out += ["## Dependency graph (from the proofs, Appendix B)", "",
-            "| node | result | uses | stated | impl. | PASS | FAIL | REFUTED | TODO | status | blocked by |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+            "| node | result | uses | stated | impl. | PASS | FAIL | REFUTED | INCONCLUSIVE | TODO | status "
+            "| blocked by |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n in graph_map["nodes"]:
         c = n["counts"]
         status = n["status"] + (" (rests on refuted)" if n["rests_on_refuted"] else "")
         out.append("| " + " | ".join(_md(x) for x in (
             f"`{n['label']}`", n["title"], ", ".join(n["uses"]) or "—", c["stated"], c["implemented"],
-            c["PASS"], c["FAIL"], c["REFUTED"], c["TODO"], f"**{status}**",
+            c["PASS"], c["FAIL"], c["REFUTED"], c["INCONCLUSIVE"], c["TODO"], f"**{status}**",
             ", ".join(n["blocked_by"]) or "—")) + " |")
     out += ["", "```mermaid", "graph BT"]
     for n in graph_map["nodes"]:

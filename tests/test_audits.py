@@ -141,6 +141,26 @@ def test_graph_status_rests_on_refuted_and_unencoded_nodes():
     assert g["thm:t2"]["checked"] == (g["lem:filter"]["checked"] and g["lem:deta"]["checked"])
 
 
+def test_graph_counts_inconclusive_as_its_own_verdict():
+    """INCONCLUSIVE is counted as INCONCLUSIVE (not 'not run'), makes its node incomplete
+    (not pass, not refuted) and so blocks the nodes resting on it."""
+    static = tm.audit_static(CLAIMS, declared_claims())
+    verdicts = {r["id"]: "PASS" for r in static["claims"] if r["status"] == "registered"}
+    verdicts["T2.filter.soundness"] = "INCONCLUSIVE"
+    gmap = tm.build_map(static, verdicts)
+    g = {n["label"]: n for n in gmap["nodes"]}
+    assert g["lem:filter"]["counts"]["INCONCLUSIVE"] == 1 and g["lem:filter"]["counts"]["not run"] == 0
+    assert g["lem:filter"]["own"] == "incomplete" and not g["lem:filter"]["checked"]
+    assert g["thm:t2"]["status"] == "blocked" and not g["thm:t2"]["rests_on_refuted"]
+    t = gmap["totals"]
+    assert t["INCONCLUSIVE"] == 1 and t["not run"] == 0 and t["PASS"] == t["implemented"] - 1
+    assert gmap["claims"]["T2.filter.soundness"]["verdict"] == "INCONCLUSIVE"
+    md = tm.render_markdown(static, gmap)
+    assert f"REFUTED 0, INCONCLUSIVE 1, SKIP 0, not run 0, TODO {t['TODO']}." in md
+    assert "| PASS | FAIL | REFUTED | INCONCLUSIVE | TODO | status |" in md
+    assert "| `T2.filter.soundness` | " in md and " | INCONCLUSIVE | lem:filter | " in md
+
+
 def test_map_outputs(tmp_path):
     static = tm.audit_static(CLAIMS, declared_claims())
     gmap = tm.build_map(static, {})

@@ -55,6 +55,19 @@ def _toy_registry() -> ClaimRegistry:
     def _differs(ctx):
         return Evidence(passed=True, measured=2.5, tried="1 run", reference=2.0, tolerance=0.01, agrees=False)
 
+    @reg.claim("Z.rep.inconclusive", kind="E", paper="prop:toy", statement="holds above a toy gap")
+    def _inconclusive(ctx):
+        return Evidence(passed=False, measured={"gap": 0.1}, tried="4 toy seeds",
+                        inconclusive={"category": "premise", "reason": "gap 0.1 below the toy premise 0.2"},
+                        control={"what": "the toy check on shuffled labels", "result": {"rejected": 4},
+                                 "discriminates": True})
+
+    @reg.claim("Z.rep.weak_control", kind="E", paper="cor:toy", statement="a pass whose control is blind")
+    def _weak_control(ctx):
+        return Evidence(passed=True, measured=0.5, tried="2 toy seeds",
+                        control={"what": "the toy check on pure noise", "result": "passed too",
+                                 "discriminates": False})
+
     return reg
 
 
@@ -116,7 +129,8 @@ def test_report_written_with_every_claim_and_figure(built):
     for section in ("## Summary", "## Claims", "## Details", "## Figures", "## Theorem-to-code map",
                     "## Paper arithmetic", "## Fault injection (mutation)"):
         assert section in md
-    assert "| PASS | FAIL | REFUTED | SKIP | TODO |" in md
+    assert "| PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP | TODO |" in md
+    assert "premise: gap 0.1 below the toy premise 0.2" in md               # INCONCLUSIVE reason
     assert '"p": [' in md and "a pinned toy counterexample" in md          # REFUTED details
     assert "toy data absent" in md                                           # SKIP reason
     assert "differs" in md and "agrees" in md
@@ -254,6 +268,63 @@ def test_no_fail_banner_without_fail(tmp_path):
     top = page.split("<h2", 1)[0]
     assert "banner fail" not in top and "No claim FAILs" in top
     assert _summary_fail_cell(page) == "0" and 'class="summary has-fail"' not in page
+
+
+# --------------------------------------------------------------------------- INCONCLUSIVE, controls
+
+
+def test_inconclusive_and_control_are_shown(tmp_path):
+    """An INCONCLUSIVE claim shows its category (with the category's description), its
+    reason and its control; a PASS whose control does not discriminate is marked -- in
+    report.md and report.html; the theorem map counts INCONCLUSIVE as its own verdict."""
+    from theorems.claims import INCONCLUSIVE_CATEGORIES
+    ids = ["Z.rep.pass", "Z.rep.inconclusive", "Z.rep.weak_control"]
+    results = _results(ids)
+    assert _verdicts(results)["Z.rep.inconclusive"] is Verdict.INCONCLUSIVE
+    assert _verdicts(results)["Z.rep.weak_control"] is Verdict.PASS
+    reg = _toy_registry()
+    declared = [DeclaredClaim(c.id, c.kind, c.statement) for c in reg]
+    outs = [R.write_report(tmp_path / n, results, META, registry=reg, declared=declared, figures=False,
+                           mutation_path=tmp_path / "none.json") for n in ("a", "b")]
+    for k in ("md", "html"):
+        assert outs[0][k].read_bytes() == outs[1][k].read_bytes(), k
+    md = outs[0]["md"].read_text(encoding="utf-8")
+    page = outs[0]["html"].read_text(encoding="utf-8")
+    desc = INCONCLUSIVE_CATEGORIES["premise"]
+    reason = "gap 0.1 below the toy premise 0.2"
+    # summary: banner and counts
+    assert "No claim FAILs (3 claims: 2 PASS, 0 REFUTED, 1 INCONCLUSIVE, 0 SKIP, 0 TODO)." in md
+    assert "No claim FAILs (3 claims: 2 PASS, 0 REFUTED, 1 INCONCLUSIVE, 0 SKIP, 0 TODO)." in page
+    assert "| PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP | TODO |\n|---|---|---|---|---|---|\n| 2 | 0 | 0 | 1 | 0 | 0 |" in md
+    # claim table: the reason stands in for the measured value; the control column
+    assert f"| `Z.rep.inconclusive` | E | **INCONCLUSIVE** | premise: {reason} | 4 toy seeds |" in md
+    assert "| agrees | control discriminates | s |" in md
+    inc_row = next(l for l in md.splitlines() if l.startswith("| `Z.rep.inconclusive` |"))
+    weak_row = next(l for l in md.splitlines() if l.startswith("| `Z.rep.weak_control` |"))
+    pass_row = next(l for l in md.splitlines() if l.startswith("| `Z.rep.pass` |"))
+    assert inc_row.endswith("| yes | 0.2 |") and weak_row.endswith("| **no** | 0.2 |")
+    assert pass_row.endswith("|  | 0.2 |")
+    assert re.search(r'<tr class="v-INCONCLUSIVE" id="claim-Z-rep-inconclusive"><td><code>Z\.rep\.inconclusive'
+                     r"</code></td><td>E</td><td><strong>INCONCLUSIVE</strong></td><td>premise: gap 0\.1 below", page)
+    assert '<td><a href="#detail-claim-Z-rep-inconclusive">yes</a></td>' in page
+    assert '<td><a href="#detail-claim-Z-rep-weak_control"><strong>no</strong></a></td>' in page
+    # details: category, its description, reason, control (what / result / discriminates)
+    assert "### `Z.rep.inconclusive` — INCONCLUSIVE" in md
+    assert f"**Inconclusive** — `premise` ({desc}): {reason}\n\nMeasured: `{{\"gap\":0.1}}`" in md
+    assert ("**Control** (the same check on input where the statement should fail): the toy check on "
+            "shuffled labels — it discriminates.") in md
+    assert '"rejected": 4' in md
+    assert "### `Z.rep.weak_control` — PASS" in md and "— **it does not discriminate**." in md
+    assert "Control result: `passed too`" in md
+    assert "### `Z.rep.pass`" not in md                                   # no control, PASS: no details
+    assert 'id="detail-claim-Z-rep-inconclusive"' in page and 'id="detail-claim-Z-rep-weak_control"' in page
+    assert (f"<p><strong>Inconclusive</strong> — <code>premise</code> ({desc}): {reason}</p>") in page
+    assert "the toy check on shuffled labels — it discriminates." in page and "&quot;rejected&quot;: 4" in page
+    assert "<strong>it does not discriminate</strong>" in page and "<code>passed too</code>" in page
+    # the theorem map counts INCONCLUSIVE on its own (not as 'not run')
+    tmap = f"PASS 2, FAIL 0, REFUTED 0, INCONCLUSIVE 1, SKIP 0, not run {len(reg) - len(ids)}, TODO 0."
+    assert tmap in md and tmap in page
+    assert "| stated | impl. | PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP/not run | TODO | status |" in md
 
 
 # --------------------------------------------------------------------------- mutation summary
