@@ -220,3 +220,15 @@ def test_bad_arguments(ctx):
         t3h.t3_hierarchy(ctx, tasks=("giant/9",))
     with pytest.raises(ValueError, match="max_depth"):
         t3h.t3_hierarchy(ctx, max_depth=0)
+
+
+def test_edited_registry_value_fails(ctx, live, tmp_path):
+    """Stored values re-derived: a frozen segment's noise level edited (manifest line
+    refreshed) differs from the live hierarchy: FAIL naming the JSON path."""
+    from theorems.rederive import edited_registry_copy
+    reg = edited_registry_copy(ctx.registry_dir, tmp_path / "registries", "t3_hierarchy",
+                               lambda v: v["tasks"]["medium/1"]["routes"]["0"]["segments"][0].update(noise_C=9.0))
+    r = run_claim(CLAIMS["T3.hierarchy"], dataclasses.replace(ctx, registry_dir=reg), tasks=TASK)
+    assert r.verdict is Verdict.FAIL
+    assert "$.values.tasks.medium/1.routes.0.segments[0].noise_C: frozen 9.0" in \
+        f"{r.evidence.measured!r} {r.evidence.explanation}"

@@ -123,3 +123,15 @@ def test_result_of_reuses_this_process_results(ctx):
     assert ("X.operating_point", (ctx.seed, ctx.mode, ctx.profile, ctx.max_examples,
                                   str(ctx.registry_dir), str(ctx.cache_dir))) not in \
         __import__("theorems.claims", fromlist=["_RESULT_MEMO"])._RESULT_MEMO
+
+
+def test_edited_registry_value_the_table_rests_on_fails(tmp_path):
+    """Stored values re-derived: anchoring's pooled step count (the p_anchor row) edited,
+    manifest refreshed: FAIL naming the JSON path (quick mode: no cache needed)."""
+    from theorems.rederive import edited_registry_copy
+    reg = edited_registry_copy(ROOT / "registries", tmp_path / "registries", "anchoring",
+                               lambda v: v["pooled"].update(steps=v["pooled"]["steps"] + 1))
+    ctx = Context(seed=0, mode="quick", registry_dir=reg, cache_dir=tmp_path / "cache", quiet=True)
+    r = _run(ctx, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.FAIL
+    assert "$.values.pooled.steps" in f"{r.evidence.measured!r} {r.evidence.explanation}"

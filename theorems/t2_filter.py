@@ -283,20 +283,73 @@ def write_t2_filter(ctx):
                            seeds=[20260819], tolerances={})
 
 
+PIN_TOL = {"**": {"atol": 1e-12, "rtol": 1e-9}}   # re-derived pin numbers: float round-off only
+
+
+def rederive_pin(doc, key: str) -> dict | None:
+    """The numbers stored with pin ``key`` of registry ``t2_filter`` re-derived from its
+    pinned case with the default filter: the endpoints' xy, the chord length and w_min of
+    the soundness pin; for the depth pin the deepest probe's penetration h, its R_k (the
+    K-th nearest sample, by brute force), w_min and its distance to free space. None when
+    nothing is pinned; the stored pin itself when its edge is no longer a (complete)
+    crossing candidate (the claim's re-check reports that)."""
+    pin = doc.values.get(key)
+    if pin is None:
+        return None
+    case = _case_from_json(pin["case"])
+    a, b = int(pin["edge"][0]), int(pin["edge"][1])
+    if key == "counterexample":
+        dom, xy, _ = case.data()
+        return dict(pin, xy=[xy[a].tolist(), xy[b].tolist()],
+                    chord_length=float(np.sqrt(np.sum((xy[b] - xy[a]) ** 2))), w_min=float(dom.w_min))
+    A = audit_case(case)
+    e = np.flatnonzero((A["a"] == a) & (A["b"] == b))
+    piece = next((w for i, w in _complete_crossings(A) if e.size and i == int(e[0])), None)
+    if piece is None:
+        return dict(pin)
+    x0, _, x1, _ = piece
+    xy, dom = A["xy"], A["dom"]
+    pts = np.array([xy[a] + t * (xy[b] - xy[a]) for t in XY_PROBES])
+    h = np.where((pts[:, 0] >= x0) & (pts[:, 0] <= x1), np.minimum(pts[:, 0] - x0, x1 - pts[:, 0]), 0.0)
+    j = int(np.argmax(h))
+    rk = float(np.sort(np.sqrt(np.sum((xy - pts[j]) ** 2, axis=1)))[K - 1])
+    return dict(pin, h=float(h[j]), R_k=rk, w_min=float(dom.w_min),
+                dist_to_free=float(_dist_to_free(dom, pts[j:j + 1])[0]))
+
+
+def rederive_t2_filter(ctx, doc, key: str):
+    """(Diff, how): pin ``key``'s stored numbers re-derived (every mode); in mode "all"
+    then the writer re-run (seeded searches and the 24-instance sweep, ≈ 10 s, once per
+    process) and the whole registry compared."""
+    from theorems.rederive import compare_values, full_check
+    diff = compare_values(doc.values, {key: rederive_pin(doc, key)}, PIN_TOL)
+    how = f"the numbers of pin {key} re-derived from its pinned case"
+    if diff.ok and not ctx.quick:
+        diff = full_check("t2_filter", ctx).diff
+        how += ", then the writer re-run (searches and sweep) and the whole registry compared"
+    return diff, how
+
+
 @claim("T2.filter.soundness", kind="P/E", paper="lem:filter (iii)",
        statement="every candidate edge whose chord crosses a wall slab (length ≤ 2 w_min) is deleted by the xy three-probe test",
        code=("topogates.carrier.dual_filter",), registry="t2_filter")
 def soundness(ctx, *, filter_fn=dual_filter):
+    from theorems.rederive import mismatch_evidence, stamp
     doc = read_registry("t2_filter", registry_dir=ctx.registry_dir)
     pin = doc.values.get("counterexample")
     sweep = doc.values.get("sweep", [])
+    diff, how = rederive_t2_filter(ctx, doc, "counterexample")
+    if not diff.ok:
+        return mismatch_evidence(diff, registry="t2_filter", how=how, counterexample=pin)
+    stored = stamp(diff, how=how) + ("" if not ctx.quick else
+                                     "; quick mode: the sweep counts are read from the frozen registry")
     counts = dict(short_crossings=sum(r["short_crossing"] for r in sweep),
                   survived=sum(r["survived"] for r in sweep))
     live = search_soundness_counterexample(ctx, filter_fn)
     if pin is None:
         # nothing pinned: the statement held on the frozen search; the live search must agree
-        return Evidence(passed=live.passed, measured={"sweep": counts}, tried=live.tried,
-                        counterexample=live.counterexample)
+        return Evidence(passed=live.passed, measured={"sweep": counts, "stored values": stored},
+                        tried=live.tried, counterexample=live.counterexample)
     ok, why = confirm_soundness_counterexample(pin, filter_fn)
     if not ok:
         # a pinned counterexample that stops refuting is a FAIL (regression or changed filter)
@@ -304,7 +357,8 @@ def soundness(ctx, *, filter_fn=dual_filter):
                         tried="1 pinned counterexample", counterexample=pin)
     return Evidence(passed=False, refuted=True, counterexample=pin, explanation=SOUNDNESS_EXPLANATION,
                     measured={"sweep: short crossings / survived": f"{counts['short_crossings']}/{counts['survived']}",
-                              "live search": "found survivors" if not live.passed else "none found"},
+                              "live search": "found survivors" if not live.passed else "none found",
+                              "stored values": stored},
                     tried=f"pinned counterexample re-checked (ours + brute-force oracle); "
                           f"{len(sweep)} sweep instances; live search {live.tried}",
                     details={"sweep": sweep, "oracle": "theorems.oracles.brute_force_filter"})
@@ -400,7 +454,13 @@ def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
     (eq:depth) must hold on every crossing we see — if it ever fails, that is a FAIL
     (our geometry or the paper's); the 'R_k(p*) ≥ h(p*)' half is checked against a pinned
     counterexample at a slab end (door)."""
+    from theorems.rederive import mismatch_evidence, stamp
     doc = read_registry("t2_filter", registry_dir=ctx.registry_dir)
+    diff, how = rederive_t2_filter(ctx, doc, "depth_counterexample")
+    if not diff.ok:
+        return mismatch_evidence(diff, registry="t2_filter", how=how,
+                                 counterexample=doc.values.get("depth_counterexample"))
+    stored = stamp(diff, how=how)
     geo = {"complete crossings": 0, "eq:depth violated": 0, "R_k < h": 0, "margin regime": 0,
            "margin regime kept": 0}
 
@@ -420,13 +480,14 @@ def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
                         counterexample=out.counterexample)
     pin = doc.values.get("depth_counterexample")
     if pin is None:
-        return Evidence(passed=geo["R_k < h"] == 0, measured=geo, tried=out.tried)
+        return Evidence(passed=geo["R_k < h"] == 0, measured={**geo, "stored values": stored},
+                        tried=out.tried)
     ok, why = confirm_depth_counterexample(pin, filter_fn)
     if not ok:
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
                         tried="1 pinned counterexample", counterexample=pin)
     return Evidence(passed=False, refuted=True, counterexample=pin, explanation=DEPTH_EXPLANATION,
-                    measured=geo, tried=f"{out.n_examples} domains (eq:depth held on all); pinned "
+                    measured={**geo, "stored values": stored}, tried=f"{out.n_examples} domains (eq:depth held on all); pinned "
                                         f"counterexample re-checked by brute force")
 
 
@@ -565,8 +626,12 @@ def write_t2_operating_point(ctx):
        reference=PAPER_T2["printed"], tolerance=operating_point_tol,
        tolerance_reason="half a unit in the last printed digit")
 def operating_point(ctx):
+    from theorems.rederive import describe, mismatch_evidence
     from theorems.store import check_against_registry
-    cmp = check_against_registry("t2_operating_point", ctx)
+    cmp = check_against_registry("t2_operating_point", ctx)   # the writer re-run (≈ 2 s), every mode
+    if not cmp.diff.ok:
+        return mismatch_evidence(cmp.diff, registry="t2_operating_point",
+                                 how="the writer re-run on the project's carriers, whole registry compared")
     ours = {n: {k: v for k, v in d.items() if k in ("P", "candidates", "deleted", "components", "cp95", "c_k", "k_nonvacuous")}
             for n, d in cmp.frozen.values.items()}
     # the paper's arithmetic from its own inputs
@@ -578,7 +643,10 @@ def operating_point(ctx):
     passed = cmp.diff.ok and cmp.config_matches and connected_ok
     return Evidence(passed=passed,
                     measured={"ours": ours, "paper arithmetic recomputed": {k: (round(v, 9) if isinstance(v, float) else v) for k, v in re.items()},
-                              "registry": cmp.diff.summary()},
+                              "registry": describe(cmp.diff),
+                              "data hash": "matches" if cmp.data_matches else
+                              ("not recorded" if cmp.data_matches is None else
+                               "differs from the frozen provenance (the values above still match)")},
                     reference=PAPER_T2["printed"], tolerance=operating_point_tol,
                     agrees=all(per.values()),
                     tried=f"{len(ours)} carriers recomputed against the frozen registry; paper arithmetic from P=6e4, k=12, 0/420292",

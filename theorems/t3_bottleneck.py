@@ -217,13 +217,40 @@ def _confirm_elbow(pin, elbow, kind):
     return ok, f"τ = {tau} (convex reading {tau_convex}) ≤ largest short-lived {max(false)}"
 
 
+def rederive_elbow(ctx, doc, key):
+    """The stored values of ``t3_elbow`` the claim on pin ``key`` rests on, re-derived:
+    the pin's τ recomputed from its pinned spectrum with the plain second implementation
+    (``theorems.oracles.kneedle_plain``; every mode); in mode "all" also the writer's
+    seeded search re-run and the whole registry compared (about 1 s, once per process).
+    Returns (Diff, how)."""
+    from theorems.rederive import compare_values, full_check
+    pin = doc.values.get(key)
+    fresh = None
+    if pin is not None:
+        tau = float(kneedle_plain(list(pin["false"]) + list(pin["true"])))
+        fresh = dict(pin, tau=tau if math.isfinite(tau) else None)
+    diff = compare_values(doc.values, {key: fresh}, doc.tolerances)
+    how = f"τ of {key} recomputed from its pinned spectrum (plain oracle)"
+    if diff.ok and not ctx.quick:
+        diff = full_check("t3_elbow", ctx).diff
+        how = f"{how}, then the writer's seeded search re-run and the whole registry compared"
+    return diff, how
+
+
 def _pinned_elbow_claim(ctx, key, kind, elbow, explanation):
+    from theorems.rederive import mismatch_evidence, stamp
     doc = read_registry("t3_elbow", registry_dir=ctx.registry_dir)
     pin = doc.values.get(key)
+    diff, how = rederive_elbow(ctx, doc, key)
+    if not diff.ok:
+        return mismatch_evidence(diff, registry="t3_elbow", how=how, counterexample=pin)
+    stored = stamp(diff, how=how) + ("" if not ctx.quick else
+                                     "; quick mode: the writer's search is not re-run")
     live = search_elbow(ctx, elbow, kind=kind)
     if pin is None:
-        return Evidence(passed=live.passed, measured="no counterexample pinned", tried=live.tried,
-                        counterexample=live.counterexample)
+        return Evidence(passed=live.passed, measured={"pinned": "no counterexample pinned",
+                                                      "stored values": stored},
+                        tried=live.tried, counterexample=live.counterexample)
     ok, why = _confirm_elbow(pin, elbow, kind)
     if not ok:
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
@@ -238,7 +265,7 @@ def _pinned_elbow_claim(ctx, key, kind, elbow, explanation):
                         measured="the elbow rule disagrees with the plain second implementation")
     return Evidence(passed=False, refuted=True, counterexample=pin, explanation=explanation,
                     measured={"pinned": why, "live search": "counterexample found" if not live.passed
-                              else "none found in this run"},
+                              else "none found in this run", "stored values": stored},
                     tried=f"pinned counterexample re-checked (ours, a plain second implementation, and "
                           f"the one-sided convex reading); live search {live.tried}")
 

@@ -51,7 +51,8 @@ import math
 import numpy as np
 
 from theorems.claims import Evidence, claim, within
-from theorems.store import RegistryPayload, arrays_sha256, compare, read_registry, registry_writer
+from theorems.rederive import as_registry_json, compare_values, describe
+from theorems.store import RegistryPayload, arrays_sha256, read_registry, registry_writer
 from topogates.carrier import radial_coordinate
 from topogates.envs.grid import (E1_SEED, REGIMES, SWAP_SEED, covered_cell_graph, e1_layout,
                                  e1_readout, executor_swap, generate_regime)
@@ -324,16 +325,19 @@ def mechinv_e1(ctx, *, radial=radial_coordinate, elbow=None, goal_from=None):
     cfg = dict(PRIMARY) if goal_from is None else dict(PRIMARY, r_from=goal_from)
     live = e1_table(cfg, radial=radial, elbow=elbow)
     live_json = dict(live, config=dict(live["config"]))
-    diff = compare(doc.values["primary"], live_json, REG_TOL)
     ctx.log("T3.mechinv.e1: sensitivity grid (48 configurations × 4 regimes)")
     grid = sensitivity_grid()
-    gdiff = compare(doc.values["sensitivity"], grid, REG_TOL)
     cons = construction_facts()
+    # every stored value but the swap (T3.mechinv.swap re-runs that) against its live
+    # recomputation, under the registry's frozen tolerances
+    diff = compare_values(doc.values, as_registry_json({"primary": live_json, "sensitivity": grid,
+                                                        "construction": cons}, doc.path),
+                          doc.tolerances or REG_TOL)
     rows = live["rows"]
     ours_ratio = {reg: r["ratio"] for reg, r in rows.items()}
     agrees = (all(v is not None for v in ours_ratio.values())
               and within(ours_ratio, PAPER_RATIOS, RATIO_TOL))
-    passed = bool(live["all_hit"] and live["all_survive"] and diff.ok and gdiff.ok
+    passed = bool(live["all_hit"] and live["all_survive"] and diff.ok
                   and all(c["B_equals_BLK"] for c in cons.values()))
     lb = {reg: r["load_bearing"] for reg, r in rows.items()}
     measured = {"tab:e1 side by side (primary = literal reading)": _side_by_side(rows),
@@ -343,7 +347,7 @@ def mechinv_e1(ctx, *, radial=radial_coordinate, elbow=None, goal_from=None):
                 "neck shell cardinality 1 and global minimum": {reg: bool(r["neck_cardinality"] == 1 and r["neck_is_global_min"]) for reg, r in rows.items()},
                 "M split left/right (paper 99/101)": cons[PRIMARY["layout"]]["M_split"],
                 "sensitivity": _sensitivity_summary(grid),
-                "registry": "matches" if diff.ok and gdiff.ok else (diff.summary() + "\n" + gdiff.summary())}
+                "registry": describe(diff)}
     explanation = _explanation(rows, grid)
     return Evidence(passed=passed, measured=measured, reference=PAPER_RATIOS, tolerance=RATIO_TOL,
                     agrees=bool(agrees),
@@ -369,9 +373,10 @@ def mechinv_swap(ctx, *, waypoint=None, executor=executor_swap):
     wps = {reg: detected_waypoint(PRIMARY, reg) for reg in REGIMES}
     wp = wps["M"] if waypoint is None else tuple(waypoint)
     res = executor(e1_layout(PRIMARY["layout"]), wp, trials=50, seed=SWAP_SEED)
-    frozen = doc.values["swap"]
-    same_as_frozen = (list(res.waypoint) == frozen["waypoint"] and res.successes == frozen["successes"]
-                      and res.infeasible == frozen["infeasible"])
+    fresh = dict(waypoint=list(res.waypoint), trials=res.trials, successes=res.successes,
+                 infeasible=res.infeasible, max_steps=res.max_steps, slip=0.05)
+    sdiff = compare_values(doc.values, as_registry_json({"swap": fresh}, doc.path), doc.tolerances or REG_TOL)
+    same_as_frozen = sdiff.ok
     counts = {k: f"{v}/{res.trials}" for k, v in res.successes.items()}
     agrees = within(res.successes, PAPER_SWAP, {"atol": 0})
     passed = bool(agrees and same_as_frozen)
@@ -379,7 +384,7 @@ def mechinv_swap(ctx, *, waypoint=None, executor=executor_swap):
                     measured={"successes": counts, "no feasible path": res.infeasible,
                               "waypoint": list(res.waypoint),
                               "detected waypoint per regime": {k: list(v) for k, v in wps.items()},
-                              "registry": "matches" if same_as_frozen else f"differs from frozen {frozen}"},
+                              "registry": describe(sdiff)},
                     reference=PAPER_SWAP, tolerance={"atol": 0}, agrees=bool(agrees),
                     tried="3 conditions × 50 trials (seed 20260820, 5% slip, 200-step budget)",
                     explanation=(

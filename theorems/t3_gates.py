@@ -429,6 +429,25 @@ def write_t3_gates(ctx):
                            tolerances={})
 
 
+_REG_MEMO: dict = {}
+
+
+def registry_diff(ctx):
+    """The frozen ``t3_gates`` against the writer's values rebuilt from the live readout
+    (:func:`_entries`, memoised: no second readout), under the registry's tolerances and
+    float round-off (``theorems.rederive.FLOAT_TOL``); memoised per registry file. Every
+    stored number (survivors, persistences, τ, gap, zones, routes, chains, must-pass
+    cells) is compared, in every mode (quick reads the same cached carriers)."""
+    from theorems.rederive import as_registry_json, compare_values, with_float_tol
+    doc = read_registry("t3_gates", registry_dir=ctx.registry_dir)
+    key = (str(ctx.cache_dir), ctx.mode, str(ctx.registry_dir), doc.sha256)
+    if key not in _REG_MEMO:
+        fresh = write_t3_gates(ctx)
+        _REG_MEMO[key] = compare_values(doc.values, as_registry_json(dict(fresh.values), doc.path),
+                                        with_float_tol(doc.tolerances))
+    return _REG_MEMO[key]
+
+
 def _live_matches_registry(ctx, res) -> list:
     """Tasks whose live survivors differ from the frozen registry (bins / persistences)."""
     doc = read_registry("t3_gates", registry_dir=ctx.registry_dir)
@@ -447,8 +466,17 @@ def _live_matches_registry(ctx, res) -> list:
        statement="on the gate registry: every must-pass cell is matched by a gate (recall 1) and every load-bearing survivor matches a must-pass cell (precision 1)",
        code=("topogates.gates.discover_gates", "theorems.t3_gates.detection"), registry="t3_gates")
 def t3_detection(ctx, *, discover=discover_gates, detect=detection):
+    from theorems.rederive import mismatch_evidence, stamp
     res = _entries(ctx, discover)
     drift = _live_matches_registry(ctx, res) if discover is discover_gates else []
+    stored = "not compared (injected discover)"
+    if discover is discover_gates:
+        diff = registry_diff(ctx)
+        how = "the whole registry rebuilt from the live readout of the cached carriers"
+        if not diff.ok:
+            return mismatch_evidence(diff, registry="t3_gates", how=how,
+                                     tried=f"{len(res)} tasks' live readouts vs the frozen registry")
+        stored = stamp(diff, how=how)
     per = {k: detect(e, D["geom"], D["carrier"]) for k, (e, _, D) in res.items()}
     rec_ok = all(p["recall"] in (None, 1.0) for p in per.values())
     prec_ok = all(p["precision"] in (None, 1.0) for p in per.values())
@@ -457,7 +485,8 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
     good = sum(p["with_waist"] for p in per.values())
     nlb = sum(p["n_load_bearing"] for p in per.values())
     measured = {"recall (necks outside trivial zones)": f"{found}/{nmp}",
-                "precision (load-bearing)": f"{good}/{nlb}", "registry drift": drift}
+                "precision (load-bearing)": f"{good}/{nlb}", "registry drift": drift,
+                "stored values": stored}
     tried = f"{len(per)} tasks (medium, large, giant), gate radius {UNITS.gate_radius} (1.5 OGBench units)"
     if drift:   # the live readout no longer reproduces the frozen registry: a regression
         return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per})

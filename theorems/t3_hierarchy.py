@@ -286,6 +286,16 @@ def write_t3_hierarchy(ctx):
                            tolerances={})
 
 
+def registry_diff(ctx, entries: dict):
+    """The frozen per-task entries of ``t3_hierarchy`` against the live ones (every field:
+    depths, segment readouts, noise levels, sub-gates and their certificates) for the tasks
+    this run computed, under the registry's tolerances and float round-off."""
+    from theorems.rederive import as_registry_json, compare_at, with_float_tol
+    doc = read_registry("t3_hierarchy", registry_dir=ctx.registry_dir)
+    return compare_at(doc.values, ("tasks",), as_registry_json(entries, doc.path),
+                      with_float_tol(doc.tolerances))
+
+
 def _drift(ctx, values: dict) -> list:
     """Tasks whose live depth / counted sub-gates differ from the frozen registry."""
     try:
@@ -347,6 +357,18 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
     n_sub = sum(p["sub_gates"] for p in per.values())
     n_ok = sum(p["passing_certificates"] for p in per.values())
     drift = _drift(ctx, {k: p["entry"] for k, p in per.items()}) if default else []
+    from theorems.rederive import mismatch_evidence, stamp
+    stored = "not compared (injected hierarchy or discover)"
+    if default:
+        rdiff = registry_diff(ctx, {k: p["entry"] for k, p in per.items()})
+        how = f"the per-task entries of {', '.join(per)} recomputed live"
+        if not rdiff.ok:
+            return mismatch_evidence(rdiff, registry="t3_hierarchy", how=how,
+                                     tried=f"{len(per)} task(s) recomputed against the frozen registry")
+        stored = stamp(rdiff, how=how) + ("" if len(per) == len(TASKS) else
+                                          f"; the other {len(TASKS) - len(per)} task(s) are not recomputed "
+                                          "in this run (quick mode: one task; their frozen entries are "
+                                          "not read by this claim)")
     max_d = max(depths, default=0)
     by_level: dict = {}
     for k, (H, _, _, _) in res.items():
@@ -359,7 +381,8 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
                 "segments stopped by the guard": guard,
                 "sub-gates with a passing certificate": f"{n_ok}/{n_sub}",
                 "passing certificates by level": {lv: f"{a}/{b}" for lv, (a, b) in sorted(by_level.items())},
-                "verification problems": len(problems), "registry drift": drift}
+                "verification problems": len(problems), "registry drift": drift,
+                "stored values": stored}
     tried = (f"{len(per)} task(s) ({', '.join(per)}), {sum(len(p['depth']) for p in per.values())} route classes, "
              f"max_depth guard {max_depth}")
     ref = dict(reference={"max depth": 2}, tolerance={"max depth": 0},

@@ -462,6 +462,13 @@ def _pool(summaries: list[dict], seeds) -> dict:
                 stalled_episodes=int(sum(s["stalled_episodes"] for s in summaries)))
 
 
+def dplus_summary(d: dict) -> dict:
+    """The ``data`` entry of one task's D⁺ (registry pointmaze_success)."""
+    return dict(trajectories=int(d["lengths"].size), attempts=int(d["attempts"][0]),
+                timeouts=int(d["failures"][0]), env_steps=int(d["env_steps"][0]),
+                mean_length=float(d["lengths"].mean()), detour_share=float(d["detour"].mean()))
+
+
 def success_values(run: Run, **kw) -> dict:
     """The ``pointmaze_success`` registry values from a run (also used on the live run)."""
     exp = run.exp
@@ -478,12 +485,7 @@ def success_values(run: Run, **kw) -> dict:
              for c in exp.conditions for m in exp.mazes}
     overall = {c: _pool([tasks[_tkey(c, m, t)] for m, t in exp.cells()], exp.seeds)
                for c in exp.conditions}
-    data = {f"{m}/{t}": dict(trajectories=int(d["lengths"].size),
-                             attempts=int(d["attempts"][0]), timeouts=int(d["failures"][0]),
-                             env_steps=int(d["env_steps"][0]),
-                             mean_length=float(d["lengths"].mean()),
-                             detour_share=float(d["detour"].mean()))
-            for (m, t), d in run.dplus.items()}
+    data = {f"{m}/{t}": dplus_summary(d) for (m, t), d in run.dplus.items()}
     return dict(units=UNITS.as_dict(), alpha=ALPHA, data=data, carriers=carriers,
                 episodes=episodes, tasks=tasks, decomposition=decomp, mazes=mazes, overall=overall)
 
@@ -591,6 +593,9 @@ PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the la
        tolerance_reason="'100 ± 0' printed as integers: half a unit in the last digit; compared per maze on the position condition (OGBench's observation)",
        depends=("T5.lem.advance", "T5.lem.martingale", "T5.p_anchor"))
 def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
+    stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
     fexp = _frozen_exp(frozen)
     live_exp = experiment or LIVE
@@ -600,6 +605,13 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
                         tried="nothing compared")
     run = _live(ctx, live_exp, fresh=True, waypoints=waypoints)
     live = success_values(run)
+    from theorems.rederive import as_registry_json, compare_at, describe, merge
+    cdiff = merge(*(compare_at(frozen.values, (part,), as_registry_json(live[part], frozen.path), REDERIVE_TOL)
+                    for part in ("carriers", "data")))     # the live cells' carriers (both conditions), D⁺
+    if not cdiff.ok:
+        from theorems.rederive import mismatch_evidence
+        return mismatch_evidence(cdiff, registry="pointmaze_success",
+                                 how="carrier audits and D⁺ summaries of the live cells recomputed")
     horizon = {m: live_exp.steps(m) for m in live_exp.mazes}
     diff, exact = _live_vs_frozen(
         frozen, live["episodes"],
@@ -615,6 +627,7 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     agrees = all(within(v, PAPER_SR, PAPER_SR_TOL) for v in per_maze.values())
     state_maze = {m: round(fv["mazes"][f"state/{m}"]["sr"], 1) for m in fexp.mazes if f"state/{m}" in fv["mazes"]}
     measured = {
+        "stored values": stored,
         "frozen full set, position (SR % ± std over seed groups)": {m: f"{v['sr']:.1f} ± {v['sr_std']:.1f}" for m, v in per_maze.items()},
         "frozen full set, state (x,y,vx,vy) SR %": state_maze,
         "live": {k: round(v["sr"], 1) for k, v in live["tasks"].items()},
@@ -657,6 +670,9 @@ def t1_descent(ctx, *, experiment=None, increments=increments):
     negative drift: on every successful rollout the mean increment is < 0 and the median
     stepwise non-increase rate is ≥ 1/2 — plus agreement of the live readings with the
     frozen registry. The paper's 95.1% is a reference."""
+    stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
     live_exp = experiment or LIVE
     bad = _check_subset(live_exp, _frozen_exp(frozen))
@@ -688,7 +704,7 @@ def t1_descent(ctx, *, experiment=None, increments=increments):
     passed = bool(diff.ok and not drift_bad and med is not None and med >= 0.5)
     return Evidence(
         passed=passed,
-        measured={"live median non-increase (position, successful)": med,
+        measured={"stored values": stored, "live median non-increase (position, successful)": med,
                   "frozen median, successful rollouts": frozen_rates,
                   "frozen median, all rollouts": frozen_all,
                   "successful rollouts without net descent": len(drift_bad),
@@ -932,6 +948,9 @@ def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_chec
     when the anchor does not switch (or switches between nodes of equal r, e.g. two goal
     nodes). Certificates: the stored anchors are re-derived by brute-force d_η nearest
     node on a sample of steps, and Δ is recomputed from them."""
+    stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -968,7 +987,7 @@ def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_chec
     passed = bool(nonexh == 0 and atom_mismatch == 0 and not problems and live["diff"].ok and live["prior_diff"].ok)
     return Evidence(
         passed=passed,
-        measured={"frozen shares (successful, pooled)": {k: round(v, 4) for k, v in shares.items()},
+        measured={"stored values": stored, "frozen shares (successful, pooled)": {k: round(v, 4) for k, v in shares.items()},
                   "non-exhaustive rollouts": nonexh, "plateau-atom mismatches": atom_mismatch,
                   "anchors re-derived by brute force": f"{checked - len(problems)}/{checked}",
                   "skewness (per task, frozen)": {k: (round(v["skewness"], 2) if v["skewness"] is not None else None)
@@ -1001,6 +1020,9 @@ def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voron
     |log(δ_pred/δ_emp)| ≤ log 1.25 (the paper accepts 1.06× and calls 1.37× a rejection)
     on the pooled successful rollouts of the frozen full set — and the live rollouts
     reproduce the frozen per-episode counts. Also the paper's own product 0.0772 × 0.662."""
+    stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -1026,7 +1048,7 @@ def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voron
                         bool(recheck), pin, expl)
     return Evidence(
         **v,
-        measured={"frozen pooled (all tasks)": {k: (round(v_, 4) if v_ is not None else None) for k, v_ in ours.items()},
+        measured={"stored values": stored, "frozen pooled (all tasks)": {k: (round(v_, 4) if v_ is not None else None) for k, v_ in ours.items()},
                   "per maze ratio": {m: (round(x["ratio"], 3) if x.get("ratio") else None) for m, x in pooled.items() if m != "all"},
                   "anchor switches between Delaunay neighbours": allp.get("switch_delaunay_share"),
                   "live ratio": {k: (round(x, 3) if x else None) for k, x in live_ratio.items()},
@@ -1052,6 +1074,9 @@ PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, 
 def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
     """Statement: |log ratio| of the three-state (Voronoi) prediction is smaller than that
     of every rival, on the frozen pooled set and on the live set (pooled)."""
+    stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -1077,7 +1102,7 @@ def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=vorono
                         and within(re["ratio"], fz["ratio"], {"rtol": 1e-9}), pin, expl)
     return Evidence(
         **v,
-        measured={"frozen predicted δ (δ_emp = " + f"{fz['delta_emp']:.4g})": {**{k: (round(x, 5) if x is not None else None) for k, x in fz["rivals"].items()},
+        measured={"stored values": stored, "frozen predicted δ (δ_emp = " + f"{fz['delta_emp']:.4g})": {**{k: (round(x, 5) if x is not None else None) for k, x in fz["rivals"].items()},
                                                                            "three_state": round(fz["delta_pred"], 5)},
                   "frozen ratios to δ_emp": {k: (round(x, 3) if x is not None else None) for k, x in ours.items()},
                   "live ratios": {**{k: (round(x, 3) if x is not None else None) for k, x in lv.get("rival_ratios", {}).items()},
@@ -1102,6 +1127,9 @@ def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voro
     """Statement: the agreement is not an accident of individual trajectories — the median
     per-trajectory ratio p_bounce,i · prior / δ_emp,i lies in the same 1.25× band, on every
     maze of the frozen set (trajectories with δ_emp,i = 0 have no ratio and are counted)."""
+    stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -1136,7 +1164,7 @@ def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voro
     v = _verdict_fields(not bad_m, live["diff"].ok, bool(bad_m), pin, expl)
     return Evidence(
         **v,
-        measured={"frozen, all successful rollouts": {k: round(x, 3) for k, x in ours.items() if x is not None},
+        measured={"stored values": stored, "frozen, all successful rollouts": {k: round(x, 3) for k, x in ours.items() if x is not None},
                   "per maze": {m: {k: (round(x, 3) if isinstance(x, float) else x) for k, x in d.items()} for m, d in per_maze.items()},
                   "live median (in band?)": [live_med, _band(live_med)], "live n": len(live_r)},
         reference=PAPER_PER_TRAJ, tolerance=tol,
@@ -1155,6 +1183,9 @@ def delta_wallcross(ctx, *, experiment=None, crosses=None):
     (``def:anchorfail``, ω = 0.25). Certificate: on every live bounce the exact
     Liang–Barsky crossing test agrees with an independent dense-sampling oracle (points
     every 1e-3 along the segment tested for wall-cell membership)."""
+    stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen, live, bad = _closure_live(ctx, experiment)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -1185,7 +1216,7 @@ def delta_wallcross(ctx, *, experiment=None, crosses=None):
     passed = bool(not disagree and live["diff"].ok)
     return Evidence(
         passed=passed,
-        measured={"frozen wall-crossing anchor failures among bounces": f"{fz['wallcross']}/{fz['n']}",
+        measured={"stored values": stored, "frozen wall-crossing anchor failures among bounces": f"{fz['wallcross']}/{fz['n']}",
                   "bounce anchors across a wall (any distance)": fz["crossing_any"],
                   "per maze": per_maze, "live crossing test vs dense oracle": f"{n_seg - len(disagree)}/{n_seg} agree"},
         reference=0, tolerance={"atol": 0, "rtol": 0}, agrees=fz["wallcross"] == 0,
@@ -1397,6 +1428,9 @@ def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wa
     dense-sampling oracle on every live near-wall step, the wall distance with a brute-force
     distance over all wall cells, and the CP bound with the closed form 1 − 0.05^{1/n} at a
     zero count. A: the paper's own numbers — CP95(0, 48029) and 11494/48029."""
+    stored_fail, stored = _stored_or_fail(ctx, "anchoring")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen = read_registry("anchoring", registry_dir=ctx.registry_dir)
     live_exp = experiment or LIVE
     bad = _check_subset(live_exp, _frozen_exp(frozen))
@@ -1447,7 +1481,7 @@ def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wa
     tol = {"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")}
     return Evidence(
         passed=bool(not problems and diff.ok and cp_ok),
-        measured={"frozen (position)": f"{pooled['failures']}/{pooled['steps']} steps, CP95 {pooled['cp95']:.3g}",
+        measured={"stored values": stored, "frozen (position)": f"{pooled['failures']}/{pooled['steps']} steps, CP95 {pooled['cp95']:.3g}",
                   "near-wall share (ω=0.25)": round(pooled["near_wall_share"], 4),
                   "failures | near-wall": pooled["failures_given_near"],
                   "per maze": {m: f"{v['failures']}/{v['steps']}" for m, v in frozen.values["mazes"].items()},
@@ -1475,6 +1509,9 @@ PAPER_NET = 0.103
 def net_progress(ctx, *, experiment=None, increments=increments):
     """Statement: the median over successful rollouts of (r(q(s_0)) − r(q(s_T))) / T is > 0
     (frozen full set, every maze, and live); live readings reproduce the frozen ones."""
+    stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
     live_exp = experiment or LIVE
     bad = _check_subset(live_exp, _frozen_exp(frozen))
@@ -1498,7 +1535,7 @@ def net_progress(ctx, *, experiment=None, increments=increments):
                   and live_m is not None and live_m > 0)
     return Evidence(
         passed=passed,
-        measured={"frozen median (position, successful), our units": allm,
+        measured={"stored values": stored, "frozen median (position, successful), our units": allm,
                   "in OGBench progress units (×4)": ours_ogb, "per maze": per_maze, "live median": live_m,
                   "state condition (all rollouts)": med({k: v for k, v in fe.items()}, "state") if any(k.startswith("state/") for k in fe) else None,
                   "live vs frozen": diff.summary().split("\n")[0]},
@@ -1517,6 +1554,9 @@ def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     geodesics, grid field for R with its error bound as slack), ε_T2 = sup_u |r_G(u) − R(u)|.
     Statement: the waypoint's r-drop is ≥ ℓ (the T1 (c) step of the proof) and the
     inequality holds on every step; the frozen registry's per-task counts must agree."""
+    stored_fail, stored = _stored_or_fail(ctx, "anchoring")   # stored values re-derived
+    if stored_fail is not None:
+        return stored_fail
     frozen = read_registry("anchoring", registry_dir=ctx.registry_dir)
     live_exp = experiment or LIVE
     bad = _check_subset(live_exp, _frozen_exp(frozen))
@@ -1534,7 +1574,7 @@ def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     passed = bool(not bad_live and not bad_frozen and not eps_diff and n_live > 0)
     return Evidence(
         passed=passed,
-        measured={"frozen steps checked": sum(v["steps"] for v in fa.values()),
+        measured={"stored values": stored, "frozen steps checked": sum(v["steps"] for v in fa.values()),
                   "violations / short drops (frozen)": bad_frozen or 0, "(live)": bad_live or 0,
                   "median π_t per task (frozen)": {k: round(v["median_pi"], 3) for k, v in fa.items() if v["median_pi"] is not None},
                   "share of steps with π_t > 0 (frozen)": {k: round(v["share_pi_positive"], 3) for k, v in fa.items() if v["share_pi_positive"] is not None},
@@ -1546,6 +1586,158 @@ def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints):
                      "eq:advance holds but certifies no progress per control step; the progress budget "
                      "of thm:t5 is carried by the path-level sums."),
         details={"frozen": fa, "live": la})
+
+
+# =========================================================================== stored values re-derived
+#: re-derivations recompute from the same stored integers / the same cached carriers:
+#: float summation order only (the registries' own tolerances are for live-vs-frozen
+#: episode subsets, e.g. SR ± 10, far too loose for arithmetic on identical records)
+REDERIVE_TOL = {"**": {"atol": 1e-12, "rtol": 1e-9}}
+
+
+def _carrier_audit_fields(stored: dict) -> dict:
+    """The carrier-audit fields derived from its stored counts (CP95 bounds, ε_plan)."""
+    return dict(stored, cp95_crossing=clopper_pearson_upper(int(stored["wall_crossing_edges"]), int(stored["edges"])),
+                cp95_deleted=clopper_pearson_upper(int(stored["deleted"]), int(stored["candidates"])),
+                eps_plan=float(int(stored["wall_crossing_tree_edges"]) > 0))
+
+
+def _position_carriers(ctx, doc):
+    """(D⁺ by (maze, task), carriers by (maze, task), data hashes) of the frozen experiment's
+    position condition, through the data cache shared with ``theorems.t3_gates`` (same D⁺
+    and carrier keys; mode "all" builds what is missing). None in quick mode."""
+    if ctx.quick:
+        return None
+    pexp = dataclasses.replace(_frozen_exp(doc), conditions=(PRIMARY,))
+    key = (str(ctx.cache_dir), config_hash(pexp.key()))
+    if key not in _CARRIER_MEMO:          # the three T5 registries share one experiment
+        dplus, sha = load_dplus(ctx, pexp, allow_compute=True)
+        cars = build_carriers(dplus, pexp, ctx, sha)
+        _CARRIER_MEMO.clear()
+        _CARRIER_MEMO[key] = (dplus, {(m, t): c for (m, t, _), c in cars.items()}, sha)
+    return _CARRIER_MEMO[key]
+
+
+_CARRIER_MEMO: dict = {}
+
+
+def rederive_success(doc, data=None) -> tuple[dict, dict | None]:
+    """``pointmaze_success`` re-derived: every per-task summary, the eq:t5 decomposition,
+    the maze and overall pools from the stored per-episode records; the carrier audits'
+    CP95 bounds and ε_plan from their stored counts; with ``data`` (mode "all": the
+    position D⁺ and carriers) also the position carriers' audits and the D⁺ summaries
+    themselves. Returns (fresh values, fresh D⁺ hashes or None)."""
+    fv, exp = doc.values, _frozen_exp(doc)
+    carriers = {k: _carrier_audit_fields(v) for k, v in fv["carriers"].items()}
+    out_data = dict(fv["data"])
+    if data is not None:
+        dplus, cars, _ = data
+        for (maze, task), c in cars.items():
+            carriers[_tkey(PRIMARY, maze, task)] = carrier_audit(c, MazeGeometry.of(maze))
+        out_data.update({f"{m}/{t}": dplus_summary(d) for (m, t), d in dplus.items()})
+    tasks, decomp = {}, {}
+    for k, table in fv["episodes"].items():
+        tasks[k] = task_summary(table, exp.seeds, exp.steps(k.split("/")[1]))
+        decomp[k] = decomposition(tasks[k], carriers[k])
+    conds = sorted({k.split("/")[0] for k in tasks}, key=_COND_ORDER.index)
+    mazes = {f"{c}/{m}": _pool([tasks[_tkey(c, m, t)] for t in exp.tasks], exp.seeds)
+             for c in conds for m in exp.mazes}
+    overall = {c: _pool([tasks[_tkey(c, m, t)] for m, t in exp.cells()], exp.seeds) for c in conds}
+    fresh = dict(units=UNITS.as_dict(), alpha=ALPHA, data=out_data, carriers=carriers,
+                 tasks=tasks, decomposition=decomp, mazes=mazes, overall=overall)
+    return fresh, (None if data is None else {f"dplus/{k}": v for k, v in data[2].items()})
+
+
+def rederive_closure(doc, data=None) -> tuple[dict, dict | None]:
+    """``delta_closure`` re-derived: each task's closure readings from its stored
+    per-episode counts and priors, the maze and overall pools from those; with ``data``
+    also the priors (Voronoi and kNN-edge magnitude priors, pair and edge counts)
+    recomputed on the position carriers. The rival predictions and the skewness need the
+    rollouts' increments and are taken as stored."""
+    fv, exp = doc.values, _frozen_exp(doc)
+    cars = {} if data is None else data[1]
+    cells = {}
+    for k, cell in fv["cells"].items():
+        _, maze, task = k.split("/")
+        c = cars.get((maze, int(task)))
+        pri = dict(prior_voronoi=cell["prior_voronoi"], prior_knn=cell["prior_knn"],
+                   voronoi_pairs=cell["voronoi_pairs"], graph_edges=cell["graph_edges"])
+        if c is not None:
+            pairs = voronoi_pairs(c.xy)
+            u, v, _ = c.edges()
+            pri = dict(prior_voronoi=magnitude_prior(c.radial, pairs, TOL),
+                       prior_knn=magnitude_prior(c.radial, np.column_stack([u, v]), TOL),
+                       voronoi_pairs=int(len(pairs)), graph_edges=int(u.size))
+        cells[k] = dict(**pri, skewness=cell["skewness"],
+                        **closure_summary(fv["episodes"][k], pri["prior_voronoi"], pri["prior_knn"]),
+                        rivals=cell["rivals"])
+    cond = fv["condition"]
+    pooled = {m: pool_closure([cells[_tkey(cond, m, t)] for t in exp.tasks]) for m in exp.mazes}
+    pooled["all"] = pool_closure(list(cells.values()))
+    return (dict(tol=TOL, condition=cond, cells=cells, pooled=pooled),
+            None if data is None else {f"dplus/{k}": v for k, v in data[2].items()})
+
+
+def rederive_anchoring(doc, data=None) -> tuple[dict, dict | None]:
+    """``anchoring`` re-derived: per-task, per-maze and pooled failure counts, near-wall
+    shares and CP95 bounds from the stored per-episode records; with ``data`` also each
+    task's ε_T2 = sup |r_G − R| on its position carrier (the ground-truth field of
+    :class:`ManifoldMetric`). The other eq:advance terms need the rollouts (as stored)."""
+    fv, exp = doc.values, _frozen_exp(doc)
+    cond, eps = fv["condition"], fv["episodes"]
+    names = next(iter(eps.values())).keys()
+    cells = {k: anchor_summary(t) for k, t in eps.items()}
+    pooled = anchor_summary({n: sum((t[n] for t in eps.values()), []) for n in names})
+    mazes = {m: anchor_summary({n: sum((eps[_tkey(cond, m, t)][n] for t in exp.tasks), []) for n in names})
+             for m in exp.mazes}
+    advance = {k: dict(a) for k, a in fv["advance"].items()}
+    if data is not None:
+        for (maze, task), c in data[1].items():
+            k = _tkey(cond, maze, task)
+            if k in advance:
+                metric = ManifoldMetric(MazeGeometry.of(maze), c.weights[:2], c.xy[c.goal_nodes])
+                advance[k]["eps_t2"] = float(np.max(np.abs(c.radial - metric.R(c.xy))))
+    return (dict(omega=UNITS.omega, condition=cond, cells=cells, mazes=mazes, pooled=pooled, advance=advance),
+            None if data is None else {f"dplus/{k}": v for k, v in data[2].items()})
+
+
+_REDERIVE = {"pointmaze_success": rederive_success, "delta_closure": rederive_closure,
+             "anchoring": rederive_anchoring}
+_STORED_MEMO: dict = {}
+
+
+def stored_values_check(ctx, name: str):
+    """(Diff, how) of registry ``name`` (pointmaze_success, delta_closure, anchoring): its
+    derived values recomputed from its stored per-episode records (every mode) and, in mode
+    "all", its carrier-derived values from the position carriers of every task (cached D⁺,
+    shared with T3) with the D⁺ content hashes against the frozen provenance. Memoised per
+    registry file. The per-episode records themselves are checked by the claims' live
+    rollouts (the LIVE episodes); the others would need the full rollouts."""
+    from theorems.rederive import as_registry_json, compare_values, merge, provenance_diff
+    doc = read_registry(name, registry_dir=ctx.registry_dir)
+    key = (name, str(ctx.registry_dir), str(ctx.cache_dir), ctx.quick, doc.sha256)
+    if key not in _STORED_MEMO:
+        data = _position_carriers(ctx, doc)
+        fresh, hashes = _REDERIVE[name](doc, data)
+        diff = compare_values(doc.values, as_registry_json(fresh, doc.path), REDERIVE_TOL)
+        if hashes is not None:
+            diff = merge(diff, provenance_diff(doc, "data_sha256", hashes))
+        how = ("aggregates re-derived from the stored per-episode records" +
+               ("; carrier-derived values recomputed on the position carriers of every task"
+                if data is not None else
+                "; quick mode: carrier-derived values read from the frozen registry"))
+        _STORED_MEMO[key] = (diff, how)
+    return _STORED_MEMO[key]
+
+
+def _stored_or_fail(ctx, name):
+    """(None, stamp text) when registry ``name``'s stored values re-derive, else
+    (FAIL Evidence, None)."""
+    from theorems.rederive import mismatch_evidence, stamp
+    diff, how = stored_values_check(ctx, name)
+    if not diff.ok:
+        return mismatch_evidence(diff, registry=name, how=how), None
+    return None, stamp(diff, how=how) + "; per-episode records outside the live episodes are read as stored"
 
 
 # =========================================================================== lem:martingale

@@ -230,6 +230,36 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     return rows
 
 
+def _stored_values(ctx):
+    """(FAIL Evidence or None, {registry: stamp}): the frozen values the rows rest on,
+    re-derived — pointmaze_success and anchoring through ``theorems.t5_cascade``'s
+    re-derivation (aggregates from the per-episode records; in mode "all" the position
+    carriers' audits too), t3_gates against the live readout (``theorems.t3_gates``,
+    memoised with the T3 claims). t6_interface's W̄1 is printed in a row but certifies
+    nothing; it is not re-derived here."""
+    from theorems.claims import SkipClaim
+    from theorems.rederive import mismatch_evidence, stamp
+    from theorems.t3_gates import registry_diff
+    from theorems.t5_cascade import stored_values_check
+    out = {}
+    for name in ("pointmaze_success", "anchoring"):
+        diff, how = stored_values_check(ctx, name)
+        if not diff.ok:
+            return mismatch_evidence(diff, registry=name, how=how), None
+        out[name] = stamp(diff, how=how)
+    try:
+        diff = registry_diff(ctx)
+    except SkipClaim as exc:      # quick mode without the PointMaze cache
+        out["t3_gates"] = f"quick mode: read from the frozen registry without recomputation ({exc})"
+    else:
+        how = "the whole registry rebuilt from the live readout of the cached carriers"
+        if not diff.ok:
+            return mismatch_evidence(diff, registry="t3_gates", how=how), None
+        out["t3_gates"] = stamp(diff, how=how)
+    out["t6_interface"] = "rules.loose.w1_mean printed as read (it certifies no row)"
+    return None, out
+
+
 @claim("X.operating_point", kind="R", paper="app:regime",
        statement="the app:regime table, one row per bound, with the project's own values: each bound's operating-point value and its certification by our measurements",
        code=("theorems.x_operating_point.operating_point_table",),
@@ -246,8 +276,12 @@ def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_
     if tuple(names) != ROW_NAMES:
         return Evidence(passed=False, measured={"rows": names}, tried=f"{len(rows)} rows",
                         explanation=f"the table must have the paper's rows {list(ROW_NAMES)} in order")
+    fail, stored = _stored_values(ctx)
+    if fail is not None:
+        return fail
     bad = [r for r in rows if not r["certified"]]
     measured = {r["bound"]: ("certified" if r["certified"] else "NOT certified") for r in rows}
+    measured["stored values"] = stored
     tried = f"{len(rows)} rows from pointmaze_success, anchoring, t6_interface, t3_gates and {len(DEPENDS)} claims"
     details = {"rows": rows}
     if bad:
