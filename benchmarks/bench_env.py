@@ -12,7 +12,12 @@ the overheads are Python (gymnasium's per-step state copy / clip / obs dict) and
 planner's kd-tree query. Target: env ≥ 5% of raw (the simulator, not the wrapper,
 should stay visible), planner ≥ 25% of env (measured on the 2-core target machine: env ≈ 11% of raw, planner ≈ 65% of env).
 
-Run:  python benchmarks/bench_env.py
+A second section (:func:`main_ogbench`) measures OGBench's own PointMaze (the ``ogbench``
+backend, topogates.envs.ogbench_env) against raw mj_step of its model in the same run;
+it is skipped when ogbench is not installed.
+
+Run:  python benchmarks/bench_env.py            (both sections)
+      python -c 'import bench_env; bench_env.main_ogbench()'   (from benchmarks/, ogbench only)
 """
 from __future__ import annotations
 
@@ -86,5 +91,78 @@ def main(n: int = 20000):
     return 0 if ok else 1
 
 
+# ----------------------------------------------------------------------------- ogbench backend
+def main_ogbench(n: int = 20000):
+    """OGBench's own PointMaze (topogates.envs.ogbench_env, ``gymnasium.make`` after
+    ``import ogbench``) against raw ``mujoco.mj_step`` of the same model, in one run.
+
+    One control step of the OGBench point env is ``qpos += 0.2 a; qvel = 0`` and
+    ``mj_step(nstep=5)`` (frame_skip 5), so the raw rate is also given per 5 MuJoCo steps
+    (``raw/5``, the simulator's share of a control step). Rates:
+      raw      mujoco.mj_step(model, data) on the OGBench pointmaze-medium model
+      env      OGBenchPointMaze.step (the gymnasium wrappers + OGBench's step + success)
+      oracle   the navigate-style oracle's control loop (subgoal table + noise + env step)
+      planner  the pure planner's control loop (anchor query + waypoint + kinematic action)
+    Target: env >= 25% of raw/5 (the 5 sub-steps, not the Python around them, dominate),
+    planner >= 25% of env. Skipped (exit 0) when ogbench is not installed.
+    """
+    try:
+        from topogates.envs import ogbench_env as oe
+        oe.require_ogbench()
+    except ModuleNotFoundError as e:
+        print(f"ogbench backend: skipped ({e})")
+        return 0
+    import mujoco
+    env = oe.make_env("medium", max_episode_steps=n + 1)
+    s, g = oe.task_cells("medium", 1)
+    env.reset(s, g, seed=0)
+    m, d = env.model, env.data
+
+    def raw(k):
+        for _ in range(k):
+            mujoco.mj_step(m, d)
+
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, size=(n, 2))
+
+    def envstep(k):
+        env.reset(s, g, seed=0)
+        for i in range(k):
+            env.step(acts[i % n])
+
+    env.reset(s, g, seed=0)
+    raw(1000)
+    env.reset(s, g, seed=0)
+    r_raw = rate(raw, n)
+    r_env = rate(envstep, n)
+    frame_skip = int(env.unwrapped.frame_skip)
+
+    cfg = oe.OGBenchOracleConfig(maze="medium", task=1, n_success=1)
+    t = time.perf_counter()
+    steps = sum(len(oe.oracle_episode(env, cfg, i)["states"]) - 1 for i in range(20))
+    r_oracle = steps / (time.perf_counter() - t)
+
+    data = oe.generate(oe.OGBenchOracleConfig(maze="medium", task=1, n_success=60, batch=30), workers=1)
+    c = build_carrier(split_trajectories(data["states"], data["lengths"]))
+    pl = Planner.from_carrier(c, oe.planner_config())
+    t = time.perf_counter()
+    steps = sum(len(oe.rollout(env, pl, s, g, seed, 1000)["states"]) - 1 for seed in range(10))
+    r_plan = steps / (time.perf_counter() - t)
+    env.close()
+
+    per_ctrl = r_raw / frame_skip
+    print(f"[ogbench {oe.OGBENCH_VERSION}, pointmaze-medium-v0, frame_skip {frame_skip}]")
+    print(f"raw mujoco.mj_step (same model):       {r_raw:12,.0f} steps/s  (raw/{frame_skip} = {per_ctrl:,.0f} control steps/s)")
+    print(f"OGBenchPointMaze.step:                 {r_env:12,.0f} steps/s  ({r_env / r_raw:6.1%} of raw, "
+          f"{r_env / per_ctrl:6.1%} of raw/{frame_skip}; target >= 25%)")
+    print(f"oracle control loop (1 core):          {r_oracle:12,.0f} steps/s  ({r_oracle / r_env:6.1%} of env)")
+    print(f"pure planner control loop (1 core):    {r_plan:12,.0f} steps/s  ({r_plan / r_env:6.1%} of env; target >= 25%)")
+    ok = r_env / per_ctrl >= 0.25 and r_plan / r_env >= 0.25
+    print("ogbench targets met" if ok else "OGBENCH TARGET MISSED")
+    return 0 if ok else 1
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    rc = main()
+    rc = main_ogbench() or rc
+    raise SystemExit(rc)
