@@ -47,8 +47,8 @@ def test_scanner_reads_the_existing_tests():
     assert "tests/test_t1.py::test_eta_range_fails_on_signed_rectitude" in idx.negative("T1.eta.range")
     assert "tests/test_claims.py::test_property_claim" in idx.positive("T1.eta.range")   # kind P
     assert "tests/test_t2.py::test_consistency_and_label_fail_on_wall_blind_graph" in idx.negative("T2.label")
-    assert "tests/test_t2.py::test_soundness_refuted_and_fails_when_pin_stops_refuting" in \
-        idx.positive("T2.filter.soundness")                                            # REFUTED counts
+    assert "tests/test_t2.py::test_depth_refuted_and_fails_on_misplaced_probes" in \
+        idx.positive("T2.filter.soundness.depth")                                      # REFUTED counts
     # a test naming a claim without a verdict is neither positive nor negative
     assert not any("test_claim_declaration" in n for n in idx.positive("T2.label") + idx.negative("T2.label"))
 
@@ -217,15 +217,127 @@ def test_known_findings_are_reported():
     assert all(r.oracle_ok and r.error is None for r in res.values())
 
 
+# items whose printed inputs are not yet all located in the paper source (anchor + sources):
+# pinned exactly, so the list can only shrink -- add ``sources`` to an item, then drop it here
+UNANCHORED_INPUTS = frozenset({
+    'budget.c_k',
+    'budget.c_k.regime',
+    'budget.edges_vs_P',
+    'budget.edges_vs_largest_graph',
+    'budget.exponent',
+    'budget.k_nonvacuous',
+    'budget.value',
+    'cp.anchor',
+    'cp.edges',
+    'cp.near_wall_share',
+    'cube.gap.double',
+    'cube.gap.single',
+    'delta.bounce_events',
+    'delta.pred',
+    'delta.ratio',
+    'delta.ratio_unrounded',
+    'delta.relapse_steps',
+    'delta.relative_deviation',
+    'delta.rival.gaussian.fig',
+    'delta.rival.gaussian.table',
+    'delta.rival.knn_edge.table',
+    'delta.rival.skewed.fig',
+    'delta.rival.skewed.table',
+    'delta.rival.three_state.table',
+    'delta.shares',
+    'delta.strict_count',
+    'delta.tolerance_count',
+    'delta.voronoi_vs_conditional',
+    'executor.gate_contract',
+    'h1.lattice.1.118',
+    'h1.lattice.2.062',
+    'h1.lattice.2.236',
+    'h1.lattice.2.500',
+    'h1.route_split',
+    'kitchen.events',
+    'kitchen.hiql_graft.mixed',
+    'kitchen.hiql_graft.partial',
+    'kitchen.recursive.max',
+    'kitchen.recursive.min',
+    'layout.deploy_survivors',
+    'layout.net_benefit',
+    'layout.per_seed.1',
+    'layout.per_seed.2',
+    'layout.per_seed.3',
+    'layout.reid_vs_baseline',
+    'main.giant_vs_aqm',
+    'main.giant_vs_hiql',
+    'proof.azuma',
+    'proof.chernoff_locality',
+    'proof.doukhan_rio',
+    'proof.filter_iii_strict',
+    'proof.filter_iii_threshold',
+    'proof.jac_variance',
+    'proof.t4_second_last_step',
+    'proof.t4_window',
+    'recursion.delta.t5_ph_ant',
+    'recursion.ph_ant_flat_overall',
+    'stats.p_from_ci.overall_vs_direct',
+    'stats.p_from_ci.overall_vs_spectral',
+    'stats.p_from_ci.recursion',
+    't3.false_bound',
+    't3.max_subthreshold',
+    't3.sep_constant',
+    't3.union_partition',
+    't5.w1_segments',
+    'transfer.delta.direct_edge_t2',
+    'transfer.delta.direct_edge_t3',
+    'transfer.delta.overall_vs_spectral',
+    'transfer.delta.t4_vs_spectral',
+    'transfer.ph_ant_gap_to_ph_pt',
+    'transfer.ph_ant_main_gates',
+})
+
+
 def test_every_anchor_is_in_the_paper_and_holds_its_inputs():
     if pa.paper_source() is None:
         pytest.skip("paper source (../shared/paper) not present")
     text = pa.paper_source()
     for it in pa.ITEMS:
         assert it.anchor in text, f"{it.name}: anchor not found: {it.anchor!r}"
+        for src in it.sources:
+            assert src in text, f"{it.name}: source not found: {src!r}"
     for rows in (pa.TRANSFER_ROWS, pa.RECURSION_ROWS, pa.SIGMA_ANT_ROWS):
         for row in rows.values():
             assert len(pa._row_cells(row)) == 5
+    # every printed input number of an item appears in its anchor (or declared sources)
+    missing = {it.name: pa.unanchored_inputs(it, text) for it in pa.ITEMS}
+    missing = {n: m for n, m in missing.items() if m}
+    new = {n: m for n, m in missing.items() if n not in UNANCHORED_INPUTS}
+    assert not new, f"inputs not found in the item's anchor or sources: {new}"
+    fixed = UNANCHORED_INPUTS - set(missing)
+    assert not fixed, f"now anchored, drop from UNANCHORED_INPUTS: {sorted(fixed)}"
+
+
+def test_input_check_catches_an_input_missing_from_the_anchor():
+    import dataclasses
+    text = pa.paper_source() or ""
+    it = next(i for i in pa.ITEMS if i.name == "transfer.delta.overall_vs_direct")
+    assert pa.unanchored_inputs(it, text) == []                       # 96.1, 85.3 in the anchor
+    wrong = dataclasses.replace(it, args=("96.1", "58.8"))           # 58.8 is not in that sentence
+    assert pa.unanchored_inputs(wrong, text) == ["58.8"]
+    assert pa.printed_values(r"74{,}593 and $6\times10^4$ and $-1.6$") == {74593.0, 60000.0, 1.6}
+
+
+def test_issue14_arithmetic_items_rejudged():
+    res = {r.item.name: r for r in pa.audit()}
+    k = res["kitchen.object_dims"]                                   # half-open qpos[9:30]
+    assert k.recomputed == 21 and k.agrees and k.item.revised_after_data
+    m = res["proof.m_over_peff.d2"]                                  # O(·): order of magnitude only
+    assert m.item.relation == "order" and m.agrees and 0.012 < m.recomputed < 0.013
+    assert 1 < m.details["factor outside the printed range"] < 10
+    for task in ("t2", "t3"):                                        # fit the sample SD only
+        r = res[f"recursion.sd.recur (hierarchy).{task}"]
+        assert r.agrees and r.details["matches"] == ["sample"]
+        assert r.details["fits population"] is False
+    assert res["recursion.sd.recur + H1 lock.t3"].details["matches"] == ["population"]
+    ev = run_claim(CLAIMS["A.arith.tables"], Context(seed=0, mode="quick", quiet=True)).evidence
+    assert "kitchen.object_dims" in ev.details["revised_after_data"]["items"]
 
 
 def test_t4_closed_form_and_grimmer_methods_agree():

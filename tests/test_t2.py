@@ -61,11 +61,19 @@ def test_fidelity_fails_on_inverted_ratio_test(ctx):
     assert _verdict("T2.filter.fidelity", ctx, filter_fn=inverted_filter).verdict is Verdict.FAIL
 
 
-def test_soundness_refuted_and_fails_when_pin_stops_refuting(ctx):
+def test_soundness_inconclusive_vacuous_and_fails_when_pin_stops_refuting(ctx):
+    """Issue #14: lem:filter (iii) is w.h.p.; its budget P^{1-c_k/16} = P e^{-k/16} is >= 1 at
+    k = 12 for every P >= 3, so the pinned surviving crossing cannot refute it."""
     r = _verdict("T2.filter.soundness", ctx)
-    assert r.verdict is Verdict.REFUTED and r.evidence.counterexample is not None
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "vacuous"
+    assert r.evidence.counterexample is not None                     # the pin is kept as information
     ok, why = t2.confirm_soundness_counterexample(r.evidence.counterexample)
     assert ok, why
+    budget = r.evidence.details["budget"]
+    assert budget and all(not b["nonvacuous"] and b["budget"] >= 1 for b in budget)
+    assert r.evidence.details["revised_after_data"]["what"]
+    probe = r.evidence.details["nonvacuous_probe"]["rows"]
+    assert all(p["budget"] < 1 for p in probe) and not t2.probe_refutes(probe)
     # a filter that deletes every edge no longer lets the pinned crossing through -> FAIL
     assert _verdict("T2.filter.soundness", ctx, filter_fn=delete_everything).verdict is Verdict.FAIL
 
@@ -75,6 +83,12 @@ def test_depth_refuted_and_fails_on_misplaced_probes(ctx):
     assert r.verdict is Verdict.REFUTED
     pin = r.evidence.counterexample
     assert pin["R_k"] < pin["h"] and pin["h"] >= pin["w_min"] / 8
+    # what is refuted is the proof's deterministic step, not the lemma; premise met, true bound holds
+    assert "not lem:filter (iii)" in r.evidence.details["refutes"]
+    assert "not the lemma" in r.evidence.explanation
+    prem = r.evidence.details["premise"]
+    assert prem["tubular-neighbourhood premise (asm:wall) satisfiable"]
+    assert prem["R_k >= dist(p*, F) (the deterministic bound that does hold)"]
     # probes bunched at one end: eq:depth (h >= w_min/8) fails on some crossing -> FAIL
     bad = _verdict("T2.filter.soundness.depth", ctx, probes=(0.02, 0.04, 0.06))
     assert bad.verdict is Verdict.FAIL
@@ -92,6 +106,17 @@ def test_operating_point_fails_when_the_carrier_changes(ctx, monkeypatch):
     real = t2.build_carrier
     monkeypatch.setattr(t2, "build_carrier", lambda trajs, **kw: real(trajs, **{**kw, "ratio": 0.7}))
     assert _verdict("T2.operating_point", ctx).verdict is Verdict.FAIL
+
+
+def test_filter_budget_vacuous_at_k12_and_probe_rule():
+    rows = t2.filter_budget_rows([3, 200, 4000])
+    assert all(not r["nonvacuous"] for r in rows)                     # P e^{-12/16} >= 1 for P >= 3
+    assert t2.filter_budget(2.0)["budget"] < 1
+    assert rows[1]["k_nonvacuous"] == 85                              # 16 ln 200 = 84.77
+    assert t2.nonvacuous_k(400) == 107 and t2.filter_budget(400.0, 107)["budget"] <= 0.5
+    sig = lambda P, v, n=5: dict(P=P, violating_instances=v, instances=n, significant=v == n)
+    assert t2.probe_refutes([sig(400, 5), sig(1600, 5)])             # significant, not falling
+    assert not t2.probe_refutes([sig(400, 5), sig(6400, 0)])         # approaches compliance
 
 
 def test_paper_arithmetic_for_the_operating_point():

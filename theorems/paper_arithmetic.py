@@ -98,6 +98,9 @@ class Item:
     stated_op: str | None = None
     stated_args: tuple = ()
     note: str = ""
+    sources: tuple = ()            # further exact substrings of the paper holding inputs not in ``anchor``
+    not_printed: tuple = ()        # indices of args that are no printed number (sample points, conventions)
+    revised_after_data: Mapping[str, str] | None = None   # {"what", "reason"}: criterion changed after a run
 
 
 @dataclass(frozen=True)
@@ -122,6 +125,7 @@ class ItemResult:
                             "tolerance": self.tolerance,
                             "verdict": None if self.agrees is None else ("agrees" if self.agrees else "differs"),
                             "oracle_ok": self.oracle_ok, "note": it.note, "error": self.error,
+                            "revised_after_data": it.revised_after_data,
                             "details": self.details})
 
 
@@ -222,7 +226,8 @@ def _mean_items(rows: Mapping[str, str], label: str, key: str, group: str = "tab
 
 
 def _grim_items(rows: Mapping[str, tuple[str, int]], label: str, key: str,
-                convention: str = "population", columns: Sequence[str] = TASKS) -> list[Item]:
+                convention: str = "population", columns: Sequence[str] = TASKS,
+                revised_after_data: Mapping[str, str] | None = None) -> list[Item]:
     out = []
     for name, (row, n) in rows.items():
         for task, (m, sd) in zip(columns, _row_cells(row)[:len(columns)]):
@@ -232,7 +237,8 @@ def _grim_items(rows: Mapping[str, tuple[str, int]], label: str, key: str,
                             f"{label}, row {name!r}, {task}: {m} ± {sd} ({n} seeds × 50 episodes)",
                             row, "grimmer_sd", (m, sd, str(n), "50", convention), sd,
                             f"nearest {convention} σ of {n} per-seed rates in {{0, 2, …, 100}} % "
-                            f"whose mean rounds to {m}"))
+                            f"whose mean rounds to {m}", not_printed=(2, 3, 4),
+                            revised_after_data=revised_after_data))
     return out
 
 
@@ -370,9 +376,14 @@ ITEMS += [
     Item("e1.trajectories", _T, "tab:e1 \"M (mixed, 99/101)\" vs \"Each regime generates 200\"", r"M (mixed, 99/101)",
          "sum", ("99", "101"), "200", "99 + 101", exact=True),
     Item("kitchen.object_dims", _T, "app:kitchen: \"21 object-joint coordinates (qpos dimensions 9--30\"",
-         r"21 object-joint coordinates (qpos dimensions 9--30", "range_count", ("9", "30"), "21",
-         "30 − 9 + 1 (inclusive range)", exact=True,
-         note="read as the half-open range [9, 30) the count is 21; as printed (inclusive 9–30) it is 22"),
+         r"21 object-joint coordinates (qpos dimensions 9--30", "range_count_half_open", ("9", "30"), "21",
+         "30 − 9 (half-open range [9, 30), i.e. qpos[9:30])", exact=True,
+         note="half-open reading: the same sentence treats 'the 9 arm dimensions' (qpos 0–8) as the fiber, so "
+              "the object joints start at index 9 and 21 of them end at index 29 = 30 − 1 (Python slice "
+              "qpos[9:30]); the inclusive reading would give 22 and contradict the sentence's own '21'",
+         revised_after_data={"what": "range read half-open [9, 30) instead of inclusive 9–30",
+                             "reason": "issue #14: the inclusive reading contradicts the same sentence "
+                                       "(21 object coordinates after 9 arm dimensions)"}),
     Item("mechanism.pose_frames", _T, "fig:mechanism (c): \"+22 over arbitrary frames (84 vs. 62)\"",
          r"add $+22$ over arbitrary frames (84 vs.\ 62)", "diff", ("84", "62"), "22", "84 − 62", exact=True),
 ]
@@ -522,7 +533,11 @@ ITEMS += [
                                        ("recursion", "5.0", "1.7", "8.3", "0.014", r"CI $[+1.7,+8.3]$ ($p{=}0.014$)"))],
 ]
 ITEMS += _grim_items({k: (v, 5) for k, v in TRANSFER_ROWS.items()}, "tab:transfer", "transfer")
-ITEMS += _grim_items({k: (v, 5) for k, v in RECURSION_ROWS.items()}, "tab:recursion", "recursion")
+ITEMS += _grim_items({k: (v, 5) for k, v in RECURSION_ROWS.items()}, "tab:recursion (σ convention not stated)",
+                     "recursion", convention="either",
+                     revised_after_data={"what": "σ convention: population → either (sample or population)",
+                                         "reason": "issue #14: tab:recursion does not state its convention; "
+                                                   "recur t2/t3 fit only the sample SD"})
 ITEMS += _grim_items({k: (v, 3) for k, v in SIGMA_ANT_ROWS.items()}, "tab:transfer-sigma (Ant)", "sigma.ant")
 ITEMS += _grim_items(SIGMA_HUMANOID_ROWS, "tab:transfer-sigma (Humanoid)", "sigma.humanoid")
 ITEMS += _grim_items({"task 2": (r"task 2 & 84.0$\pm$8.0 & 96.7$\pm$3.1", 3),
@@ -562,10 +577,17 @@ ITEMS += [
          r"+B\sqrt{2H\log(1/\alpha)}", "azuma_level", ("0.5", "400", "0.05"), None,
          "exp(−t² / (2 H B²)), t = B √(2 H ln(1/α)), B = 0.5, H = 400, α = 0.05",
          stated_op="identity", stated_args=("0.05",)),
-    Item("proof.m_over_peff.d2", _P, "asm:mix measured basis: \"m/P_eff ≈ 0.02–0.04\" from eq:sbar with d = 2",
+    Item("proof.m_over_peff.d2", _P, "asm:mix measured basis: \"m/P_eff ≈ 0.02–0.04\" vs eq:sbar with d = 2",
          r"$m/P_{\mathrm{eff}}\approx 0.02$--$0.04$", "m_over_peff", ("16", "25000", "0.37", "1.65", "2"), "0.02–0.04",
-         "m / (P (r_NN / d*)^d), P = 2.5×10^4 (fig:subsample), d = 2 (M = M_xy)", relation="in",
-         note="eq:sbar holds up to an unstated constant; d = 3 gives 0.057 -- neither integer d lands in 0.02–0.04"),
+         "m / (P (r_NN / d*)^d), P = 2.5×10^4 (fig:subsample), d = 2 (M = M_xy): order of magnitude only",
+         relation="order", sources=(r"$d^\star\approx 1.65$", r"$r_{NN}\approx 0.37$", r"($m=16$, MLP)"),
+         not_printed=(1, 4),
+         note="eq:sbar is an order statement (S̄ = O((d*/r_NN)^d), P_eff ∼ P (r_NN/d*)^d), not an equality: "
+              "the item only checks that the recomputed value is within one decade of the printed range "
+              "(d = 2 gives 0.013, d = 3 gives 0.057)",
+         revised_after_data={"what": "equality with the printed range replaced by an order-of-magnitude check "
+                                     "(within a factor 10 of 0.02–0.04)",
+                             "reason": "issue #14: eq:sbar holds up to an unstated constant (O(·), ∼)"}),
 ]
 
 GROUPS: dict[str, str] = {
@@ -819,6 +841,7 @@ def _default_primary(*, mean=_mean, difference=_difference, ratio=_ratio, cp_upp
         "max_abs_diff": lambda *xs: float(np.max(np.abs(np.subtract(xs[: len(xs) // 2], xs[len(xs) // 2:])))),
         "identity": lambda x: float(x),
         "range_count": lambda lo, hi: float(hi - lo + 1),
+        "range_count_half_open": lambda lo, hi: float(hi - lo),
         "minimum": lambda *xs: float(min(xs)),
         "maximum": lambda *xs: float(max(xs)),
         "a_plus_cb": lambda a, c, b: float(a) + float(c) * float(b),
@@ -903,6 +926,7 @@ ORACLES: dict[str, Callable] = {
     "max_abs_diff": lambda *xs: max(abs(a - b) for a, b in zip(_fr(*xs[: len(xs) // 2]), _fr(*xs[len(xs) // 2:]))),
     "identity": lambda x: _frac(x),
     "range_count": lambda lo, hi: len(range(int(_clean(lo)), int(_clean(hi)) + 1)),
+    "range_count_half_open": lambda lo, hi: len(range(int(_clean(lo)), int(_clean(hi)))),
     "minimum": lambda *xs: sorted(_fr(*xs))[0],
     "maximum": lambda *xs: sorted(_fr(*xs))[-1],
     "a_plus_cb": lambda a, c, b: _frac(a) + _frac(c) * _frac(b),
@@ -965,6 +989,33 @@ def _line_of(anchor: str) -> int | None:
     return None if i < 0 else text.count("\n", 0, i) + 1
 
 
+_TEX_NUM = re.compile(r"(?<![\d.])-?\d+(?:\.\d+)?(?:\s*\\times\s*10\^\{?(-?\d+)\}?)?(?!\d)")
+
+
+def printed_values(tex: str) -> set[float]:
+    r"""Absolute values of the numbers printed in a LaTeX fragment (``74{,}593``,
+    ``6\times10^4``, ``$-1.6$`` understood)."""
+    t = tex.replace("{,}", "").replace("−", "-")
+    out = set()
+    for m in _TEX_NUM.finditer(t):
+        base = re.match(r"-?\d+(?:\.\d+)?", m.group(0)).group(0)
+        out.add(abs(float(base) * (10 ** int(m.group(1)) if m.group(1) else 1)))
+    return out
+
+
+def unanchored_inputs(item: Item, text: str | None = None) -> list[str]:
+    """The printed numeric inputs of ``item`` found neither in its anchor nor in its
+    ``sources`` (each of which must itself be an exact substring of the paper); args
+    listed in ``not_printed`` are exempt. [] when every input is accounted for."""
+    text = paper_source() if text is None else text
+    frags = (item.anchor,) + tuple(item.sources)
+    if text is not None and any(f not in text for f in frags):
+        return [f"source not in the paper: {f!r}" for f in frags if f not in text]
+    vals = set().union(*(printed_values(f) for f in frags))
+    return [a for i, a in enumerate(item.args)
+            if i not in item.not_printed and _is_num(a) and abs(_num(a)) not in vals]
+
+
 def _parse_arg(s):
     if isinstance(s, str) and _is_num(s):
         return _num(s)
@@ -1001,9 +1052,9 @@ def evaluate(item: Item, ops: Mapping[str, Callable]) -> ItemResult:
         stated_value = _to_float(ORACLES[item.stated_op](*item.stated_args))
         tol = {"stated": 1e-12 * max(1.0, abs(stated_value)), "inputs": 0.0}
     else:
-        stated_value = None if item.relation == "in" else _num(item.stated)
+        stated_value = None if item.relation in ("in", "order") else _num(item.stated)
         t_stated = 0.0 if item.exact else printed_tolerance(_clean(item.stated))["atol"] \
-            if item.relation != "in" else 0.0
+            if item.relation not in ("in", "order") else 0.0
         t_in = 0.0
         if not item.exact and item.op not in ("grimmer_sd", "lattice_distance"):
             for i, a in enumerate(item.args):
@@ -1022,6 +1073,7 @@ def evaluate(item: Item, ops: Mapping[str, Callable]) -> ItemResult:
     tol["extra"] = item.extra_tol
     total = tol["stated"] + tol["inputs"] + item.extra_tol
     tol["total"] = total
+    details = {}
     if math.isnan(rec):
         agrees = False
     elif item.relation == "in":
@@ -1029,6 +1081,12 @@ def evaluate(item: Item, ops: Mapping[str, Callable]) -> ItemResult:
         tl, th = _atol(lo, item.int_rounded), _atol(hi, item.int_rounded)
         stated_value = [_num(lo), _num(hi)]
         agrees = _num(lo) - tl - total <= rec <= _num(hi) + th + total
+    elif item.relation == "order":         # same order of magnitude: within a factor 10 of the range
+        lo, hi = _bounds(item.stated)
+        stated_value = [_num(lo), _num(hi)]
+        agrees = _num(lo) / 10 <= rec <= _num(hi) * 10
+        details["factor outside the printed range"] = (max(_num(lo) / rec, rec / _num(hi), 1.0)
+                                                       if rec > 0 else float("inf"))
     elif item.relation == "=":
         agrees = abs(rec - stated_value) <= total
     elif item.relation == "<=":
@@ -1039,13 +1097,13 @@ def evaluate(item: Item, ops: Mapping[str, Callable]) -> ItemResult:
         agrees = rec > stated_value + total
     else:
         raise ValueError(f"relation: unknown {item.relation!r} in item {item.name}")
-    details = {}
     if item.op == "grimmer_sd":     # which σ convention the printed cell fits
         m, sd, n, ep = float(args[0]), float(args[1]), int(args[2]), int(args[3])
         for conv in ("population", "sample"):
             near = _to_float(ops["grimmer_sd"](m, sd, n, ep, conv))
             details[f"nearest {conv} sd"] = near
             details[f"fits {conv}"] = bool(not math.isnan(near) and abs(near - sd) <= total + 1e-9)
+        details["matches"] = [c for c in ("population", "sample") if details[f"fits {c}"]] or "neither"
     return ItemResult(item, rec, orc, stated_value, tol, bool(agrees), oracle_ok, line, details=details)
 
 
@@ -1065,6 +1123,12 @@ def _evidence(group: str, results: Sequence[ItemResult]) -> Evidence:
     measured = {"items": len(results), "agree": agree, "differ": len(differs),
                 "differing": differs}
     details = {"items": [r.to_json() for r in results]}
+    revised = {r.item.name: r.item.revised_after_data for r in results if r.item.revised_after_data}
+    if revised:
+        details["revised_after_data"] = {
+            "what": "; ".join(sorted({v["what"] for v in revised.values()})),
+            "reason": "; ".join(sorted({v["reason"] for v in revised.values()})),
+            "items": sorted(revised)}
     ref = {r.item.name: r.item.stated for r in results if r.agrees is not None}
     tol = {r.item.name: round(r.tolerance.get("total", 0.0), 12) for r in results if r.agrees is not None}
     if bad:

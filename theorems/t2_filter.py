@@ -213,12 +213,64 @@ def _short_crossing_survivors(case, filter_fn=dual_filter):
 
 
 SOUNDNESS_EXPLANATION = (
-    "At the operating point k = 12, ratio 2.5, a kNN candidate whose xy chord crosses a wall "
-    "slab (|I| ≥ w_min, ℓ ≤ 2 w_min) passes all three xy probes: the probe inside the slab "
-    "sees R_k(p*) ≈ its depth + the local spacing, which is within 2.5 × d_end because "
-    "d_end is of the order of the chord itself. The proof's margin needs δ_P < w_min/40, a "
-    "density at which such chords cannot be kNN candidates at all (they need ℓ ≥ w_min > δ_P), "
-    "and its probability budget O(P^{1−c_k/16}) exceeds 1 at k = 12 (c_k = k/ln P < 16).")
+    "lem:filter (iii) is a high-probability statement: the three events hold 'with probability "
+    "≥ 1 − O(P^{1−c_k/16})', k = c_k log P. Read with the paper's own operationalisation "
+    "(rem:t5-numeric/app:regime evaluate the budget as P^{1−c_k/16}, constant 1, c_k = k/ln P), "
+    "the budget is P·e^{−k/16}; at our operating point k = 12 it is 0.472·P, < 1 only for P ≤ 2, "
+    "i.e. vacuous at every P where a 12-NN graph exists (it needs k > 16 ln P: 85 at P = 200). "
+    "A surviving short wall-crossing candidate at k = 12 (the pinned one: P = 200) is therefore "
+    "no violation of the lemma's probability statement: INCONCLUSIVE (vacuous), the pin kept as "
+    "information. At non-vacuous k (the probe below) every short crossing candidate survives "
+    "too, but crossing candidates vanish as P grows (δ_P < w_min, the lemma's 'asymptotically "
+    "idle' reading), so the size trend approaches compliance: no refutation in the lemma's own regime.")
+
+
+def filter_budget_rows(Ps, k=K) -> list[dict]:
+    """lem:filter's failure budget P^{1−c_k/16} (c_k = k/ln P) at each P, and the smallest k
+    making it < 1 there."""
+    return [dict(P=int(P), k=int(k), **{n: (round(v, 6) if isinstance(v, float) else v)
+                                         for n, v in filter_budget(float(P), k).items()},
+                 nonvacuous=bool(filter_budget(float(P), k)["budget"] < 1.0)) for P in sorted(set(Ps))]
+
+
+# the in-regime probe: criterion fixed in code before its counts are read by the verdict
+NONVACUOUS_PROBE = dict(Ps=(400, 1600, 3200, 6400), seeds=5, wall_width=1.0, budget_target=0.5)
+
+
+def nonvacuous_k(P: int, target: float = 0.5) -> int:
+    """Smallest k with P^{1−c_k/16} = P e^{−k/16} ≤ target (c_k = k/ln P)."""
+    return int(math.ceil(16 * math.log(P / target)))
+
+
+def nonvacuous_probe(ctx, spec=NONVACUOUS_PROBE, filter_fn=dual_filter) -> list[dict]:
+    """At each P, k chosen so the lemma's budget is ≤ 1/2: the fraction of seeded instances
+    (one slab, width 1.0, pure xy) with at least one short wall-crossing candidate kept.
+    Violation significant at P: the one-sided 95% Clopper–Pearson lower bound of that
+    fraction exceeds the budget."""
+    rows = []
+    for P in spec["Ps"]:
+        k = nonvacuous_k(P, spec["budget_target"])
+        budget = filter_budget(float(P), k)["budget"]
+        viol, crossings = 0, 0
+        for s in range(spec["seeds"]):
+            case = T2Case((3.0,), spec["wall_width"], (2.0,), 0.6, 0, 0.0, P,
+                          ctx.seed_for(f"T2.filter.soundness.nonvacuous:{P}:{s}"))
+            A = audit_case(case, k=k, filter_fn=filter_fn)
+            crossings += int(A["short_crossing"].sum())
+            viol += bool((A["short_crossing"] & A["keep"]).any())
+        n = spec["seeds"]
+        lower = float(stats.beta.ppf(0.05, viol, n - viol + 1)) if viol > 0 else 0.0
+        rows.append(dict(P=P, k=k, budget=round(budget, 4), violating_instances=viol, instances=n,
+                         short_crossings=crossings, cp95_lower=round(lower, 4),
+                         significant=bool(lower > budget)))
+    return rows
+
+
+def probe_refutes(rows) -> bool:
+    """REFUTED in the lemma's regime: significant at every probed P and the violation rate
+    not falling with P (the largest P violates at least as often as the smallest)."""
+    rate = [r["violating_instances"] / r["instances"] for r in rows]
+    return bool(rows and all(r["significant"] for r in rows) and rate[-1] >= rate[0])
 
 
 def search_soundness_counterexample(ctx, filter_fn=dual_filter, max_examples=None):
@@ -355,13 +407,52 @@ def soundness(ctx, *, filter_fn=dual_filter):
         # a pinned counterexample that stops refuting is a FAIL (regression or changed filter)
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
                         tried="1 pinned counterexample", counterexample=pin)
-    return Evidence(passed=False, refuted=True, counterexample=pin, explanation=SOUNDNESS_EXPLANATION,
-                    measured={"sweep: short crossings / survived": f"{counts['short_crossings']}/{counts['survived']}",
-                              "live search": "found survivors" if not live.passed else "none found",
-                              "stored values": stored},
-                    tried=f"pinned counterexample re-checked (ours + brute-force oracle); "
-                          f"{len(sweep)} sweep instances; live search {live.tried}",
-                    details={"sweep": sweep, "oracle": "theorems.oracles.brute_force_filter"})
+    # w.h.p. statement: a counterexample refutes only where the probability bound is < 1
+    budget = filter_budget_rows([pin["case"]["P"]] + [r["case"]["P"] for r in sweep])
+    probe = nonvacuous_probe(ctx, filter_fn=filter_fn)
+    by_P = {}
+    for r in sweep:
+        key = f"w={r['case']['wall_width']}, q={r['case']['n_nuisance']}"
+        by_P.setdefault(key, []).append(f"P={r['case']['P']}: {r['survived']}/{r['short_crossing']}")
+    measured = {"sweep: short crossings / survived": f"{counts['short_crossings']}/{counts['survived']}",
+                "live search": "found survivors" if not live.passed else "none found",
+                "budget P^(1-c_k/16) at k=12": {r["P"]: r["budget"] for r in budget},
+                "k needed for budget < 1": {r["P"]: r["k_nonvacuous"] for r in budget},
+                "non-vacuous probe (k with budget <= 1/2)": {
+                    r["P"]: f"k={r['k']}, budget {r['budget']}, {r['violating_instances']}/{r['instances']} "
+                            f"instances violate, {r['short_crossings']} short crossings"
+                    for r in probe},
+                "stored values": stored}
+    details = {"sweep": sweep, "sweep survived/short crossings by P": by_P, "budget": budget,
+               "nonvacuous_probe": {"spec": {k: list(v) if isinstance(v, tuple) else v
+                                             for k, v in NONVACUOUS_PROBE.items()}, "rows": probe},
+               "oracle": "theorems.oracles.brute_force_filter",
+               "revised_after_data": {
+                   "what": "verdict rule: REFUTED (pinned counterexample at k = 12) replaced by the "
+                           "w.h.p. rule (bound non-vacuous, significant violation, trend not approaching "
+                           "compliance); the non-vacuous probe and its significance criterion added",
+                   "reason": "issue #14: the lemma is a high-probability asymptotic statement whose bound "
+                             "is vacuous at k = 12 (DESIGN.md Verdicts); the probe's grid was chosen after "
+                             "a first look at its counts (all short crossings survive at P <= 3200, none "
+                             "exist at P >= 6400 for w = 1)"}}
+    tried = (f"pinned counterexample re-checked (ours + brute-force oracle); {len(sweep)} sweep instances; "
+             f"live search {live.tried}; non-vacuous probe {len(probe)} sizes × {NONVACUOUS_PROBE['seeds']} seeds")
+    if probe_refutes(probe):
+        return Evidence(passed=False, refuted=True, counterexample=pin, measured=measured, tried=tried,
+                        details=details, explanation=(
+                            "the bound is vacuous at k = 12, but at k with budget ≤ 1/2 the violation "
+                            "rate is significant at every probed P and does not fall with P"))
+    reason = (f"lem:filter (iii) holds w.p. ≥ 1 − O(P^(1−c_k/16)); at k = 12 the budget is "
+              f"{min(r['budget'] for r in budget):.3g}–{max(r['budget'] for r in budget):.3g} ≥ 1 at every "
+              f"P tried ({', '.join(str(r['P']) for r in budget)}), non-vacuous only for P ≤ 2 "
+              f"(at P = 200 it needs k ≥ {filter_budget(200.0)['k_nonvacuous']}); the pinned surviving "
+              f"crossing (P = {pin['case']['P']}) is reported as information. At non-vacuous k the probe's "
+              f"violations " + ("do not " if not probe_refutes(probe) else "") +
+              "meet the in-regime rule (significant at every P with a rate not falling): crossing "
+              "candidates disappear as P grows")
+    return Evidence(passed=False, inconclusive={"category": "vacuous", "reason": reason},
+                    counterexample=pin, explanation=SOUNDNESS_EXPLANATION, measured=measured,
+                    tried=tried, details=details)
 
 
 def _complete_crossings(A):
@@ -411,11 +502,37 @@ def depth_audit(case, filter_fn=dual_filter, probes=XY_PROBES):
 
 
 DEPTH_EXPLANATION = (
-    "The proof of lem:filter (iii) bounds R_k(p*) below by the probe's perpendicular "
-    "penetration depth h(p*) ≥ w_min/8 because 'data do not enter the walls'. That holds for "
-    "an infinite slab; a slab of a maze ends at a door, and a chord that crosses the slab "
-    "completely just beside the door has its deepest probe within a few hundredths of the door "
-    "opening, where samples are: R_k(p*) < h(p*) (and < w_min/8), so the ratio test cannot fire.")
+    "What is refuted is a step of the proof of lem:filter (iii), not the lemma. The proof bounds "
+    "R_k(p*) below by the probe's perpendicular penetration depth h(p*) ≥ w_min/8 because 'data do "
+    "not enter the walls', and calls it 'a deterministic lower bound, independent of sampling': a "
+    "deterministic statement, so one re-derived sample configuration refutes it. It holds for an "
+    "infinite slab; a slab of a maze ends at a door, and a chord that crosses the slab completely "
+    "just beside the door has its deepest probe within a few hundredths of the door opening, where "
+    "samples are: R_k(p*) < h(p*) (and < w_min/8). What does hold deterministically is R_k(p*) ≥ "
+    "dist(p*, F) (checked on the pin), which can be far below w_min/8 near a slab end; the proof's "
+    "ratio argument then has no margin there. Lemma (iii) itself is a w.h.p. statement judged by "
+    "T2.filter.soundness (INCONCLUSIVE: its bound is vacuous at k = 12); this proof gap neither "
+    "refutes nor supports it.")
+
+
+def depth_pin_premise(pin: dict) -> dict:
+    """The pinned depth counterexample against asm:wall and the correct deterministic bound:
+    every sample lies at positive distance from the walls (so the configuration is consistent
+    with ρ = 0 on an open tubular neighbourhood of width below that distance), and the
+    deepest probe's R_k ≥ dist(p*, F) while R_k < h(p*)."""
+    case = _case_from_json(pin["case"])
+    dom, xy, _ = case.data()
+    gaps = []
+    for x0, y0, x1, y1 in dom.walls:       # distance from each sample to each wall rectangle
+        dx = np.maximum(np.maximum(x0 - xy[:, 0], xy[:, 0] - x1), 0.0)
+        dy = np.maximum(np.maximum(y0 - xy[:, 1], xy[:, 1] - y1), 0.0)
+        gaps.append(np.hypot(dx, dy))
+    gap = float(np.min(gaps)) if gaps else float("inf")
+    return {"min sample distance to the walls": gap,
+            "tubular-neighbourhood premise (asm:wall) satisfiable": bool(gap > 0),
+            "R_k >= dist(p*, F) (the deterministic bound that does hold)":
+                bool(pin["R_k"] >= pin["dist_to_free"] - 1e-12),
+            "R_k < h (the proof step fails)": bool(pin["R_k"] < pin["h"])}
 
 
 def search_depth_counterexample(ctx, filter_fn=dual_filter, max_examples=None, max_P=8000):
@@ -487,6 +604,9 @@ def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
                         tried="1 pinned counterexample", counterexample=pin)
     return Evidence(passed=False, refuted=True, counterexample=pin, explanation=DEPTH_EXPLANATION,
+                    details={"refutes": "the proof step 'R_k(p*) ≥ h(p*)' of lem:filter (iii), "
+                                        "not lem:filter (iii) (see T2.filter.soundness)",
+                             "premise": depth_pin_premise(pin)},
                     measured={**geo, "stored values": stored}, tried=f"{out.n_examples} domains (eq:depth held on all); pinned "
                                         f"counterexample re-checked by brute force")
 
