@@ -84,9 +84,17 @@ def test_regeneration_is_bit_identical(world, tmp_path):
         assert a == b
 
 
+#: claims whose verdict on the tiny world is INCONCLUSIVE by design, with the category
+EXPECTED_INCONCLUSIVE = {"T5.success": "vacuous"}     # π̄ ≤ ℓ − 2ε_T2 < 0 there too
+
+
 def test_all_claims_hold_or_refute_on_the_tiny_world(world):
     for cid in T5_IDS:
         r = _run(cid, world)
+        if cid in EXPECTED_INCONCLUSIVE:
+            assert r.verdict is Verdict.INCONCLUSIVE, (cid, r.verdict, r.error, r.evidence.measured)
+            assert r.evidence.inconclusive["category"] == EXPECTED_INCONCLUSIVE[cid]
+            continue
         assert r.verdict in (Verdict.PASS, Verdict.REFUTED), (cid, r.verdict, r.error, r.evidence.measured)
         if r.verdict is Verdict.REFUTED:
             assert r.evidence.counterexample is not None and r.evidence.explanation
@@ -97,7 +105,8 @@ def test_quick_mode_skips_without_cached_data(world, tmp_path):
     r = _run("T5.success", quick)
     assert r.verdict is Verdict.SKIP and "cached" in r.evidence.skip_reason
     quick_cached = Context(seed=0, mode="quick", registry_dir=world.registry_dir, cache_dir=world.cache_dir, quiet=True)
-    assert _run("T5.success", quick_cached).verdict is Verdict.PASS      # the live cache exists: no MuJoCo
+    r = _run("T5.success", quick_cached)                                 # the live cache exists: no MuJoCo
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "vacuous"
 
 
 def test_live_experiment_must_be_a_subset_of_the_frozen_one(world):
@@ -224,3 +233,89 @@ def test_load_run_with_a_task_subset_computes_every_task_on_a_cache_miss(tmp_pat
     assert set(run.carriers) == {("medium", 3, "position")}
     other = t5.load_run(ctx, exp, allow_compute=False, tasks=(4,))
     assert set(other.episodes) == {("medium", 4, "position")} and other.rollout_sha == run.rollout_sha
+
+
+# ---------------------------------------------------------------- lem:advance with local bridging errors
+def _corridor(waypoint_drop_nodes: int, far_error: float = 0.0, ell: float = 0.5):
+    """A 1-D corridor toward the goal at x = 0: nodes every 0.1, r_G = R + 0.01 (small local
+    bridging errors) except one far node with error ``far_error`` (it sets the global sup).
+    The agent at the node x_u moves 0.05 toward the goal per step; its waypoint is
+    ``waypoint_drop_nodes`` nodes ahead. Returns the eq:advance terms of 20 steps."""
+    x = 0.1 * np.arange(60)
+    err = np.full(x.size, 0.01)
+    err[-1] = far_error
+    u = np.arange(30, 50)
+    w = u - waypoint_drop_nodes
+    s0, s1 = x[u], x[u] - 0.05
+    terms = dict(R0=s0, R1=s1, delta=np.abs(s1 - x[w]), kappa=np.zeros(u.size), eps_u=np.abs(err[u]),
+                 eps_w=np.abs(err[w]), drop=(x[u] + err[u]) - (x[w] + err[w]), slack=np.zeros(u.size))
+    return terms, float(np.max(np.abs(err))), ell
+
+
+def test_advance_holds_with_small_local_errors_and_the_control_breaks_it():
+    terms, sup, ell = _corridor(waypoint_drop_nodes=5, far_error=2.0)      # drop 0.5 = ℓ
+    ok = t5.advance_inequality(terms, ell)
+    assert ok["violations"] == 0 and ok["drop_short"] == 0 and ok["min_margin"] >= 0
+    ctl, _, _ = _corridor(waypoint_drop_nodes=1, far_error=2.0)            # one edge: drop 0.1 < ℓ
+    broken = t5.advance_inequality(ctl, ell)
+    assert broken["violations"] == ctl["R0"].size and broken["drop_short"] == ctl["R0"].size
+    # the printed global 2ε_T2 (= 4 here, one far node) absorbs the broken premise: no violation
+    assert t5.advance_inequality(ctl, ell, eps_global=sup)["violations"] == 0
+    assert t5.advance_inequality(terms, ell, eps_global=sup)["min_margin"] > ok["min_margin"]
+
+
+def test_parent_waypoints_is_one_tree_edge():
+    class C:
+        parent = np.array([-1, 0, 1, 2])
+    np.testing.assert_array_equal(t5.parent_waypoints(C, np.array([3, 2, 0]), np.array([0, 0, 0])), [2, 1, 0])
+
+
+def test_advance_is_inconclusive_when_the_control_cannot_fail(world):
+    """A 'control' that keeps the planner's own waypoints breaks nothing: the check cannot
+    show it could fail, so the verdict is INCONCLUSIVE (cannot_discriminate), not PASS."""
+    r = _run("T5.lem.advance", world, control=lambda c, anchors, waypoints: waypoints)
+    assert r.verdict is Verdict.INCONCLUSIVE, (r.verdict, r.evidence.measured)
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
+    assert r.evidence.control["discriminates"] is False
+
+
+def test_advance_control_discriminates_on_the_tiny_world(world):
+    r = _run("T5.lem.advance", world)
+    assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True
+    assert r.evidence.control["result"]["violations (local errors)"] > 0
+
+
+# ---------------------------------------------------------------- eq:t5 vacuity
+def _decomp(sr=1.0, eps_term=0.0, premise=True):
+    return dict(eps_plan=0.0, alpha=0.05, eps_term=eps_term, bound=1 - 0.1 - eps_term, sr=sr, premise=premise,
+                holds=(sr >= 0.9 - eps_term) if premise else None)
+
+
+def test_eq_t5_is_vacuous_where_ell_minus_two_eps_t2_is_not_positive():
+    assert t5.netprog_upper(0.5, 0.72) == pytest.approx(-0.94)
+    decomp = {"position/medium/1": _decomp(), "position/medium/2": _decomp(sr=0.5),
+              "position/medium/3": _decomp(), "state/medium/1": _decomp(sr=0.0, premise=False)}
+    adv = {"position/medium/1": dict(ell=0.5, eps_t2=0.72), "position/medium/2": dict(ell=0.5, eps_t2=4.44),
+           "position/medium/3": dict(ell=0.5, eps_t2=0.25)}        # exactly ℓ − 2ε_T2 = 0: vacuous
+    cells = t5.eq_t5_cells(decomp, adv)
+    assert set(cells) == set(adv)                                   # no measured ε_T2: not a cell
+    dec = t5.eq_t5_decision(cells)
+    # SR 0.5 < bound 0.9 on medium/2, but the bound guarantees nothing there: not a violation
+    assert dec["all_vacuous"] and dec["vacuous"] == sorted(adv) and not dec["checked"] and not dec["violated"]
+    adv["position/medium/1"]["eps_t2"] = 0.1                        # π̄ ≤ 0.3: the bound is tested
+    adv["position/medium/2"]["eps_t2"] = 0.1
+    dec = t5.eq_t5_decision(t5.eq_t5_cells(decomp, adv))
+    assert dec["checked"] == ["position/medium/1", "position/medium/2"] and dec["violated"] == ["position/medium/2"]
+    assert dec["vacuous"] == ["position/medium/3"] and not dec["all_vacuous"]
+    decomp["position/medium/1"] = _decomp(premise=False)            # measured progress ≤ 0: undetermined
+    dec = t5.eq_t5_decision(t5.eq_t5_cells(decomp, adv))
+    assert dec["undetermined"] == ["position/medium/1"]
+
+
+def test_success_reports_the_vacuity_with_its_numbers(world):
+    r = _run("T5.success", world)
+    reason = r.evidence.inconclusive["reason"]
+    assert "ℓ − 2ε_T2" in reason and "Measured beside it: SR" in reason
+    assert r.evidence.agrees is not None                            # the paper comparison stays
+    cells = r.evidence.details["eq:t5 terms"]
+    assert cells and all(c["pi_upper"] <= 0 and c["vacuous"] for c in cells.values())

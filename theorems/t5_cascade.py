@@ -580,12 +580,48 @@ def _carrier_pool(rows: list[dict]) -> str:
 
 
 # =========================================================================== T5.success
+def netprog_upper(ell: float, eps_t2: float) -> float:
+    """The measurable part of ``eq:netprog``: π̄ ≤ ℓ − 2ε_T2 (the dropped terms ε_π,
+    L_δ W̄₁ and the anchoring term (1 − p)κ̄ + p κ_max are ≥ 0)."""
+    return float(ell) - 2.0 * float(eps_t2)
+
+
+def eq_t5_cells(decomp: dict, advance: dict) -> dict:
+    """Per task of ``decomp`` (``pointmaze_success`` decomposition rows) with a measured
+    ε_T2 in ``advance`` (``anchoring`` advance rows): eq:t5's terms, the upper bound on π̄
+    and whether it makes the theorem vacuous there (π̄ ≤ ℓ − 2ε_T2 ≤ 0: the hypothesis
+    π̄ > 0 fails on measured terms alone, eq:t5 guarantees nothing)."""
+    out = {}
+    for k, d in decomp.items():
+        a = advance.get(k)
+        if a is None:
+            continue
+        up = netprog_upper(a["ell"], a["eps_t2"])
+        out[k] = dict(ell=a["ell"], eps_t2=a["eps_t2"], pi_upper=up, vacuous=bool(up <= 0),
+                      eps_plan=d["eps_plan"], alpha=d["alpha"], eps_term=d["eps_term"], bound=d["bound"],
+                      sr=d["sr"], progress_proxy=d["premise"])
+    return out
+
+
+def eq_t5_decision(cells: dict) -> dict:
+    """Where eq:t5 says something: ``vacuous`` tasks (π̄ ≤ ℓ − 2ε_T2 ≤ 0), ``checked`` tasks
+    (upper bound > 0 and the measured-progress proxy holds: SR ≥ bound is tested there),
+    ``violated`` ⊆ checked (SR < bound), ``undetermined`` (upper bound > 0, proxy fails)."""
+    vac = sorted(k for k, c in cells.items() if c["vacuous"])
+    chk = sorted(k for k, c in cells.items() if not c["vacuous"] and c["progress_proxy"])
+    und = sorted(k for k, c in cells.items() if not c["vacuous"] and not c["progress_proxy"])
+    viol = [k for k in chk if cells[k]["sr"] < cells[k]["bound"] - 1e-12]
+    return dict(vacuous=vac, checked=chk, violated=viol, undetermined=und,
+                all_vacuous=bool(cells) and len(vac) == len(cells))
+
+
+# =========================================================================== T5.success
 PAPER_SR = {"sr": 100.0, "sr_std": 0.0}
 PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the last digit
 
 
 @claim("T5.success", kind="E", paper="thm:t5 (eq:t5), fig:planner-audit (a), rem:t5bench",
-       statement="planner success on PointMaze medium/large/giant (paper: pure planner 100±0) and SR ≥ 1−ε_plan−2α−ε_term",
+       statement="planner success on PointMaze medium/large/giant (paper: pure planner 100±0) and SR ≥ 1−ε_plan−2α−ε_term where π̄ > 0 is possible (vacuous where π̄ ≤ ℓ−2ε_T2 ≤ 0)",
        code=("topogates.planner.Planner", "topogates.planner.lookahead_waypoints",
              "topogates.planner.rollout", "topogates.envs.pointmaze.PointMaze",
              "topogates.envs.oracle.generate_many"),
@@ -593,6 +629,19 @@ PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the la
        tolerance_reason="'100 ± 0' printed as integers: half a unit in the last digit; compared per maze on the position condition (OGBench's observation)",
        depends=("T5.lem.advance", "T5.lem.martingale", "T5.p_anchor"))
 def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
+    """Measured success (live rollouts vs the frozen registry; the paper's "100 ± 0" compared
+    per maze on the position condition) and eq:t5 with its measurable terms.
+
+    Verdict rule (fixed before the run): FAIL on a stored-value mismatch, live vs frozen
+    outside the registry tolerances, rollouts that do not reproduce the cache, or SR < bound
+    on a task where eq:t5 is tested. eq:t5 is tested on a position task only where its
+    hypothesis π̄ > 0 is possible: π̄ ≤ ℓ − 2ε_T2 (:func:`netprog_upper`, ε_T2 from the
+    anchoring registry) must be > 0 and the measured-progress proxy (median net r-drop rate
+    > 0 within the horizon) must hold; a decomposition row without a measured ε_T2 (state
+    condition) keeps the proxy test. Where ℓ − 2ε_T2 ≤ 0 the bound is vacuous. Nothing
+    failed and every position task vacuous: INCONCLUSIVE (vacuous), naming the numbers,
+    with the measured SR beside; tested tasks all holding: INCONCLUSIVE (cannot_discriminate:
+    ε_term comes from the same outcomes and no control is run)."""
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -618,9 +667,19 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
         lambda t, k: {n: v for n, v in task_summary(t, live_exp.seeds, horizon[k.split("/")[1]]).items()
                       if n != "n"}, live_exp)
     fv = frozen.values
-    # eq:t5 on the frozen full set and on the live set
-    viol = {k: d for k, d in {**fv["decomposition"], **{f"live:{k}": v for k, v in live["decomposition"].items()}}.items()
-            if d["holds"] is False}
+    # eq:t5's measurable terms: ε_T2 per position task from the anchoring registry (its stored
+    # values re-derived), ε_plan, α, ε_term from the decomposition (frozen full set and live set)
+    anch_fail, anch_stamp = _stored_or_fail(ctx, "anchoring")
+    if anch_fail is not None:
+        return anch_fail
+    adv = read_registry("anchoring", registry_dir=ctx.registry_dir).values["advance"]
+    cells = eq_t5_cells(fv["decomposition"], adv)
+    live_cells = eq_t5_cells(live["decomposition"], adv)
+    dec = eq_t5_decision(cells)
+    live_dec = eq_t5_decision(live_cells)
+    viol = {**{k: cells[k] for k in dec["violated"]}, **{f"live:{k}": live_cells[k] for k in live_dec["violated"]}}
+    viol.update({k: d for k, d in {**fv["decomposition"], **{f"live:{k}": v for k, v in live["decomposition"].items()}}.items()
+                 if k.split(":")[-1] not in adv and d["holds"] is False})     # no measured ε_T2: proxy test
     na = sorted(k for k, d in fv["decomposition"].items() if d["holds"] is None)
     per_maze = {m: {"sr": fv["mazes"][f"{PRIMARY}/{m}"]["sr"], "sr_std": fv["mazes"][f"{PRIMARY}/{m}"]["sr_std"]}
                 for m in fexp.mazes}
@@ -632,15 +691,42 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
         "frozen full set, state (x,y,vx,vy) SR %": state_maze,
         "live": {k: round(v["sr"], 1) for k, v in live["tasks"].items()},
         "live vs frozen": diff.summary().split("\n")[0],
-        "eq:t5 bound": ("holds on every task where its premise holds" if not viol else f"violated: {sorted(viol)}")
-                       + (f"; premise (π̄>0 within the horizon) fails on {len(na)} task(s): {na}" if na else ""),
+        "eq:t5 (position tasks with measured ε_T2)": _eq_t5_text(cells, dec),
+        "eq:t5 SR vs bound beside (frozen)": {k: f"SR {c['sr']:.2f} vs bound {c['bound']:.2f}" for k, c in cells.items()},
+        "measured-progress proxy (median net r-drop rate > 0 within the horizon) fails on":
+            f"{len(na)} task(s): {na}" if na else "no task",
+        "anchoring registry": anch_stamp,
         "stalls (frozen, episodes with a stall)": {c: fv["overall"][c]["stalled_episodes"] for c in fexp.conditions},
         "carriers (T2 operating point)": {c: _carrier_pool([v for k, v in fv["carriers"].items() if k.startswith(c + "/")])
                                           for c in fexp.conditions},
     }
     passed = bool(diff.ok and not viol and run.rollouts_reproduced is not False)
+    inconclusive = None
+    if passed and not dec["checked"] and dec["vacuous"]:
+        vac = [cells[k] for k in dec["vacuous"]]
+        inconclusive = dict(category="vacuous", reason=(
+            f"eq:t5 assumes π̄ > 0, and its measurable terms give π̄ ≤ ℓ − 2ε_T2 = "
+            f"{min(c['ell'] for c in vac):g} − 2·[{min(c['eps_t2'] for c in vac):.2f}, "
+            f"{max(c['eps_t2'] for c in vac):.2f}] ∈ [{min(c['pi_upper'] for c in vac):.2f}, "
+            f"{max(c['pi_upper'] for c in vac):.2f}] ≤ 0 on {len(vac)}/{len(cells)} position tasks "
+            f"(ε_T2 = sup|r_G − R| from the anchoring registry; ε_π, L_δW̄₁ and the anchoring term only "
+            f"lower π̄): SR ≥ 1 − ε_plan − 2α − ε_term guarantees nothing there. Measured beside it: SR "
+            + ", ".join(f"{m} {v['sr']:.1f}%" for m, v in per_maze.items()) + " (position)"
+            + (f"; π̄'s sign undetermined on {dec['undetermined']}" if dec["undetermined"] else "")))
+    elif passed and not dec["checked"]:
+        inconclusive = dict(category="premise", reason=(
+            "no position task with a measured ε_T2 has both π̄'s upper bound ℓ − 2ε_T2 > 0 and positive "
+            f"measured progress (undetermined: {dec['undetermined'] or 'none'})"))
+    elif passed:
+        inconclusive = dict(category="cannot_discriminate", reason=(
+            f"SR ≥ bound on the {len(dec['checked'])} task(s) where π̄ ≤ ℓ − 2ε_T2 is positive "
+            f"({dec['checked']}), but there π̄ > 0 is not established (ε_π, L_δ are input bounds) and ε_term "
+            "is measured on the same outcomes, so SR ≥ 1 − ε_plan − 2α − ε_term fails only through episodes "
+            "that never docked; no control was run"
+            + (f"; vacuous on {dec['vacuous']}" if dec["vacuous"] else "")))
     return Evidence(
         passed=passed, measured=measured, reference=PAPER_SR, tolerance=PAPER_SR_TOL, agrees=agrees,
+        inconclusive=inconclusive,
         tried=(f"live {len(live['tasks'])} task×condition cells × {len(live_exp.episode_keys())} α-paired episodes "
                f"vs frozen {len(fv['tasks'])} cells × {len(fexp.episode_keys())} episodes"),
         explanation=("Paper reference compared on the position condition (OGBench's PointMaze observes "
@@ -649,10 +735,25 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
                      "its own position."),
         details={"per_task": {k: {n: v[n] for n in ("sr", "sr_std", "stalled_episodes", "docked", "eps_term", "premise")}
                               for k, v in fv["tasks"].items()},
-                 "decomposition": fv["decomposition"], "carriers (T2 operating point on PointMaze)": fv["carriers"],
+                 "decomposition": fv["decomposition"], "eq:t5 terms": cells, "eq:t5 decision": dec,
+                 "eq:t5 live": {"terms": live_cells, "decision": live_dec},
+                 "carriers (T2 operating point on PointMaze)": fv["carriers"],
                  "data": fv["data"], "live_exact_episode_matches": exact,
                  "live_rollouts_reproduce_cache": run.rollouts_reproduced,
                  "diff": diff.to_json(), "units": UNITS.as_dict()})
+
+
+def _eq_t5_text(cells: dict, dec: dict) -> str:
+    if not cells:
+        return "no task with a measured ε_T2"
+    ups = [c["pi_upper"] for c in cells.values()]
+    txt = (f"π̄ ≤ ℓ − 2ε_T2 ∈ [{min(ups):.2f}, {max(ups):.2f}]: vacuous on {len(dec['vacuous'])}/{len(cells)} tasks")
+    if dec["checked"]:
+        txt += (f"; SR ≥ bound tested on {len(dec['checked'])}: "
+                + ("holds" if not dec["violated"] else f"violated on {dec['violated']}"))
+    if dec["undetermined"]:
+        txt += f"; undetermined on {dec['undetermined']}"
+    return txt
 
 
 # =========================================================================== T1.empirical.descent
@@ -1341,6 +1442,95 @@ def advance_terms(carrier, geom: MazeGeometry, ep: dict, ell: float, metric: Man
                 margin=(rhs - lhs))
 
 
+def bridging_errors(carrier, metric: ManifoldMetric) -> np.ndarray:
+    """The local graph–manifold bridging error e(u) = r_G(u) − R(x_u) at every carrier node
+    (``def:planner``: ε_T2 = sup_u |e(u)|; the proof of ``lem:advance`` uses |e| only at the
+    anchor u_t and the waypoint w_t)."""
+    return np.asarray(carrier.radial, float) - metric.R(carrier.xy)
+
+
+def parent_waypoints(carrier, anchors: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """Control waypoint rule of ``T5.lem.advance``: the anchor's parent on the shortest-path
+    tree (an r-drop of one edge, below ℓ), which breaks the T1 (c) step of the proof."""
+    p = carrier.parent[anchors]
+    return np.where(p >= 0, p, anchors)
+
+
+def advance_local_terms(carrier, ep: dict, metric: ManifoldMetric, err: np.ndarray,
+                        waypoint_rule: Callable | None = None) -> dict:
+    """Per non-docking step t of one rollout, the quantities the proof of ``lem:advance``
+    bridges through: R(s_t), R(s_{t+1}), δ_t = d_M(s_{t+1}, x_{w_t}), κ_t = d_M(s_t, x_{u_t}),
+    the local bridging errors |e(u_t)|, |e(w_t)| (``err`` from :func:`bridging_errors`), the
+    waypoint drop r(u_t) − r(w_t), and the grid field's slack (GRID_RTOL, 2h per R value).
+    ``waypoint_rule(carrier, anchors, waypoints)`` substitutes the waypoints (the control);
+    the recorded states stay."""
+    w = ep["waypoint"]
+    t = np.flatnonzero(w >= 0)
+    q = ep["anchor"][t]
+    wt = w[t] if waypoint_rule is None else np.asarray(waypoint_rule(carrier, q, w[t]))
+    xy = ep["states"][:, :2]
+    R0, R1 = metric.R(xy[t]), metric.R(xy[t + 1])
+    return dict(R0=R0, R1=R1, delta=metric.dist(xy[t + 1], carrier.xy[wt]),
+                kappa=metric.dist(xy[t], carrier.xy[q]), eps_u=np.abs(err[q]), eps_w=np.abs(err[wt]),
+                drop=carrier.radial[q] - carrier.radial[wt],
+                slack=GRID_RTOL * (R0 + R1) + 4 * metric.h * math.sqrt(2))
+
+
+def advance_inequality(terms: dict, ell: float, eps_global: float | None = None) -> dict:
+    """``eq:advance`` on arrays of steps: π_t = ℓ − δ_t − κ_t − |e(u_t)| − |e(w_t)| (the
+    proof's local bridging errors) or, with ``eps_global``, the lemma's printed
+    π_t = ℓ − δ_t − κ_t − 2ε_T2; a violation is R(s_{t+1}) > R(s_t) − π_t + slack.
+    ``drop_short`` counts steps whose waypoint r-drop is below ℓ (the T1 (c) step)."""
+    R0 = np.asarray(terms["R0"], float)
+    bridge = (np.asarray(terms["eps_u"]) + np.asarray(terms["eps_w"]) if eps_global is None
+              else np.full(R0.shape, 2.0 * float(eps_global)))
+    pi = ell - np.asarray(terms["delta"]) - np.asarray(terms["kappa"]) - bridge
+    margin = R0 - pi - np.asarray(terms["R1"], float)
+    viol = margin < -np.asarray(terms["slack"], float)
+    return dict(steps=int(R0.size), violations=int(viol.sum()),
+                drop_short=int(np.sum(np.asarray(terms["drop"]) < ell * (1 - 1e-12))),
+                min_margin=float(margin.min()) if margin.size else None,
+                median_margin=_median(margin), median_pi=_median(pi), median_bridge=_median(bridge),
+                share_pi_positive=float(np.mean(pi > 0)) if pi.size else None,
+                worst=_worst_step(terms, pi, margin))
+
+
+def _worst_step(terms: dict, pi: np.ndarray, margin: np.ndarray) -> dict | None:
+    """The step closest to (or furthest into) violation: its terms, π_t and margin."""
+    if not margin.size:
+        return None
+    i = int(np.argmin(margin + np.asarray(terms["slack"], float)))
+    return {**{n: float(np.asarray(v)[i]) for n, v in terms.items()}, "pi": float(pi[i]),
+            "margin": float(margin[i]), "index": i}
+
+
+def _cat_terms(rows: list[dict]) -> dict:
+    return {n: np.concatenate([r[n] for r in rows]) for n in rows[0]} if rows else {}
+
+
+def local_advance(run: Run, *, cond: str = PRIMARY, control: Callable = parent_waypoints) -> dict:
+    """Per task of ``run`` (condition ``cond``): ``eq:advance`` with the local bridging errors
+    on the recorded steps, and the control — the same check with each step's waypoint
+    replaced by ``control`` — with local and with global (sup) bridging errors."""
+    out = {}
+    for maze, task in run.exp.cells():
+        c = run.carriers[(maze, task, cond)]
+        metric = ManifoldMetric(MazeGeometry.of(maze), c.weights[:2], c.xy[c.goal_nodes])
+        err = bridging_errors(c, metric)
+        ell = run.planners[(maze, task, cond)].config.lookahead
+        eps = run.episodes[(maze, task, cond)]
+        real = _cat_terms([advance_local_terms(c, ep, metric, err) for ep in eps])
+        ctl = _cat_terms([advance_local_terms(c, ep, metric, err, control) for ep in eps])
+        if not real:
+            continue
+        sup = float(np.max(np.abs(err)))
+        out[_tkey(cond, maze, task)] = dict(
+            ell=ell, eps_t2=sup, median_eps_u=_median(real["eps_u"]), median_eps_w=_median(real["eps_w"]),
+            local=advance_inequality(real, ell), global_=advance_inequality(real, ell, sup),
+            control_local=advance_inequality(ctl, ell), control_global=advance_inequality(ctl, ell, sup))
+    return out
+
+
 def anchoring_values(run: Run, *, cond: str = PRIMARY, with_advance: bool = True) -> dict:
     """The ``anchoring`` registry values: per planning step the anchoring-failure event
     of ``def:anchorfail`` (near-wall band ω and the segment s_t → x_{q(s_t)} across a wall
@@ -1545,15 +1735,28 @@ def net_progress(ctx, *, experiment=None, increments=increments):
 
 
 @claim("T5.lem.advance", kind="E", paper="lem:advance (eq:advance), def:planner",
-       statement="one-step progress R(s_{t+1}) ≤ R(s_t) − (ℓ − δ_t − κ(s_t) − 2ε_T2) on live rollouts",
+       statement="one-step progress R(s_{t+1}) ≤ R(s_t) − (ℓ − δ_t − κ(s_t) − |r_G−R|(u_t) − |r_G−R|(w_t)) on live rollouts (the proof's local bridging errors; ≤ 2ε_T2)",
        code=("topogates.planner.lookahead_waypoints", "topogates.envs.walled.grid_geodesic"),
        registry="anchoring", depends=("T1.c.characteristic", "T2.label"))
-def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints):
+def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints, control=parent_waypoints):
     """Each term of eq:advance on every non-docking step of the live rollouts (position
-    condition): R and d_M are ground truth (:class:`ManifoldMetric`, exact pair
-    geodesics, grid field for R with its error bound as slack), ε_T2 = sup_u |r_G(u) − R(u)|.
-    Statement: the waypoint's r-drop is ≥ ℓ (the T1 (c) step of the proof) and the
-    inequality holds on every step; the frozen registry's per-task counts must agree."""
+    condition): R and d_M are ground truth (:class:`ManifoldMetric`, exact pair geodesics,
+    grid field for R with its error bound as slack). The bridging steps of the proof are
+    taken where the proof takes them: |r_G − R| at the anchor u_t and at the waypoint w_t
+    (:func:`advance_inequality`); the printed 2ε_T2 = 2 sup_u |r_G − R| only weakens this
+    (|e(u_t)| + |e(w_t)| ≤ 2ε_T2), and with ε_T2 = 0.72–4.44 against ℓ = 0.5 it cannot fail.
+
+    Verdict rule (fixed before the run):
+    FAIL if, on a live step, the waypoint's r-drop is below ℓ (the T1 (c) step) or the
+    local inequality is violated beyond the grid slack; or the frozen registry's
+    global-ε counts (a necessary condition: local holds ⇒ global holds) show a violation
+    or short drop; or the live ε_T2 differs from the frozen one; or no step was checked.
+    Control: the same local check on the same recorded steps with each waypoint replaced
+    by ``control`` (default: the anchor's tree parent, an r-drop of one edge < ℓ: the
+    lemma's premise broken); it discriminates when it finds ≥ 1 violation. PASS when
+    nothing fails and the control discriminates, else INCONCLUSIVE (cannot_discriminate).
+    The frozen registry stores global-ε aggregates only, so the local check runs on the
+    live steps."""
     stored_fail, stored = _stored_or_fail(ctx, "anchoring")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -1566,26 +1769,60 @@ def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     live = anchoring_values(run)
     fa = frozen.values["advance"]
     la = live["advance"]
+    loc = local_advance(run, control=control)
+    bad_local = {k: dict(violations=v["local"]["violations"], drop_short=v["local"]["drop_short"],
+                         worst=v["local"]["worst"])
+                 for k, v in loc.items() if v["local"]["violations"] or v["local"]["drop_short"]}
     bad_live = {k: (v["violations"], v["drop_short"]) for k, v in la.items() if v["violations"] or v["drop_short"]}
     bad_frozen = {k: (v["violations"], v["drop_short"]) for k, v in fa.items() if v["violations"] or v["drop_short"]}
     eps_diff = {k: (fa[k]["eps_t2"], v["eps_t2"]) for k, v in la.items()
                 if k in fa and not within(v["eps_t2"], fa[k]["eps_t2"], {"atol": 1e-9, "rtol": 1e-6})}
-    n_live = sum(v["steps"] for v in la.values())
-    passed = bool(not bad_live and not bad_frozen and not eps_diff and n_live > 0)
-    return Evidence(
-        passed=passed,
-        measured={"stored values": stored, "frozen steps checked": sum(v["steps"] for v in fa.values()),
-                  "violations / short drops (frozen)": bad_frozen or 0, "(live)": bad_live or 0,
-                  "median π_t per task (frozen)": {k: round(v["median_pi"], 3) for k, v in fa.items() if v["median_pi"] is not None},
-                  "share of steps with π_t > 0 (frozen)": {k: round(v["share_pi_positive"], 3) for k, v in fa.items() if v["share_pi_positive"] is not None},
-                  "ε_T2 (frozen)": {k: round(v["eps_t2"], 3) for k, v in fa.items()},
-                  "median δ_t, κ_t (frozen)": {k: (round(v["median_delta"], 3), round(v["median_kappa"], 4)) for k, v in fa.items() if v["median_delta"] is not None}},
-        tried=f"{sum(v['steps'] for v in la.values())} live and {sum(v['steps'] for v in fa.values())} frozen non-docking steps",
-        counterexample=(bad_live or bad_frozen or eps_diff) or None,
-        explanation=("ℓ is re-planned every control step, so δ_t ≈ ℓ and π_t < 0 on most steps: "
-                     "eq:advance holds but certifies no progress per control step; the progress budget "
-                     "of thm:t5 is carried by the path-level sums."),
-        details={"frozen": fa, "live": la})
+    n_live = sum(v["local"]["steps"] for v in loc.values())
+    n_frozen = sum(v["steps"] for v in fa.values())
+    ctl_loc = sum(v["control_local"]["violations"] for v in loc.values())
+    ctl_glob = sum(v["control_global"]["violations"] for v in loc.values())
+    control_ev = dict(
+        what=(f"the same local check on the same {n_live} live steps with each waypoint replaced by "
+              f"{getattr(control, '__name__', control)} (r-drop below ℓ: the T1 (c) step of the proof broken)"),
+        result={"violations (local errors)": ctl_loc, "violations (global 2ε_T2, as printed)": ctl_glob,
+                "per task (local)": {k: v["control_local"]["violations"] for k, v in loc.items()},
+                "steps": n_live},
+        discriminates=bool(ctl_loc > 0))
+    failed = bool(bad_local or bad_live or bad_frozen or eps_diff or n_live == 0)
+    r3 = lambda x: None if x is None else round(x, 3)
+    measured = {
+        "stored values": stored,
+        "live steps, local check": n_live,
+        "violations / short drops, local (live)": {k: (v["violations"], v["drop_short"]) for k, v in bad_local.items()} or 0,
+        "min margin R(s_t) − π_t − R(s_{t+1}), local (live)": {k: r3(v["local"]["min_margin"]) for k, v in loc.items()},
+        "median |e(u_t)|, |e(w_t)| vs ε_T2 (live)": {k: (r3(v["median_eps_u"]), r3(v["median_eps_w"]), r3(v["eps_t2"]))
+                                                    for k, v in loc.items()},
+        "min margin with global 2ε_T2 (live)": {k: r3(v["global_"]["min_margin"]) for k, v in loc.items()},
+        "frozen global-ε check (necessary condition)": {"steps": n_frozen, "violations / short drops": bad_frozen or 0},
+        "ε_T2 (frozen)": {k: round(v["eps_t2"], 3) for k, v in fa.items()},
+        "control": f"{ctl_loc} local violations (global 2ε_T2: {ctl_glob})",
+    }
+    if eps_diff:
+        measured["ε_T2 live vs frozen"] = eps_diff
+    common = dict(
+        measured=measured,
+        tried=f"{n_live} live non-docking steps (local check) and {n_frozen} frozen steps (global-ε counts)",
+        control=control_ev,
+        details={"local": loc, "frozen": fa, "live_global": la})
+    if failed:
+        return Evidence(passed=False, counterexample=(bad_local or bad_live or bad_frozen or eps_diff
+                                                      or "no live step checked"), **common)
+    expl = ("eq:advance holds on every live step with the proof's local bridging errors |r_G − R| at u_t and "
+            "w_t; ℓ is re-planned every control step, so δ_t ≈ ℓ and π_t < 0 on most steps: the lemma holds "
+            "but certifies no progress per control step (the progress budget of thm:t5 is carried by the "
+            "path-level sums). With the printed global 2ε_T2 the same check could not fail "
+            f"(control: {ctl_glob} violations).")
+    if not control_ev["discriminates"]:
+        return Evidence(passed=True, explanation=expl, inconclusive=dict(
+            category="cannot_discriminate",
+            reason=(f"the control ({control_ev['what']}) found no violation, so the check could not have "
+                    "failed here")), **common)
+    return Evidence(passed=True, explanation=expl, **common)
 
 
 # =========================================================================== stored values re-derived
