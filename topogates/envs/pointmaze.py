@@ -380,6 +380,21 @@ def episode_seed(*key: Any) -> int:
 _TEMPDIR_LOCK = threading.Lock()
 
 
+
+def _point_maze_module():
+    """gymnasium-robotics' point_maze module. Its package ``__init__`` prints a notice about
+    the Adroit hand environments' rewards to stderr on first import (farama_notifications);
+    it concerns no environment used here and would be repeated by every worker process
+    over the progress lines, so that import is made with stderr captured."""
+    import contextlib
+    import io
+    import sys
+    if "gymnasium_robotics" not in sys.modules:
+        with contextlib.redirect_stderr(io.StringIO()):
+            import gymnasium_robotics  # noqa: F401
+    import gymnasium_robotics.envs.maze.point_maze as pm
+    return pm
+
 class PointMaze:
     """One gymnasium-robotics PointMaze instance on an OGBench layout (headless).
 
@@ -389,7 +404,7 @@ class PointMaze:
     """
 
     def __init__(self, maze: str | Sequence[Sequence[int]], *, tmp_root: str | None = None):
-        import gymnasium_robotics.envs.maze.point_maze as pm  # MuJoCo only when needed
+        pm = _point_maze_module()  # MuJoCo only when needed
 
         self.maze_name = maze if isinstance(maze, str) else None
         self.geometry = MazeGeometry.of(maze)
