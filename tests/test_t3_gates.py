@@ -103,8 +103,68 @@ def no_removal(carrier, readout, entry, geom):
 
 
 def test_separation_claim_fails(ctx):
-    assert _v("T3.b.separation", ctx).verdict == Verdict.PASS
     assert _v("T3.b.separation", ctx, separate=no_removal).verdict == Verdict.FAIL
+
+
+def test_separation_is_inconclusive_on_pointmaze(ctx):
+    """Issue #14: every non-gate shell separates as the gate shells do (intermediate-value
+    theorem), so the control does not discriminate; the gate-specific narrowness reading
+    does not rescue it on our data. Pinned: INCONCLUSIVE, cannot_discriminate."""
+    r = _v("T3.b.separation", ctx)
+    assert r.verdict == Verdict.INCONCLUSIVE, r.evidence.measured
+    ev = r.evidence
+    assert ev.inconclusive["category"] == "cannot_discriminate"
+    assert ev.control["discriminates"] is False
+    n_sep, n = map(int, ev.measured["non-gate shells separated"].split()[0].split("/"))
+    assert n > 0 and n_sep == n
+    assert ev.measured["separated"].split("/")[0] == ev.measured["separated"].split("/")[1]
+
+
+# toy rows: the claim's verdict reasoning without the carrier (``separate`` injected)
+def _toy_row(route, sep, spread, gate=0, b=0):
+    return dict(route=route, gate=gate, bin=b, spread=spread, n_class_nodes=20, width=1.0, outer=5,
+                reach_before=5, reach_after=0 if sep else 5, separated=sep, jump_edges=0,
+                edges_longer_than_width=0, class_edges=10)
+
+
+def toy_separation(gate_spread, null_sep, null_spreads):
+    """One (class, gate) pair per task (separated) and the given non-gate shells."""
+    def separate(carrier, readout, entry, geom, *, null=False):
+        if null:
+            return [_toy_row(0, s, v, gate=None, b=i + 1) for i, (s, v) in enumerate(zip(null_sep, null_spreads))]
+        return [_toy_row(0, True, gate_spread)]
+    return separate
+
+
+def test_null_control_flag_on_a_toy():
+    assert t3g.null_percentile(1.0, [2.0, 3.0, 4.0, 5.0]) == 0.0
+    assert t3g.null_percentile(3.0, [2.0, 3.0, 4.0, 5.0]) == 0.5
+    assert t3g.null_percentile(1.0, []) is None
+    c = t3g.null_control([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])   # leave-one-out: 2 of 8 in the lowest quarter
+    assert c["n"] == 8 and c["passing"] == 2 and c["discriminates"] is True
+    c = t3g.null_control([1.0] * 8)                                   # ties count against the member (≤)
+    assert c["passing"] == 0 and c["discriminates"] is True
+    c = t3g.null_control([5.0])                                       # no null left out of one: cannot discriminate
+    assert c["n"] == 0 and c["discriminates"] is False
+    assert t3g.null_control([])["discriminates"] is False
+
+
+def test_separation_verdict_reasoning_on_toys(ctx):
+    wide = [float(v) for v in range(2, 12)]
+    # non-gate shells fail the check: the control discriminates -> PASS
+    r = _v("T3.b.separation", ctx, separate=toy_separation(5.0, [False] * 10, wide))
+    assert r.verdict == Verdict.PASS and r.evidence.control["discriminates"] is True
+    # non-gate shells separate too, gate not narrow -> INCONCLUSIVE
+    r = _v("T3.b.separation", ctx, separate=toy_separation(9.0, [True] * 10, wide))
+    assert r.verdict == Verdict.INCONCLUSIVE and r.evidence.control["discriminates"] is False
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
+    # non-gate shells separate too, but every gate is the narrowest cross-section -> PASS on narrowness
+    r = _v("T3.b.separation", ctx, separate=toy_separation(1.0, [True] * 10, wide))
+    assert r.verdict == Verdict.PASS and "narrowness" in r.evidence.control["what"]
+    # ... unless the narrowness rule itself cannot discriminate (one non-gate shell per class)
+    r = _v("T3.b.separation", ctx, separate=toy_separation(1.0, [True], [5.0]))
+    assert r.verdict == Verdict.INCONCLUSIVE
+    assert r.evidence.measured["narrow (spread pct ≤ 0.25)"] == "15/15"
 
 
 # ------------------------------------------------------------------ T3.c.cheeger
@@ -112,6 +172,36 @@ def test_cheeger_fails_on_wrong_spectrum(ctx):
     wrong = functools.partial(t3g.cheeger_witness, eig=lambda N: (1.0, np.arange(N.shape[0], dtype=float)))
     r = _v("T3.c.cheeger", ctx, witness=wrong)
     assert r.verdict == Verdict.FAIL
+
+
+def toy_witness(lam2, gate_rhs, null_phi):
+    """A witness dict as ``cheeger_witness`` returns it, from given numbers."""
+    def witness(carrier, readout):
+        null = [dict(bin=i + 2, conductance=float(v)) for i, v in enumerate(null_phi)]
+        gates = [dict(bin=1, w0_edges=1, rhs=float(gate_rhs), percentile=t3g.null_percentile(gate_rhs, null_phi),
+                      rank=1 + sum(v < gate_rhs for v in null_phi))]
+        h = min([gate_rhs, *null_phi])
+        return dict(lambda2=lam2, lower=lam2 / 2, h_sweep=h, h_radial=h, h_est=h, gates=gates, rhs_min=gate_rhs,
+                    ratio=h / gate_rhs, witness_holds=lam2 / 2 <= gate_rhs, null_cuts=null,
+                    null_witness=sum(lam2 / 2 <= v for v in null_phi), n_nodes=10, n_components=1)
+    return witness
+
+
+def test_cheeger_verdict_reasoning_on_toys(ctx):
+    null = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
+    # witness fails at the gate -> FAIL
+    assert _v("T3.c.cheeger", ctx, witness=toy_witness(1.0, 0.2, null)).verdict == Verdict.FAIL
+    # λ2/2 below most null cuts' conductance fails at most of them: the control discriminates -> PASS
+    r = _v("T3.c.cheeger", ctx, witness=toy_witness(1.3, 0.66, null))
+    assert r.verdict == Verdict.PASS and r.evidence.control["discriminates"] is True
+    # Cheeger holds at every cut; the gate cut is the sparsest -> PASS on sparsity
+    r = _v("T3.c.cheeger", ctx, witness=toy_witness(0.01, 0.1, null))
+    assert r.verdict == Verdict.PASS and "sparsity" in r.evidence.control["what"]
+    assert r.evidence.measured["gate cuts sparse (pct ≤ 0.25)"] == "1/1"
+    # Cheeger holds at every cut; the gate cut is an ordinary one -> INCONCLUSIVE
+    r = _v("T3.c.cheeger", ctx, witness=toy_witness(0.01, 0.65, null))
+    assert r.verdict == Verdict.INCONCLUSIVE and r.evidence.control["discriminates"] is False
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
 # ------------------------------------------------------------------ X.layout.N
@@ -148,8 +238,11 @@ def test_layout_ab_claim_fails_without_gates(ctx):
 
 
 # ------------------------------------------------------------------ positive runs
-def test_cheeger_and_layout_n_pass(ctx):
-    assert _v("T3.c.cheeger", ctx).verdict == Verdict.PASS
+def test_cheeger_inconclusive_and_layout_n_pass(ctx):
+    r = _v("T3.c.cheeger", ctx)
+    assert r.verdict == Verdict.INCONCLUSIVE, r.evidence.measured
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
+    assert r.evidence.control["discriminates"] is False    # Cheeger: λ2/2 ≤ φ at every non-gate cut
     assert _v("X.layout.N", ctx).verdict == Verdict.PASS
 
 

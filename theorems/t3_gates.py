@@ -54,7 +54,8 @@ from topogates.envs.pointmaze import UNITS, MazeGeometry, task_cells
 from topogates.gates import discover_gates
 
 __all__ = ["layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
-           "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks"]
+           "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks",
+           "null_percentile", "null_control"]
 
 DWELL = 5            # states a trajectory must spend in a loop cell for it to count
 MIN_CLASS = 10       # trajectories of a major route class / nodes of a class in a shell
@@ -62,6 +63,9 @@ REG_MAZES = ("medium", "large", "giant")
 GATE_EXP = Experiment(mazes=REG_MAZES, seeds=(0,), episodes=10, conditions=("position",))
 AB_RADII = (UNITS.paper_gate_radius, 2.5)   # OGBench units (app:layout); × UNITS.scale here
 SEPARATION_EPS = 0.0   # ε of clause (b), in units of the shell width (outer = r ≥ ρ_hi + ε·Δρ)
+NULL_PERCENTILE = 0.25  # gate-specific rules (T3.b narrowness, T3.c sparsity): the gate must rank in
+                        # the lowest quarter of its null of non-gate shells / cuts (fixed before the run)
+DISCRIMINATES_AT = 0.5  # a control discriminates when at most half of the null passes the same rule
 
 
 # =========================================================================== map side
@@ -302,7 +306,8 @@ def detection(entry: dict, geom: MazeGeometry, carrier=None, *, radius: float = 
 
 
 # =========================================================================== clause (b)
-def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float = SEPARATION_EPS) -> list:
+def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float = SEPARATION_EPS,
+               null: bool = False) -> list:
     """Clause (b) on the carrier graph, per (major route class, load-bearing gate in its chain).
 
     Route-class subgraph: the carrier nodes lying in the class's region cells (map side,
@@ -314,22 +319,77 @@ def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float 
     (one end outer, the other r < ρ_lo; such an edge is longer than the shell width Δρ
     since |r(u) − r(v)| ≤ d(u, v)). Pairs whose outer set never reaches V_g are untested.
     The per-shell computation is ``topogates.hierarchy.shell_separation``, which the
-    recursive hierarchy's sub-gate certificates (T3.hierarchy) use as well."""
+    recursive hierarchy's sub-gate certificates (T3.hierarchy) use as well.
+
+    Each row also carries the class's cross-section ``spread`` in the shell (√trace of the
+    xy covariance of the class's own trajectories' nodes in the shell, as in
+    :func:`gate_chains`) and ``n_class_nodes``, for the narrowness reading of the claim.
+
+    ``null=True``: the same rows for the *non-gate* shells instead (the control): every
+    bin of ``readout.edges`` that is neither a registered gate's bin (marginal ones
+    included) nor in a trivial zone, per major class with ≥ :data:`MIN_CLASS` of its nodes
+    in the shell (the chain-membership rule of :func:`gate_chains`); ``gate`` is None and
+    ``bin`` names the shell."""
     from topogates.hierarchy import shell_separation
     H, W = geom.shape
     cell_id = (lambda c: c[:, 0] * W + c[:, 1])(geom.cell_of(carrier.xy))
     regions = {str(c["id"]): c["region"] for c in entry["route_classes"]}
+    node_cls = np.asarray(entry["traj_route"], dtype=np.int64)[carrier.traj_id]
+
+    def spread(mask):
+        pts = carrier.xy[mask]
+        return float(np.sqrt(np.trace(np.cov(pts.T)))) if pts.shape[0] >= 2 else float("nan")
+    edges = np.asarray(readout.edges)
+    skip = {int(g.bin) for g in readout.gates} | {int(v) for v in readout.zones["goal_bins"]} \
+        | {int(v) for v in readout.zones["start_bins"]}
     rows = []
     for cid, chain in entry["chains"].items():
         reg = np.array([a * W + b for a, b in regions[cid]], dtype=np.int64)
         in_cls = np.isin(cell_id, reg)
+        mine = node_cls == int(cid)
+        if null:
+            for i in range(len(edges) - 1):
+                if i in skip:
+                    continue
+                lo, hi = float(edges[i]), float(edges[i + 1])
+                sh = mine & (carrier.radial >= lo) & (carrier.radial < hi)
+                if sh.sum() < MIN_CLASS:
+                    continue
+                row = shell_separation(carrier, lo, hi, in_cls, eps=eps)
+                rows.append(dict(route=int(cid), gate=None, bin=i, spread=spread(sh),
+                                 n_class_nodes=int(sh.sum()), **row))
+            continue
         for link in chain:
             g = readout.gates[link["gate"]]
             if g.marginal:
                 continue
+            sh = mine & (carrier.radial >= g.radius_lo) & (carrier.radial < g.radius_hi)
             row = shell_separation(carrier, g.radius_lo, g.radius_hi, in_cls, eps=eps)
-            rows.append(dict(route=int(cid), gate=int(link["gate"]), **row))
+            rows.append(dict(route=int(cid), gate=int(link["gate"]), bin=int(g.bin), spread=spread(sh),
+                             n_class_nodes=int(sh.sum()), **row))
     return rows
+
+
+def null_percentile(value: float, null) -> float | None:
+    """Fraction of the null values ≤ ``value`` (0: below every null value; None: empty
+    null). Used with "low is gate-like" statistics (cross-section spread, conductance)."""
+    null = np.asarray([v for v in null if np.isfinite(v)], float)
+    if not np.isfinite(value) or null.size == 0:
+        return None
+    return float(np.mean(null <= value))
+
+
+def null_control(null, *, pct: float = NULL_PERCENTILE) -> dict:
+    """The percentile rule applied to the null itself (leave-one-out): how many null
+    members would rank in the lowest ``pct`` of the others. The rule discriminates when
+    at most :data:`DISCRIMINATES_AT` of them pass (an ordinary shell / cut usually fails)."""
+    null = [float(v) for v in null if np.isfinite(v)]
+    ps = [null_percentile(v, null[:i] + null[i + 1:]) for i, v in enumerate(null)]
+    ok = [p for p in ps if p is not None]
+    passing = sum(p <= pct for p in ok)
+    return dict(n=len(ok), passing=int(passing),
+                fraction=None if not ok else passing / len(ok),
+                discriminates=bool(ok) and passing / len(ok) <= DISCRIMINATES_AT)
 
 
 # =========================================================================== clause (c)
@@ -340,7 +400,13 @@ def cheeger_witness(carrier, readout, *, eig=None) -> dict:
     the level ρ*), RHS = w0 / min(vol S, vol S̄), vol = sum of degrees. h is estimated from
     above by h_est = min(best Fiedler sweep cut, every radial level cut) and from below by
     λ₂/2 of the normalized Laplacian (Cheeger inequality); the witness holds when
-    λ₂/2 ≤ RHS. ``eig`` overrides the eigen-solver (returns λ₂, Fiedler vector)."""
+    λ₂/2 ≤ RHS. ``eig`` overrides the eigen-solver (returns λ₂, Fiedler vector).
+
+    Null (the control): the level cuts S = {r < edges[i]} at every interior shell edge
+    whose bin i is neither a registered gate's bin (marginal ones included) nor in a
+    trivial zone; ``null_cuts`` holds their conductances, ``null_witness`` how many satisfy
+    the same inequality λ₂/2 ≤ conductance, and each gate row its ``percentile`` among them
+    (:func:`null_percentile`, low = sparse) and ``rank`` (1 + null cuts strictly sparser)."""
     from scipy.sparse.linalg import eigsh
     A = carrier.graph.tocsr().copy()
     A.data[:] = 1.0
@@ -370,16 +436,28 @@ def cheeger_witness(carrier, readout, *, eig=None) -> dict:
     rank[order] = np.arange(order.size)
     sweep = min(conductance(rank <= k)[0] for k in np.linspace(0, order.size - 2, 200).astype(int))
     radial_cuts = min(conductance(r < rho)[0] for rho in readout.edges[1:-1])
+    skip = {int(g.bin) for g in readout.gates} | {int(v) for v in readout.zones["goal_bins"]} \
+        | {int(v) for v in readout.zones["start_bins"]}
+    null = []
+    for i in range(1, len(readout.edges) - 1):
+        if i not in skip:
+            phi = conductance(r < readout.edges[i])[0]
+            if np.isfinite(phi):
+                null.append(dict(bin=i, conductance=float(phi)))
+    null_phi = [x["conductance"] for x in null]
     gates = []
     for g in readout.load_bearing:
         h_g, w0 = conductance(r < g.radius_lo)
-        gates.append(dict(bin=g.bin, w0_edges=int(w0), rhs=float(h_g)))
+        gates.append(dict(bin=g.bin, w0_edges=int(w0), rhs=float(h_g),
+                          percentile=null_percentile(float(h_g), null_phi),
+                          rank=1 + int(sum(v < h_g for v in null_phi))))
     h_est = float(min(sweep, radial_cuts))
     rhs_min = min((x["rhs"] for x in gates), default=None)
     return dict(lambda2=lam2, lower=lam2 / 2, h_sweep=float(sweep), h_radial=float(radial_cuts),
                 h_est=h_est, gates=gates, rhs_min=rhs_min,
                 ratio=None if rhs_min is None else h_est / rhs_min,
                 witness_holds=all(lam2 / 2 <= x["rhs"] + 1e-12 for x in gates),
+                null_cuts=null, null_witness=int(sum(lam2 / 2 <= v + 1e-12 for v in null_phi)),
                 n_nodes=int(big.size), n_components=int(ncomp))
 
 
@@ -510,8 +588,30 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
        statement="removing a load-bearing gate shell's nodes of a route class disconnects {r ≥ ρ*+ε} from V_g within that class on the carrier graph",
        code=("theorems.t3_gates.separation",), registry="t3_gates")
 def t3_separation(ctx, *, discover=discover_gates, separate=separation):
+    """Clause (b), with a control (issue #14). Rule written before it was run on the data.
+
+    Readings. (1) *Separation* (the literal encoding; the paper's, main-text thm:t3 (b):
+    "removing it disconnects the class from V_g in the carrier graph"): per (major class,
+    load-bearing gate) pair, :func:`separation`. The paper's own proof of (b) is the
+    intermediate-value theorem, so this part holds at *every* radial shell whose width
+    exceeds the edges crossing it; it is gate-specific only if non-gate shells fail it.
+    (2) *Narrowness* (our operationalisation of the paper's "narrow separating set ...
+    cross-section component of diameter ≤ C_diam w0^{1/(d-1)}" with w0 < w1 of
+    def:neck; C_diam and w0 in Hausdorff units are not measurable on our estimator, so
+    the comparison is relative): the class's cross-section spread in the gate shell ranks
+    in the lowest :data:`NULL_PERCENTILE` of the same class's non-gate shells.
+
+    Null: the same check on every non-gate shell (``separation(..., null=True)``).
+
+    Verdict rule: a tested gate pair not separated → FAIL. Otherwise the separation
+    control = fraction of tested non-gate pairs that separate; it discriminates when
+    ≤ :data:`DISCRIMINATES_AT`: then PASS. If it does not discriminate, the narrowness
+    reading decides: every gate pair at percentile ≤ :data:`NULL_PERCENTILE` *and* its own
+    control (:func:`null_control`, leave-one-out on the non-gate shells per class, pooled)
+    discriminating → PASS on narrowness; else INCONCLUSIVE (cannot_discriminate), with the
+    separation control attached."""
     res = _entries(ctx, discover)
-    rows = []
+    rows, null_rows = [], []
     for k, (e, ro, D) in res.items():
         for row in separate(D["carrier"], ro, e, D["geom"]):
             rows.append(dict(task=k, **row))
@@ -520,11 +620,54 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     jumps = sum(x["jump_edges"] for x in rows)
     longer = sum(x["edges_longer_than_width"] for x in rows)
     edges = sum(x["class_edges"] for x in rows)
-    return Evidence(passed=bool(tested) and len(ok) == len(tested),
-                    measured={"separated": f"{len(ok)}/{len(tested)}", "jump edges": jumps,
-                              "edges longer than shell width": f"{longer}/{edges}"},
-                    tried=f"{len(rows)} (route class, gate) pairs on {len(res)} tasks",
-                    details={"rows": rows})
+    measured = {"separated": f"{len(ok)}/{len(tested)}", "jump edges": jumps,
+                "edges longer than shell width": f"{longer}/{edges}"}
+    tried = f"{len(rows)} (route class, gate) pairs on {len(res)} tasks"
+    if not tested or len(ok) < len(tested):
+        return Evidence(passed=False, measured=measured, tried=tried, details={"rows": rows})
+    for k, (e, ro, D) in res.items():
+        for row in separate(D["carrier"], ro, e, D["geom"], null=True):
+            null_rows.append(dict(task=k, **row))
+    n_tested = [x for x in null_rows if x["reach_before"] > 0]
+    n_sep = sum(x["separated"] for x in n_tested)
+    frac = n_sep / len(n_tested) if n_tested else None
+    sep_control = {"what": "the same separation check on every non-gate shell (outside the trivial zones) "
+                           "of each major route class",
+                   "result": f"{n_sep}/{len(n_tested)} non-gate (class, shell) pairs separate",
+                   "discriminates": bool(frac is not None and frac <= DISCRIMINATES_AT)}
+    # narrowness: the gate's class spread against the same class's non-gate shells
+    by_cls: dict = {}
+    for x in null_rows:
+        by_cls.setdefault((x["task"], x["route"]), []).append(x["spread"])
+    for x in tested:
+        x["spread_percentile"] = null_percentile(x["spread"], by_cls.get((x["task"], x["route"]), []))
+    pcts = [x["spread_percentile"] for x in tested]
+    narrow = sum(p is not None and p <= NULL_PERCENTILE for p in pcts)
+    ctl = [null_control(v) for v in by_cls.values()]
+    c_n, c_pass = sum(c["n"] for c in ctl), sum(c["passing"] for c in ctl)
+    narrow_control = {"what": f"the narrowness rule (spread percentile ≤ {NULL_PERCENTILE}) applied, leave-one-out, "
+                              "to each non-gate shell against its class's other non-gate shells",
+                      "result": f"{c_pass}/{c_n} non-gate shells pass",
+                      "discriminates": bool(c_n and c_pass / c_n <= DISCRIMINATES_AT)}
+    known = [p for p in pcts if p is not None]
+    measured.update({"non-gate shells separated": sep_control["result"],
+                     "narrow (spread pct ≤ %.2f)" % NULL_PERCENTILE: f"{narrow}/{len(tested)}",
+                     "median gate spread percentile": None if not known else round(float(np.median(known)), 3)})
+    details = {"rows": rows, "null_rows": null_rows, "narrowness_control": narrow_control}
+    if sep_control["discriminates"]:
+        return Evidence(passed=True, measured=measured, tried=tried, control=sep_control, details=details)
+    if narrow == len(tested) and narrow_control["discriminates"]:
+        return Evidence(passed=True, measured=measured, tried=tried, control=narrow_control, details=details,
+                        explanation="separation holds at every shell (intermediate-value theorem); the PASS rests "
+                                    "on the narrowness reading (ours): every gate's class cross-section ranks in the "
+                                    "narrowest quarter of its class's non-gate shells")
+    reason = (f"separation is the graph form of the intermediate-value theorem: {sep_control['result']} as "
+              f"{len(ok)}/{len(tested)} gate pairs do; the gate-specific narrowness reading (ours) holds for "
+              f"{narrow}/{len(tested)} gate pairs (median spread percentile "
+              f"{measured['median gate spread percentile']} among the class's non-gate shells; rule ≤ "
+              f"{NULL_PERCENTILE} for every pair)")
+    return Evidence(passed=True, measured=measured, tried=tried, control=sep_control, details=details,
+                    inconclusive={"category": "cannot_discriminate", "reason": reason})
 
 
 @claim("T3.c.cheeger", kind="E", paper="thm:t3-app (c), app:regime (cheeger_witness.json)",
@@ -534,6 +677,28 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
        tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005},
        tolerance_reason="the paper prints bounds (LHS ≤ 0.072, RHS ≥ 0.081, ratio ≤ 0.89); agreement = our max LHS ≤ 0.072+tol, min RHS ≥ 0.081−tol, max ratio ≤ 0.89+tol")
 def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
+    """Clause (c), with a control (issue #14). Rule written before it was run on the data.
+
+    Readings. (1) *Witness* (the literal encoding; the paper's): λ₂/2 ≤ h ≤ RHS = the gate
+    cut's conductance w0/min(Vol S, Vol S̄). Cheeger's inequality makes λ₂/2 ≤ conductance
+    true for *every* cut, and the paper's proof of (c) is "S_ρ* provides a candidate
+    partition": not gate-specific unless non-gate cuts fail it. (2) *Sparsity* (ours, after
+    issue #14; the paper does not state it): each load-bearing gate's cut ranks in the
+    sparsest :data:`NULL_PERCENTILE` of the level cuts at the non-gate shell edges of the
+    same carrier (``cheeger_witness``'s ``null_cuts``). (3) The paper's printed numbers
+    (app:regime, "Cheeger LHS/RHS ≤ 0.89": Left ≤ 0.072 = h, right ≥ 0.081 = the gate
+    cut's RHS): LHS = max_task h_est (an upper estimate of h), RHS = min_task min_gate
+    RHS, ratio = max_task h_est / min_gate RHS — reported as agrees / differs under the
+    declared tolerance, not in the verdict. h_est includes the gate level cuts, so the
+    ratio is ≤ 1 by construction; ratio ≤ 0.89 says some cut is ≥ 11 % sparser than every
+    gate cut.
+
+    Verdict rule: the witness fails at a gate → FAIL. Otherwise the witness control =
+    fraction of null cuts satisfying λ₂/2 ≤ conductance; it discriminates when ≤
+    :data:`DISCRIMINATES_AT`: then PASS. If not, the sparsity reading decides: every gate
+    at percentile ≤ :data:`NULL_PERCENTILE` *and* its control (:func:`null_control`,
+    leave-one-out on the null cuts per task, pooled) discriminating → PASS on sparsity;
+    else INCONCLUSIVE (cannot_discriminate), with the witness control attached."""
     res = _entries(ctx, discover)
     per = {}
     for k, (e, ro, D) in res.items():
@@ -544,14 +709,52 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
     rhs = min(p["rhs_min"] for p in per.values() if p["rhs_min"] is not None)
     ratio = max(p["ratio"] for p in per.values() if p["ratio"] is not None)
     agrees = lhs <= 0.072 + 0.0005 and rhs >= 0.081 - 0.0005 and ratio <= 0.89 + 0.005
-    return Evidence(passed=all(p["witness_holds"] for p in per.values()),
-                    measured={"LHS": round(lhs, 4), "RHS": round(rhs, 4), "ratio": round(ratio, 3),
-                              "min λ2/2": float(f'{min(p["lower"] for p in per.values()):.3g}'),
-                              "aggregation": "LHS = max_task h_est, RHS = min_task min_gate RHS, ratio = max_task h_est/RHS"},
-                    tried=f"{len(per)} tasks, {sum(len(p['gates']) for p in per.values())} load-bearing gates",
-                    reference={"LHS": 0.072, "RHS": 0.081, "ratio": 0.89},
-                    tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005}, agrees=agrees,
-                    details={"per_task": per})
+    measured = {"LHS": round(lhs, 4), "RHS": round(rhs, 4), "ratio": round(ratio, 3),
+                "min λ2/2": float(f'{min(p["lower"] for p in per.values()):.3g}'),
+                "aggregation": "LHS = max_task h_est, RHS = min_task min_gate RHS, ratio = max_task h_est/RHS"}
+    tried = f"{len(per)} tasks, {sum(len(p['gates']) for p in per.values())} load-bearing gates"
+    ref = dict(reference={"LHS": 0.072, "RHS": 0.081, "ratio": 0.89},
+               tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005}, agrees=agrees)
+    if not all(p["witness_holds"] for p in per.values()):
+        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per}, **ref)
+    n_null = sum(len(p.get("null_cuts", [])) for p in per.values())
+    n_hold = sum(p.get("null_witness", 0) for p in per.values())
+    wit_control = {"what": "the same inequality λ₂/2 ≤ conductance on the level cuts at every non-gate shell "
+                           "edge (outside the trivial zones) of the same carriers",
+                   "result": f"{n_hold}/{n_null} non-gate cuts satisfy it",
+                   "discriminates": bool(n_null and n_hold / n_null <= DISCRIMINATES_AT)}
+    gates = [dict(task=k, **g) for k, p in per.items() for g in p["gates"]]
+    sparse = sum(g["percentile"] is not None and g["percentile"] <= NULL_PERCENTILE for g in gates)
+    ctl = [null_control([x["conductance"] for x in p.get("null_cuts", [])]) for p in per.values()]
+    c_n, c_pass = sum(c["n"] for c in ctl), sum(c["passing"] for c in ctl)
+    sparse_control = {"what": f"the sparsity rule (conductance percentile ≤ {NULL_PERCENTILE}) applied, "
+                              "leave-one-out, to each non-gate cut against the other non-gate cuts of its task",
+                      "result": f"{c_pass}/{c_n} non-gate cuts pass",
+                      "discriminates": bool(c_n and c_pass / c_n <= DISCRIMINATES_AT)}
+    measured.update({"non-gate cuts with λ2/2 ≤ φ": wit_control["result"],
+                     "gate cuts sparse (pct ≤ %.2f)" % NULL_PERCENTILE: f"{sparse}/{len(gates)}",
+                     "gate cut percentile / rank": [f"{g['task']} bin {g['bin']}: "
+                                                    f"{'n/a' if g['percentile'] is None else round(g['percentile'], 3)}"
+                                                    f" ({g['rank']}/{len(per[g['task']]['null_cuts']) + 1})"
+                                                    for g in gates]})
+    details = {"per_task": per, "sparsity_control": sparse_control}
+    note = ("paper's ratio (app:regime, LHS/RHS = h / gate-cut conductance ≤ 0.89): ours "
+            f"{measured['ratio']} ({'meets' if ratio <= 0.89 + 0.005 else 'exceeds'} 0.89; ≤ 1 by construction); "
+            f"the printed values LHS ≤ 0.072, RHS ≥ 0.081 against ours {measured['LHS']} / {measured['RHS']}: "
+            f"{'agrees' if agrees else 'differs'}")
+    if wit_control["discriminates"]:
+        return Evidence(passed=True, measured=measured, tried=tried, control=wit_control, details=details,
+                        explanation=note, **ref)
+    if gates and sparse == len(gates) and sparse_control["discriminates"]:
+        return Evidence(passed=True, measured=measured, tried=tried, control=sparse_control, details=details,
+                        explanation="the witness inequality holds for every cut (Cheeger); the PASS rests on the "
+                                    "sparsity reading (ours): every gate cut ranks in the sparsest quarter of the "
+                                    "non-gate level cuts. " + note, **ref)
+    reason = (f"λ₂/2 ≤ conductance is Cheeger's inequality, true for every cut: {wit_control['result']}; the "
+              f"gate-specific sparsity reading (ours) holds for {sparse}/{len(gates)} gate cuts (rule: "
+              f"percentile ≤ {NULL_PERCENTILE} among the non-gate level cuts, for every gate)")
+    return Evidence(passed=True, measured=measured, tried=tried, control=wit_control, details=details,
+                    inconclusive={"category": "cannot_discriminate", "reason": reason}, explanation=note, **ref)
 
 
 @claim("X.layout.N", kind="E", paper="app:layout (N)",
