@@ -148,19 +148,89 @@ def test_recovery_fails_when_psi_is_not_trained(ctx):
     assert "precondition" in str(r.evidence.measured)
 
 
-def test_recovery_runs_a_sweep_and_refutes_an_unstable_count(ctx):
-    r = _run("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=tiny_train)
-    assert r.verdict in (Verdict.PASS, Verdict.REFUTED), r.evidence.measured
-    assert set(r.evidence.details["rows"]["two_rooms"][0]["m_eff"]) == {"isotropic", "bulk", "gap", "noise_floor"}
+def _in_window(a, m_eff_iso, d_psi=1):
+    """Force thm:t4 (b)'s regime on an analysis: window (0.01, 0.99) nonempty, isotropic
+    λ₊ = 0.5 inside it, bulk λ₊ outside it (not in the regime)."""
+    a["window"] = {"eps_hat": 0.01, "lambda_min_plus": 1.0, "nonempty": True}
+    a["estimators"] = {**a["estimators"], "isotropic": {**a["estimators"]["isotropic"], "lambda_plus": 0.5},
+                       "bulk": {**a["estimators"]["bulk"], "lambda_plus": 0.0}}
+    a["d_psi"] = d_psi
+    a["m_eff"] = {**a["m_eff"], "isotropic": m_eff_iso}
+    return a
 
-    def size_dependent(model, carrier, boot_seed=0):   # an MP count that grows with P
+
+def _empty_window(a):
+    a["window"] = {"eps_hat": 1.0, "lambda_min_plus": 1e-4, "nonempty": False}
+    return a
+
+
+def test_recovery_runs_a_sweep_and_judges_in_the_theorem_regime(ctx):
+    r = _run("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=tiny_train)
+    assert r.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), r.evidence.measured
+    assert set(r.evidence.details["rows"]["two_rooms"][0]["m_eff"]) == {"isotropic", "bulk", "gap", "noise_floor"}
+    assert "stricter reading (ours, not the verdict)" in r.evidence.measured
+
+    def size_dependent(model, carrier, boot_seed=0):   # an MP count that grows with P, window empty
         a = t4.analyse(model, carrier, boot_seed=boot_seed, n_boot=20)
         a["m_eff"] = {**a["m_eff"], "isotropic": carrier.n_nodes // 500}
-        return a
+        return _empty_window(a)
     r2 = _run("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=tiny_train, analyse_fn=size_dependent)
-    assert r2.verdict is Verdict.REFUTED
-    cex = r2.evidence.counterexample
+    assert r2.verdict is Verdict.INCONCLUSIVE, r2.evidence.measured
+    assert r2.evidence.inconclusive["category"] == "premise"
+    assert "window" in r2.evidence.inconclusive["reason"]
+    assert "two_rooms:isotropic: [1, 2] (moves)" in r2.evidence.inconclusive["reason"]   # the finding beside
+    assert "moves" in r2.evidence.measured["stricter reading (ours, not the verdict)"]["two_rooms:isotropic"]
+
+    def moving_in_window(model, carrier, boot_seed=0):   # window nonempty, λ₊ inside, count moves off d_ψ
+        a = t4.analyse(model, carrier, boot_seed=boot_seed, n_boot=20)
+        return _in_window(a, carrier.n_nodes // 500 + 1)
+    r3 = _run("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=tiny_train, analyse_fn=moving_in_window)
+    assert r3.verdict is Verdict.REFUTED, r3.evidence.measured
+    cex = r3.evidence.counterexample
     assert cex["estimator"] == "isotropic" and cex["a"]["m_eff"] != cex["b"]["m_eff"]
+    assert cex["b"]["window"]["nonempty"] and cex["b"]["m_eff"] != cex["b"]["d_psi"]
+
+
+def _toy_row(m_eff, d_psi=2, nonempty=True, lp=0.5):
+    w = ({"eps_hat": 0.01, "lambda_min_plus": 1.0, "nonempty": True} if nonempty
+         else {"eps_hat": 0.05, "lambda_min_plus": 1e-4, "nonempty": False})
+    return {"m_eff": {"isotropic": m_eff, "bulk": m_eff}, "d_psi": d_psi, "window": w,
+            "estimators": {"isotropic": {"lambda_plus": lp}, "bulk": {"lambda_plus": lp}}}
+
+
+def test_recovery_judgement_empty_window_is_out_of_regime():
+    j = t4.recovery_judgement({"s": [_toy_row(2, 16, False), _toy_row(3, 16, False), _toy_row(15, 16, False)]})
+    v = j["s:isotropic"]
+    assert v["in_regime"] == [] and v["violations"] == [] and not v["significant"]
+    assert v["strict"] == {"values": [2, 3, 15], "distinct": [2, 3, 15], "stable": False}
+
+
+def test_recovery_judgement_moving_count_in_window_is_significant():
+    rows = [_toy_row(2), _toy_row(3), _toy_row(4), _toy_row(2), _toy_row(3)]
+    v = t4.recovery_judgement({"s": rows})["s:isotropic"]
+    assert v["in_regime"] == [0, 1, 2, 3, 4] and v["violations"] == [1, 2, 4] and v["moves_in_regime"]
+    assert v["significant"] and v["p_value"] < t4.RECOVERY_ALPHA
+
+
+def test_recovery_judgement_threshold_outside_window_and_single_violation():
+    # λ₊ outside the (nonempty) window: the theorem says nothing about that count
+    v = t4.recovery_judgement({"s": [_toy_row(2, lp=0.995), _toy_row(5, lp=0.005)]})["s:isotropic"]
+    assert v["in_regime"] == [] and not v["significant"]
+    # one violation in three in-regime rows: P(X ≥ 1; 3, 0.05) ≈ 0.14 — not significant
+    v = t4.recovery_judgement({"s": [_toy_row(2), _toy_row(2), _toy_row(3)]})["s:isotropic"]
+    assert v["violations"] == [2] and not v["significant"] and v["p_value"] > t4.RECOVERY_ALPHA
+    # in-regime counts equal to d_ψ while d_ψ itself moves: no violation
+    v = t4.recovery_judgement({"s": [_toy_row(2, 2), _toy_row(3, 3)]})["s:isotropic"]
+    assert v["violations"] == [] and v["moves_in_regime"]
+
+
+def test_recovery_frozen_registry_window_is_empty_everywhere(ctx):
+    """The committed full sweep: no configuration is in thm:t4 (b)'s regime (d_ψ = m = 16,
+    λ_min⁺ ≪ 2ε̂), so the registry's rows give INCONCLUSIVE (premise), not REFUTED."""
+    doc = ctx.read_registry("jacobian_spectrum").values["carriers"]
+    j = t4.recovery_judgement({src: d["rows"] for src, d in doc.items()})
+    assert all(v["in_regime"] == [] for v in j.values())
+    assert any(not v["strict"]["stable"] for v in j.values())      # the stricter reading moves
 
 
 # ---------------------------------------------------------------- T4.second_moment

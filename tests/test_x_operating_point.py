@@ -25,14 +25,18 @@ GOOD = {
 }
 
 
-def fake_evidence(verdicts=None, measured=None):
+def fake_evidence(verdicts=None, measured=None, categories=None):
     verdicts = verdicts or {}
+    categories = categories or {}
     measured = {**GOOD, **(measured or {})}
 
     def evidence_of(cid, ctx):
         v = verdicts.get(cid, Verdict.PASS)
+        inc = ({"category": categories.get(cid, "premise"), "reason": "fake reason"}
+               if v is Verdict.INCONCLUSIVE else None)
         ev = Evidence(passed=v is Verdict.PASS, measured=measured.get(cid, {}), tried="fake",
-                      refuted=v is Verdict.REFUTED, counterexample={} if v is Verdict.REFUTED else None)
+                      refuted=v is Verdict.REFUTED, counterexample={} if v is Verdict.REFUTED else None,
+                      inconclusive=inc)
         return Result(CLAIMS[cid], v, ev, 0.0, error="boom" if v is Verdict.FAIL else None)
     return evidence_of
 
@@ -47,9 +51,42 @@ def _run(ctx, **ov):
     return run_claim(CLAIMS["X.operating_point"], ctx, **ov)
 
 
+REGISTRIES = ("pointmaze_success", "anchoring", "t6_interface", "t3_gates")
+
+
+def _registries(ctx):
+    return {n: copy.deepcopy(ctx.read_registry(n).values) for n in REGISTRIES}
+
+
+def _non_vacuous(reg, eps_t2=0.1):
+    """ε_T2 small enough that π̄ ≤ ℓ − 2ε_T2 > 0: eq:t5 is tested on every position task."""
+    for a in reg["anchoring"]["advance"].values():
+        a["eps_t2"] = eps_t2
+    return reg
+
+
 def test_all_rows_certified_passes(ctx):
-    r = _run(ctx, evidence_of=fake_evidence())
+    """Only a table whose T5 row is not vacuous (ε_T2 edited) can PASS: every row certified.
+    Stored values are not re-derived from the edited copy (table= bypasses the reads)."""
+    reg = _non_vacuous(_registries(ctx))
+    table = functools.partial(xo.operating_point_table, read=reg.__getitem__)
+    r = _run(ctx, table=table, evidence_of=fake_evidence())
     assert r.verdict is Verdict.PASS, r.evidence.explanation
+    assert all(x["status"] == "certified" for x in r.evidence.details["rows"])
+
+
+def test_t5_row_is_vacuous_on_the_frozen_registries(ctx):
+    """eq:t5 as T5.success judges it: π̄ ≤ ℓ − 2ε_T2 < 0 on every position task, so the
+    T5 row is vacuous (not "holds 15/15") and, no row violated, the claim is INCONCLUSIVE."""
+    r = _run(ctx, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.INCONCLUSIVE, r.evidence.explanation
+    assert r.evidence.inconclusive["category"] == "vacuous"
+    rows = {x["bound"]: x for x in r.evidence.details["rows"]}
+    t5 = rows["T5 success factors"]
+    assert t5["status"] == "vacuous" and t5["certified"] is False
+    assert "vacuous on 15/15" in t5["certification"]["eq:t5"]
+    assert "decomposition_holds" not in t5["certification"]
+    assert [b for b, x in rows.items() if x["status"] != "certified"] == ["T5 success factors"]
     rows = r.evidence.details["rows"]
     assert tuple(x["bound"] for x in rows) == xo.ROW_NAMES
     t2 = rows[0]
@@ -82,6 +119,36 @@ def test_cheeger_ratio_above_one_is_not_certified(ctx):
     r = _run(ctx, evidence_of=fake_evidence(measured={"T3.c.cheeger": {"LHS": 2, "RHS": 1, "ratio": 2.0}}))
     assert r.verdict is Verdict.REFUTED
     assert [c["bound"] for c in r.evidence.counterexample] == ["T3 Cheeger witness"]
+
+
+def test_t4_premise_not_met_is_not_applicable_not_refuted(ctx):
+    """T4.b.recovery INCONCLUSIVE (premise: the spectral window is empty): the T4 row is
+    "not applicable (premise)", and the claim is INCONCLUSIVE (premise), not REFUTED."""
+    r = _run(ctx, evidence_of=fake_evidence({"T4.b.recovery": Verdict.INCONCLUSIVE}))
+    assert r.verdict is Verdict.INCONCLUSIVE, r.evidence.explanation
+    assert r.evidence.inconclusive["category"] == "premise"
+    rows = {x["bound"]: x for x in r.evidence.details["rows"]}
+    assert rows["T4 spectral window"]["status"] == "not applicable (premise)"
+    assert "T4 spectral window" in r.evidence.inconclusive["reason"]
+    assert "T5 success factors" in r.evidence.inconclusive["reason"]     # vacuous, named too
+
+
+def test_violated_row_refutes_even_beside_premise_rows(ctx):
+    r = _run(ctx, evidence_of=fake_evidence({"T4.b.recovery": Verdict.INCONCLUSIVE},
+                                            measured={"T3.c.cheeger": {"LHS": 2, "RHS": 1, "ratio": 2.0}}))
+    assert r.verdict is Verdict.REFUTED
+    assert [c["bound"] for c in r.evidence.counterexample] == ["T3 Cheeger witness"]
+
+
+def test_eq_t5_violated_where_tested_refutes(ctx):
+    """Non-vacuous eq:t5 (small ε_T2) with SR < bound on one task: the T5 row is violated."""
+    reg = _non_vacuous(_registries(ctx))
+    k = sorted(x for x in reg["pointmaze_success"]["decomposition"] if x.startswith("position/"))[0]
+    reg["pointmaze_success"]["decomposition"][k]["sr"] = 0.0
+    table = functools.partial(xo.operating_point_table, read=reg.__getitem__)
+    r = _run(ctx, table=table, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.REFUTED
+    assert [c["bound"] for c in r.evidence.counterexample] == ["T5 success factors"]
 
 
 def test_refuted_dependency_makes_its_row_uncertified(ctx):

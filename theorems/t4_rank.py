@@ -685,36 +685,122 @@ def stability(rows) -> dict:
 
 MP_ESTIMATORS = ("isotropic", "bulk")
 
+#: thm:t4 (b) is a high-probability statement (m̂_eff = d_ψ with probability ≥ 1 − η) and
+#: leaves η free; the re-judged rule (issue #14) fixes η = 0.05 and a one-sided binomial
+#: test at level α = 0.05 for "violation rate > η". Fixed at that revision, when no
+#: configuration of the frozen sweep was in the theorem's regime (so it was not tuned).
+RECOVERY_ETA = 0.05
+RECOVERY_ALPHA = 0.05
+
+
+def in_regime(row, estimator: str) -> bool:
+    """thm:t4 (b)'s premise for one (configuration, λ₊ estimator): the spectral window
+    (ε̂, λ_min⁺ − ε̂) is nonempty and the estimator's threshold λ₊ lies inside it ("any
+    threshold λ₊ inside it gives m̂_eff = d_ψ"; where the MP edge falls outside, the
+    theorem says nothing about its count — the calibration of λ₊ is open:t4 (iii))."""
+    w = row["window"]
+    lp = row["estimators"][estimator]["lambda_plus"]
+    return bool(w["nonempty"]) and w["eps_hat"] < lp < w["lambda_min_plus"] - w["eps_hat"]
+
+
+def _binom_tail(k: int, n: int, p: float) -> float:
+    """P(X ≥ k), X ~ Bin(n, p)."""
+    return float(sum(math.comb(n, i) * p ** i * (1 - p) ** (n - i) for i in range(k, n + 1)))
+
+
+def recovery_judgement(per: dict, *, estimators=MP_ESTIMATORS, eta: float = RECOVERY_ETA,
+                       alpha: float = RECOVERY_ALPHA) -> dict:
+    """thm:t4 (b) judged in its own regime, per (state space, MP estimator).
+
+    per: {source: rows} (rows as :func:`run_sweep` returns them). For each cell: the
+    configurations in the regime (:func:`in_regime`), the in-regime configurations where
+    m̂_eff ≠ d_ψ (a violation: the theorem's conclusion, which also makes "m̂_eff moves
+    across in-regime configurations of the same d_ψ" a violation), the one-sided binomial
+    p-value of "violation rate > η", and — beside it, not judged — our stricter reading
+    (one m̂_eff value over the whole sweep, window or not) with its values."""
+    out = {}
+    for src, rows in per.items():
+        for e in estimators:
+            reg = [i for i, r in enumerate(rows) if in_regime(r, e)]
+            viol = [i for i in reg if rows[i]["m_eff"][e] != rows[i]["d_psi"]]
+            vals = [r["m_eff"][e] for r in rows]
+            out[f"{src}:{e}"] = dict(
+                source=src, estimator=e, n=len(rows), in_regime=reg, violations=viol,
+                moves_in_regime=len({rows[i]["m_eff"][e] for i in reg}) > 1,
+                p_value=_binom_tail(len(viol), len(reg), eta) if reg else None,
+                significant=bool(viol) and _binom_tail(len(viol), len(reg), eta) < alpha,
+                strict={"values": vals, "distinct": sorted(set(vals)), "stable": len(set(vals)) == 1})
+    return out
+
+
+def _premise_text(per: dict) -> str:
+    parts = []
+    for src, rows in per.items():
+        ne = sum(bool(r["window"]["nonempty"]) for r in rows)
+        eps = [r["window"]["eps_hat"] for r in rows]
+        lmin = [r["window"]["lambda_min_plus"] for r in rows]
+        parts.append(f"{src}: window nonempty on {ne}/{len(rows)} configurations, d_ψ ∈ "
+                     f"{sorted({r['d_psi'] for r in rows})} of m = {rows[0]['m']}, λ_min⁺ ∈ "
+                     f"[{min(lmin):.3g}, {max(lmin):.3g}] vs ε̂ ∈ [{min(eps):.3g}, {max(eps):.3g}]")
+    return "; ".join(parts)
+
+
+def _instability_text(judg: dict) -> str:
+    return "; ".join(f"{k}: {v['strict']['distinct']}" + ("" if v["strict"]["stable"] else " (moves)")
+                     for k, v in judg.items())
+
+
 RECOVERY_NOTE = (
-    "thm:t4 (b) promises m̂_eff = d_ψ only for a threshold inside the window "
-    "(ε_P, λ_min⁺ − ε_P), ε_P estimated by the noise floor ε̂. Where d_ψ = m (a ReLU ψθ whose "
-    "Jacobian images rotate across linear regions and span ℝ^m) and λ_m < 2ε̂, the window is "
-    "empty and the theorem does not cover the MP counts; what they count then depends on the "
-    "σ² estimator (the noise segment is not MP-shaped, open:t4 (ii)). See 'd_ψ' and 'window "
-    "nonempty' per state space.")
+    "thm:t4 (b) promises m̂_eff = d_ψ (with probability ≥ 1 − η) only for a threshold inside "
+    "the window (ε_P, λ_min⁺ − ε_P), ε_P estimated by the noise floor ε̂. Where d_ψ = m (a ReLU "
+    "ψθ whose Jacobian images rotate across linear regions and span ℝ^m) and λ_m < 2ε̂, the "
+    "window is empty and the theorem does not cover the MP counts; what they count then "
+    "depends on the σ² estimator (the noise segment is not MP-shaped, open:t4 (ii)). See 'd_ψ' "
+    "and 'window nonempty' per state space; 'in regime' counts configurations whose window is "
+    "nonempty and whose λ₊ lies inside it.")
 
 RECOVERY_EXPLANATION = (
-    "On the project's {source} carriers m̂_eff under the Marchenko–Pastur edge ({estimator} σ²) "
-    "is not stable across sample sizes, training seeds and lengths: λ̂_{k} sits at the edge and "
-    "is counted on some configurations of the fixed, seeded sweep and not on others (the "
-    "counterexample gives both spectra, λ₊ and the input dimensions u_{k} draws on). thm:t4 (b) "
-    "does not protect the count: d_ψ = {d_psi} of m = {m} on these ψθ and the spectral window "
-    "(ε_P, λ_min⁺ − ε_P) is {window}.")
+    "In thm:t4 (b)'s own regime (spectral window (ε̂, λ_min⁺ − ε̂) nonempty and the MP edge "
+    "({estimator} σ²) inside it) on the {source} carriers, m̂_eff ≠ d_ψ on {k} of {n} such "
+    "configurations (one-sided binomial p = {p:.3g} against the rate η = {eta}): the count moves "
+    "although the theorem fixes it at d_ψ (the counterexample gives both spectra, λ₊, d_ψ and "
+    "the input dimensions u_{kk} draws on).")
 
 
 @claim("T4.b.recovery", kind="E", paper="thm:t4 (b), def:jac, rem:t4-empirical, open:t4",
-       statement="on the trained ψθ: m̂_eff = #{λ̂_i > λ_+} (Marchenko–Pastur edge) is stable across sample sizes, seeds and training length",
+       statement="on the trained ψθ, where the spectral window (ε_P, λ_min⁺ − ε_P) is nonempty and λ_+ (Marchenko–Pastur edge) lies in it: m̂_eff = #{λ̂_i > λ_+} = d_ψ, hence stable across sample sizes, seeds and training length",
        code=("topogates.embedding.train_embedding", "topogates.embedding.m_eff_estimates"),
        registry="jacobian_spectrum", depends=("T4.a.rank", "T4.b.weyl", "T4.second_moment"))
 def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
-    r"""Verdict rule, fixed before any run: for each MP-edge estimator (isotropic null
-    σ² = tr Ĝ/m; bulk re-estimation), m̂_eff must take one value over the whole sweep
-    (sizes × training seeds × lengths, one axis at a time). All MP estimators stable →
-    PASS; one unstable → REFUTED, the counterexample being two configurations of the
-    fixed, seeded sweep (recomputed every run). The largest-gap and noise-floor
-    estimators are reported, not judged. Precondition (asm:iso, "approximately minimizes
-    the loss"): every ψθ fits the radial term (held-out R² ≥ :data:`FIT_R2` = 0.99, fixed
-    before any run), else FAIL (our bug).
+    r"""Verdict rule (re-judged after issue #14; the first rule below is kept as a
+    reported reading). thm:t4 (b) promises: when the spectral window (ε_P, λ_min⁺ − ε_P)
+    is nonempty, any threshold λ₊ inside it gives m̂_eff = d_ψ with probability ≥ 1 − η.
+    "Stable" in the paper's sense is therefore m̂_eff = d_ψ on each configuration in that
+    regime — not one value everywhere: d_ψ is a property of each trained ψθ, and the
+    guarantee is per draw with probability ≥ 1 − η. Per state space and MP-edge estimator
+    (isotropic null σ² = tr Ĝ/m; bulk re-estimation), a configuration is in the regime when
+    the window (ε̂, λ_min⁺ − ε̂), ε̂ the noise-floor estimate, is nonempty and that
+    estimator's λ₊ lies inside it (:func:`in_regime`); there m̂_eff ≠ d_ψ is a violation
+    (:func:`recovery_judgement`).
+
+    * precondition (asm:iso, "approximately minimizes the loss"): every ψθ fits the radial
+      term (held-out R² ≥ :data:`FIT_R2` = 0.99, fixed before any run), else FAIL (our bug);
+    * violations in the regime at a rate significantly above η (one-sided binomial,
+      :data:`RECOVERY_ETA`, :data:`RECOVERY_ALPHA`) → REFUTED, the counterexample an
+      in-regime configuration with m̂_eff ≠ d_ψ beside another in-regime one (recomputed
+      every run);
+    * violations, not significant → INCONCLUSIVE (not_significant);
+    * no configuration in the regime for any MP estimator → INCONCLUSIVE (premise), with
+      the window numbers, and the instability of m̂_eff per estimator reported beside it as
+      a finding (not a verdict);
+    * otherwise (every in-regime count equals d_ψ) → PASS, ``tried`` naming how many
+      configurations were in the regime.
+
+    Our stricter first reading — "m̂_eff takes exactly one value over the whole sweep
+    (sizes × training seeds × lengths, one axis at a time), window or not", fixed before
+    the first run — is stronger than the theorem; it is reported as ``measured["stricter
+    reading (ours, not the verdict)"]``. The largest-gap and noise-floor estimators are
+    reported, not judged.
 
     The isometry half of asm:iso is **reported only**, and that decision was **taken after
     seeing the data**: the held-out RMS relative edge-length error came out at 0.1–0.33 on
@@ -737,11 +823,14 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
         bad_fit += [dict(source=sw.source, axis=r["axis"], P=r["P"], seed=r["seed"], fit=r["fit"])
                     for r in rows if not r["fit"]["radial_R2"] >= FIT_R2]
     frozen = _frozen_summary(ctx, per)
+    judg = recovery_judgement(per)
     base = {src: rows[0] for src, rows in per.items()}
     measured = {src: {"m̂_eff by estimator (base)": b["m_eff"],
                       "values over sweep": {e: s["distinct"] for e, s in stab[src].items()},
                       "d_ψ": sorted({r["d_psi"] for r in per[src]}),
                       "window nonempty": f"{sum(r['window']['nonempty'] for r in per[src])}/{len(per[src])}",
+                      "in regime (window nonempty, λ₊ inside)": {
+                          e: f"{len(judg[f'{src}:{e}']['in_regime'])}/{len(per[src])}" for e in MP_ESTIMATORS},
                       "held-out fit (reported)": {
                           "radial R² min": round(min(r["fit"]["radial_R2"] for r in per[src]), 4),
                           "edge error rms range": [round(min(r["fit"]["iso_rel_rms"] for r in per[src]), 3),
@@ -752,7 +841,11 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
                               round(min(r["fit"]["stretch"]["spread_q90_q10"] for r in per[src]), 3),
                               round(max(r["fit"]["stretch"]["spread_q90_q10"] for r in per[src]), 3)]}}
                 for src, b in base.items()}
+    measured["stricter reading (ours, not the verdict)"] = {
+        "rule": "one m̂_eff value over the whole sweep, window or not",
+        **{k: ("stable" if v["strict"]["stable"] else f"moves: {v['strict']['distinct']}") for k, v in judg.items()}}
     details = {"sweeps": [asdict(s) for s in sweeps], "rows": per, "stability": stab, "frozen_registry": frozen,
+               "judgement": judg, "eta": RECOVERY_ETA, "alpha": RECOVERY_ALPHA,
                "note": RECOVERY_NOTE,
                "paper": "m_eff = 3 on AntMaze (4 on task 3), '2 base-space + 1–2 residual fiber directions' "
                         "(open:t4 (i)); a different state space: compare the structure (which input "
@@ -763,28 +856,48 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
         return Evidence(passed=False, measured={"precondition asm:iso violated": bad_fit[:4]},
                         tried=tried, counterexample=bad_fit[0], details=details,
                         explanation="a ψθ did not fit eq:loss-app's radial term on held-out data: not the paper's setting")
-    unstable = [(src, e) for src in stab for e in MP_ESTIMATORS if not stab[src][e]["stable"]]
-    if not unstable:
-        return Evidence(passed=True, measured=measured, tried=tried, details=details)
-    src, e = unstable[0]
-    rows = per[src]
-    j = next(i for i, r in enumerate(rows) if r["m_eff"][e] != rows[0]["m_eff"][e])
-    k_edge = min(rows[0]["m_eff"][e], rows[j]["m_eff"][e]) + 1     # the eigenvalue that crosses the edge
-    pick = lambda r: {**{k: r[k] for k in ("axis", "P", "seed", "max_steps")},
-                      "m_eff": r["m_eff"][e], "lambda_plus": r["estimators"][e]["lambda_plus"],
-                      "eigenvalues[:6]": [round(x, 6) for x in r["eigenvalues"][:6]],
-                      f"input shares of u{k_edge}": r["group_shares"].get(f"u{k_edge}"),
-                      "d_psi": r["d_psi"], "window": r["window"]}
-    cex = {"source": src, "estimator": e, "sweep": asdict(next(s for s in sweeps if s.source == src)),
-           "a": pick(rows[0]), "b": pick(rows[j]),
-           "all unstable": [f"{s_}:{e_}" for s_, e_ in unstable]}
-    return Evidence(passed=False, refuted=True, measured=measured, tried=tried, counterexample=cex,
-                    explanation=RECOVERY_EXPLANATION.format(
-                        source=src, estimator=e, k=k_edge, m=rows[0]["m"],
-                        d_psi=" / ".join(str(d) for d in sorted({rows[0]["d_psi"], rows[j]["d_psi"]})),
-                        window="nonempty" if rows[0]["window"]["nonempty"] and rows[j]["window"]["nonempty"]
-                        else "empty on at least one of them"),
-                    details=details)
+    sig = [v for v in judg.values() if v["significant"]]
+    if sig:
+        v = sig[0]
+        src, e, rows = v["source"], v["estimator"], per[v["source"]]
+        j = v["violations"][0]
+        others = [i for i in v["in_regime"] if i != j]
+        i0 = next((i for i in others if rows[i]["m_eff"][e] != rows[j]["m_eff"][e]), others[0] if others else j)
+        k_edge = min(rows[i0]["m_eff"][e], rows[j]["m_eff"][e], rows[j]["d_psi"]) + 1
+        pick = lambda r: {**{k: r[k] for k in ("axis", "P", "seed", "max_steps")},
+                          "m_eff": r["m_eff"][e], "lambda_plus": r["estimators"][e]["lambda_plus"],
+                          "eigenvalues[:6]": [round(x, 6) for x in r["eigenvalues"][:6]],
+                          f"input shares of u{k_edge}": r["group_shares"].get(f"u{k_edge}"),
+                          "d_psi": r["d_psi"], "window": r["window"]}
+        cex = {"source": src, "estimator": e, "sweep": asdict(next(s for s in sweeps if s.source == src)),
+               "a": pick(rows[i0]), "b": pick(rows[j]),
+               "violations in regime": f"{len(v['violations'])}/{len(v['in_regime'])}", "p_value": v["p_value"],
+               "all refuting": [kk for kk, vv in judg.items() if vv["significant"]]}
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried, counterexample=cex,
+                        explanation=RECOVERY_EXPLANATION.format(
+                            source=src, estimator=e, k=len(v["violations"]), n=len(v["in_regime"]),
+                            p=v["p_value"], eta=RECOVERY_ETA, kk=k_edge),
+                        details=details)
+    n_reg = {k: len(v["in_regime"]) for k, v in judg.items()}
+    viol = {k: f"{len(v['violations'])}/{len(v['in_regime'])} (p = {v['p_value']:.3g})"
+            for k, v in judg.items() if v["violations"]}
+    if viol:
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        inconclusive=dict(category="not_significant", reason=(
+                            f"in thm:t4 (b)'s regime m̂_eff ≠ d_ψ on {viol}: not significantly above "
+                            f"η = {RECOVERY_ETA} at α = {RECOVERY_ALPHA}")),
+                        explanation=RECOVERY_NOTE)
+    if not any(n_reg.values()):
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        inconclusive=dict(category="premise", reason=(
+                            "thm:t4 (b)'s premise is not met on any configuration: the spectral window "
+                            "(ε̂, λ_min⁺ − ε̂) is empty (" + _premise_text(per) + "), so the theorem does not "
+                            "fix the MP counts. Finding beside it (not a verdict): m̂_eff over the sweep per "
+                            "estimator " + _instability_text(judg))),
+                        explanation=RECOVERY_NOTE)
+    return Evidence(passed=True, measured=measured, details=details,
+                    tried=tried + "; in thm:t4 (b)'s regime: " + ", ".join(f"{k} {n}" for k, n in n_reg.items()),
+                    explanation="m̂_eff = d_ψ on every configuration in the regime; outside it reported only")
 
 
 def _frozen_summary(ctx, live=None) -> dict:

@@ -18,8 +18,10 @@ T4 spectral window      M, P_eff (``T4.second_moment``)             m̂_eff per 
 T3 separation           #gates with persistence ≥ Δ_shape + 4ε_env  elbow in a positive gap on
                         (``T3.constants`` × ``t3_gates``)          every task; ``T3.b.separation``
 T3 Cheeger witness      max LHS, min RHS (``T3.c.cheeger``)         ratio LHS/RHS ≤ 1
-T5 success factors      ε_plan, p_anchor (CP95), W̄1 (loose rule)   ``T5.success`` decomposition
-                                                                    holds on every task
+T5 success factors      ε_plan, p_anchor (CP95), W̄1 (loose rule)   eq:t5 judged as ``T5.success``
+                                                                    does (``eq_t5_cells``,
+                                                                    ``eq_t5_decision``): vacuous
+                                                                    where π̄ ≤ ℓ − 2ε_T2 ≤ 0
 Net progress sign       median per-step net rate of r               median > 0 over every
                                                                     position-carrier episode
 ======================  =========================================  ==========================
@@ -34,11 +36,26 @@ C_diam (``thm:t3-app`` (b)) is not measured: it needs the cross-section measure 
 intrinsic dimension in the same units as the component diameter, which our MVEE profile
 (η̃-weighted state volumes of a shell of finite thickness) does not give; the row says so.
 
-Verdict: PASS when every row is built and certified by our measurements; REFUTED when
-some row is not certified (the paper's "numerical certification is supplied by
-measurements" does not hold at our operating point for that bound; the uncertified rows
-are the pinned counterexample, re-derived from the registries every run); FAIL when a
-row cannot be built (a registry or a claim it rests on is missing or malformed).
+Each row has a ``status`` (``certified`` is kept as the boolean ``status == "certified"``):
+
+* ``certified``: the bound applies at our operating point and our measurement certifies it;
+* ``violated``: the bound applies (its premise holds, it is not vacuous) and the
+  measurement does not certify it — a T4 row whose claim is REFUTED, a T2 audit that finds
+  a wall crossing, a Cheeger ratio > 1, eq:t5 with SR < bound on a task where it is tested;
+* ``not applicable (premise)``: the bound's premise is not met at our operating point (the
+  T4 row when ``T4.b.recovery`` is INCONCLUSIVE (premise): the spectral window is empty);
+* ``vacuous``: the bound holds trivially / says nothing at our sizes (the T5 row when eq:t5
+  is vacuous on every position task: π̄ ≤ ℓ − 2ε_T2 < 0, as ``T5.success`` judges it);
+* ``inconclusive (<category>)``: a claim the row rests on is INCONCLUSIVE for another
+  category (not_significant, cannot_discriminate), passed through.
+
+Verdict (issue #14): FAIL when a row cannot be built (a registry or a claim it rests on is
+missing or malformed, or FAILs); REFUTED when some row is ``violated`` in its own regime
+(the uncertified rows are the pinned counterexample, re-derived from the registries every
+run); else INCONCLUSIVE when some row is premise-not-met, vacuous or inconclusive — category
+``premise`` if any row's premise is not met, else ``vacuous`` if any row is vacuous, else the
+first passed-through category — with every such row named in the reason; else PASS (every
+row certified).
 """
 
 from __future__ import annotations
@@ -48,7 +65,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from theorems.claims import Evidence, Verdict, claim, result_of
+from theorems.claims import INCONCLUSIVE_CATEGORIES, Evidence, Verdict, claim, result_of
 from theorems.t2_filter import K, clopper_pearson_upper, filter_budget
 
 __all__ = ["PAPER_ROWS", "ROW_NAMES", "operating_point_table", "x_operating_point"]
@@ -86,11 +103,27 @@ def _get(doc: Any, *path: str, where: str) -> Any:
     return cur
 
 
-def _row(name: str, value: dict, certification: dict, certified: bool, sources: list[str],
+CERTIFIED, VIOLATED, PREMISE, VACUOUS = "certified", "violated", "not applicable (premise)", "vacuous"
+
+
+def _row(name: str, value: dict, certification: dict, certified, sources: list[str],
          note: str = "") -> dict:
+    """``certified``: a bool (certified / violated) or a status string (module docstring)."""
+    status = certified if isinstance(certified, str) else (CERTIFIED if certified else VIOLATED)
     paper_value, paper_cert = PAPER_ROWS[name]
-    return dict(bound=name, value=value, certification=certification, certified=bool(certified),
-                sources=sources, paper_value=paper_value, paper_certification=paper_cert, note=note)
+    return dict(bound=name, value=value, certification=certification, certified=status == CERTIFIED,
+                status=status, sources=sources, paper_value=paper_value, paper_certification=paper_cert,
+                note=note)
+
+
+def _claim_status(result) -> str:
+    """A row's status from the verdict of the claim it rests on."""
+    if result.verdict is Verdict.PASS:
+        return CERTIFIED
+    if result.verdict is Verdict.INCONCLUSIVE:
+        cat = (result.evidence.inconclusive or {}).get("category")
+        return {"premise": PREMISE, "vacuous": VACUOUS}.get(cat, f"inconclusive ({cat})")
+    return VIOLATED
 
 
 def _measured(result, cid: str) -> Any:
@@ -149,13 +182,16 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     rec = evidence_of("T4.b.recovery", ctx)
     sec = evidence_of("T4.second_moment", ctx)
     rec_m, sec_m = _measured(rec, "T4.b.recovery"), _measured(sec, "T4.second_moment")
+    t4_status = _claim_status(rec)
+    t4_reason = (rec.evidence.inconclusive or {}).get("reason", "")
     rows.append(_row("T4 spectral window", {"T4.second_moment": sec_m},
                      {"T4.b.recovery": rec_m, "verdict": rec.verdict.value},
-                     rec.verdict is Verdict.PASS, ["T4.b.recovery", "T4.second_moment",
-                                                   "jacobian_spectrum.json"],
-                     note="" if rec.verdict is Verdict.PASS else
-                     f"T4.b.recovery is {rec.verdict.value}: m̂_eff is not one number at our "
-                     "operating point, so the window is not certified by a measured m_eff"))
+                     t4_status, ["T4.b.recovery", "T4.second_moment", "jacobian_spectrum.json"],
+                     note={CERTIFIED: "",
+                           PREMISE: "thm:t4 (b) does not apply at our operating point: " + t4_reason,
+                           VIOLATED: f"T4.b.recovery is {rec.verdict.value}: in thm:t4 (b)'s regime m̂_eff "
+                                     "≠ d_ψ, so the window is not certified by a measured m_eff"}
+                     .get(t4_status, f"T4.b.recovery is {rec.verdict.value}: {t4_reason}")))
 
     # --- T3 separation
     const = evidence_of("T3.constants", ctx)
@@ -179,7 +215,7 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
                       "C_diam": "not measured (module docstring)"},
                      {"elbow_in_gap": f"{n_gap}/{len(tasks)}", "T3.b.separation": sep_m,
                       "verdict": sep.verdict.value},
-                     n_gap == len(tasks) and sep.verdict is Verdict.PASS,
+                     _claim_status(sep) if n_gap == len(tasks) else VIOLATED,
                      ["t3_gates", "T3.constants", "T3.b.separation"],
                      note="elbow in a positive gap = registered gap > 0 (τ is the smallest survivor; "
                           "elbow-tied marginals are registered, not counted, as in fig:t3-filtration)"))
@@ -193,7 +229,7 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     rows.append(_row("T3 Cheeger witness", {"LHS": chm.get("LHS"), "RHS": chm.get("RHS"),
                                             "aggregation": chm.get("aggregation")},
                      {"ratio": ratio, "verdict": ch.verdict.value},
-                     ratio <= 1.0 and ch.verdict is Verdict.PASS, ["T3.c.cheeger"]))
+                     _claim_status(ch) if ratio <= 1.0 else VIOLATED, ["T3.c.cheeger"]))
 
     # --- T5 success factors
     dec = {k: v for k, v in _get(pm, "decomposition", where="pointmaze_success").items()
@@ -201,7 +237,26 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     if not dec:
         raise TableError("pointmaze_success: no position/* decomposition rows")
     eps_plan = max(float(v["eps_plan"]) for v in dec.values())
-    holds = sum(bool(v["holds"]) for v in dec.values())
+    from theorems.t5_cascade import eq_t5_cells, eq_t5_decision
+    try:      # eq:t5 judged as T5.success judges it (ε_T2 per position task from anchoring)
+        cells = eq_t5_cells(dec, _get(anch, "advance", where="anchoring"))
+        t5 = eq_t5_decision(cells)
+    except (KeyError, TypeError) as exc:
+        raise TableError(f"anchoring.advance / pointmaze_success.decomposition malformed: {exc!r}") from exc
+    missing = sorted(set(dec) - set(cells))
+    if missing:
+        raise TableError(f"anchoring.advance: no measured ε_T2 for {missing}")
+    if t5["violated"]:
+        t5_status = VIOLATED
+    elif t5["vacuous"]:
+        t5_status = VACUOUS
+    elif t5["undetermined"]:
+        t5_status = PREMISE
+    else:
+        t5_status = CERTIFIED
+    ups = [c["pi_upper"] for c in cells.values()]
+    eq_t5_text = (f"vacuous on {len(t5['vacuous'])}/{len(cells)} position tasks "
+                  f"(π̄ ≤ ℓ − 2ε_T2 ∈ [{min(ups):.3g}, {max(ups):.3g}])")
     pooled = _get(anch, "pooled", where="anchoring")
     fails, steps = int(pooled["failures"]), int(pooled["steps"])
     w1 = float(_get(t6, "rules", "loose", "w1_mean", where="t6_interface"))
@@ -209,10 +264,21 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
                      {"eps_plan": eps_plan, "p_anchor": f"{fails}/{steps}",
                       "p_anchor_cp95": float(f"{clopper_pearson_upper(fails, steps):.3g}"),
                       "W1_mean_loose": round(w1, 4)},
-                     {"decomposition_holds": f"{holds}/{len(dec)}"},
-                     holds == len(dec), ["pointmaze_success.decomposition", "anchoring.pooled",
-                                         "t6_interface.rules.loose"],
-                     note="W̄1 in our units (cell-scaled positions), the paper's in 29-D OGBench units"))
+                     {"eq:t5": eq_t5_text
+                               + (f"; SR ≥ bound tested on {len(t5['checked'])}, violated on "
+                                  f"{len(t5['violated'])}" if t5["checked"] else "")
+                               + (f"; π̄'s sign undetermined on {len(t5['undetermined'])}"
+                                  if t5["undetermined"] else ""),
+                      "ell": sorted({c["ell"] for c in cells.values()}),
+                      "eps_t2_range": [round(min(c["eps_t2"] for c in cells.values()), 4),
+                                       round(max(c["eps_t2"] for c in cells.values()), 4)],
+                      "SR ≥ bound beside (not judged where vacuous)":
+                          f"{sum(c['sr'] >= c['bound'] - 1e-12 for c in cells.values())}/{len(cells)}"},
+                     t5_status, ["pointmaze_success.decomposition", "anchoring.pooled", "anchoring.advance",
+                                 "t6_interface.rules.loose"],
+                     note=f"eq:t5 {eq_t5_text}, as T5.success judges it (eq_t5_cells / eq_t5_decision): it assumes π̄ > 0 "
+                          "and π̄ ≤ ℓ − 2ε_T2; where that is ≤ 0 the bound guarantees nothing. W̄1 in our "
+                          "units (cell-scaled positions), the paper's in 29-D OGBench units"))
 
     # --- Net progress sign
     rates = []
@@ -279,8 +345,9 @@ def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_
     fail, stored = _stored_values(ctx)
     if fail is not None:
         return fail
-    bad = [r for r in rows if not r["certified"]]
-    measured = {r["bound"]: ("certified" if r["certified"] else "NOT certified") for r in rows}
+    bad = [r for r in rows if r["status"] == VIOLATED]
+    open_rows = [r for r in rows if r["status"] not in (CERTIFIED, VIOLATED)]
+    measured = {r["bound"]: r["status"] for r in rows}
     measured["stored values"] = stored
     tried = f"{len(rows)} rows from pointmaze_success, anchoring, t6_interface, t3_gates and {len(DEPENDS)} claims"
     details = {"rows": rows}
@@ -288,11 +355,26 @@ def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_
         return Evidence(passed=False, refuted=True, measured=measured, tried=tried,
                         counterexample=[{k: r[k] for k in ("bound", "value", "certification", "note")}
                                         for r in bad],
-                        explanation="at our operating point these bounds are not certified by our "
-                                    "measurements: " + "; ".join(
+                        explanation="at our operating point, in their own regime, these bounds are not "
+                                    "certified by our measurements: " + "; ".join(
                                         f"{r['bound']}: {r['certification']}"
-                                        for r in bad),
+                                        for r in bad)
+                                    + ("" if not open_rows else "; not judged: " + ", ".join(
+                                        f"{r['bound']} ({r['status']})" for r in open_rows)),
                         details=details)
+    if open_rows:
+        sts = [r["status"] for r in open_rows]
+        cat = ("premise" if PREMISE in sts else "vacuous" if VACUOUS in sts
+               else sts[0][len("inconclusive ("):-1])
+        cat = cat if cat in INCONCLUSIVE_CATEGORIES else "cannot_discriminate"
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        inconclusive=dict(category=cat, reason=(
+                            "no row is violated in its own regime, but "
+                            + "; ".join(f"{r['bound']} is {r['status']}"
+                                        + (f" ({r['note']})" if r["note"] else "") for r in open_rows)
+                            + f"; certified: {[r['bound'] for r in rows if r['status'] == CERTIFIED]}")),
+                        explanation="a row whose premise is not met, or whose bound is vacuous, at our "
+                                    "operating point is not a refutation of the paper's table")
     return Evidence(passed=True, measured=measured, tried=tried,
                     explanation="every app:regime bound is certified by a measurement at our operating point",
                     details=details)
