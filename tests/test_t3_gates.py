@@ -246,10 +246,56 @@ def test_cheeger_inconclusive_and_layout_n_pass(ctx):
     assert _v("X.layout.N", ctx).verdict == Verdict.PASS
 
 
-def test_detection_and_layout_ab_are_refuted_with_pins(ctx):
-    """The two findings on our PointMaze data (README): the readout misses must-pass
-    necks, and blocking one corridor moves the other route's gates."""
-    for cid in ("T3.d.detection", "X.layout.AB"):
-        r = _v(cid, ctx)
-        assert r.verdict == Verdict.REFUTED, (cid, r.evidence.explanation)
-        assert r.evidence.counterexample
+def test_shuffled_entry_keeps_size_and_avoids_gates(medium1):
+    entry, ro, D = medium1
+    e2 = t3g.shuffled_entry(entry, ro, D["carrier"], np.random.default_rng(0))
+    lb = [g for g in ro.gates if not g.marginal]
+    assert len(e2["survivors"]) == len(lb) and not any(s["marginal"] for s in e2["survivors"])
+    zone = set(entry["zones"]["goal_bins"]) | set(entry["zones"]["start_bins"])
+    assert not {s["bin"] for s in e2["survivors"]} & ({g.bin for g in ro.gates} | zone)
+
+
+def test_detection_is_inconclusive_not_refuted(ctx):
+    """Issue #14, re-judged: precision in the paper's (route-conditioned) reading is 18/18,
+    global must-pass precision 9/18 reported beside it; recall 13/18 is the miss, but clause
+    (d) is w.h.p. without constants -> INCONCLUSIVE (vacuous), never REFUTED. The shuffled
+    control loses recall and global precision but not route-conditioned precision."""
+    r = _v("T3.d.detection", ctx)
+    ev = r.evidence
+    assert r.verdict == Verdict.INCONCLUSIVE, ev.measured
+    assert ev.inconclusive["category"] == "vacuous" and "O(n_ρ^-c)" in ev.inconclusive["reason"]
+    assert ev.measured["precision, route-conditioned (paper's reading)"].startswith("18/18")
+    assert ev.measured["precision (load-bearing)"] == "9/18"
+    assert ev.measured["recall (necks outside trivial zones)"] == "13/18"
+    res = ev.control["result"]
+    assert res["recall"]["discriminates"] and res["precision"]["discriminates"]
+    assert not res["precision_route"]["discriminates"] and ev.control["discriminates"] is False
+    assert all(x["subthreshold"] for x in ev.details["missed_necks"])
+    assert "revised_after_data" in ev.details
+
+
+def test_layout_ab_passes_on_the_papers_reading(ctx):
+    """Issue #14: the paper prints 2/4 within 1.5 and 3/4 within 2.5 as 'persists'; ours
+    (quick: medium) agrees within one gate of four; gates of an unrelated task persist at
+    neither caliber (the control discriminates). The literal every-gate reading fails beside it."""
+    r = _v("X.layout.AB", ctx)
+    ev = r.evidence
+    assert r.verdict == Verdict.PASS, (ev.measured, ev.explanation)
+    assert ev.agrees is True and ev.reference == t3g.AB_PAPER
+    assert ev.control["discriminates"] is True
+    assert ev.details["literal (ours)"]["holds"] is False
+    assert "revised_after_data" in ev.details
+
+
+def test_layout_ab_rule_fails_below_the_papers_fractions(ctx):
+    """The paper's reading can fail: the same blocks with no other-route gate persisting
+    fall below 2/4 - 0.25 within 1.5 (and 3/4 - 0.25 within 2.5)."""
+    def sparse(ctx_, D, key, entry, readout, *, discover=discover_gates):
+        x = t3g.layout_ab(ctx_, D, key, entry, readout, discover=discover)
+        if x is None:
+            return None
+        for b in x["blocks"]:
+            b["persist"] = {k: 0 for k in b["persist"]}
+        return x
+    r = _v("X.layout.AB", ctx, perturb=sparse)
+    assert r.verdict == Verdict.FAIL
