@@ -86,6 +86,10 @@ def test_regeneration_is_bit_identical(world, tmp_path):
 
 #: claims whose verdict on the tiny world is INCONCLUSIVE by design, with the category
 EXPECTED_INCONCLUSIVE = {"T5.success": "vacuous"}     # π̄ ≤ ℓ − 2ε_T2 < 0 there too
+#: δ claims that may be INCONCLUSIVE (issue #14): the premise (Delaunay-adjacent switches)
+#: is not met on the tiny world either, so a failed closure is no refutation there
+MAY_BE_INCONCLUSIVE = {"T5.delta.closure": {"premise", "not_significant"}, "T5.delta.rivals": {"premise"},
+                       "T5.delta.per_traj": {"premise", "cannot_discriminate"}}
 
 
 def test_all_claims_hold_or_refute_on_the_tiny_world(world):
@@ -94,6 +98,9 @@ def test_all_claims_hold_or_refute_on_the_tiny_world(world):
         if cid in EXPECTED_INCONCLUSIVE:
             assert r.verdict is Verdict.INCONCLUSIVE, (cid, r.verdict, r.error, r.evidence.measured)
             assert r.evidence.inconclusive["category"] == EXPECTED_INCONCLUSIVE[cid]
+            continue
+        if cid in MAY_BE_INCONCLUSIVE and r.verdict is Verdict.INCONCLUSIVE:
+            assert r.evidence.inconclusive["category"] in MAY_BE_INCONCLUSIVE[cid], (cid, r.evidence.inconclusive)
             continue
         assert r.verdict in (Verdict.PASS, Verdict.REFUTED), (cid, r.verdict, r.error, r.evidence.measured)
         if r.verdict is Verdict.REFUTED:
@@ -319,3 +326,86 @@ def test_success_reports_the_vacuity_with_its_numbers(world):
     assert r.evidence.agrees is not None                            # the paper comparison stays
     cells = r.evidence.details["eq:t5 terms"]
     assert cells and all(c["pi_upper"] <= 0 and c["vacuous"] for c in cells.values())
+
+
+# ---------------------------------------------------------------- δ-closure at the paper's premise (issue #14)
+def test_count_test_is_significant_only_with_enough_counts():
+    """Predicted vs observed tail steps: an exact prediction is inside the band; a 0.69×
+    miss is significant at the frozen set's size (649 observed, 447 predicted) but not at
+    a tenth of it; K = 0 with λ > 0 is ratio +∞."""
+    ok = t5.count_test(500, 500.0)
+    assert ok["ratio"] == 1.0 and not ok["outside_band"] and not ok["significant"]
+    big = t5.count_test(649, 447.3)
+    assert big["significant"] and big["outside_band"] and big["ratio_ci"][1] < 1 / t5.PAPER_BAND
+    small = t5.count_test(65, 44.7)
+    assert not small["outside_band"] and small["ratio_ci"][0] < 1 / t5.PAPER_BAND < small["ratio_ci"][1]
+    zero = t5.count_test(0, 3.0)
+    assert zero["ratio"] == float("inf") and not zero["outside_band"]       # CI reaches up to +∞
+    # the band is the paper's (1.14×: its kNN-edge prior is "not 1.0×-level"), not the 1.25 of the data commit
+    assert t5.PAPER_BAND == 1.14 and t5._in_band(1.06) and not t5._in_band(1.14) and not t5._in_band(1 / 1.2)
+    assert t5._band(1 / 1.2) and {"what", "reason"} <= set(t5.BAND_REVISED)
+
+
+def test_per_traj_counts_bounce_but_no_tail_trajectories_as_infinite():
+    eps = {"k": {"success": [1, 1, 1, 1, 0], "bounce": [4, 2, 3, 0, 5], "tail": [2, 1, 0, 0, 1]}}
+    r = t5.per_traj_ratios(eps, {"k": {"prior_voronoi": 0.5}}, ["k"])
+    assert r["finite"] == [1.0, 1.0] and r["bounce_no_tail"] == 1 and r["undefined"] == 1
+    assert r["with_inf"] == [1.0, 1.0, float("inf")]
+    s = t5._traj_summary(r["with_inf"])
+    assert s["median"] == 1.0 and s["q75"] == float("inf") and s["n"] == 3
+
+
+def test_voronoi_ridge_oracle_matches_the_delaunay_pairs():
+    from topogates.planner import voronoi_pairs
+    xy = np.random.default_rng(3).uniform(0, 1, (400, 2))
+    np.testing.assert_array_equal(t5.voronoi_ridge_pairs(xy), voronoi_pairs(xy))
+
+
+def test_nn_spacing_of_a_lattice():
+    g = np.stack(np.meshgrid(np.arange(10) * 0.01, np.arange(10) * 0.01), -1).reshape(-1, 2)
+    assert t5.nn_spacing(g) == pytest.approx(0.01)
+
+
+def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world):
+    r = _run("T5.delta.closure", world)
+    ev = r.evidence
+    sweep = ev.details["sweep"]
+    assert sweep["labels"][-1] == t5.CURRENT_TOL and set(sweep["premise_labels"]) == {"1x spacing", "2x spacing", "5x spacing"}
+    for lab in sweep["labels"]:
+        row = sweep["pooled"][lab]
+        assert row["bounces_delaunay"] <= row["bounces"]
+        for v in ("literal", "delaunay"):
+            assert {"observed", "predicted", "ratio_ci", "p_value", "outside_band"} <= set(row[v])
+    # 1×, 2×, 5× the carrier's own median nearest-node spacing
+    for k, c in sweep["cells"].items():
+        assert c["tols"]["2x spacing"]["tol"] == pytest.approx(2 * c["spacing"])
+    assert ev.details["revised_after_data"] == t5.BAND_REVISED and ev.details["band"] == t5.PAPER_BAND
+    share = ev.measured["anchor switches between Delaunay neighbours (frozen / live)"][0]
+    if r.verdict is Verdict.INCONCLUSIVE and share < t5.PREMISE_SHARE:
+        assert ev.inconclusive["category"] == "premise" and "Delaunay" in ev.inconclusive["reason"]
+        assert ev.counterexample["frozen_count_test"]                     # kept as information
+    if r.verdict is Verdict.REFUTED and share < t5.PREMISE_SHARE:       # judged only under the premise
+        assert all(sweep["pooled"][lab]["delaunay"]["outside_band"] for lab in sweep["premise_labels"])
+        assert "recheck_voronoi_ridges" in ev.counterexample
+
+
+def test_per_traj_reports_both_medians(world):
+    r = _run("T5.delta.per_traj", world)
+    m = r.evidence.measured
+    assert "frozen, bounce-but-no-tail trajectories as +∞" in m and "per maze, with +∞" in m
+    assert r.evidence.details["revised_after_data"] == t5.BAND_REVISED
+
+
+def test_premise_failure_is_inconclusive_not_refuted(world, monkeypatch):
+    """With the premise threshold above any reachable share and a band nothing misses, a
+    failed literal closure is INCONCLUSIVE (premise), and so is the per-trajectory median."""
+    monkeypatch.setattr(t5, "PREMISE_SHARE", 1.01)
+    monkeypatch.setattr(t5, "_in_band", lambda ratio, band=None: False)   # every ratio is "outside"
+    monkeypatch.setattr(t5, "count_test", lambda K, lam, **kw: {**_REAL_COUNT_TEST(K, lam, **kw), "outside_band": False})
+    r = _run("T5.delta.closure", world)
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "premise", r.evidence.measured
+    r = _run("T5.delta.per_traj", world)
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "premise"
+
+
+_REAL_COUNT_TEST = t5.count_test

@@ -1106,8 +1106,193 @@ PAPER_CLOSURE_TOL = {k: printed_tolerance(s) for k, s in
                      dict(p_bounce="0.0772", prior_voronoi="0.662", delta_pred="0.0511", delta_emp="0.0483", ratio="1.06").items()}
 
 
-def _band(ratio) -> bool:
-    return ratio is not None and abs(math.log(ratio)) <= math.log(CLOSURE_BAND)
+# --------------------------------------------------------------------------- issue #14
+# The δ-closure at the paper's premise: a switch tolerance tied to the measured node
+# spacing, the Delaunay-adjacent (premise-enforced) variant, count-level tests.
+#: band re-derived from the paper's printed numbers (rem:delta-closure): the three-state
+#: 1.06× is "1.0×-level agreement" and the kNN-edge prior's 1.14× is not ("only the
+#: three-state decomposition achieves 1.0×-level agreement"), so a ratio 1.14× or more
+#: off is a disagreement in the paper's own reading. The verdicts use this band;
+#: :data:`CLOSURE_BAND` (1.25) arrived with the data (issue #14) and is reported only.
+PAPER_BAND = 1.14
+#: the premise "q(s_t), q(s_{t+1}) Voronoi-adjacent" holds at an operating point when at
+#: least this share of anchor switches joins Delaunay neighbours (ours; the paper's own
+#: reading of the premise is its 96.5% graph-adjacent bounce share)
+PREMISE_SHARE = 0.9
+#: switch tolerances tied to the median nearest-node spacing of each carrier
+#: (eq:delta-factor: "tolerance 0.05 ≈ the inter-node spacing of the graph")
+SPACING_MULTIPLES = (1, 2, 5)
+CURRENT_TOL = f"{TOL:g} (current)"
+BAND_REVISED = {"what": "agreement band |log(δ_pred/δ_emp)| ≤ log 1.25 for the δ-closure and its per-trajectory median",
+                "reason": "the 1.25× band arrived in the same commit as the δ-closure data (issue #14): it is reported, "
+                          "not judged; the verdict uses the band 1.14× re-derived from the paper's printed numbers "
+                          "(the kNN-edge prior's 1.14× is what the paper calls short of 1.0×-level agreement)"}
+
+
+def _in_band(ratio, band: float = PAPER_BAND) -> bool:
+    return ratio is not None and 0 < ratio < math.inf and abs(math.log(ratio)) < math.log(band)
+
+
+def nn_spacing(xy: np.ndarray) -> float:
+    """Median distance from a carrier node to its nearest other node (planar coords)."""
+    from scipy.spatial import cKDTree
+    pts = np.asarray(xy, float)
+    d, _ = cKDTree(pts).query(pts, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def count_test(observed: int, predicted: float, *, band: float = PAPER_BAND, alpha: float = ALPHA) -> dict:
+    """Count-level δ-closure test: under eq:delta-factor, given the bounce counts, the
+    number K of tail steps is a sum of binomials with mean λ = Σ bounces · prior; it is
+    tested as K ~ Poisson(λ) (variance ≥ the binomial one: conservative for the paper).
+    Two-sided exact p-value; the exact (Garwood) 1−α interval of K gives one for the
+    ratio λ/K = δ_pred/δ_emp. ``outside_band``: that whole interval lies outside
+    [1/band, band] — the prediction misses by more than the band, significantly."""
+    K, lam = int(observed), float(predicted)
+    lo = float(stats.chi2.ppf(alpha / 2, 2 * K) / 2) if K > 0 else 0.0
+    hi = float(stats.chi2.ppf(1 - alpha / 2, 2 * K + 2) / 2)
+    if lam > 0:
+        p = float(min(1.0, 2 * min(stats.poisson.cdf(K, lam), stats.poisson.sf(K - 1, lam))))
+    else:
+        p = 1.0 if K == 0 else 0.0
+    ratio = lam / K if K > 0 else (math.inf if lam > 0 else None)
+    r_lo = lam / hi
+    r_hi = lam / lo if lo > 0 else math.inf
+    return dict(observed=K, predicted=round(lam, 4), ratio=ratio, ratio_ci=[r_lo, r_hi], p_value=p,
+                significant=bool(p < alpha), band=band,
+                outside_band=bool(ratio is not None and (r_hi < 1 / band or r_lo > band)))
+
+
+def voronoi_ridge_pairs(points_xy: np.ndarray) -> np.ndarray:
+    """Independent oracle for :func:`topogates.planner.voronoi_pairs`: the node pairs that
+    share a Voronoi ridge (``scipy.spatial.Voronoi.ridge_points``), (E, 2) with a < b."""
+    from scipy.spatial import Voronoi
+    rp = np.asarray(Voronoi(np.asarray(points_xy, float)).ridge_points, np.int64)
+    return np.unique(np.sort(rp, axis=1), axis=0)
+
+
+def closure_sweep(run: Run, *, cond: str = PRIMARY, increments=increments, pairs_fn=voronoi_pairs,
+                  multiples=SPACING_MULTIPLES, rivals: bool = False) -> dict:
+    """The δ-closure of the successful rollouts of ``run`` at switch tolerances tied to
+    each carrier's median nearest-node spacing (``multiples`` ×) and at the current
+    :data:`TOL`, literal (all bounces) and Delaunay-adjacent (only bounces whose switch
+    joins a pair of ``pairs_fn``: the proof's premise), pooled as counts over the tasks:
+    predicted tail steps Σ bounces · P_Voronoi(|Δdist| > tol) against observed ones."""
+    labels = [f"{m}x spacing" for m in multiples] + [CURRENT_TOL]
+    acc = {lab: dict(steps=0, bounces=0, bounces_delaunay=0, tail=0, tail_delaunay=0, pred=0.0,
+                     pred_delaunay=0.0, pred_knn=0.0, gaussian=0.0, skew_mixture=0.0, tols=[]) for lab in labels}
+    cells, sw_all, sw_del = {}, 0, 0
+    for maze, task in run.exp.cells():
+        c = run.carriers[(maze, task, cond)]
+        eps = [ep for ep in run.episodes[(maze, task, cond)] if ep["success"]]
+        if not eps:
+            continue
+        sp = nn_spacing(c.xy)
+        pairs = pairs_fn(c.xy)
+        pkey = np.sort(pairs[:, 0] * c.n_nodes + pairs[:, 1])
+        u, v, _ = c.edges()
+        knn = np.column_stack([u, v])
+        D, B, BD = [], [], []
+        for ep in eps:
+            d = np.asarray(increments(c.radial, ep["anchor"]), float)
+            a0, a1 = ep["anchor"][:-1], ep["anchor"][1:]
+            key = np.minimum(a0, a1) * c.n_nodes + np.maximum(a0, a1)
+            pos = np.clip(np.searchsorted(pkey, key), 0, max(pkey.size - 1, 0))
+            isd = (pkey[pos] == key) if pkey.size else np.zeros(key.size, bool)
+            sw = a0 != a1
+            sw_all += int(sw.sum())
+            sw_del += int(np.sum(sw & isd))
+            D.append(d), B.append(d > 0), BD.append((d > 0) & isd)
+        D, B, BD = np.concatenate(D), np.concatenate(B), np.concatenate(BD)
+        fit = None
+        if rivals:
+            nz = D[D != 0]
+            fit = dict(g=(D.mean(), D.std(ddof=1)) if D.size >= 2 and D.std() > 0 else None,
+                       s=stats.skewnorm.fit(nz) if nz.size >= 3 and nz.std() > 0 else None, w=nz.size / max(D.size, 1))
+        k = _tkey(cond, maze, task)
+        cells[k] = dict(spacing=sp, tols={})
+        for lab, tol in zip(labels, [m * sp for m in multiples] + [TOL]):
+            pv, pk = magnitude_prior(c.radial, pairs, tol), magnitude_prior(c.radial, knn, tol)
+            a = acc[lab]
+            a["tols"].append(tol)
+            a["steps"] += int(D.size)
+            a["bounces"] += int(B.sum())
+            a["bounces_delaunay"] += int(BD.sum())
+            a["tail"] += int(np.sum(D > tol))
+            a["tail_delaunay"] += int(np.sum(BD & (D > tol)))
+            a["pred"] += float(B.sum()) * pv
+            a["pred_delaunay"] += float(BD.sum()) * pv
+            a["pred_knn"] += float(B.sum()) * pk
+            if fit is not None:
+                a["gaussian"] += D.size * (float(stats.norm.sf(tol, *fit["g"])) if fit["g"] else math.nan)
+                a["skew_mixture"] += D.size * (fit["w"] * float(stats.skewnorm.sf(tol, *fit["s"])) if fit["s"] else math.nan)
+            cells[k]["tols"][lab] = dict(tol=tol, prior_voronoi=pv, tail=int(np.sum(D > tol)),
+                                         tail_delaunay=int(np.sum(BD & (D > tol))))
+    pooled = {}
+    for lab, a in acc.items():
+        if not a["steps"]:
+            continue
+        row = dict(tol_range=[min(a["tols"]), max(a["tols"])], steps=a["steps"], bounces=a["bounces"],
+                   bounces_delaunay=a["bounces_delaunay"],
+                   bounce_delaunay_share=a["bounces_delaunay"] / a["bounces"] if a["bounces"] else None,
+                   literal=count_test(a["tail"], a["pred"]), delaunay=count_test(a["tail_delaunay"], a["pred_delaunay"]))
+        if rivals:
+            obs = a["tail"]
+            row["rival_ratios"] = {"three_state": a["pred"] / obs if obs else None,
+                                   "knn_edge_prior": a["pred_knn"] / obs if obs else None,
+                                   "gaussian": a["gaussian"] / obs if obs else None,
+                                   "skew_mixture": a["skew_mixture"] / obs if obs else None}
+        pooled[lab] = row
+    return dict(cells=cells, pooled=pooled, switch_delaunay_share=sw_del / sw_all if sw_all else None,
+                labels=[lab for lab in labels if lab in pooled], premise_labels=[f"{m}x spacing" for m in multiples])
+
+
+def _frozen_counts(frozen) -> dict:
+    """Literal pooled count test on the frozen full set: Σ tail vs Σ bounces · prior (per task)."""
+    fv = frozen.values
+    K, lam = 0, 0.0
+    for k, t in fv["episodes"].items():
+        if k not in fv["cells"]:
+            continue
+        ok = np.asarray(t["success"]) == 1
+        K += int(np.asarray(t["tail"])[ok].sum())
+        lam += float(np.asarray(t["bounce"])[ok].sum()) * fv["cells"][k]["prior_voronoi"]
+    return count_test(K, lam)
+
+
+def _round(x, nd=4):
+    if isinstance(x, dict):
+        return {k: _round(v, nd) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_round(v, nd) for v in x]
+    if isinstance(x, float) and math.isfinite(x):
+        return round(x, nd)
+    return x
+
+
+def _sweep_table(sweep: dict) -> dict:
+    """The sweep as a compact table: per tolerance, δ_pred/δ_emp (literal and Delaunay-
+    adjacent) with its interval, observed vs predicted tail steps and the p-value."""
+    out = {}
+    for lab in sweep["labels"]:
+        r = sweep["pooled"][lab]
+        out[lab] = {"tol": _round(r["tol_range"], 5), "bounces (Delaunay-adjacent)": [r["bounces"], r["bounces_delaunay"]]}
+        for v in ("literal", "delaunay"):
+            ct = r[v]
+            out[lab][v] = {"δ_pred/δ_emp": _round(ct["ratio"], 3), "95% CI": _round(ct["ratio_ci"], 3),
+                           "tail observed / predicted": [ct["observed"], _round(ct["predicted"], 1)],
+                           "p": float(f"{ct['p_value']:.3g}"), "outside band": ct["outside_band"]}
+        if "rival_ratios" in r:
+            out[lab]["rival ratios"] = _round(r["rival_ratios"], 3)
+    return out
+
+
+def _band(ratio, band: float = CLOSURE_BAND) -> bool:
+    return ratio is not None and 0 < ratio < math.inf and abs(math.log(ratio)) <= math.log(band)
+
+
+def _inconclusive(category: str, reason: str, pin: dict) -> dict:
+    return dict(passed=False, inconclusive={"category": category, "reason": reason}, counterexample=pin)
 
 
 @claim("T5.delta.closure", kind="E", paper="prop:threestate (eq:delta-factor), rem:delta-closure",
@@ -1117,10 +1302,19 @@ def _band(ratio) -> bool:
        tolerance_reason="half a unit in the last printed digit; tol 0.05 → 0.0125 (×1/4, OGBench cells)",
        depends=("T5.delta.threestate",))
 def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
-    """Statement: δ_pred agrees with δ_emp at the "1.0×-level" — declared in advance as
-    |log(δ_pred/δ_emp)| ≤ log 1.25 (the paper accepts 1.06× and calls 1.37× a rejection)
-    on the pooled successful rollouts of the frozen full set — and the live rollouts
-    reproduce the frozen per-episode counts. Also the paper's own product 0.0772 × 0.662."""
+    """Statement: δ_pred agrees with δ_emp at the "1.0×-level" — read, from the paper's own
+    numbers, as |log(δ_pred/δ_emp)| < log 1.14 (:data:`PAPER_BAND`; 1.25 is reported, see
+    :data:`BAND_REVISED`) — and the live rollouts reproduce the frozen per-episode counts.
+
+    The proof's premise is that anchor switches join Voronoi (Delaunay) neighbours, at a
+    tolerance ≈ the node spacing. Judged: (a) literally on the frozen full set (count
+    test: Σ tail steps against Σ bounces × prior, :func:`count_test`); where the premise
+    fails there (< :data:`PREMISE_SHARE` of switches Delaunay-adjacent) that is no
+    refutation; (b) under the premise, on the live rollouts: only bounces whose switch is
+    Delaunay-adjacent, at tolerances 1×, 2×, 5× each carrier's median nearest-node spacing
+    (:func:`closure_sweep`). REFUTED only when (a)'s premise holds and (a) fails
+    significantly, or when (b) fails significantly at every spacing-tied tolerance and
+    re-checks with independently computed Voronoi ridges; otherwise INCONCLUSIVE."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -1135,31 +1329,76 @@ def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voron
         within(0.0511 / 0.0483, 1.06, printed_tolerance("1.06"))
     ours = {k: allp[k] for k in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio")}
     lv = live["values"]["pooled"]["all"]
-    pin = dict(frozen_pooled=ours, frozen_switch_delaunay_share=allp.get("switch_delaunay_share"),
-               live_pooled={k: lv.get(k) for k in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio")},
-               band=CLOSURE_BAND, tol=TOL)
-    expl = (f"δ_pred/δ_emp = {allp['ratio']:.2f} (live {lv.get('ratio') or float('nan'):.2f}), outside the 1.25× band: "
-            f"the proof's premise that q(s_t), q(s_{{t+1}}) are Voronoi-adjacent fails here — only "
-            f"{100 * (allp.get('switch_delaunay_share') or 0):.0f}% of anchor switches join Delaunay neighbours "
-            f"(the point moves several node spacings per control step), so bounce magnitudes are not distributed "
-            f"like adjacent-pair |Δr|") if allp.get("ratio") else "no relapse-tail steps"
-    re = _recheck_pooled(frozen)
-    recheck = re.get("ratio") is not None and within(re["ratio"], allp["ratio"], {"rtol": 1e-9}) and not _band(re["ratio"])
-    v = _verdict_fields(_band(allp["ratio"]), live["diff"].ok and live["prior_diff"].ok and arithmetic_ok,
-                        bool(recheck), pin, expl)
+    share = allp.get("switch_delaunay_share")
+    premise_met = share is not None and share >= PREMISE_SHARE
+    literal = _frozen_counts(frozen)
+    sweep = closure_sweep(live["run"], increments=increments, pairs_fn=pairs_fn)
+    prem = [sweep["pooled"][lab]["delaunay"] for lab in sweep["premise_labels"] if lab in sweep["pooled"]]
+    restricted_fails = len(prem) == len(sweep["premise_labels"]) and all(ct["outside_band"] for ct in prem)
+    table = _sweep_table(sweep)
+    pin = dict(frozen_pooled=ours, frozen_count_test=_round(literal), frozen_switch_delaunay_share=share,
+               live_switch_delaunay_share=sweep["switch_delaunay_share"], premise_share=PREMISE_SHARE,
+               live_sweep=table, live_pooled={k: lv.get(k) for k in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio")},
+               band=PAPER_BAND, band_reported=CLOSURE_BAND, tol=TOL)
+    spacing = {k: round(c["spacing"], 5) for k, c in sweep["cells"].items()}
+    lit_txt = (f"frozen full set, tolerance {TOL:g}: δ_pred/δ_emp = {allp['ratio']:.3f} (95% CI "
+               f"{literal['ratio_ci'][0]:.3f}–{literal['ratio_ci'][1]:.3f}; {literal['observed']} tail steps observed, "
+               f"{literal['predicted']:.1f} predicted, p = {literal['p_value']:.2g})") if allp.get("ratio") else "no tail steps"
+    del_txt = "; ".join(f"{lab}: {table[lab]['delaunay']['δ_pred/δ_emp']} (CI {table[lab]['delaunay']['95% CI']}, "
+                        f"{table[lab]['delaunay']['tail observed / predicted'][0]} vs "
+                        f"{table[lab]['delaunay']['tail observed / predicted'][1]})" for lab in sweep["labels"])
+    reproducible = bool(live["diff"].ok and live["prior_diff"].ok and arithmetic_ok)
+    if not reproducible:
+        v = _verdict_fields(False, False, False, pin, lit_txt)
+    elif _in_band(allp.get("ratio")):
+        v = dict(passed=True)
+    elif premise_met:
+        re = _recheck_pooled(frozen)
+        recheck = re.get("ratio") is not None and within(re["ratio"], allp["ratio"], {"rtol": 1e-9})
+        v = (_verdict_fields(False, True, bool(recheck), pin, f"the premise holds ({100 * share:.0f}% of switches "
+                             f"Delaunay-adjacent) and the closure fails significantly: {lit_txt}")
+             if literal["outside_band"] else
+             _inconclusive("not_significant", f"outside the {PAPER_BAND}× band but not significantly: {lit_txt}", pin))
+    elif restricted_fails:
+        re = closure_sweep(live["run"], increments=increments, pairs_fn=voronoi_ridge_pairs)
+        same = all(re["pooled"][lab]["delaunay"]["observed"] == sweep["pooled"][lab]["delaunay"]["observed"]
+                   and re["pooled"][lab]["delaunay"]["outside_band"] for lab in sweep["premise_labels"])
+        pin["recheck_voronoi_ridges"] = {lab: _round(re["pooled"][lab]["delaunay"]) for lab in sweep["premise_labels"]}
+        v = _verdict_fields(False, True, bool(same), pin,
+                            f"under the proof's premise — only bounces whose anchor switch joins Delaunay neighbours, "
+                            f"tolerance tied to the node spacing (median nearest-node spacing {spacing}) — the prediction "
+                            f"misses δ_emp by more than the paper's own {PAPER_BAND}× band, significantly, at every "
+                            f"spacing-tied tolerance ({del_txt}; live rollouts). The bounce magnitudes are not distributed "
+                            f"like the Delaunay-pair |Δr|: event and magnitude are not approximately independent. "
+                            f"Literal reading, where the premise fails ({100 * (share or 0):.0f}% of switches "
+                            f"Delaunay-adjacent): {lit_txt}")
+    else:
+        v = _inconclusive("premise", f"the proof's premise — anchor switches join Voronoi (Delaunay) neighbours — is not "
+                          f"met at our operating point: {100 * (share or 0):.0f}% of switches on the frozen set "
+                          f"({100 * (sweep['switch_delaunay_share'] or 0):.0f}% live) are Delaunay-adjacent, below "
+                          f"{100 * PREMISE_SHARE:.0f}% (the point moves several node spacings per control step), and "
+                          f"the tolerance {TOL:g} is several median nearest-node spacings ({spacing}). Literal: "
+                          f"{lit_txt}. Premise-enforced (Delaunay-adjacent bounces, live) per tolerance: {del_txt}: "
+                          f"not outside the {PAPER_BAND}× band significantly at every spacing-tied tolerance", pin)
     return Evidence(
         **v,
         measured={"stored values": stored, "frozen pooled (all tasks)": {k: (round(v_, 4) if v_ is not None else None) for k, v_ in ours.items()},
+                  "frozen count test (tail steps observed vs predicted)": _round(literal, 4),
                   "per maze ratio": {m: (round(x["ratio"], 3) if x.get("ratio") else None) for m, x in pooled.items() if m != "all"},
-                  "anchor switches between Delaunay neighbours": allp.get("switch_delaunay_share"),
+                  "anchor switches between Delaunay neighbours (frozen / live)": [share, sweep["switch_delaunay_share"]],
+                  "median nearest-node spacing (live carriers)": spacing,
+                  "tolerance sweep (live, δ_pred/δ_emp)": table,
                   "live ratio": {k: (round(x, 3) if x else None) for k, x in live_ratio.items()},
-                  "live pooled ratio (in band?)": [lv.get("ratio"), _band(lv.get("ratio"))],
+                  "live pooled ratio (in 1.14× / 1.25× band?)": [lv.get("ratio"), _in_band(lv.get("ratio")), _band(lv.get("ratio"))],
                   "paper arithmetic 0.0772×0.662": round(paper_product, 5),
                   "live vs frozen": live["diff"].summary().split("\n")[0]},
         reference=PAPER_CLOSURE, tolerance=PAPER_CLOSURE_TOL, agrees=within(ours, PAPER_CLOSURE, PAPER_CLOSURE_TOL),
-        tried=f"frozen {allp['steps']} steps, {allp['rollouts']} successful rollouts; live {len(live_ratio)} tasks re-checked",
-        details={"band": CLOSURE_BAND, "cells": {k: {n: x[n] for n in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio", "switch_delaunay_share")}
-                                                  for k, x in frozen.values["cells"].items()},
+        tried=(f"frozen {allp['steps']} steps, {allp['rollouts']} successful rollouts; live {len(live_ratio)} tasks "
+               f"re-checked at {len(sweep['labels'])} tolerances, literal and Delaunay-adjacent"),
+        details={"band": PAPER_BAND, "band_reported": CLOSURE_BAND, "premise_share": PREMISE_SHARE,
+                 "revised_after_data": BAND_REVISED, "sweep": _round(sweep, 6),
+                 "cells": {k: {n: x[n] for n in ("p_bounce", "prior_voronoi", "delta_pred", "delta_emp", "ratio", "switch_delaunay_share")}
+                           for k, x in frozen.values["cells"].items()},
                  "diff": live["diff"].to_json(), "prior_diff": live["prior_diff"].to_json()})
 
 
@@ -1174,7 +1413,10 @@ PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, 
        tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
 def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
     """Statement: |log ratio| of the three-state (Voronoi) prediction is smaller than that
-    of every rival, on the frozen pooled set and on the live set (pooled)."""
+    of every rival, on the frozen pooled set (and reported on the live set, pooled, at the
+    spacing-tied tolerances of :func:`closure_sweep`). The three-state model rests on the
+    premise that switches join Delaunay neighbours: where that fails (T5.delta.closure) a
+    lost comparison is INCONCLUSIVE (premise), not a refutation."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -1193,14 +1435,28 @@ def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=vorono
     ok_l, lose_l = verdict(lv) if lv.get("steps") else (False, ["no live steps"])
     ours = {**{k: v for k, v in fz["rival_ratios"].items()}, "three_state": fz["ratio"]}
     tol = {k: printed_tolerance(s) for k, s in dict(gaussian="3.62", skew_mixture="1.37", knn_edge_prior="1.14", three_state="1.06").items()}
+    sweep = closure_sweep(live["run"], increments=increments, pairs_fn=pairs_fn, rivals=True)
+    table = {lab: _round(sweep["pooled"][lab]["rival_ratios"], 3) for lab in sweep["labels"]}
+    share = fz.get("switch_delaunay_share")
+    premise_met = share is not None and share >= PREMISE_SHARE
     pin = dict(frozen_ratios=ours, live_ratios={**lv.get("rival_ratios", {}), "three_state": lv.get("ratio")},
-               not_beaten_frozen=lose_f, not_beaten_live=lose_l)
+               not_beaten_frozen=lose_f, not_beaten_live=lose_l, live_sweep=table,
+               frozen_switch_delaunay_share=share, premise_share=PREMISE_SHARE)
     expl = (f"the three-state (Voronoi) prediction is not the closest model: {', '.join(lose_f)} "
             f"{'is' if len(lose_f) == 1 else 'are'} at least as close to δ_emp (frozen), {', '.join(lose_l)} (live)")
-    re = _recheck_pooled(frozen)
-    v = _verdict_fields(ok_f, live["diff"].ok,
-                        re.get("ratio") is not None and fz["ratio"] is not None and not verdict(re)[0]
-                        and within(re["ratio"], fz["ratio"], {"rtol": 1e-9}), pin, expl)
+    if not live["diff"].ok:
+        v = _verdict_fields(False, False, False, pin, expl)
+    elif ok_f:
+        v = dict(passed=True)
+    elif premise_met:
+        re = _recheck_pooled(frozen)
+        v = _verdict_fields(False, True, re.get("ratio") is not None and fz["ratio"] is not None and not verdict(re)[0]
+                            and within(re["ratio"], fz["ratio"], {"rtol": 1e-9}), pin, expl)
+    else:
+        v = _inconclusive("premise", f"{expl}; but the three-state model's premise (anchor switches join Delaunay "
+                          f"neighbours) is not met at our operating point — {100 * (share or 0):.0f}% of switches, "
+                          f"below {100 * PREMISE_SHARE:.0f}% — so the comparison does not test the paper's model. "
+                          f"Live, at tolerances tied to the node spacing (ratios to δ_emp): {table}", pin)
     return Evidence(
         **v,
         measured={"stored values": stored, "frozen predicted δ (δ_emp = " + f"{fz['delta_emp']:.4g})": {**{k: (round(x, 5) if x is not None else None) for k, x in fz["rivals"].items()},
@@ -1208,14 +1464,45 @@ def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=vorono
                   "frozen ratios to δ_emp": {k: (round(x, 3) if x is not None else None) for k, x in ours.items()},
                   "live ratios": {**{k: (round(x, 3) if x is not None else None) for k, x in lv.get("rival_ratios", {}).items()},
                                   "three_state": round(lv["ratio"], 3) if lv.get("ratio") else None},
-                  "models not beaten (frozen / live)": [lose_f, lose_l]},
+                  "live ratios by tolerance (spacing-tied)": table,
+                  "models not beaten (frozen / live)": [lose_f, lose_l],
+                  "anchor switches between Delaunay neighbours (frozen / live)": [share, sweep["switch_delaunay_share"]]},
         reference=PAPER_RIVALS, tolerance=tol,
         agrees=all(ours[k] is not None and within(ours[k], PAPER_RIVALS[k], tol[k]) for k in PAPER_RIVALS),
-        tried=f"4 models on {fz['steps']} frozen steps and {lv.get('steps', 0)} live steps",
-        details={"per_maze": {m: x.get("rival_ratios") for m, x in frozen.values["pooled"].items()}})
+        tried=f"4 models on {fz['steps']} frozen steps and {lv.get('steps', 0)} live steps ({len(table)} tolerances)",
+        details={"per_maze": {m: x.get("rival_ratios") for m, x in frozen.values["pooled"].items()},
+                 "premise_share": PREMISE_SHARE})
 
 
 PAPER_PER_TRAJ = {"median": 1.09, "q25": 0.97, "q75": 1.12}
+
+
+def per_traj_ratios(doc_eps: dict, cells: dict, keys) -> dict:
+    """Per-trajectory δ_pred,i/δ_emp,i = bounces_i · prior / tail_i of the successful
+    rollouts: ``finite`` (tail_i > 0), ``with_inf`` (also bounces_i > 0 = tail_i: +∞, the
+    prediction positive and the measurement zero), ``undefined`` (no bounce, no tail: 0/0)."""
+    fin, inf_n, undef = [], 0, 0
+    for k in keys:
+        t, pv = doc_eps[k], cells[k]["prior_voronoi"]
+        for ok, b, tl in zip(t["success"], t["bounce"], t["tail"]):
+            if not ok:
+                continue
+            if tl > 0:
+                fin.append(b * pv / tl)
+            elif b > 0:
+                inf_n += 1
+            else:
+                undef += 1
+    return dict(finite=fin, with_inf=fin + [math.inf] * inf_n, bounce_no_tail=inf_n, undefined=undef)
+
+
+def _traj_summary(x: list) -> dict:
+    """Median and quartiles without interpolation across +∞ (inverted-CDF quantiles)."""
+    if not x:
+        return dict(n=0, median=None, q25=None, q75=None)
+    a = np.asarray(x, float)
+    q = lambda p: float(np.percentile(a, p, method="inverted_cdf"))
+    return dict(n=int(a.size), median=q(50), q25=q(25), q75=q(75))
 
 
 @claim("T5.delta.per_traj", kind="E", paper="rem:delta-closure (per-trajectory statistics)",
@@ -1226,52 +1513,82 @@ PAPER_PER_TRAJ = {"median": 1.09, "q25": 0.97, "q75": 1.12}
        tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
 def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
     """Statement: the agreement is not an accident of individual trajectories — the median
-    per-trajectory ratio p_bounce,i · prior / δ_emp,i lies in the same 1.25× band, on every
-    maze of the frozen set (trajectories with δ_emp,i = 0 have no ratio and are counted)."""
+    per-trajectory ratio p_bounce,i · prior / δ_emp,i lies in the paper's 1.14× band
+    (:data:`PAPER_BAND`) on every maze of the frozen set. Trajectories with bounces but no
+    tail step have ratio +∞; both medians are reported — over trajectories with δ_emp,i > 0
+    (the paper's n = 21 all had tail steps) and with the +∞ ones — and the statement is
+    judged only when both agree. Where the closure's premise fails (T5.delta.closure) a
+    failure is INCONCLUSIVE (premise)."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
-    # per-trajectory ratios of all successful rollouts of a maze, each with its task's prior
-    def ratios(doc_eps, cells, keys):
-        out = []
-        for k in keys:
-            t, pv = doc_eps[k], cells[k]["prior_voronoi"]
-            for ok, b, tl, n in zip(t["success"], t["bounce"], t["tail"], t["n"]):
-                if ok and tl > 0:
-                    out.append(b * pv / tl)
-        return out
     fv = frozen.values
-    per_maze = {}
+    per_maze, per_maze_inf, counts = {}, {}, {}
     for m in _frozen_exp(frozen).mazes:
-        r = ratios(fv["episodes"], fv["cells"], [k for k in fv["cells"] if k.split("/")[1] == m])
-        per_maze[m] = dict(n=len(r), median=_median(r), q25=float(np.percentile(r, 25)) if r else None,
-                           q75=float(np.percentile(r, 75)) if r else None)
-    allr = ratios(fv["episodes"], fv["cells"], list(fv["cells"]))
-    ours = dict(median=_median(allr), q25=float(np.percentile(allr, 25)) if allr else None,
-                q75=float(np.percentile(allr, 75)) if allr else None)
+        r = per_traj_ratios(fv["episodes"], fv["cells"], [k for k in fv["cells"] if k.split("/")[1] == m])
+        per_maze[m] = dict(n=len(r["finite"]), median=_median(r["finite"]),
+                           q25=float(np.percentile(r["finite"], 25)) if r["finite"] else None,
+                           q75=float(np.percentile(r["finite"], 75)) if r["finite"] else None)
+        per_maze_inf[m] = _traj_summary(r["with_inf"])
+        counts[m] = dict(tail=len(r["finite"]), bounce_no_tail=r["bounce_no_tail"], undefined=r["undefined"])
+    allr = per_traj_ratios(fv["episodes"], fv["cells"], list(fv["cells"]))
+    fin = allr["finite"]
+    ours = dict(median=_median(fin), q25=float(np.percentile(fin, 25)) if fin else None,
+                q75=float(np.percentile(fin, 75)) if fin else None)
+    ours_inf = _traj_summary(allr["with_inf"])
     tol = {k: printed_tolerance(s) for k, s in dict(median="1.09", q25="0.97", q75="1.12").items()}
     lvals = live["values"]
-    live_r = ratios(lvals["episodes"], lvals["cells"], list(lvals["cells"]))
-    live_med = _median(live_r)
-    pin = dict(frozen_per_maze=per_maze, frozen_all=ours, live_median=live_med, live_n=len(live_r), band=CLOSURE_BAND)
-    bad_m = [m for m, x in per_maze.items() if not _band(x["median"])]
-    expl = (f"per-trajectory δ_pred/δ_emp has median {ours['median']:.2f} (mazes outside the 1.25× band: {bad_m}; "
-            f"live {live_med if live_med is None else round(live_med, 2)}): the closure fails trajectory by trajectory, "
-            f"not only in the pool") if ours["median"] is not None else "no trajectory with δ_emp > 0"
-    # per_maze was recomputed from the frozen per-episode records above: that is the re-check
-    v = _verdict_fields(not bad_m, live["diff"].ok, bool(bad_m), pin, expl)
+    live_r = per_traj_ratios(lvals["episodes"], lvals["cells"], list(lvals["cells"]))
+    live_med, live_med_inf = _median(live_r["finite"]), _traj_summary(live_r["with_inf"])["median"]
+    share = fv["pooled"]["all"].get("switch_delaunay_share")
+    premise_met = share is not None and share >= PREMISE_SHARE
+    pin = dict(frozen_per_maze=per_maze, frozen_per_maze_with_inf=per_maze_inf, frozen_all=ours, frozen_all_with_inf=ours_inf,
+               trajectory_counts=counts, live_median=live_med, live_median_with_inf=live_med_inf,
+               live_n=len(live_r["finite"]), band=PAPER_BAND, band_reported=CLOSURE_BAND,
+               frozen_switch_delaunay_share=share, premise_share=PREMISE_SHARE)
+    bad_fin = [m for m, x in per_maze.items() if not _in_band(x["median"])]
+    bad_inf = [m for m, x in per_maze_inf.items() if not _in_band(x["median"])]
+    fmt = lambda x: "—" if x is None else ("+∞" if x == math.inf else f"{x:.2f}")
+    by_maze = ", ".join(f"{m}: {fmt(per_maze[m]['median'])} / {fmt(per_maze_inf[m]['median'])}" for m in per_maze)
+    txt = (f"pooled median per-trajectory δ_pred/δ_emp {fmt(ours['median'])} over the {len(fin)} trajectories with tail "
+           f"steps, {fmt(ours_inf['median'])} counting the {allr['bounce_no_tail']} with bounces but no tail step as +∞ "
+           f"({allr['undefined']} with neither are undefined); per maze (finite / with +∞) {{{by_maze}}}; "
+           f"mazes outside the {PAPER_BAND}× band: {bad_fin} / {bad_inf}; live {fmt(live_med)} / {fmt(live_med_inf)}")
+    if not live["diff"].ok:
+        v = _verdict_fields(False, False, False, pin, txt)
+    elif not bad_fin and not bad_inf:
+        v = dict(passed=True)
+    elif not premise_met:
+        v = _inconclusive("premise", f"the closure's premise (anchor switches join Delaunay neighbours) is not met at our "
+                          f"operating point ({100 * (share or 0):.0f}% of switches, below {100 * PREMISE_SHARE:.0f}%); "
+                          f"{txt}" + ("; the two treatments of zero-tail trajectories disagree, so the per-trajectory "
+                                      "median cannot discriminate here either" if set(bad_fin) != set(bad_inf) else ""), pin)
+    elif set(bad_fin) != set(bad_inf) or not (bad_fin and bad_inf):
+        v = _inconclusive("cannot_discriminate", f"the verdict depends on how trajectories with bounces but no tail step "
+                          f"are counted: {txt}", pin)
+    else:
+        # per_maze was recomputed from the frozen per-episode records above: that is the re-check
+        v = _verdict_fields(False, True, True, pin, f"{txt}: the closure fails trajectory by trajectory, not only in the pool")
     return Evidence(
         **v,
-        measured={"stored values": stored, "frozen, all successful rollouts": {k: round(x, 3) for k, x in ours.items() if x is not None},
+        measured={"stored values": stored, "frozen, trajectories with tail steps": {k: round(x, 3) for k, x in ours.items() if x is not None},
+                  "frozen, bounce-but-no-tail trajectories as +∞": {k: (round(x, 3) if isinstance(x, float) and math.isfinite(x) else x)
+                                                                    for k, x in ours_inf.items()},
+                  "trajectories (tail / bounce, no tail / neither)": [len(fin), allr["bounce_no_tail"], allr["undefined"]],
                   "per maze": {m: {k: (round(x, 3) if isinstance(x, float) else x) for k, x in d.items()} for m, d in per_maze.items()},
-                  "live median (in band?)": [live_med, _band(live_med)], "live n": len(live_r)},
+                  "per maze, with +∞": {m: {k: (round(x, 3) if isinstance(x, float) and math.isfinite(x) else x) for k, x in d.items()}
+                                        for m, d in per_maze_inf.items()},
+                  "live median (finite / with +∞; in 1.14× band?)": [live_med, live_med_inf, _in_band(live_med), _in_band(live_med_inf)],
+                  "live n": len(live_r["finite"])},
         reference=PAPER_PER_TRAJ, tolerance=tol,
         agrees=all(ours[k] is not None for k in ours) and within(ours, PAPER_PER_TRAJ, tol),
-        tried=f"{len(allr)} frozen trajectories with δ_emp,i > 0; {len(live_r)} live",
-        details={"band": CLOSURE_BAND})
+        tried=(f"{len(fin)} frozen trajectories with δ_emp,i > 0 and {allr['bounce_no_tail']} with bounces but none; "
+               f"{len(live_r['finite'])} live"),
+        details={"band": PAPER_BAND, "band_reported": CLOSURE_BAND, "premise_share": PREMISE_SHARE,
+                 "revised_after_data": BAND_REVISED})
 
 
 @claim("T5.delta.wallcross", kind="E", paper="rem:delta-closure (conditional decomposition), def:anchorfail",
