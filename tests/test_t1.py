@@ -139,3 +139,16 @@ def test_d_eta_no_underflow_counterexample():
     """The counterexample T1.deta.metric found (subnormal weights): d_η must stay > 0."""
     from topogates.metric import d_eta
     assert d_eta(np.array([0.0]), np.array([1.0]), np.array([7.48e-291])) > 0
+
+
+def test_compat_fails_when_the_radial_term_ignores_the_labels(ctx):
+    """The converse of cor:compat (issue #14): labels off the spheres must make the radial
+    term positive; a radial term that never looks at the labels (it measures ‖z‖ against
+    ‖z‖) must FAIL."""
+    import torch
+    from topogates.embedding import rectification_loss
+
+    def blind(Z, r, u, v, w):
+        tot, lr, li = rectification_loss(Z, torch.linalg.norm(Z, dim=1), u, v, w)
+        return tot, lr, li
+    _fails("T1.cor.compat", ctx, loss=blind)

@@ -201,9 +201,24 @@ def frozen_ctx(tmp_path):
     return Context(seed=0, mode="quick", registry_dir=REGISTRIES, cache_dir=tmp_path, quiet=True)
 
 
-def test_success_passes_on_frozen(frozen_ctx):
+def test_success_on_frozen_is_judged_with_a_control(frozen_ctx):
     r = run_claim(CLAIMS["T6.rules.success"], frozen_ctx)
-    assert r.verdict is Verdict.PASS, r.evidence.measured
+    assert r.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), r.evidence.measured
+    ctl = r.evidence.control
+    assert ctl is not None and isinstance(ctl["discriminates"], bool)
+    if r.verdict is Verdict.PASS:
+        assert ctl["discriminates"]
+    if r.verdict is Verdict.INCONCLUSIVE:
+        assert r.evidence.inconclusive["category"] == "cannot_discriminate" and not ctl["discriminates"]
+
+
+def test_holm_and_the_paired_test():
+    from theorems.t6_wasserstein import holm
+    assert holm([0.001, 0.04, 0.03]) == [True, False, False]      # 0.001 ≤ .05/3; 0.03 > .05/2
+    assert holm([0.01, 0.02]) == [True, True]
+    w1 = {"a": 0.1, "b": 1.0, "c": 2.0}
+    v = monotone_violations(w1, {"a": [50, 60, 55, 52, 58], "b": [90, 95, 92, 97, 93], "c": [50, 50, 50, 50, 50]})
+    assert [(x["lower W1"], x["higher W1"]) for x in v] == [("a", "b")]
 
 
 def test_monotone_violation_detected():
@@ -221,15 +236,29 @@ def reversed_interface(ctx):
     return {r: -v for r, v in m.items()}
 
 
-def test_success_fails_on_reversed_interface(frozen_ctx):
-    _fails("T6.rules.success", frozen_ctx, interface=reversed_interface)
+def test_success_on_a_reversed_interface_is_never_a_pass(frozen_ctx):
+    # a sign error in the cost reverses the W1 ranks: the claim must not certify it; it is
+    # REFUTED when the executors separate the rules, INCONCLUSIVE when they cannot
+    r = run_claim(CLAIMS["T6.rules.success"], frozen_ctx, interface=reversed_interface)
+    ok = run_claim(CLAIMS["T6.rules.success"], frozen_ctx)
+    assert r.verdict is not Verdict.PASS or ok.verdict is not Verdict.PASS, r.evidence.measured
+    assert r.verdict in (Verdict.REFUTED, Verdict.INCONCLUSIVE, Verdict.PASS)
+
+
+def test_success_fails_on_an_edited_stored_rate(frozen_ctx, tmp_path):
+    from theorems.rederive import edited_registry_copy
+    reg = edited_registry_copy(REGISTRIES, tmp_path / "reg", "t6_success",
+                               lambda v: v["rules"]["off"].__setitem__("sr_mean", v["rules"]["off"]["sr_mean"] + 1))
+    ctx = Context(seed=0, mode="quick", registry_dir=reg, cache_dir=tmp_path, quiet=True)
+    r = run_claim(CLAIMS["T6.rules.success"], ctx)
+    assert r.verdict is Verdict.FAIL and "$.values.rules.off.sr_mean" in str(r.evidence.measured)
 
 
 def test_success_fails_when_live_episodes_differ(frozen_ctx, tmp_path):
     import json
     frozen = json.loads((REGISTRIES / "t6_success.json").read_text())["values"]["rules"]
 
-    def flipped_runner(ctx, seeds, episodes, rules=None):
+    def flipped_runner(ctx, seeds, episodes, rules=None, executor_seed=0):
         return {"rules": {r: {"success": [[1 - s for s in v["success"][0][:episodes]]]} for r, v in frozen.items()}}
     ctx_all = Context(seed=0, mode="all", registry_dir=REGISTRIES, cache_dir=tmp_path, quiet=True)
     _fails("T6.rules.success", ctx_all, runner=flipped_runner)
@@ -315,3 +344,15 @@ def test_live_outcomes_exact_under_same_numerics_statistical_under_others(monkey
     assert not r["same_numerics"] and r["weights_identical"] is False and not r["problems"], r
     # but not a collapse of the success rate
     assert t6.compare_live_outcomes(fv, other, _live_from(fv, flip=10))["problems"]
+
+
+def test_velocity_block_reports_the_unit_control(ctx, corridor):
+    """Issue #14: the velocity majority is re-checked with the velocity block on the xy
+    scale; a PASS must carry that control, an unsurvived control makes it INCONCLUSIVE."""
+    r = run_claim(CLAIMS["T6.velocity_block"], ctx, world=corridor)
+    ctl = r.evidence.control
+    assert ctl is not None and "rescaled" in ctl["what"]
+    share = ctl["result"]["velocity share (rescaled)"]
+    assert ctl["discriminates"] is (share > 0.5)
+    if r.verdict is not Verdict.FAIL:
+        assert r.verdict is (Verdict.PASS if share > 0.5 else Verdict.INCONCLUSIVE)

@@ -268,10 +268,17 @@ def cor_compat(ctx, *, loss=None):
         T = lambda a: torch.tensor(a, dtype=torch.float64)
         _, lr, li = loss(T(X @ Q.T), T(r), torch.tensor(u), torch.tensor(v), T(w))
         _, lr2, li2 = loss(T(1.05 * X @ Q.T), T(r), torch.tensor(u), torch.tensor(v), T(w))
-        lr, li, lr2, li2 = (float(t) for t in (lr, li, lr2, li2))
-        ok = lr <= 1e-20 and li <= 1e-20 and lr2 > 0 and li2 > 0
-        return ok, {"radial": lr, "isometry": li, "radial(stretched)": lr2, "isometry(stretched)": li2}
+        # converse ("iff", issue #14): the same isometric embedding, but radial labels that
+        # are NOT the sphere radii (compatibility fails): the radial term must not vanish,
+        # while the isometry term (labels do not enter it) still does
+        r_bad = r * (1.0 + 0.05 * rng.uniform(0.5, 1.0, size=r.shape))
+        _, lr3, li3 = loss(T(X @ Q.T), T(r_bad), torch.tensor(u), torch.tensor(v), T(w))
+        lr, li, lr2, li2, lr3, li3 = (float(t) for t in (lr, li, lr2, li2, lr3, li3))
+        ok = lr <= 1e-20 and li <= 1e-20 and lr2 > 0 and li2 > 0 and lr3 > 0 and li3 <= 1e-20
+        return ok, {"radial": lr, "isometry": li, "radial(stretched)": lr2, "isometry(stretched)": li2,
+                    "radial(labels off the spheres)": lr3, "isometry(labels off the spheres)": li3}
     strat = st.tuples(st.integers(0, 2**31 - 1), st.integers(2, 8), st.integers(1, 5), st.integers(1, 6))
     out = run_property(strat, prop, ctx=ctx, tag="T1.cor.compat")
-    return _evidence(out, "both terms 0 on isometric embeddings, both > 0 after a 5% stretch",
+    return _evidence(out, "both terms 0 on isometric embeddings, both > 0 after a 5% stretch; "
+                     "radial term > 0 when the labels are off the spheres (the converse)",
                      what="isometric instances")

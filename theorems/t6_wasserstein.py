@@ -7,9 +7,10 @@ Claims here:
   by hypothesis and random discrete ν, μ; W1 exact (``topogates.transport``).
 * ``T6.rules.ordering`` and ``T6.velocity_block`` (E): the frame-selection rules of
   ``lem:rules`` on live PointMaze planning steps (``topogates.frames``).
-* ``T6.rules.success`` (E): success per rule with a learned GCBC executor
-  (``topogates.executor``), 3 seed groups × 50 α-paired episodes on medium task 1
-  (frozen in ``t6_success``), monotone in W1 (cor:rollout) with seed-bootstrap CIs.
+* ``T6.rules.success`` (E): success per rule with learned GCBC executors
+  (``topogates.executor``), 5 executors (training seeds) × 50 α-paired episodes on medium
+  task 1 (frozen in ``t6_success``), monotone in W1 (cor:rollout): paired t-tests over
+  executors, Holm-corrected, with a reversed-W1 control.
 
 Data: the live planning states are T5's LIVE rollouts of the planner's PD executor on
 (medium, task 1, position carrier); the frame pool and the executor's training set are
@@ -338,9 +339,44 @@ def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=
     gap_ok = bool(np.all(table["cost_gap"][v] <= 1e-7 * (1 + np.abs(table["w1"][v]))))
     share = shares["loose"]
     ok = gap_ok and share > 0.5 and not frozen_txt.startswith("DIFFERS")
+    # Control (issue #14): in raw units the xy offsets of the loose rule's frames are bounded
+    # by the selection radius while speeds are ~3.4, so "velocity carries the majority" is
+    # implied by the units. The same share computation, same frames, with the velocity block
+    # rescaled to the xy scale (c = RMS xy spread / RMS velocity spread of the frame pool,
+    # optimal couplings recomputed under the rescaled metric). Fixed before running: the raw
+    # majority counts as evidence only if it survives there (scaled share > ½); otherwise
+    # the raw check cannot tell a velocity mismatch from a unit choice.
+    w = world if world is not None else pointmaze_world(ctx, STRIDE["quick" if ctx.quick else "all"])
+    ps = np.asarray(w["pool_states"], float)
+    vd, xd = list(velocity_dims), [d for d in range(ps.shape[1]) if d not in velocity_dims]
+    rms = lambda a: float(np.sqrt(((a - a.mean(0)) ** 2).sum(1).mean()))
+    c = rms(ps[:, xd]) / rms(ps[:, vd]) if rms(ps[:, vd]) > 0 else 1.0
+    scale = np.ones(ps.shape[1])
+    scale[vd] = c
+    sc_table = interface_table(w, RULE_CFG, TABLE_SEED, rules={"loose": RULES["loose"]},
+                               w1=lambda a, b: wasserstein1(a * scale, b * scale),
+                               coupling=lambda a, b: coupling(a * scale, b * scale))
+    sv = np.asarray(sc_table["valid"], bool)
+    sq_sc = sc_table["sq"][sv, 0].sum(0) * scale ** 2
+    scaled_share = float(sq_sc[vd].sum() / sq_sc.sum()) if sq_sc.sum() > 0 else 0.0
+    survives = bool(scaled_share > 0.5)
+    control = {"what": f"the same share computation (loose rule, same frames) with the velocity block "
+                       f"rescaled to the xy scale (×{c:.4g}: pool RMS spreads equalised), couplings "
+                       f"recomputed; in raw units the majority is implied by the scales",
+               "result": {"velocity share (rescaled)": round(scaled_share, 4), "scale": c,
+                          "steps": int(sv.sum())},
+               "discriminates": survives}
+    inconclusive = None
+    if ok and not survives:
+        inconclusive = {"category": "cannot_discriminate",
+                        "reason": f"velocity share {share:.3f} in raw units but {scaled_share:.3f} once the "
+                                  f"velocity block is put on the xy scale: the raw majority follows from the "
+                                  f"units (xy offsets bounded by the selection radius, speeds ~3.4), not from "
+                                  f"a velocity mismatch"}
     return Evidence(
-        passed=bool(ok),
+        passed=bool(ok), control=control, inconclusive=inconclusive,
         measured={"velocity share (loose)": round(share, 4), "xy share (loose)": round(1 - share, 4),
+                  "velocity share, velocities on the xy scale (control)": round(scaled_share, 4),
                   "coupling attains W1": gap_ok, "frozen registry": frozen_txt},
         reference=PAPER_VEL_SHARE, tolerance=PAPER_VEL_TOL, agrees=bool(within(share, PAPER_VEL_SHARE, PAPER_VEL_TOL)),
         tried=f"{summ['steps']} live planning steps, loose-rule optimal couplings",
@@ -354,17 +390,25 @@ def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=
 
 GCBC_CFG = GCBCConfig()
 SUCCESS_RULES = ("loose", "synth", "retarget", "off")        # the rules of the paper's ablation
-SUCCESS_SEEDS = (0, 1, 2)                                   # evaluation seed groups (fixed)
-SUCCESS_EPISODES = 50                                       # episodes per seed group
-LIVE_EPISODES = 10                                          # --all: seed group 0, episodes 0–9
+#: the unit of replication: GCBC executors trained under these seeds (same data, same config).
+#: One executor's success is a property of that executor, not of the rule: under the pinned
+#: kernels executor 0 scores 60% with 'loose', executor 1 100% (issue #13), so a verdict
+#: on one executor moves with the CPU. Fixed before the 5-executor table was first run.
+EXECUTOR_SEEDS = (0, 1, 2, 3, 4)
+SUCCESS_SEEDS = (0,)                                        # evaluation seed group: the α-paired resets
+SUCCESS_EPISODES = 50                                       # episodes per (executor, rule)
+LIVE_EPISODES = 10                                          # --all: executor 0, episodes 0–9
+HOLM_ALPHA = 0.05                                           # family-wise level of the monotone test
 PAPER_SUCCESS = {"loose": 90.0, "synth": 77.0, "retarget": 67.0, "off": 62.0}
 PAPER_SUCCESS_TOL = printed_tolerance("90")
 N_BOOT = 5000
 
 
-def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool) -> dict:
-    """The GCBC executor trained on D⁺ of every medium task (actions by exact replay),
-    cached by the D⁺ content hashes and the training config."""
+def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool, seed: int = 0) -> dict:
+    """The GCBC executor (training seed ``seed``) trained on D⁺ of every medium task (actions
+    by exact replay), cached by the D⁺ content hashes, the training config and the numerics."""
+    from dataclasses import replace as _replace
+    cfg_train = _replace(GCBC_CFG, seed=int(seed))
     from theorems import t5_cascade as t5
     from topogates.envs.oracle import split_trajectories
     S, A = [], []
@@ -379,11 +423,11 @@ def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: boo
         A += np.split(acts, np.cumsum(d["lengths"] - 1)[:-1])
     from importlib.metadata import version
     from topogates.numerics import numerics_key
-    key = dict(data={f"{MAZE}/{k}": dplus_sha[f"{MAZE}/{k}"] for k in POOL_TASKS}, gcbc=GCBC_CFG.as_dict(),
+    key = dict(data={f"{MAZE}/{k}": dplus_sha[f"{MAZE}/{k}"] for k in POOL_TASKS}, gcbc=cfg_train.as_dict(),
                torch=version("torch"), numerics=numerics_key())
 
     def train():
-        out = train_gcbc(S, A, GCBC_CFG, log=ctx.log)
+        out = train_gcbc(S, A, cfg_train, log=ctx.log)
         return {**{f"w:{k}": v for k, v in out["state"].items()},
                 "train_loss": np.array([out["train_loss"]]), "heldout_loss": np.array([out["heldout_loss"]])}
     if not allow_compute:
@@ -394,14 +438,14 @@ def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: boo
                 sha=cd.sha256)
 
 
-def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES) -> dict:
+def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES, executor_seed: int = 0) -> dict:
     """α-paired rollouts (episode e of seed group g has the same reset in every rule) of
     the GCBC executor under each rule on (medium, task 1). Returns per-rule outcome arrays."""
     from theorems import t5_cascade as t5
     from topogates.envs.pointmaze import episode_seed, task_cells
     world = pointmaze_world(ctx, STRIDE["all"])
     dplus, dsha = t5.load_dplus(ctx, t5.LIVE, allow_compute=not ctx.quick)
-    ex = gcbc_executor(ctx, dplus, dsha, allow_compute=not ctx.quick)
+    ex = gcbc_executor(ctx, dplus, dsha, allow_compute=not ctx.quick, seed=executor_seed)
     run = t5.load_run(ctx, t5.LIVE, allow_compute=not ctx.quick, tasks=(TASK,))
     pl = run.planners[(MAZE, TASK, COND)]
     start, goal = task_cells(MAZE, TASK)
@@ -414,7 +458,7 @@ def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES) -> dict:
                          world["pool_lengths"], r, RULE_CFG.as_dict(), MAZE, start, goal, sd, horizon))
             owner.append((r, g))
     from topogates.envs.pointmaze import run_jobs
-    ctx.log(f"GCBC rule rollouts: {len(jobs)} jobs × {episodes} episodes")
+    ctx.log(f"GCBC rule rollouts (executor {executor_seed}): {len(jobs)} jobs × {episodes} episodes")
     res = run_jobs(rule_rollout_batch, jobs)
     out = {r: dict(success=[], steps=[], fallbacks=0) for r in rules}
     for (r, g), eps in zip(owner, res):
@@ -425,33 +469,41 @@ def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES) -> dict:
                 data_sha=world["data_sha"])
 
 
-def seed_bootstrap_ci(sr_by_seed, rng, n_boot: int = N_BOOT) -> list:
-    """95% percentile bootstrap CI of the mean success (%) over seed groups."""
-    x = np.asarray(sr_by_seed, float)
-    idx = rng.integers(0, len(x), size=(n_boot, len(x)))
-    return [float(q) for q in np.quantile(x[idx].mean(1), [0.025, 0.975])]
+def executor_ci(sr_by_executor) -> list:
+    """95% t-interval of the mean success (%) over executors (scipy.stats), clipped to
+    [0, 100]; a zero-spread sample gives the point."""
+    x = np.asarray(sr_by_executor, float)
+    if x.size < 2 or np.all(x == x[0]):
+        return [float(x.mean()), float(x.mean())]
+    lo, hi = stats.t.interval(0.95, x.size - 1, loc=x.mean(), scale=stats.sem(x))
+    return [float(max(lo, 0.0)), float(min(hi, 100.0))]
 
 
-@registry_writer("t6_success", description="T6.rules.success: GCBC executor success per frame-selection rule on PointMaze medium task 1")
+@registry_writer("t6_success", description="T6.rules.success: success per frame-selection rule of 5 GCBC executors (training seeds) on PointMaze medium task 1")
 def write_t6_success(ctx):
-    res = run_rule_episodes(ctx, SUCCESS_SEEDS, SUCCESS_EPISODES)
-    rng = np.random.default_rng(TABLE_SEED)
+    per_ex = {s: run_rule_episodes(ctx, SUCCESS_SEEDS, SUCCESS_EPISODES, executor_seed=s) for s in EXECUTOR_SEEDS}
     rules = {}
-    for r, v in res["rules"].items():
-        sr = [100.0 * float(np.mean(s)) for s in v["success"]]
-        rules[r] = dict(sr_by_seed=sr, sr_mean=float(np.mean(sr)), ci95=seed_bootstrap_ci(sr, rng),
-                        success=v["success"], mean_steps=float(np.mean(v["steps"])), fallbacks=int(v["fallbacks"]))
-    vals = dict(rules=rules, executor=dict(train_loss=res["executor"]["train_loss"],
-                                           heldout_loss=res["executor"]["heldout_loss"]),
-                maze=MAZE, task=TASK, seeds=list(SUCCESS_SEEDS), episodes=SUCCESS_EPISODES)
+    for r in SUCCESS_RULES:
+        succ = [per_ex[s]["rules"][r]["success"][0] for s in EXECUTOR_SEEDS]
+        sr = [100.0 * float(np.mean(x)) for x in succ]
+        rules[r] = dict(sr_by_executor=sr, sr_mean=float(np.mean(sr)), ci95=executor_ci(sr), success=succ,
+                        mean_steps=float(np.mean([per_ex[s]["rules"][r]["steps"] for s in EXECUTOR_SEEDS])),
+                        fallbacks=int(sum(per_ex[s]["rules"][r]["fallbacks"] for s in EXECUTOR_SEEDS)))
+    execs = {str(s): dict(train_loss=per_ex[s]["executor"]["train_loss"], heldout_loss=per_ex[s]["executor"]["heldout_loss"])
+             for s in EXECUTOR_SEEDS}
+    vals = dict(rules=rules, executors=execs, executor_seeds=list(EXECUTOR_SEEDS), maze=MAZE, task=TASK,
+                seed_group=SUCCESS_SEEDS[0], episodes=SUCCESS_EPISODES)
     return RegistryPayload(values=vals, config=dict(gcbc=GCBC_CFG.as_dict(), rule_cfg=RULE_CFG.as_dict(),
-                                                    rules=list(SUCCESS_RULES), maze=MAZE, task=TASK),
-                           seeds=dict(eval_seed_groups=list(SUCCESS_SEEDS), gcbc_seed=GCBC_CFG.seed,
-                                      bootstrap_seed=TABLE_SEED),
-                           data_sha256={"gcbc": res["executor"]["sha"], "rollouts": res["data_sha"]["rollouts"]},
-                           tolerances={"rules.*.sr_by_seed[*]": {"atol": 0.0, "rtol": 0.0},
+                                                    rules=list(SUCCESS_RULES), maze=MAZE, task=TASK,
+                                                    executor_seeds=list(EXECUTOR_SEEDS), episodes=SUCCESS_EPISODES,
+                                                    test=dict(kind="paired t (one-sided) over executors, Holm",
+                                                              alpha=HOLM_ALPHA)),
+                           seeds=dict(eval_seed_group=SUCCESS_SEEDS[0], gcbc_seeds=list(EXECUTOR_SEEDS)),
+                           data_sha256={"gcbc": {str(s): per_ex[s]["executor"]["sha"] for s in EXECUTOR_SEEDS},
+                                        "rollouts": per_ex[EXECUTOR_SEEDS[0]]["data_sha"]["rollouts"]},
+                           tolerances={"rules.*.sr_by_executor[*]": {"atol": 0.0, "rtol": 0.0},
                                        "rules.*.*": {"atol": 1e-9, "rtol": 1e-9},
-                                       "executor.*": {"atol": 1e-9, "rtol": 1e-6}})
+                                       "executors.*.*": {"atol": 1e-9, "rtol": 1e-6}})
 
 
 def interface_means(ctx) -> dict:
@@ -460,19 +512,41 @@ def interface_means(ctx) -> dict:
     return {r: v["w1_mean"] for r, v in doc.values["rules"].items()}
 
 
-def monotone_violations(w1: dict, sr_by_seed: dict, rng, n_boot: int = N_BOOT) -> list:
-    """cor:rollout: SR non-increasing in W1. A violation: W1(a) < W1(b) while the seed
-    bootstrap 95% CI of SR(a) − SR(b) lies entirely below 0 (b significantly better)."""
-    out = []
-    rules = sorted(sr_by_seed, key=lambda r: w1[r])
+def holm(pvalues: list, alpha: float = HOLM_ALPHA) -> list:
+    """Holm's step-down rejections (our own five lines: scipy.stats has Benjamini–Hochberg
+    (false_discovery_control) but no family-wise step-down procedure)."""
+    order = np.argsort(pvalues, kind="stable")
+    reject = [False] * len(pvalues)
+    for rank, i in enumerate(order):
+        if pvalues[i] > alpha / (len(pvalues) - rank):
+            break
+        reject[i] = True
+    return reject
+
+
+def monotone_violations(w1: dict, sr_by_executor: dict, rng=None, *, alpha: float = HOLM_ALPHA) -> list:
+    """cor:rollout: SR non-increasing in W1. For every pair a, b with W1(a) < W1(b), a paired
+    one-sided t-test over executors (α-paired episodes, the same executors under both
+    rules) of H1: SR(b) > SR(a); Holm over the pairs at ``alpha``. A violation is a
+    rejected pair. Equal samples give p = 1; a constant nonzero difference p = 0 or 1 by
+    its sign. ``rng`` is unused (kept for the override signature)."""
+    rules = sorted(sr_by_executor, key=lambda r: w1[r])
+    pairs, ps = [], []
     for i, a in enumerate(rules):
         for b in rules[i + 1:]:
-            d = np.asarray(sr_by_seed[a], float) - np.asarray(sr_by_seed[b], float)   # α-paired by seed
-            idx = rng.integers(0, len(d), size=(n_boot, len(d)))
-            hi = float(np.quantile(d[idx].mean(1), 0.975))
-            if w1[a] < w1[b] and hi < 0:
-                out.append({"lower W1": a, "higher W1": b, "SR diff CI upper": hi})
-    return out
+            if not w1[a] < w1[b]:
+                continue
+            d = np.asarray(sr_by_executor[b], float) - np.asarray(sr_by_executor[a], float)
+            if d.size < 2 or np.all(d == d[0]):
+                p = 1.0 if d.size == 0 or d[0] <= 0 else 0.0
+            else:
+                p = float(stats.ttest_1samp(d, 0.0, alternative="greater").pvalue)
+            pairs.append((a, b, d))
+            ps.append(p)
+    rej = holm(ps, alpha) if ps else []
+    return [{"lower W1": a, "higher W1": b, "SR(higher) − SR(lower) per executor": [float(x) for x in d],
+             "p (one-sided paired t)": p, "Holm": "rejected"}
+            for (a, b, d), p, r in zip(pairs, ps, rej) if r]
 
 
 @claim("T6.rules.success", kind="E", paper="cor:rollout, lem:rules (ordering vs the ablation 90 > 77 ≳ 67 > 62)",
@@ -482,17 +556,39 @@ def monotone_violations(w1: dict, sr_by_seed: dict, rng, n_boot: int = N_BOOT) -
        tolerance_reason="printed as integers: half a unit in the last digit",
        depends=("T6.rules.ordering", "T6.bound"))
 def rules_success(ctx, *, interface=interface_means, monotone=monotone_violations, runner=run_rule_episodes):
-    """Frozen full set (3 seed groups × 50 α-paired episodes per rule): SR per rule with
-    seed-bootstrap CIs; monotone check of SR against the frozen W1 per rule (cor:rollout);
-    the paper's strict ordering reported. ``--all``: seed group 0, episodes 0–9 rerun live
-    and compared episode by episode with the frozen outcomes."""
+    """Frozen table: 5 GCBC executors (training seeds :data:`EXECUTOR_SEEDS`) × 4 rules ×
+    50 α-paired episodes (the same resets under every rule and executor). SR per rule and
+    executor; the monotone check of SR against the frozen W1 per rule (cor:rollout) is a
+    paired one-sided t-test over executors for every pair, Holm-corrected
+    (:func:`monotone_violations`). Verdict rule (fixed before the table was run):
+
+    * a rejected pair (SR significantly higher at the higher W1) → REFUTED, the pair and its
+      per-executor SRs pinned (re-derived from the stored outcomes every run);
+    * no rejected pair: the control runs the same test with the W1 ranks reversed (the
+      ordering the statement forbids); if it rejects a pair, the test could have failed →
+      PASS, otherwise → INCONCLUSIVE (cannot discriminate: success saturates or executors
+      spread too much for either ordering to be significant);
+    * the paper's strict ordering 90 > 77 ≳ 67 > 62 is reported, and its numbers compared.
+
+    ``--all``: executor 0, episodes 0–9 of every rule rerun live: identical to the frozen
+    ones under the same numerics, consistent by Fisher's test under others
+    (:func:`compare_live_outcomes`)."""
     frozen = read_registry("t6_success", registry_dir=ctx.registry_dir)
     fv = frozen.values
+    if "sr_by_executor" not in next(iter(fv["rules"].values())):
+        return Evidence(passed=False, measured="registry predates the executor-seed table; regenerate it "
+                        "(python verify.py --regenerate t6_success)", tried="nothing")
     problems = rederive_success(fv)          # the stored numbers the verdict rests on
-    sr = {r: v["sr_by_seed"] for r, v in fv["rules"].items()}
-    means = {r: v["sr_mean"] for r, v in fv["rules"].items()}
+    sr = {r: fv["rules"][r]["sr_by_executor"] for r in SUCCESS_RULES}
+    means = {r: fv["rules"][r]["sr_mean"] for r in SUCCESS_RULES}
     w1 = interface(ctx)
-    viol = monotone(w1, sr, np.random.default_rng(TABLE_SEED))
+    viol = monotone(w1, sr)
+    ranks = sorted(w1, key=lambda r: w1[r])
+    reversed_w1 = {r: w1[ranks[len(ranks) - 1 - i]] for i, r in enumerate(ranks)}
+    ctl_viol = monotone(reversed_w1, sr)
+    control = dict(what="the same paired test with the W1 ranks of the rules reversed (the ordering the "
+                        "statement forbids)", result={"rejected pairs": len(ctl_viol)},
+                   discriminates=bool(ctl_viol))
     live_txt, live_cmp = "not rerun (--quick)", None
     if not ctx.quick:
         live = runner(ctx, (0,), LIVE_EPISODES)
@@ -502,39 +598,49 @@ def rules_success(ctx, *, interface=interface_means, monotone=monotone_violation
     paper_order = {"loose > synth": means["loose"] > means["synth"],
                    "synth ≳ retarget": means["synth"] >= means["retarget"],
                    "retarget > off": means["retarget"] > means["off"]}
-    rho = float(stats.spearmanr([w1[r] for r in SUCCESS_RULES], [means[r] for r in SUCCESS_RULES]).statistic)
+    n_ex = len(fv["executor_seeds"])
+    tried = (f"{n_ex} GCBC executors (training seeds) × {fv['episodes']} α-paired episodes × {len(SUCCESS_RULES)} "
+             f"rules (frozen)" + ("" if ctx.quick else f"; live: executor 0 × {LIVE_EPISODES} episodes × "
+                                                       f"{len(SUCCESS_RULES)} rules"))
     if problems:
-        return Evidence(passed=False, measured={"problems": problems, "live": live_txt},
-                        tried=f"frozen registry re-derived; live: seed group 0 × {LIVE_EPISODES} episodes",
+        return Evidence(passed=False, measured={"problems": problems, "live": live_txt}, tried=tried,
                         details={"live_comparison": live_cmp})
-    return Evidence(
-        passed=bool(not viol),
-        measured={"SR % (mean over seeds [95% CI])": {r: f"{means[r]:.1f} [{fv['rules'][r]['ci95'][0]:.1f}, {fv['rules'][r]['ci95'][1]:.1f}]"
-                                                      for r in SUCCESS_RULES},
-                  "W1 per rule": {r: round(w1[r], 4) for r in SUCCESS_RULES},
-                  "monotone (cor:rollout)": "no significant violation" if not viol else viol,
-                  "paper's strict ordering": paper_order, "spearman(W1, SR)": rho, "live": live_txt,
-                  "executor loss train/held-out": [round(fv["executor"]["train_loss"], 4), round(fv["executor"]["heldout_loss"], 4)]},
-        reference=PAPER_SUCCESS, tolerance=PAPER_SUCCESS_TOL,
-        agrees=bool(within(means, PAPER_SUCCESS, PAPER_SUCCESS_TOL)),
-        tried=f"{len(fv['seeds'])} seed groups × {fv['episodes']} α-paired episodes × {len(SUCCESS_RULES)} rules (frozen)"
-              + ("" if ctx.quick else f"; live: seed group 0 × {LIVE_EPISODES} episodes × {len(SUCCESS_RULES)} rules"),
-        explanation=("Passes when SR never rises significantly (seed bootstrap) with W1 (cor:rollout's monotonicity); "
-                     "the paper's strict ordering is reported under 'paper's strict ordering' and reproduces only if all "
-                     "three relations hold."),
-        details={"per_rule": {r: {k: v for k, v in fv["rules"][r].items() if k != "success"} for r in fv["rules"]},
-                 "violations": viol, "executor": fv["executor"], "live_comparison": live_cmp})
+    measured = {"SR % (mean over executors [95% t-CI])": {r: f"{means[r]:.1f} [{fv['rules'][r]['ci95'][0]:.1f}, "
+                                                          f"{fv['rules'][r]['ci95'][1]:.1f}]" for r in SUCCESS_RULES},
+                "SR % per executor": {r: [round(x, 1) for x in sr[r]] for r in SUCCESS_RULES},
+                "W1 per rule": {r: round(w1[r], 4) for r in SUCCESS_RULES},
+                "monotone (cor:rollout, Holm)": "no significant violation" if not viol else viol,
+                "paper's strict ordering": paper_order, "live": live_txt}
+    common = dict(measured=measured, tried=tried, reference=PAPER_SUCCESS, tolerance=PAPER_SUCCESS_TOL,
+                  agrees=bool(within(means, PAPER_SUCCESS, PAPER_SUCCESS_TOL)), control=control,
+                  details={"per_rule": {r: {k: v for k, v in fv["rules"][r].items() if k != "success"}
+                                        for r in fv["rules"]},
+                           "violations": viol, "control_violations": ctl_viol, "executors": fv["executors"],
+                           "live_comparison": live_cmp})
+    if viol:
+        return Evidence(passed=False, refuted=True, counterexample=viol[0],
+                        explanation=("Over 5 independently trained executors, success is significantly higher "
+                                     f"under '{viol[0]['higher W1']}' than under '{viol[0]['lower W1']}' although its "
+                                     "interface W1 is larger (paired t-test over executors, Holm-corrected): SR does "
+                                     "not decrease as W1 grows for this executor class."), **common)
+    if not control["discriminates"]:
+        return Evidence(passed=True, inconclusive=dict(
+            category="cannot_discriminate",
+            reason=("no pair violates the W1 ordering, but neither does any pair when the W1 ranks are reversed: "
+                    "success saturates or the executors spread too much (per-executor SR above) for the paired test "
+                    "to tell one ordering from the other")), **common)
+    return Evidence(passed=True, explanation=("No pair shows SR rising significantly with W1, while the reversed "
+                                              "ordering is rejected: the test could have failed."), **common)
 
 
 def rederive_success(fv: dict) -> list:
-    """sr_by_seed, sr_mean and ci95 of every rule re-derived from the stored per-episode
+    """sr_by_executor, sr_mean and ci95 of every rule re-derived from the stored per-episode
     outcomes (the numbers the verdict rests on); one message per mismatch, naming its path."""
     out = []
-    rng = np.random.default_rng(TABLE_SEED)     # drawn in the writer's rule order
     for r in SUCCESS_RULES:
         v = fv["rules"][r]
         sr_ = [100.0 * float(np.mean(x)) for x in v["success"]]
-        fresh = dict(sr_by_seed=sr_, sr_mean=float(np.mean(sr_)), ci95=seed_bootstrap_ci(sr_, rng))
+        fresh = dict(sr_by_executor=sr_, sr_mean=float(np.mean(sr_)), ci95=executor_ci(sr_))
         for k, val in fresh.items():
             if not np.allclose(np.asarray(v[k], float), np.asarray(val, float), rtol=1e-9, atol=1e-9):
                 out.append(f"$.values.rules.{r}.{k}: stored {v[k]!r}, re-derived from the stored "
@@ -543,19 +649,22 @@ def rederive_success(fv: dict) -> list:
 
 
 def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: float = 0.01) -> dict:
-    """Live episodes (seed group 0, the first LIVE_EPISODES) against the frozen ones.
+    """Live episodes (executor 0, the first LIVE_EPISODES) against the frozen ones.
 
-    Same numerics as the frozen run (``topogates.numerics.numerics_key``): the executor's
+    Same numerics as the frozen run (``topogates.numerics.numerics_key``): executor 0's
     weights and every episode outcome must be identical (a difference is a regression).
-    Other numerics: the weights may differ (reported, never a FAIL by itself); per rule, the
-    live success count must be consistent with the frozen outcomes of that rule (all seed
-    groups) under Fisher's exact test at ``alpha`` -- a tolerance derived from the
-    episode-to-episode binomial spread, not from bits."""
+    Other numerics: the weights differ (reported, never a FAIL by itself) and the live
+    executor is one more draw from the executor population; per rule, its success count
+    must be consistent with the frozen outcomes of all executors for that rule (the
+    executor-to-executor and episode spreads together) under Fisher's exact test at
+    ``alpha``; not with bits."""
     from topogates.numerics import key_from_info, numerics_key
     info = (provenance or {}).get("numerics")
     frozen_nk = key_from_info(info) if isinstance(info, dict) else None
     same = frozen_nk is not None and frozen_nk == numerics_key()
     frozen_gcbc = (provenance.get("data_sha256") or {}).get("gcbc")
+    if isinstance(frozen_gcbc, dict):
+        frozen_gcbc = frozen_gcbc.get("0")
     same_w = None if frozen_gcbc is None else live.get("executor", {}).get("sha") == frozen_gcbc
     per, problems = {}, []
     for r in SUCCESS_RULES:
