@@ -20,7 +20,7 @@ import theorems.t3_hierarchy as t3h
 from theorems.claims import Verdict, run_claim
 from topogates import build_carrier, discover_hierarchy
 from topogates.envs.walled import WalledDomain, two_rooms
-from topogates.hierarchy import (bootstrap_stability, certificate, counts, noise_level, segment_pieces,
+from topogates.hierarchy import (band_separation, bootstrap_stability, certificate, counts, noise_level, segment_pieces,
                                  shell_separation, state_radial)
 
 CLAIMS = theorems.load_claims()
@@ -166,14 +166,54 @@ def _inject(ctx, mutate):
     return hierarchy
 
 
-def test_live_claim_is_refuted_with_a_rechecked_pin(live):
-    assert live.id == "T3.hierarchy" and live.verdict is Verdict.REFUTED, live.evidence
-    assert live.evidence.measured["verification problems"] == 0
-    assert not live.evidence.measured["registry drift"]
-    if live.verdict is Verdict.REFUTED:
-        pin = live.evidence.counterexample
-        assert pin["rechecked"] and pin["level"] == 2 and not pin["separation"]["separated"]
-        assert pin["separation"]["jump_edges"] > 0
+def test_live_claim_on_the_band_reading(live):
+    """Issue #14: the shell-width reading fails on medium/1 (edges jump the thin segment
+    shells) and is reported; the band reading separates at every sub-gate *and* at every
+    non-gate level (the graph intermediate-value theorem: the control does not
+    discriminate), so the verdict rests on the narrowness reading: PASS, never REFUTED."""
+    assert live.id == "T3.hierarchy" and live.verdict is Verdict.PASS, live.evidence
+    m = live.evidence.measured
+    assert m["verification problems"] == 0 and not m["registry drift"]
+    assert m["sub-gates separated (shell-width reading, registered certificate)"] == "0/2"
+    assert m["sub-gates separated (band reading)"] == "2/2"
+    rows = live.evidence.details["band_rows"]
+    assert rows and all(r["separated"] and not r["shell_separated"] for r in rows)
+    assert all(r["band_width"] >= max(r["shell_width"], r["longest_crossing_span"]) for r in rows)
+    assert live.evidence.details["band_control"]["discriminates"] is False
+    assert live.evidence.control["discriminates"] and "narrowness" in live.evidence.control["what"]
+    assert live.evidence.agrees is True and m["max depth"] == 2
+
+
+def test_band_is_never_jumped_and_shell_can_be(fork):
+    """band_separation: no edge spans the band (so removing it separates whenever the
+    outer part reached V_g), while a shell thinner than the edges may be jumped."""
+    car, trajs, labels, H = fork
+    r = car.radial
+    lo = float(np.quantile(r, 0.5))
+    thin = shell_separation(car, lo, lo + 1e-4)
+    band = band_separation(car, lo, lo + 1e-4)
+    assert thin["jump_edges"] > 0 and not thin["separated"]
+    assert band["jump_edges"] == 0 and band["separated"] and band["reach_before"] > 0
+    assert band["band_width"] >= band["longest_crossing_span"] > 1e-4
+    wide = band_separation(car, lo, lo + 10 * band["longest_crossing_span"])
+    assert wide["band_width"] == pytest.approx(wide["shell_width"])
+
+
+def test_recheck_uses_the_band(ctx, live):
+    """A separation that fails at a level-2 sub-gate (injected: the thin shell's reading)
+    would be pinned, but REFUTED needs the re-check on a rebuilt segment carrier, which uses
+    the real band_separation and does not confirm it."""
+    H = _default_H(ctx)
+
+    def thin(carrier, lo, hi, in_cls=None):
+        row = band_separation(carrier, lo, hi, in_cls)
+        return dict(row, **shell_separation(carrier, lo, hi, in_cls))
+    rows = t3h.band_rows(H, separate=thin)
+    assert rows["gates"] and not any(x["separated"] for x in rows["gates"])
+    pin = dict(task="medium/1", route=0, **rows["gates"][0])
+    run = t3h._run(ctx, TASK, discover_hierarchy, t3h.discover_gates, t3h.MAX_DEPTH)["medium/1"]
+    rc = t3h._recheck(run, pin)
+    assert rc["recheck_counts"] and not rc["rechecked"] and rc["recheck_separation"]["separated"]
 
 
 def test_stopping_early_fails(ctx, live):

@@ -52,6 +52,7 @@ __all__ = ["envelope_residuals", "js_survivors", "shape_jumps", "corner_bins", "
 NEAR = 2                 # bins: envelope-segment exclusion and corner window (±2)
 MIN_PTS = 8              # JS channel needs this many points per shell (discover_gates default)
 N_PERM = 2000            # permutation baseline draws
+ALPHA = 0.05             # one-sided level of the corner association (fixed before the run)
 REFERENCE = {"eps_env": 0.361, "eps_env_q95": 0.72, "eps_env_sup": 1.12, "delta_shape": 0.346,
              "plus4": 1.79, "plus2": 1.067}
 TOL = {"rtol": 0.5, "atol": 0.0}
@@ -281,7 +282,19 @@ def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner
     """The literal statement of clause (e) on the medium carriers (module docstring for
     the readings). Pooled over tasks: rate = fraction of surviving peaks near a corner;
     baseline = the same number of peaks per task drawn without replacement from the
-    task's finite J entries, ``n_perm`` seeded draws; p = (1 + #{rate* ≥ rate})/(1 + n_perm)."""
+    task's finite J entries, ``n_perm`` seeded draws; p = (1 + #{rate* ≥ rate})/(1 + n_perm).
+
+    Verdict (issue #14; DESIGN.md "Verdicts"): PASS when p ≤ :data:`ALPHA` and every
+    corner peak is displaced ≥ 1 bin from its nearest surviving valley (the permutation
+    baseline is the control). On the default chain (the paper's data) otherwise:
+    no surviving peak → INCONCLUSIVE (premise); p > ALPHA → INCONCLUSIVE
+    (not_significant): a non-significant association neither shows nor refutes it, and
+    the displacement sub-clause presupposes that the corner-window peaks are corner
+    events, which a non-significant association does not establish (the corner peaks on a
+    valley edge are kept as information, with the number of hits p ≤ ALPHA would have
+    needed); p ≤ ALPHA but a corner peak on a valley bin's edge, re-found on J
+    recomputed uncached → REFUTED. Injected implementations (tests) that do not pass →
+    FAIL."""
     if n_perm < 1:
         raise ValueError("n_perm: must be >= 1")
     res = _medium(ctx, discover)
@@ -317,38 +330,71 @@ def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner
                 "corner peaks with the valley at smaller r (JS peak precedes valley on the way in)": f"{precedes}/{len(corner_rows)}",
                 "task 5 peaks → survivors": f"{t5.get('n_peaks')} → {t5.get('n_survivors')}",
                 "survivors touching a trivial zone (reported, not excluded)": f"{sum(r['in_zone'] for r in rows)}/{n}"}
-    passed = bool(n and pval is not None and pval <= 0.05 and corner_rows and displaced == len(corner_rows))
-    if n and not passed and discover is discover_gates and js is default_js and corners is corner_bins:
-        # the literal statement is false on the default chain: pin and re-check the first
-        # corner peak on a valley bin's edge (J recomputed uncached for that task)
-        bad = [(k, r) for k, p in per.items() for r in p["rows"]
-               if r["near_corner"] and r["valley_dist"] is not None and r["valley_dist"] < 1]
-        cex = {"pooled corner rate": measured["corner rate"], "chance rate": measured["permutation mean rate"],
-               "p (one-sided)": measured["p (one-sided)"]}
-        if bad:
-            k, r = bad[0]
-            e, ro, D = res[k]
-            car = D["carrier"]
-            jc2, bars2 = js_channel(car.radial, car.coords, ro.edges, min_pts=MIN_PTS)
-            rechecked = r["peak"] in js_survivors(jc2, bars2)["peaks"] and \
-                _near_corner(r["peak"], corners(D, ro)["bins"])
-            v = min(per[k]["valleys"], key=lambda v: abs(r["peak"] + 0.5 - v))
-            cex.update({"task": k, "JS peak entry": r["peak"], "nearest surviving valley bin": int(v),
-                        "distance (bins)": r["valley_dist"], "corner bins": per[k]["corner_bins"],
-                        "rechecked": bool(rechecked)})
-        if not bad or cex.get("rechecked"):
-            return Evidence(passed=False, refuted=True, measured=measured, counterexample=cex,
-                            tried=f"{len(per)} medium tasks, {n} surviving JS peaks, {n_perm} permutations",
-                            reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
-                            agrees=(t5.get("n_peaks") == 16 and t5.get("n_survivors") == 5) if t5 else None,
-                            explanation="On the PointMaze medium carriers the surviving JS peaks sit near "
-                                        "maze corners no more often than randomly placed peaks, and some "
-                                        "corner peaks lie on the edge of a surviving valley's bin: the "
-                                        "significant peaks of J are not, as clause (e) of thm:t3-app states, "
-                                        "shape switches at corners displaced from the measure valleys.",
-                            details={"per_task": per})
-    return Evidence(passed=passed, measured=measured,
-                    tried=f"{len(per)} medium tasks, {n} surviving JS peaks, {n_perm} permutations",
-                    reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
-                    agrees=(t5.get("n_peaks") == 16 and t5.get("n_survivors") == 5) if t5 else None,
-                    details={"per_task": per})
+    significant = bool(n and pval is not None and pval <= ALPHA)
+    passed = bool(significant and corner_rows and displaced == len(corner_rows))
+    # power: the fewest corner hits (of n) whose p would reach ALPHA under this baseline
+    need = next((k for k in range(n + 1) if (1 + int(np.sum(perm_rate >= k / n))) / (1 + n_perm) <= ALPHA),
+                None) if n else None
+    measured["corner hits / hits needed for p ≤ %.2f" % ALPHA] = f"{hits} / {need if need is not None else '>n'} (of {n})"
+    ref = dict(reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
+               agrees=(t5.get("n_peaks") == 16 and t5.get("n_survivors") == 5) if t5 else None)
+    tried = f"{len(per)} medium tasks, {n} surviving JS peaks, {n_perm} permutations"
+    control = None if not n else {
+        "what": "the same count for randomly placed peaks (per task, the same number of peaks drawn "
+                "without replacement from the finite J entries; the permutation baseline)",
+        "result": f"mean chance rate {measured['permutation mean rate']} vs observed {measured['corner rate']}",
+        "discriminates": significant}
+    default = discover is discover_gates and js is default_js and corners is corner_bins
+    if passed or not default:
+        return Evidence(passed=passed, measured=measured, tried=tried, control=control,
+                        details={"per_task": per}, **ref)
+    # the default chain (the paper's data) and the statement did not hold: judge (issue #14)
+    bad = [(k, r) for k, p in per.items() for r in p["rows"]
+           if r["near_corner"] and r["valley_dist"] is not None and r["valley_dist"] < 1]
+    info = {"pooled corner rate": measured["corner rate"], "chance rate": measured["permutation mean rate"],
+            "p (one-sided)": measured["p (one-sided)"], "corner hits": hits, "hits needed": need,
+            "surviving peaks": n}
+    if bad:
+        # a corner-window peak on a valley bin's edge, re-checked on J recomputed uncached
+        k, r = bad[0]
+        e, ro, D = res[k]
+        car = D["carrier"]
+        jc2, bars2 = js_channel(car.radial, car.coords, ro.edges, min_pts=MIN_PTS)
+        rechecked = r["peak"] in js_survivors(jc2, bars2)["peaks"] and \
+            _near_corner(r["peak"], corners(D, ro)["bins"])
+        v = min(per[k]["valleys"], key=lambda v: abs(r["peak"] + 0.5 - v))
+        info.update({"task": k, "JS peak entry": r["peak"], "nearest surviving valley bin": int(v),
+                     "distance (bins)": r["valley_dist"], "corner bins": per[k]["corner_bins"],
+                     "rechecked": bool(rechecked)})
+    if not n:
+        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per},
+                        inconclusive={"category": "premise",
+                                      "reason": "J has no surviving peak on any medium task"}, **ref)
+    if not significant:
+        # non-significance cannot refute: the association is neither shown nor ruled out, and
+        # without it a 'corner' peak is not identified as a corner event, so the displacement
+        # sub-clause has no established premise (its counts are information)
+        reason = (f"the surviving JS peaks fall within ±{NEAR} bins of a corner bin at rate "
+                  f"{measured['corner rate']} ({hits}/{n}) against a chance rate "
+                  f"{measured['permutation mean rate']} (p = {measured['p (one-sided)']}; "
+                  f"{need if need is not None else 'more than ' + str(n)} hits of {n} would be needed for "
+                  f"p ≤ {ALPHA}): no evidence for the corner association, and none against it at this "
+                  f"power (the ±{NEAR}-bin corner windows cover about {measured['permutation mean rate']} "
+                  f"of the bins). The displacement sub-clause ({measured['corner peaks displaced ≥1 bin']} "
+                  "corner-window peaks displaced ≥ 1 bin) is conditional on the peaks being corner events, "
+                  "which this test does not establish")
+        return Evidence(passed=False, measured=measured, tried=tried, control=control,
+                        details={"per_task": per, "corner-window peaks on a valley edge (information)": info},
+                        inconclusive={"category": "not_significant", "reason": reason}, **ref)
+    if bad and info.get("rechecked"):
+        return Evidence(passed=False, refuted=True, measured=measured, counterexample=info,
+                        tried=tried, control=control,
+                        explanation="On the PointMaze medium carriers the surviving JS peaks sit near "
+                                    "maze corners significantly more often than randomly placed peaks, "
+                                    "but a corner peak lies on the edge of a surviving valley's bin: the "
+                                    "corner shape switches of J are not, as clause (e) of thm:t3-app "
+                                    "states, displaced from the measure valleys.",
+                        details={"per_task": per}, **ref)
+    return Evidence(passed=False, measured=measured, tried=tried, control=control,
+                    details={"per_task": per, "pin": info},
+                    explanation="a corner peak on a valley edge was not re-found on the recomputed J", **ref)

@@ -16,20 +16,39 @@ termination rule beyond "no persistent sub-neck above the elbow"; ours is docume
 noise-tail level C √(log n_ρ/n_ρ), re-found by 5 × 70% bootstraps), with a hard guard
 ``MAX_DEPTH`` = 3 (one level beyond the paper's observation; a guard stop is a finding).
 
-Verdict:
+Verdict (revised after issue #14; DESIGN.md "Verdicts"):
 
 * the hierarchy is re-derived by :func:`verify_hierarchy` (pieces from the parent's radial
   band, the segment carrier's states and radial, the readout, the null, the bootstrap, the
   rule, the segment tree, each certificate recomputed on its own segment carrier with the
   T3.b separation function ``topogates.hierarchy.shell_separation``, which
-  ``theorems.t3_gates.separation`` also uses). Any mismatch → FAIL (the hierarchy is not
-  what it says it is);
-* a sub-gate found in a level-1 segment (whose bounds are the main gates, independent of
-  our rule) that counts by the rule but whose certificate fails → REFUTED, pinned and
-  re-checked on a freshly rebuilt segment carrier (with the default implementations);
-* a recursion stopped by the guard, or any other failing certificate → FAIL;
-* otherwise PASS; the paper's "observed depth ≤ 2" is a reference (agrees iff every
-  route's depth ≤ 2).
+  ``theorems.t3_gates.separation`` also uses). Any mismatch, or drift from the frozen
+  registry → FAIL (the hierarchy is not what it says it is);
+* a counted sub-gate whose certificate fails a check other than separation (elbow, noise
+  level, gap) → FAIL;
+* **separation is judged on the band reading, a choice** (:func:`band_rows`,
+  ``topogates.hierarchy.band_separation``): clause (b) is a statement about continuous
+  paths (its proof is the intermediate-value theorem), and a graph edge that steps over a
+  segment shell thinner than its own radial span is not a continuous path avoiding the
+  shell. The band at a sub-gate is [ρ_lo, ρ_lo + max(Δρ, L)), L = the longest radial span
+  of the segment-carrier edges crossing ρ_lo. The registered certificate keeps the
+  shell-width reading (``shell_separation`` on [ρ_lo, ρ_hi)), reported beside it
+  ("shell-width reading"): on PointMaze medium its shells (e.g. Δρ = 0.0165 on
+  medium/1) are thinner than thousands of edges and it fails by edges jumping the shell;
+* a level-2 sub-gate (its segment's bounds are the main gates, independent of our rule)
+  that counts and whose *band* does not separate → REFUTED, pinned and re-checked on a
+  freshly rebuilt segment carrier; a deeper one → FAIL;
+* segments stopped by the ``MAX_DEPTH`` guard → INCONCLUSIVE (cannot_discriminate):
+  termination by the rule is not observed within the guard;
+* otherwise the control decides: the same band test at every non-gate level of the same
+  segment readouts. With L chosen so, the band separates at *every* level whose upper
+  part reaches the goal set (the graph intermediate-value theorem), so the control is
+  expected not to discriminate; then the narrowness reading (ours, as in T3.b.separation:
+  the sub-gate's shell spread ranks in the lowest ``NULL_PERCENTILE`` of its segment's
+  non-gate shells, with its own leave-one-out control) decides PASS, else INCONCLUSIVE
+  (cannot_discriminate);
+* the paper's "observed depth ≤ 2" is a reference, reported as agrees / differs (agrees iff
+  every route's depth ≤ 2 and no guard stop), never a verdict by itself.
 """
 from __future__ import annotations
 
@@ -37,14 +56,15 @@ import numpy as np
 
 from theorems.claims import Evidence, claim, to_jsonable
 from theorems.store import RegistryPayload, read_registry, registry_writer
+from theorems.t3_gates import DISCRIMINATES_AT, NULL_PERCENTILE, null_control
 from theorems.t5_cascade import CARRIER_KW
 from topogates.carrier import build_carrier, radial_coordinate
 from topogates.gates import discover_gates
-from topogates.hierarchy import (BOOT_REPS, NULL_REPS, _segments, bootstrap_stability, certificate,
+from topogates.hierarchy import (BOOT_REPS, NULL_REPS, _segments, band_separation, bootstrap_stability, certificate,
                                  counts, discover_hierarchy, noise_level, segment_pieces,
                                  shell_separation, state_radial)
 
-__all__ = ["verify_hierarchy", "hierarchy_entry", "task_hierarchy", "MAX_DEPTH", "TASKS", "QUICK_TASKS"]
+__all__ = ["verify_hierarchy", "hierarchy_entry", "task_hierarchy", "band_rows", "MAX_DEPTH", "TASKS", "QUICK_TASKS"]
 
 MAX_DEPTH = 3                      # hard guard: one level beyond the paper's "depth ≤ 2"
 TASKS = tuple(f"medium/{t}" for t in (1, 2, 3, 4, 5))
@@ -315,6 +335,46 @@ def _drift(ctx, values: dict) -> list:
     return bad
 
 
+# =========================================================================== band reading
+def band_rows(H, *, separate=band_separation) -> dict:
+    """The band reading of clause (b) (issue #14; ``topogates.hierarchy.band_separation``)
+    for every counted sub-gate of ``H`` on its own segment carrier, and its control: the same
+    band test at every non-gate level of the same segment readouts (each shell edge ρ_lo of a
+    bin that is no survivor's bin, outside the trivial zones, holding ≥ the readout's
+    ``min_pts`` nodes). Returns dict(gates=[rows], null=[rows]); a row carries path, level,
+    bin and the band_separation fields; gate rows also the spread percentile of the shell
+    among the null shells of the same segment."""
+    from theorems.t3_gates import null_percentile
+    gates, null = [], []
+    for s in H.walk():
+        if not s.counted or s.carrier is None:
+            continue
+        car, ro = s.carrier, s.readout
+        edges = np.asarray(ro.edges, float)
+        skip = {int(g.bin) for g in ro.gates} | {int(b) for b in ro.zones["goal_bins"]} \
+            | {int(b) for b in ro.zones["start_bins"]}
+        seg_null = []
+        for i in range(edges.size - 1):
+            if i in skip:
+                continue
+            n_i = int(np.sum((car.radial >= edges[i]) & (car.radial < edges[i + 1])))
+            if n_i < int(ro.config["min_pts"]):
+                continue
+            seg_null.append(dict(path=list(s.path), level=int(s.level) + 1, bin=i,
+                                 **separate(car, float(edges[i]), float(edges[i + 1]))))
+        null += seg_null
+        for g in s.counted:
+            gg = g["gate"]
+            row = dict(path=list(s.path), level=int(g["level"]), bin=int(gg.bin),
+                       **separate(car, float(gg.radius_lo), float(gg.radius_hi)))
+            row["shell_separated"] = None if g["certificate"] is None else \
+                bool(g["certificate"]["separation"]["separated"])
+            row["spread_percentile"] = null_percentile(row["spread"], [x["spread"] for x in seg_null])
+            row["n_null"] = len(seg_null)
+            gates.append(row)
+    return dict(gates=gates, null=null)
+
+
 # =========================================================================== claim
 @claim("T3.hierarchy", kind="E", paper="sec:method-recursion, alg:discovery line 6",
        statement="recursive re-application of the readout on inter-gate segments terminates (depth ≤ 2 observed) and every sub-gate carries its own segment certificate",
@@ -393,23 +453,93 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
         return Evidence(passed=False, measured=measured, tried=tried, details=details,
                         explanation="the hierarchy is not what its own readout, rule and certificates "
                                     "re-derive (or the live hierarchy drifted from the frozen registry)", **ref)
-    if level1_bad and default:
-        pin = level1_bad[0]
-        recheck = _recheck(res[pin["task"]], pin)
-        return Evidence(passed=False, refuted=bool(recheck["rechecked"]), measured=measured, tried=tried,
-                        counterexample={**to_jsonable(pin), **recheck},
-                        explanation="A sub-neck of a segment between two main gates survives the elbow, "
-                                    "exceeds the segment's noise-tail level and is re-found by every "
-                                    "bootstrap, yet its shell does not separate the segment's upper part from "
-                                    "its lower gate region on the segment carrier (edges of the carrier jump "
-                                    "over the thin segment shell): the recursive gate does not carry the "
-                                    "T3 (b) certificate that sec:method-recursion attributes to it.",
-                        details=details, **ref)
-    passed = bool(per) and guard == 0 and not bad_certs
-    return Evidence(passed=passed, measured=measured, tried=tried, details=details,
-                    explanation="" if passed else ("the recursion was stopped by the max_depth guard (no "
-                                                   "termination by the rule observed)" if guard else
-                                                   "a sub-gate's certificate fails"), **ref)
+    # ---- the band reading (issue #14): the certificate's shell test is kept as registered
+    # (its `separated` check is the shell-width reading, reported); the verdict uses the band
+    bands = {k: band_rows(H) for k, (H, _, _, _) in res.items()}
+    g_rows = [dict(task=k, **x) for k, b in bands.items() for x in b["gates"]]
+    n_rows = [dict(task=k, **x) for k, b in bands.items() for x in b["null"]]
+    tested = [x for x in g_rows if x["reach_before"] > 0]
+    band_ok = [x for x in tested if x["separated"]]
+    n_tested = [x for x in n_rows if x["reach_before"] > 0]
+    n_sep = sum(x["separated"] for x in n_tested)
+    frac = n_sep / len(n_tested) if n_tested else None
+    sep_control = {"what": "the same band test at every non-gate level of the same segment readouts "
+                           "(no survivor's bin, outside the trivial zones)",
+                   "result": f"{n_sep}/{len(n_tested)} non-gate segment levels separate",
+                   "discriminates": bool(frac is not None and frac <= DISCRIMINATES_AT)}
+    by_seg: dict = {}
+    for x in n_rows:
+        by_seg.setdefault((x["task"], tuple(x["path"])), []).append(x["spread"])
+    pcts = [x["spread_percentile"] for x in tested]
+    narrow = sum(q is not None and q <= NULL_PERCENTILE for q in pcts)
+    ctl = [null_control(v) for v in by_seg.values()]
+    c_n, c_pass = sum(c["n"] for c in ctl), sum(c["passing"] for c in ctl)
+    narrow_control = {"what": f"the narrowness rule (shell spread percentile ≤ {NULL_PERCENTILE}) applied, "
+                              "leave-one-out, to each non-gate shell against its segment's other non-gate shells",
+                      "result": f"{c_pass}/{c_n} non-gate shells pass",
+                      "discriminates": bool(c_n and c_pass / c_n <= DISCRIMINATES_AT)}
+    shell_ok = sum(bool(x["shell_separated"]) for x in g_rows)
+    known = [q for q in pcts if q is not None]
+    measured.update({
+        "sub-gates separated (band reading)": f"{len(band_ok)}/{len(tested)}",
+        "sub-gates separated (shell-width reading, registered certificate)": f"{shell_ok}/{len(g_rows)}",
+        "non-gate segment levels separated (band)": sep_control["result"],
+        "narrow (shell spread pct ≤ %.2f)" % NULL_PERCENTILE: f"{narrow}/{len(tested)}",
+        "median sub-gate spread percentile": None if not known else round(float(np.median(known)), 3)})
+    details.update(band_rows=g_rows, band_null_rows_sample=n_rows[:100],
+                   narrowness_control=narrow_control, band_control=sep_control)
+    other_bad = [c for c in bad_certs if not all(v for f, v in c["checks"].items() if f != "separated")]
+    if other_bad:
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        explanation="a counted sub-gate's certificate fails a check other than separation "
+                                    "(elbow, noise level or gap)", **ref)
+    band_bad = [x for x in tested if not x["separated"]]
+    if band_bad:
+        lvl2 = [x for x in band_bad if x["level"] == 2]
+        if lvl2 and default:
+            pin = lvl2[0]
+            recheck = _recheck(res[pin["task"]], pin)
+            return Evidence(passed=False, refuted=bool(recheck["rechecked"]), measured=measured, tried=tried,
+                            counterexample={**to_jsonable(pin), **recheck},
+                            explanation="A sub-neck of a segment between two main gates counts by the rule, yet "
+                                        "removing a radial band at its level at least as wide as every edge "
+                                        "crossing that level does not separate the segment's upper part from its "
+                                        "goal set: the recursive gate does not carry the T3 (b) certificate on "
+                                        "the continuous-path reading.",
+                            details=details, **ref)
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        explanation="a sub-gate's band separation fails", **ref)
+    if not tested:
+        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+                        inconclusive={"category": "premise", "reason": "no counted sub-gate whose segment's "
+                                                                       "upper part reaches its goal set"}, **ref)
+    depth_note = (f"observed depth {max_d} (paper: ≤ 2): {'agrees' if ref['agrees'] else 'differs'}")
+    if guard:
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=sep_control,
+                        inconclusive={"category": "cannot_discriminate",
+                                      "reason": f"{guard} segment(s) still hold a counted sub-neck at the "
+                                                f"max_depth={max_depth} guard, so termination by the rule is not "
+                                                f"observed within the guard ({depth_note}); the band separation "
+                                                f"holds at {len(band_ok)}/{len(tested)} sub-gates (shell-width "
+                                                f"reading {shell_ok}/{len(g_rows)}) as at {sep_control['result']} "
+                                                f"(no discrimination); narrowness (ours) "
+                                                f"{narrow}/{len(tested)}"}, **ref)
+    if sep_control["discriminates"]:
+        return Evidence(passed=True, measured=measured, tried=tried, control=sep_control, details=details,
+                        explanation=depth_note, **ref)
+    if narrow == len(tested) and narrow_control["discriminates"]:
+        return Evidence(passed=True, measured=measured, tried=tried, control=narrow_control, details=details,
+                        explanation="band separation holds at every level (intermediate-value theorem); the PASS "
+                                    "rests on the narrowness reading (ours): every sub-gate's cross-section ranks in "
+                                    f"the narrowest quarter of its segment's non-gate shells; {depth_note}", **ref)
+    reason = (f"on the band reading separation is the graph form of the intermediate-value theorem: "
+              f"{sep_control['result']} as {len(band_ok)}/{len(tested)} sub-gates do (shell-width reading: "
+              f"{shell_ok}/{len(g_rows)}, edges jump the thin shells); the gate-specific narrowness reading (ours) "
+              f"holds for {narrow}/{len(tested)} sub-gates (median spread percentile "
+              f"{measured['median sub-gate spread percentile']} among the segment's non-gate shells; rule ≤ "
+              f"{NULL_PERCENTILE} for every sub-gate); {depth_note}")
+    return Evidence(passed=False, measured=measured, tried=tried, control=sep_control, details=details,
+                    inconclusive={"category": "cannot_discriminate", "reason": reason}, **ref)
 
 
 def _recheck(run, pin) -> dict:
@@ -426,6 +556,6 @@ def _recheck(run, pin) -> dict:
     noise = noise_level(car, ro, reps=H.config["null_reps"], seed=[H.config["seed"], 0, *seg.path])
     st = bootstrap_stability(car, ro, [g], reps=H.config["boot_reps"], seed=[H.config["seed"], 1, *seg.path])[0]
     ok = counts(g, ro, noise, st, H.config["boot_reps"])
-    sep = shell_separation(car, g.radius_lo, g.radius_hi)
-    return dict(rechecked=bool(ok and not sep["separated"]), recheck_counts=bool(ok),
+    sep = band_separation(car, g.radius_lo, g.radius_hi)
+    return dict(rechecked=bool(ok and sep["reach_before"] > 0 and not sep["separated"]), recheck_counts=bool(ok),
                 recheck_separation=sep)

@@ -82,7 +82,7 @@ from topogates.persistence import kneedle, sublevel_persistence
 from topogates.shells import detrend, shell_profile
 
 __all__ = ["Segment", "RouteHierarchy", "Hierarchy", "discover_hierarchy", "state_radial",
-           "segment_pieces", "noise_level", "shell_separation", "certificate", "counts",
+           "segment_pieces", "noise_level", "shell_separation", "band_separation", "certificate", "counts",
            "NULL_REPS", "MAX_DEPTH", "BOOT_REPS", "BOOT_FRAC", "bootstrap_stability"]
 
 NULL_REPS = 19      # permutation nulls per segment: exceeding all 19 maxima = level 1/20
@@ -288,6 +288,52 @@ def shell_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None, *
     return dict(width=float(width), outer=int(outer.sum()), reach_before=before, reach_after=after,
                 separated=bool(after == 0 and before > 0), jump_edges=int(jump.sum()),
                 edges_longer_than_width=int(longer.sum()), class_edges=int(both.sum()))
+
+
+def band_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None) -> dict:
+    r"""Clause (b) of ``thm:t3-app`` on a radial *band* wide enough that no graph edge jumps it
+    (the continuous-path reading; issue #14).
+
+    A carrier edge is a straight step of a path, so the proof's intermediate-value argument
+    applies to it, but a shell [ρ_lo, ρ_hi) thinner than an edge's radial span can be stepped
+    over by that edge without a node in it. The band is [ρ_lo, ρ_lo + W) with
+    W = max(Δρ, L), L = the longest radial span |r(u) − r(v)| of the class-subgraph edges
+    crossing the level ρ_lo (min r < ρ_lo ≤ max r): every edge leaving {r ≥ ρ_lo} downwards
+    then has its upper end in the band. Separation is measured as in
+    :func:`shell_separation` with the band as the removed set and outer = {r ≥ ρ_lo + W}.
+    (With this W removing the band disconnects outer from V_g whenever outer reached it:
+    the graph form of the intermediate-value theorem, at any level ρ_lo, gate or not; a
+    caller that wants gate-specific evidence needs a control at non-gate levels.)
+
+    Also returned: ``spread`` = √trace of the covariance of ``carrier.xy`` over the class
+    nodes of the shell [ρ_lo, ρ_hi) itself (goal nodes excluded; NaN below 2 nodes), the
+    cross-section whose narrowness T3 (b) asserts, and ``n_shell``."""
+    P = carrier.n_nodes
+    goal = np.zeros(P, bool)
+    goal[carrier.goal_nodes] = True
+    cls = np.ones(P, bool) if in_cls is None else (np.asarray(in_cls, bool) | goal)
+    if cls.shape != (P,):
+        raise ValueError(f"in_cls: expected a ({P},) mask, got shape {cls.shape}")
+    if not radius_lo < radius_hi:
+        raise ValueError("radius_lo, radius_hi: need radius_lo < radius_hi")
+    r = carrier.radial
+    coo = sp.triu(carrier.graph.tocsr(), 1).tocoo()
+    u, v, w = coo.row, coo.col, coo.data
+    lo_end, hi_end = np.minimum(r[u], r[v]), np.maximum(r[u], r[v])
+    cross = cls[u] & cls[v] & (lo_end < radius_lo) & (hi_end >= radius_lo)
+    span = float(np.max(hi_end[cross] - lo_end[cross])) if cross.any() else 0.0
+    length = float(np.max(w[cross])) if cross.any() else 0.0
+    width = float(radius_hi - radius_lo)
+    W = max(width, span)
+    # an edge crossing ρ_lo from r(v) < ρ_lo has r(u) < ρ_lo + L (a few ulps of slack for round-off)
+    band_hi = float(np.nextafter(np.nextafter(radius_lo + W, np.inf), np.inf))
+    sep = shell_separation(carrier, radius_lo, band_hi, in_cls)
+    sh = cls & ~goal & (r >= radius_lo) & (r < radius_hi)
+    pts = carrier.xy[sh]
+    spread = float(np.sqrt(np.trace(np.cov(pts.T)))) if pts.shape[0] >= 2 else float("nan")
+    return dict(sep, shell_width=width, band_lo=float(radius_lo), band_hi=band_hi, band_width=band_hi - radius_lo,
+                longest_crossing_span=span, longest_crossing_edge=length, crossing_edges=int(cross.sum()),
+                spread=spread, n_shell=int(sh.sum()))
 
 
 def counts(gate, readout, noise: dict, stable: int, reps: int = BOOT_REPS) -> bool:
