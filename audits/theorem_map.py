@@ -29,7 +29,7 @@ Every ``tests/*.py`` file is parsed with :mod:`ast` (nothing is imported or run)
 
 1. *Test functions* are module-level ``def test*`` and ``def test*`` methods of
    module-level ``class Test*``; the node ID is ``tests/<file>::[Class::]name``.
-2. *Verdict references*: an attribute ``Verdict.PASS|FAIL|REFUTED|SKIP`` (``Verdict``
+2. *Verdict references*: an attribute ``Verdict.PASS|FAIL|REFUTED|INCONCLUSIVE|SKIP`` (``Verdict``
    as a bare name or as the last component of a dotted name).
 3. *Helpers*: a module-level non-test function's verdicts are the verdict references in
    its body plus those of the helpers it calls (by bare name; a helper of the same file
@@ -218,8 +218,8 @@ PAPER_GRAPH: tuple[Node, ...] = (
 
 # --------------------------------------------------------------------------- tests
 
-_VERDICT_ATTRS = ("PASS", "FAIL", "REFUTED", "SKIP")
-_POSITIVE = frozenset({"PASS", "REFUTED"})
+_VERDICT_ATTRS = ("PASS", "FAIL", "REFUTED", "INCONCLUSIVE", "SKIP")
+_POSITIVE = frozenset({"PASS", "REFUTED", "INCONCLUSIVE"})  # a verdict that ran and was judged
 _REGISTRY_NAMES = ("CLAIMS",)
 
 

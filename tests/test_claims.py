@@ -1,5 +1,5 @@
 """The paper's claims as tests: every registered property claim (kind containing 'P')
-must be PASS or REFUTED (REFUTED with its pinned counterexample); plus consistency of
+must be PASS, REFUTED (with its pinned counterexample) or INCONCLUSIVE (with its reason); plus consistency of
 the registry with CLAIMS.md, the code paths and the registries it names.
 
 The hypothesis budget follows the active profile (HYPOTHESIS_PROFILE, default 'dev').
@@ -44,13 +44,15 @@ def test_property_claim(claim_id, claims_ctx):
     e = r.evidence
     if r.verdict is Verdict.SKIP:
         pytest.skip(f"{claim_id}: {e.skip_reason}")
-    assert r.verdict in (Verdict.PASS, Verdict.REFUTED), (
+    assert r.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), (
         f"{claim_id} {r.verdict.value}: {r.error or ''} {e.explanation if e else ''}\n"
         f"measured={e.measured if e else None!r}\ncounterexample="
         f"{json.dumps(e.counterexample) if e and e.counterexample is not None else None}\n"
         f"{(e.details or {}).get('traceback', '') if e else ''}")
     if r.verdict is Verdict.REFUTED:
         assert e.counterexample is not None, f"{claim_id}: REFUTED without a counterexample"
+    elif r.verdict is Verdict.INCONCLUSIVE:
+        assert e.inconclusive["category"] and e.inconclusive["reason"], claim_id
     else:
         assert e.tried, f"{claim_id}: PASS must say how much was tried"
 

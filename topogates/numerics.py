@@ -69,7 +69,8 @@ def _mode() -> str:
 
 
 def configure() -> dict:
-    """Pin the kernel environment (idempotent). Returns :func:`numerics_info`.
+    """Pin the kernel environment (idempotent). Returns :func:`numerics_info` without the
+    torch fields (this function never imports torch).
 
     Must run before ``import torch`` to take effect; if torch is already imported the
     environment is still set (for child processes) and ``numerics_info()["late"]`` says
@@ -86,7 +87,7 @@ def configure() -> dict:
                 user.append(k)
             os.environ.setdefault(k, v)
         _state.update(configured=True, mode=mode, user_set=sorted(user))
-    return numerics_info()
+    return numerics_info(with_torch=False)  # importing torch here would defeat "import topogates" being light
 
 
 def apply_torch() -> None:
