@@ -499,7 +499,7 @@ def write_t6_success(ctx):
                                                     test=dict(kind="paired t (one-sided) over executors, Holm",
                                                               alpha=HOLM_ALPHA)),
                            seeds=dict(eval_seed_group=SUCCESS_SEEDS[0], gcbc_seeds=list(EXECUTOR_SEEDS)),
-                           data_sha256={"gcbc": {str(s): per_ex[s]["executor"]["sha"] for s in EXECUTOR_SEEDS},
+                           data_sha256={**{f"gcbc/{s}": per_ex[s]["executor"]["sha"] for s in EXECUTOR_SEEDS},
                                         "rollouts": per_ex[EXECUTOR_SEEDS[0]]["data_sha"]["rollouts"]},
                            tolerances={"rules.*.sr_by_executor[*]": {"atol": 0.0, "rtol": 0.0},
                                        "rules.*.*": {"atol": 1e-9, "rtol": 1e-9},
@@ -662,9 +662,8 @@ def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: floa
     info = (provenance or {}).get("numerics")
     frozen_nk = key_from_info(info) if isinstance(info, dict) else None
     same = frozen_nk is not None and frozen_nk == numerics_key()
-    frozen_gcbc = (provenance.get("data_sha256") or {}).get("gcbc")
-    if isinstance(frozen_gcbc, dict):
-        frozen_gcbc = frozen_gcbc.get("0")
+    shas = provenance.get("data_sha256") or {}
+    frozen_gcbc = shas.get("gcbc/0", shas.get("gcbc"))      # executor 0 (older registries: "gcbc")
     same_w = None if frozen_gcbc is None else live.get("executor", {}).get("sha") == frozen_gcbc
     per, problems = {}, []
     for r in SUCCESS_RULES:
