@@ -1,0 +1,109 @@
+"""topogates.numerics: the pinned kernel environment, and the two-configuration test of
+issue #13: the torch-dependent claims give the same verdicts under ATen's portable kernels
+(``ATEN_CPU_CAPABILITY=default``, MKL_CBWR=COMPATIBLE: the pinned default) and under the
+host's best kernels (``TOPOGATES_NUMERICS=host``), in one session."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import topogates.numerics as N
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: every claim whose evidence depends on a torch-trained object (ψθ or the GCBC executor)
+TORCH_CLAIMS = ("T3.seed_robustness", "T4", "T6.rules.success")
+
+
+def _run(code: str, **env) -> str:
+    e = {k: v for k, v in os.environ.items() if k not in {*N.PINNED_ENV, *N.THREAD_ENV, N.MODE_VAR}}
+    e.update(env)
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=e, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_importing_topogates_pins_the_kernels_before_torch():
+    info = json.loads(_run("import json, topogates, torch; from topogates.numerics import numerics_info; "
+                           "print(json.dumps(numerics_info()))"))
+    assert info["mode"] == "pinned" and not info["late"]
+    assert info["env"]["ATEN_CPU_CAPABILITY"] == "default" and info["env"]["MKL_CBWR"] == "COMPATIBLE"
+    assert info["cpu_capability"] == "DEFAULT"        # torch honoured the pin
+    assert info["torch_threads"] == 1
+
+
+def test_host_mode_keeps_the_host_kernels_and_pins_threads():
+    info = json.loads(_run("import json, topogates; from topogates.numerics import numerics_info; "
+                           "print(json.dumps(numerics_info()))", TOPOGATES_NUMERICS="host"))
+    assert info["mode"] == "host" and info["env"]["ATEN_CPU_CAPABILITY"] is None
+    assert info["env"]["OMP_NUM_THREADS"] == "1"
+
+
+def test_a_user_setting_wins_and_is_recorded():
+    info = json.loads(_run("import json, topogates; from topogates.numerics import numerics_info; "
+                           "print(json.dumps(numerics_info()))", MKL_CBWR="AVX2"))
+    assert info["env"]["MKL_CBWR"] == "AVX2" and info["user_set"] == ["MKL_CBWR"]
+
+
+def test_torch_imported_first_is_reported_late():
+    info = json.loads(_run("import json, torch, topogates; from topogates.numerics import numerics_info; "
+                           "print(json.dumps(numerics_info()))"))
+    assert info["late"]
+
+
+def test_unknown_mode_is_an_error_naming_the_variable():
+    out = subprocess.run([sys.executable, "-c", "import topogates"], cwd=ROOT, capture_output=True,
+                         text=True, env={**os.environ, "TOPOGATES_NUMERICS": "fast"}, timeout=60)
+    assert out.returncode != 0 and "TOPOGATES_NUMERICS='fast'" in out.stderr
+
+
+def test_numerics_key_is_what_decides_weights():
+    k = N.numerics_key()
+    assert set(k) == {"cpu_capability", "torch_blas", "MKL_CBWR", "machine"}
+    assert N.key_from_info(N.numerics_info()) == k
+    assert N.key_from_info({}) == {"cpu_capability": None, "torch_blas": None, "MKL_CBWR": None,
+                                   "machine": None}
+
+
+def _start(tmp: Path, cache: Path, mode: str):
+    out = tmp / f"{mode}.json"
+    env = {k: v for k, v in os.environ.items() if k not in {*N.PINNED_ENV, *N.THREAD_ENV}}
+    env[N.MODE_VAR] = mode
+    cmd = [sys.executable, "verify.py", "-q", "--cache-dir", str(cache), "--json", str(out)]
+    for c in TORCH_CLAIMS:
+        cmd += ["--only", c]
+    log = open(tmp / f"{mode}.log", "w")
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT), out, log
+
+
+def _verdicts(proc, out: Path, log) -> dict:
+    rc = proc.wait(timeout=2400)
+    log.close()
+    assert rc in (0, 1), Path(log.name).read_text()[-3000:]
+    doc = json.loads(out.read_text())
+    return {"numerics": doc.get("numerics"),
+            "verdicts": {r["id"]: r["verdict"] for r in doc["results"]},
+            "inconclusive": {r["id"]: (r.get("inconclusive") or {}).get("category") for r in doc["results"]},
+            "errors": {r["id"]: r["measured"] for r in doc["results"] if r["verdict"] == "FAIL"}}
+
+
+@pytest.mark.slow
+def test_torch_claims_give_the_same_verdicts_under_two_kernel_configurations(pointmaze_ctx, tmp_path):
+    """The two configurations differ in every pinned variable (CPU capability DEFAULT vs the
+    host's best, MKL_CBWR COMPATIBLE vs unset), so their trained weights differ; the verdicts,
+    which compare what the claims are about, must not. Both runs share the D⁺/carrier cache
+    (numerics-independent data); checkpoints are keyed by the numerics and trained per run.
+    The two runs are single-threaded and run side by side (2 cores)."""
+    runs = {m: _start(tmp_path, pointmaze_ctx.cache_dir, m) for m in ("pinned", "host")}
+    pinned, host = (_verdicts(*runs[m]) for m in ("pinned", "host"))
+    assert pinned["numerics"]["env"]["ATEN_CPU_CAPABILITY"] == "default"
+    assert host["numerics"]["env"]["ATEN_CPU_CAPABILITY"] is None
+    assert not pinned["errors"] and not host["errors"], (pinned["errors"], host["errors"])
+    assert pinned["verdicts"] == host["verdicts"]
+    assert pinned["inconclusive"] == host["inconclusive"]
