@@ -386,25 +386,60 @@ def _subjects(item: str) -> list[str]:
     return out
 
 
+#: the INCONCLUSIVE list's bullets open with one of these labels (theorems.claims categories)
+_CATEGORY_LABELS = {"premise not met": "premise", "vacuous at our sizes": "vacuous",
+                    "not significant": "not_significant", "cannot discriminate": "cannot_discriminate"}
+
+
+def _lists(prose: str) -> list[tuple[str, list[str]]]:
+    """(the paragraph line that introduces a list, the list's bullets), in order."""
+    out: list[tuple[str, list[str]]] = []
+    intro, block = "", []
+    for line in prose.splitlines() + [""]:
+        if line.startswith("- ") or (block and line.startswith("  ") and line.strip()):
+            block.append(line)
+            continue
+        if block:
+            out.append((intro, _bullets("\n".join(block))))
+            block = []
+        if line.strip():
+            intro = line.strip()
+    return out
+
+
 def prose_problems(text: str, snap: Mapping) -> list[str]:
-    """The hand-written Findings prose against the snapshot: every REFUTED claim is named
-    there, and every claim a bullet of the Findings list is about (:func:`_subjects`) is
-    REFUTED (the list is introduced as "The REFUTED statements")."""
+    """The hand-written Findings prose against the snapshot: every REFUTED and every
+    INCONCLUSIVE claim is named there; every claim a bullet is about (:func:`_subjects`)
+    has the verdict its list is introduced with ("The REFUTED statements ...",
+    "INCONCLUSIVE, with the reason ..."), and in the INCONCLUSIVE list the category its
+    bullet's label names ("premise not met: ...")."""
     verdict = {c["id"]: c["verdict"] for c in snap["claims"]}
+    category = {c["id"]: c.get("inconclusive") for c in snap["claims"]}
     prose = _findings(text)
     if not prose:
         return ["README.md has no '## Findings' section"]
     named = set(_ID.findall(prose))
-    out = [f"{cid}: REFUTED, but the Findings prose of README.md does not explain it"
-           for cid, v in verdict.items() if v == "REFUTED" and cid not in named]
-    for item in _bullets(prose):
-        subjects = [i for i in _subjects(item) if i in verdict]
-        if not subjects:
-            out.append(f"Findings bullet names no known claim: {item[:60]!r}")
-        for cid in subjects:
-            if verdict[cid] != "REFUTED":
-                out.append(f"{cid}: the Findings prose lists it among the REFUTED statements, "
-                           f"but the snapshot says {verdict[cid]}")
+    out = [f"{cid}: {v}, but the Findings prose of README.md does not explain it"
+           for cid, v in verdict.items() if v in ("REFUTED", "INCONCLUSIVE") and cid not in named]
+    for intro, items in _lists(prose):
+        want = "REFUTED" if "REFUTED" in intro else ("INCONCLUSIVE" if "INCONCLUSIVE" in intro else None)
+        if want is None:
+            continue
+        for item in items:
+            subjects = [i for i in _subjects(item) if i in verdict]
+            if not subjects:
+                out.append(f"Findings bullet names no known claim: {item[:60]!r}")
+            label = next((c for lab, c in _CATEGORY_LABELS.items() if item.startswith(lab)), None)
+            if want == "INCONCLUSIVE" and label is None:
+                out.append(f"Findings bullet of the INCONCLUSIVE list opens with no category label "
+                           f"({', '.join(_CATEGORY_LABELS)}): {item[:60]!r}")
+            for cid in subjects:
+                if verdict[cid] != want:
+                    out.append(f"{cid}: the Findings prose lists it among the {want} statements, "
+                               f"but the snapshot says {verdict[cid]}")
+                elif want == "INCONCLUSIVE" and label and category.get(cid) != label:
+                    out.append(f"{cid}: the Findings prose gives the category {label}, "
+                               f"but the snapshot says {category.get(cid)}")
     unknown = sorted(i for i in named if i not in verdict and not i.endswith(".*")
                      and i.split(".")[0] in {c.split(".")[0] for c in verdict})
     out += [f"{cid}: named in the Findings prose, but not a claim" for cid in unknown]

@@ -99,7 +99,12 @@ def test_counts_appear_only_in_the_block():
 def _tmp_readme(tmp_path: Path, snap: dict) -> Path:
     """A README whose block renders ``snap`` and whose Findings prose agrees with it."""
     refuted = [c["id"] for c in snap["claims"] if c["verdict"] == "REFUTED"]
-    prose = "".join(f"- `{cid}`: why.\n" for cid in refuted)
+    label = {v: k for k, v in RM._CATEGORY_LABELS.items()}
+    inconclusive = [(c["id"], c["inconclusive"]) for c in snap["claims"] if c["verdict"] == "INCONCLUSIVE"]
+    prose = "The REFUTED statements:\n\n" + "".join(f"- `{cid}`: why.\n" for cid in refuted)
+    if inconclusive:
+        prose += "\nINCONCLUSIVE, with the reason:\n\n" + "".join(
+            f"- {label[cat]}: `{cid}` (why).\n" for cid, cat in inconclusive)
     path = tmp_path / "README.md"
     path.write_text(RM.replace_block(f"# t\n\n## Findings\n\n{RM.BEGIN}\n{RM.END}\n\n{prose}\n## Next\n",
                                      RM.render_block(snap)), encoding="utf-8")
@@ -278,15 +283,16 @@ def test_update_writes_snapshot_and_block_and_is_idempotent(tmp_path, monkeypatc
     monkeypatch.setattr(RM, "expected_claim_ids", lambda: sorted(c["id"] for c in toy["claims"]))
     f, snap_path, readme = tmp_path / "r.json", tmp_path / "v.json", tmp_path / "README.md"
     f.write_text(json.dumps(doc), encoding="utf-8")
-    readme.write_text(f"# t\n\n## Findings\n\n{RM.BEGIN}\n{RM.END}\n\n- `Z.b.refuted`: why.\n\n"
-                      f"## Next\n", encoding="utf-8")
+    readme.write_text(f"# t\n\n## Findings\n\n{RM.BEGIN}\n{RM.END}\n\nThe REFUTED statements:\n\n"
+                      f"- `Z.b.refuted`: why.\n\nINCONCLUSIVE, with the reason:\n\n"
+                      f"- vacuous at our sizes: `Z.b.inc`.\n\n## Next\n", encoding="utf-8")
     argv = ["--update", str(f), "--snapshot", str(snap_path), "--readme", str(readme)]
     assert RM.main(argv) == 0
     first = (snap_path.read_bytes(), readme.read_bytes())
     assert RM.main(argv) == 0
     assert (snap_path.read_bytes(), readme.read_bytes()) == first
     text = readme.read_text(encoding="utf-8")
-    assert text.startswith("# t\n\n## Findings\n\n") and text.endswith("- `Z.b.refuted`: why.\n\n## Next\n")
+    assert text.startswith("# t\n\n## Findings\n\n") and text.endswith("- vacuous at our sizes: `Z.b.inc`.\n\n## Next\n")
     assert RM.main(["--check", str(f), "--snapshot", str(snap_path), "--readme", str(readme)]) == 0
     block = RM.readme_block(text)
     assert ("\n`python verify.py --all` currently reports PASS 2, FAIL 0, REFUTED 1, INCONCLUSIVE 1, "
@@ -336,3 +342,18 @@ def test_agreement_lines_for_verify_py(snap, tmp_path):
     assert lines[1].startswith(f"  {cid}: this run REFUTED")
     assert RM.agreement_lines(_results_from(snap, mode="quick"))[1].startswith("  not comparable")
     assert "cannot compare" in RM.agreement_lines(_results_from(snap), tmp_path / "missing.json")[0]
+
+
+def test_prose_inconclusive_list_must_name_the_right_category(snap, tmp_path):
+    inc = [c for c in snap["claims"] if c["verdict"] == "INCONCLUSIVE"]
+    if not inc:
+        pytest.skip("no INCONCLUSIVE claim in the snapshot")
+    text = _tmp_readme(tmp_path, snap).read_text(encoding="utf-8")
+    assert RM.prose_problems(text, snap) == []
+    cid, cat = inc[0]["id"], inc[0]["inconclusive"]
+    other = next(lab for lab, c in RM._CATEGORY_LABELS.items() if c != cat)
+    own = next(lab for lab, c in RM._CATEGORY_LABELS.items() if c == cat)
+    bad = text.replace(f"- {own}: `{cid}`", f"- {other}: `{cid}`", 1)
+    assert any(cid in m and "category" in m for m in RM.prose_problems(bad, snap))
+    dropped = text.replace(f"- {own}: `{cid}` (why).\n", "", 1)
+    assert any(cid in m and "does not explain" in m for m in RM.prose_problems(dropped, snap))
