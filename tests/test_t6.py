@@ -331,7 +331,7 @@ def test_live_outcomes_exact_under_same_numerics_statistical_under_others(monkey
     doc = _frozen_t6()
     fv, prov = doc["values"], dict(doc["provenance"])
     prov["numerics"] = N.numerics_info()
-    prov["data_sha256"] = {**(prov.get("data_sha256") or {}), "gcbc": "w"}
+    prov["data_sha256"] = {**(prov.get("data_sha256") or {}), "gcbc/0": "w"}
     same_ok = t6.compare_live_outcomes(fv, prov, _live_from(fv))
     assert same_ok["same_numerics"] and not same_ok["problems"]
     # one flipped episode is a regression under the same numerics ...

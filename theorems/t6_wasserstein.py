@@ -655,9 +655,9 @@ def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: floa
     weights and every episode outcome must be identical (a difference is a regression).
     Other numerics: the weights differ (reported, never a FAIL by itself) and the live
     executor is one more draw from the executor population; per rule, its success count
-    must be consistent with the frozen outcomes of all executors for that rule (the
-    executor-to-executor and episode spreads together) under Fisher's exact test at
-    ``alpha``; not with bits."""
+    must be consistent with at least one frozen executor's outcomes for that rule under
+    Fisher's exact test at ``alpha`` (the measured executor-to-executor spread, plus the
+    episode spread); not with bits."""
     from topogates.numerics import key_from_info, numerics_key
     info = (provenance or {}).get("numerics")
     frozen_nk = key_from_info(info) if isinstance(info, dict) else None
@@ -669,17 +669,24 @@ def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: floa
     for r in SUCCESS_RULES:
         lv = list(live["rules"][r]["success"][0])
         fz = list(fv["rules"][r]["success"][0][:LIVE_EPISODES])
-        pool = [x for g in fv["rules"][r]["success"] for x in g]
-        p = float(stats.fisher_exact([[sum(lv), len(lv) - sum(lv)],
-                                      [sum(pool), len(pool) - sum(pool)]]).pvalue)
-        per[r] = dict(live=sum(lv), frozen_same_episodes=sum(fz), n=len(lv), frozen_pool=f"{sum(pool)}/{len(pool)}",
-                      fisher_p=p, identical=lv == fz)
+        # the live executor is one more draw from the executor population: it must resemble at
+        # least one frozen executor (Fisher on its 10 episodes against that executor's 50).
+        # A pooled test would treat episodes of different executors as exchangeable and flag
+        # a live executor exactly like frozen executor 0 (68% vs the pool's 94%).
+        ps = [float(stats.fisher_exact([[sum(lv), len(lv) - sum(lv)], [sum(g), len(g) - sum(g)]]).pvalue)
+              for g in fv["rules"][r]["success"]]
+        p = max(ps)
+        best = int(np.argmax(ps))
+        pool = fv["rules"][r]["success"][best]
+        per[r] = dict(live=sum(lv), frozen_same_episodes=sum(fz), n=len(lv),
+                      closest_executor=int(fv["executor_seeds"][best]) if "executor_seeds" in fv else best,
+                      frozen_pool=f"{sum(pool)}/{len(pool)}", fisher_p=p, identical=lv == fz)
         if same and lv != fz:
             problems.append(f"rule {r}: same numerics as the frozen run, yet live episodes differ "
                             f"({lv} vs {fz})")
         elif not same and p < alpha:
-            problems.append(f"rule {r}: live {sum(lv)}/{len(lv)} successes inconsistent with the frozen "
-                            f"{sum(pool)}/{len(pool)} (Fisher p = {p:.3g} < {alpha})")
+            problems.append(f"rule {r}: live {sum(lv)}/{len(lv)} successes inconsistent with every frozen "
+                            f"executor (closest {sum(pool)}/{len(pool)}, Fisher p = {p:.3g} < {alpha})")
     if same and same_w is False:
         problems.append("same numerics as the frozen run, yet the executor weights differ")
     identical = all(v["identical"] for v in per.values())
@@ -689,5 +696,6 @@ def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: floa
                + {True: "; executor weights identical", False: "; executor weights differ (information)",
                   None: ""}[same_w])
     return dict(same_numerics=same, weights_identical=same_w, per_rule=per, problems=problems,
-                summary=summary, tolerance=f"Fisher exact test per rule at alpha={alpha} (other numerics); "
-                                           f"identity (same numerics)")
+                summary=summary, tolerance=f"other numerics: per rule, Fisher exact test at alpha={alpha} against "
+                                           f"the closest frozen executor (the measured executor spread); same "
+                                           f"numerics: identity")
