@@ -23,6 +23,34 @@ register_profiles()
 HYPOTHESIS_PROFILE = load_profile_from_env("HYPOTHESIS_PROFILE", default="dev")
 
 
+#: the values schema of the toy registry the harness tests write ('x', 'shares', 'label')
+TOY_VALUES_SCHEMA = {
+    "type": "object",
+    "required": ["x", "shares", "label"],
+    "additionalProperties": False,
+    "properties": {
+        "x": {"type": "number"},
+        "shares": {"type": "array", "items": {"type": "number"}, "minItems": 1},
+        "label": {"type": "string"},
+    },
+}
+
+
+def toy_registry_dir(tmp_path: Path, values_schema: dict = TOY_VALUES_SCHEMA, name: str = "toy") -> Path:
+    """``tmp_path/registries`` with the real envelope schema and a schema for registry ``name``
+    (shared by test_harness, test_store_hardening and test_cli_hardening)."""
+    import json
+    import shutil
+    from theorems import store
+    d = tmp_path / "registries"
+    (d / "schemas").mkdir(parents=True)
+    envelope = ROOT / "registries" / "schemas" / store.ENVELOPE_SCHEMA_NAME
+    shutil.copy(envelope, d / "schemas" / envelope.name)
+    (d / "schemas" / f"{name}.schema.json").write_text(
+        json.dumps(store.schema_template(name, values_schema), indent=1))
+    return d
+
+
 def pytest_report_header(config):
     return f"hypothesis profile: {HYPOTHESIS_PROFILE}"
 

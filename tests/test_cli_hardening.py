@@ -29,6 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ENVELOPE = ROOT / "registries" / "schemas" / store.ENVELOPE_SCHEMA_NAME
 TOY_VALUES_SCHEMA = {"type": "object", "required": ["x"], "additionalProperties": False,
                      "properties": {"x": {"type": "number"}}}
+from conftest import toy_registry_dir  # noqa: E402
+
 SUMMARY_HEAD = "PASS {}  FAIL {}  REFUTED {}  INCONCLUSIVE {}  SKIP {}  TODO {}"
 
 
@@ -38,11 +40,7 @@ SUMMARY_HEAD = "PASS {}  FAIL {}  REFUTED {}  INCONCLUSIVE {}  SKIP {}  TODO {}"
 @pytest.fixture
 def regdir(tmp_path) -> Path:
     """A registries directory holding one frozen registry 'toy' (+ schemas, manifest)."""
-    d = tmp_path / "registries"
-    (d / "schemas").mkdir(parents=True)
-    shutil.copy(ENVELOPE, d / "schemas" / ENVELOPE.name)
-    (d / "schemas" / "toy.schema.json").write_text(
-        json.dumps(store.schema_template("toy", TOY_VALUES_SCHEMA), indent=1))
+    d = toy_registry_dir(tmp_path, TOY_VALUES_SCHEMA)
     prov = store.make_provenance(config={"n": 1}, seeds=[0], data_sha256=None)
     store.write_registry("toy", {"x": 1.0}, prov, {}, registry_dir=d)
     return d

@@ -26,19 +26,11 @@ from theorems.claims import (REGISTRY, ClaimDeclarationError, ClaimRegistry, Con
                              to_jsonable, within)
 from theorems.properties import run_property
 
+from conftest import toy_registry_dir  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 ENVELOPE = ROOT / "registries" / "schemas" / store.ENVELOPE_SCHEMA_NAME
 
-TOY_VALUES_SCHEMA = {
-    "type": "object",
-    "required": ["x", "shares", "label"],
-    "additionalProperties": False,
-    "properties": {
-        "x": {"type": "number"},
-        "shares": {"type": "array", "items": {"type": "number"}, "minItems": 1},
-        "label": {"type": "string"},
-    },
-}
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -51,12 +43,7 @@ def _toy_values(x: float = 0.1 + 0.2) -> dict:
 @pytest.fixture
 def regdir(tmp_path) -> Path:
     """A registries directory with the real envelope schema and a 'toy' schema."""
-    d = tmp_path / "registries"
-    (d / "schemas").mkdir(parents=True)
-    shutil.copy(ENVELOPE, d / "schemas" / ENVELOPE.name)
-    (d / "schemas" / "toy.schema.json").write_text(
-        json.dumps(store.schema_template("toy", TOY_VALUES_SCHEMA), indent=1))
-    return d
+    return toy_registry_dir(tmp_path)
 
 
 @pytest.fixture

@@ -21,19 +21,11 @@ import verify
 from theorems import store
 from theorems.claims import ClaimRegistry, Context
 
+from conftest import TOY_VALUES_SCHEMA, toy_registry_dir  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 ENVELOPE = ROOT / "registries" / "schemas" / store.ENVELOPE_SCHEMA_NAME
 
-TOY_VALUES_SCHEMA = {
-    "type": "object",
-    "required": ["x", "shares", "label"],
-    "additionalProperties": False,
-    "properties": {
-        "x": {"type": "number"},
-        "shares": {"type": "array", "items": {"type": "number"}, "minItems": 1},
-        "label": {"type": "string"},
-    },
-}
 
 
 def _toy_values(x: float = 0.5) -> dict:
@@ -48,11 +40,7 @@ def _add_schema(regdir: Path, name: str, values_schema: dict = TOY_VALUES_SCHEMA
 
 @pytest.fixture
 def regdir(tmp_path) -> Path:
-    d = tmp_path / "registries"
-    (d / "schemas").mkdir(parents=True)
-    shutil.copy(ENVELOPE, d / "schemas" / ENVELOPE.name)
-    _add_schema(d, "toy")
-    return d
+    return toy_registry_dir(tmp_path)
 
 
 @pytest.fixture
