@@ -112,12 +112,14 @@ def _all(ctx):
     return dataclasses.replace(ctx, mode="all")
 
 
-def test_matcher_ignoring_position_fails(ctx):
-    # a matcher that ignores xy (every gate "re-localizes" at distance 0): the live readout
-    # differs from the frozen one under the same numerics
+def test_matcher_ignoring_position_is_caught_by_the_control(ctx):
+    # a matcher that ignores xy (every gate "re-localizes" at distance 0): its control (random
+    # gate sets) re-localizes too, so the check cannot PASS; a different readout is never a
+    # FAIL by itself (issue 13), the outcome comparison or the control decides
     blind = lambda ref, other: np.zeros(len(ref))  # noqa: E731
     res = run_claim(CLAIMS["T3.seed_robustness"], _all(ctx), matcher=blind)
-    assert res.verdict == Verdict.FAIL, res.evidence.measured
+    assert res.verdict in (Verdict.FAIL, Verdict.INCONCLUSIVE), res.evidence.measured
+    assert res.verdict is Verdict.FAIL or res.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
 def test_matcher_ignoring_position_cannot_pass_under_other_numerics(ctx, monkeypatch):

@@ -336,8 +336,9 @@ def test_live_outcomes_exact_under_same_numerics_statistical_under_others(monkey
     assert same_ok["same_numerics"] and not same_ok["problems"]
     # one flipped episode is a regression under the same numerics ...
     assert t6.compare_live_outcomes(fv, prov, _live_from(fv, flip=1))["problems"]
-    # ... and other weights too
-    assert t6.compare_live_outcomes(fv, prov, _live_from(fv, sha="other"))["problems"]
+    # ... but other weights under the same numerics key are information, never a FAIL by themselves
+    r0 = t6.compare_live_outcomes(fv, prov, _live_from(fv, sha="other"))
+    assert r0["weights_identical"] is False and not r0["problems"], r0
     # under other numerics other weights are information, one episode is within the spread
     other = {**prov, "numerics": {**prov["numerics"], "cpu_capability": "OTHER"}}
     r = t6.compare_live_outcomes(fv, other, _live_from(fv, flip=1, sha="other"))

@@ -651,9 +651,9 @@ def rederive_success(fv: dict) -> list:
 def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: float = 0.01) -> dict:
     """Live episodes (executor 0, the first LIVE_EPISODES) against the frozen ones.
 
-    Same numerics as the frozen run (``topogates.numerics.numerics_key``): executor 0's
-    weights and every episode outcome must be identical (a difference is a regression).
-    Other numerics: the weights differ (reported, never a FAIL by itself) and the live
+    Same numerics as the frozen run (``topogates.numerics.numerics_key``) and the same
+    executor weights: every episode outcome must be identical (a difference is a regression in
+    the rollout). Otherwise the weights differ (reported, never a FAIL by itself) and the live
     executor is one more draw from the executor population; per rule, its success count
     must be consistent with at least one frozen executor's outcomes for that rule under
     Fisher's exact test at ``alpha`` (the measured executor-to-executor spread, plus the
@@ -681,14 +681,13 @@ def compare_live_outcomes(fv: dict, provenance: dict, live: dict, *, alpha: floa
         per[r] = dict(live=sum(lv), frozen_same_episodes=sum(fz), n=len(lv),
                       closest_executor=int(fv["executor_seeds"][best]) if "executor_seeds" in fv else best,
                       frozen_pool=f"{sum(pool)}/{len(pool)}", fisher_p=p, identical=lv == fz)
-        if same and lv != fz:
-            problems.append(f"rule {r}: same numerics as the frozen run, yet live episodes differ "
-                            f"({lv} vs {fz})")
-        elif not same and p < alpha:
+        exact = same and same_w is not False      # same kernels and the same executor weights
+        if exact and lv != fz:
+            problems.append(f"rule {r}: same numerics and the same executor weights as the frozen run, "
+                            f"yet live episodes differ ({lv} vs {fz}): a regression in the rollout")
+        elif not exact and p < alpha:
             problems.append(f"rule {r}: live {sum(lv)}/{len(lv)} successes inconsistent with every frozen "
                             f"executor (closest {sum(pool)}/{len(pool)}, Fisher p = {p:.3g} < {alpha})")
-    if same and same_w is False:
-        problems.append("same numerics as the frozen run, yet the executor weights differ")
     identical = all(v["identical"] for v in per.values())
     summary = (("same numerics: " if same else "other numerics: ")
                + ("live episodes reproduce the frozen outcomes" if identical
