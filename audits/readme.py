@@ -152,6 +152,18 @@ def _paper_word(agrees: Any) -> str | None:
     return None if agrees is None else ("agrees" if agrees else "differs")
 
 
+def _control_word(r: Mapping) -> str | None:
+    """"discriminates" / "blind" / "missing" for an E/R claim that ran (as
+    :func:`audits.runner.control_word`, from the JSON form of a result)."""
+    from theorems.claims import needs_control
+    if not needs_control(str(r.get("kind") or "")) or r["verdict"] in ("SKIP", "TODO") or r.get("error"):
+        return None
+    ctl = r.get("control")
+    if not ctl:
+        return "missing"
+    return "discriminates" if ctl.get("discriminates") else "blind"
+
+
 def snapshot_from_results(doc: Mapping, expected_ids: Iterable[str] | None = None) -> dict:
     """The snapshot of a validated ``--all`` results document."""
     validate_results(doc, expected_ids)
@@ -163,6 +175,9 @@ def snapshot_from_results(doc: Mapping, expected_ids: Iterable[str] | None = Non
             c["paper"] = paper
         if r["verdict"] == "INCONCLUSIVE":
             c["inconclusive"] = r["inconclusive"]["category"]
+        ctl = _control_word(r)
+        if ctl is not None:
+            c["control"] = ctl
         if r["verdict"] != "PASS":
             c["statement"] = _one_line(r.get("statement"))
         claims.append(c)

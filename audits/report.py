@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from theorems.claims import INCONCLUSIVE_CATEGORIES, REPO_ROOT, Context, Result, Verdict, to_jsonable
+from theorems.claims import (INCONCLUSIVE_CATEGORIES, REPO_ROOT, Context, Result, Verdict, needs_control,
+                             to_jsonable)
 
 __all__ = ["write_report", "build_blocks", "to_markdown", "to_html", "M", "H", "P", "Table", "Code",
            "Fig", "Details", "Banner", "mutation_summary_path"]
@@ -173,8 +174,12 @@ def _summary(results: Sequence[Result], meta: dict) -> list:
               f"found neither certifies nor refutes the statement here (the reason is shown); "
               f"'differs' means our measurement is outside the tolerance declared for the paper's "
               f"printed number -- none of these fails the run. 'control discriminates': the same "
-              f"check on input where the statement should fail does (yes) or does not (no) tell "
-              f"the two apart; empty when the claim has no control.")]
+              f"check on input with a known outcome (where the statement should fail, for a "
+              f"check that passes here) does (yes) or does not (no) tell the two apart; "
+              f"'missing' for an empirical or registry claim without a control (such a claim "
+              f"cannot PASS); empty for property and arithmetic claims. 'revised after data' "
+              f"marks a criterion changed after a first look at data (the reason is in the "
+              f"claim's details).")]
     if rc.get("warnings"):
         out.append(P("Registry check warnings: " + "; ".join(map(str, rc["warnings"]))))
     return out
@@ -189,7 +194,8 @@ def _control_cell(r: Result) -> Any:
     """yes / **no** (linked to the claim's details), or "" without a control."""
     ctl = _control(r)
     if ctl is None:
-        return ""
+        ran = r.evidence is not None and r.verdict not in (Verdict.SKIP, Verdict.TODO) and not r.error
+        return M("**missing**") if ran and needs_control(r.kind) else ""
     word = "yes" if ctl.get("discriminates") else "**no**"
     return M(f"[{word}](#detail-{_anchor(r.id)})")
 
@@ -207,7 +213,9 @@ def _claims_table(results: Sequence[Result]) -> list:
             measured = r.error
         rows.append([M(_code(r.id)), r.kind, M(f"**{r.verdict.value}**"), _compact(measured, 90),
                      e.tried if e is not None else "", r.claim.paper if r.claim is not None else "",
-                     _compact(r.reference, 40), _compact(r.tolerance, 30), _agree(r), _control_cell(r),
+                     _compact(r.reference, 40),
+                     _compact(r.tolerance, 30) + (" (revised after data)" if _revised(r) else ""),
+                     _agree(r), _control_cell(r),
                      "" if r.verdict is Verdict.TODO else f"{r.seconds:.1f}"])
         cls.append(f"v-{r.verdict.value}")
         anchors.append(_anchor(r.id))
@@ -228,11 +236,19 @@ def _inconclusive_block(inc: Any) -> P:
                + _escape_inline(inc.get("reason", ""))))
 
 
+def _revised(r: Result) -> list:
+    """The evidence's ``revised_after_data`` entries as a list ({what, reason} each)."""
+    rev = r.evidence.revised_after_data if r.evidence is not None else None
+    if rev is None:
+        return []
+    return [dict(x) for x in (rev if isinstance(rev, (list, tuple)) else [rev]) if isinstance(x, Mapping)]
+
+
 def _control_blocks(ctl: dict) -> list:
     disc = bool(ctl.get("discriminates"))
     res = ctl.get("result")
     verdict = "it discriminates" if disc else "**it does not discriminate**"
-    head = P(M(f"**Control** (the same check on input where the statement should fail): "
+    head = P(M(f"**Control** (the same check on input with a known outcome): "
                f"{_escape_inline(ctl.get('what', ''))} — {verdict}."))
     if isinstance(res, str) and "\n" not in res and len(res) <= 200:
         return [head, P(M("Control result: " + _code(res)))]
@@ -240,7 +256,7 @@ def _control_blocks(ctl: dict) -> list:
 
 
 def _details(results: Sequence[Result]) -> list:
-    det = [r for r in results if r.verdict in _DETAIL_VERDICTS or _control(r) is not None]
+    det = [r for r in results if r.verdict in _DETAIL_VERDICTS or _control(r) is not None or _revised(r)]
     out: list = []
     if det:
         out.append(H(2, "Details", "details"))
@@ -263,6 +279,9 @@ def _details(results: Sequence[Result]) -> list:
                 out.append(P(e.explanation))
             if _control(r) is not None:
                 out += _control_blocks(_control(r))
+            for rev in _revised(r):
+                out.append(P(M("**Revised after data** — " + _escape_inline(rev.get("what", "")) + ". Reason: "
+                               + _escape_inline(rev.get("reason", "")))))
             if e.counterexample is not None:
                 out += [P("Counterexample (pinned, re-checked every run):"), Code(_dump(e.counterexample), "json")]
             tb = e.details.get("traceback") if isinstance(e.details, dict) else None

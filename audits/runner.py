@@ -221,13 +221,42 @@ def summary_counts(results: Sequence[Result]) -> dict:
     paper = {"agrees": sum(r.agrees is True for r in results),
              "differs": sum(r.agrees is False for r in results)}
     return {"verdicts": counts, "paper": paper,
-            "harness_errors": sum(r.harness_error for r in results)}
+            "harness_errors": sum(r.harness_error for r in results),
+            "controls": control_counts(results)}
+
+
+def control_word(r: Result) -> str | None:
+    """For an empirical or registry claim that ran: "discriminates", "blind" (a control
+    that does not tell the cases apart) or "missing"; None for other kinds and for claims
+    that did not run (SKIP, TODO, a raising check)."""
+    from theorems.claims import needs_control
+    if not needs_control(r.kind) or r.evidence is None or r.error \
+            or r.verdict in (Verdict.SKIP, Verdict.TODO):
+        return None
+    ctl = r.evidence.control
+    if ctl is None:
+        return "missing"
+    return "discriminates" if ctl.get("discriminates") else "blind"
+
+
+def control_counts(results: Sequence[Result]) -> dict:
+    words = [(r.id, control_word(r)) for r in results]
+    words = [(i, w) for i, w in words if w is not None]
+    return {"checked": len(words), "discriminates": sum(w == "discriminates" for _, w in words),
+            "blind": sum(w == "blind" for _, w in words),
+            "missing": [i for i, w in words if w == "missing"]}
 
 
 def summary_lines(results: Sequence[Result]) -> list[str]:
     s = summary_counts(results)
-    return ["  ".join(f"{k} {v}" for k, v in s["verdicts"].items()),
-            f"paper numbers: agrees {s['paper']['agrees']}, differs {s['paper']['differs']}"]
+    out = ["  ".join(f"{k} {v}" for k, v in s["verdicts"].items()),
+           f"paper numbers: agrees {s['paper']['agrees']}, differs {s['paper']['differs']}"]
+    c = s["controls"]
+    if c["checked"]:
+        miss = f"; missing: {', '.join(c['missing'])}" if c["missing"] else ""
+        out.append(f"controls (empirical/registry claims): {c['discriminates']} of {c['checked']} "
+                   f"discriminate, {c['blind']} do not, {len(c['missing'])} missing{miss}")
+    return out
 
 
 def exit_code(results: Sequence[Result], harness_problems: int = 0) -> int:

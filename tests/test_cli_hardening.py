@@ -56,7 +56,8 @@ def toy_registry() -> ClaimRegistry:
 
     @reg.claim("Z.h.pass", kind="E", paper="thm:h (a)", statement="passes")
     def _pass(ctx):
-        return Evidence(passed=True, measured=1.0, tried="1 trial")
+        return Evidence(passed=True, measured=1.0, tried="1 trial",
+                        control={"what": "the same check on shuffled labels", "result": "failed", "discriminates": True})
 
     @reg.claim("Z.h.inconclusive", kind="E", paper="thm:h (b)", statement="premise unmet")
     def _inc(ctx):

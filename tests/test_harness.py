@@ -733,7 +733,8 @@ def test_cli_regenerate(capsys, ctx):
     @reg.claim("Z.r.toy", kind="R", paper="x", statement="frozen toy agrees", registry="toy")
     def _r(ctx):
         cmp = store.check_against_registry("toy", ctx, registry=reg)
-        return Evidence(passed=cmp.diff.ok, measured=cmp.diff.to_json(), tried="1 recompute")
+        return Evidence(passed=cmp.diff.ok, measured=cmp.diff.to_json(), tried="1 recompute",
+                        control={"what": "an edited copy", "result": "rejected", "discriminates": True})
 
     base = ["--registry-dir", str(ctx.registry_dir), "--cache-dir", str(ctx.cache_dir)]
     code, out, err = _main(capsys, ["--check", *base], reg, [])
@@ -756,7 +757,8 @@ def test_cli_parallel_jobs(capsys, tmp_path, ctx, monkeypatch):
 
         @REG.claim("Z.par.a", kind="E", paper="x", statement="a")
         def a(ctx):
-            return Evidence(passed=True, measured=ctx.rng("a").integers(100), tried="1")
+            return Evidence(passed=True, measured=ctx.rng("a").integers(100), tried="1",
+                            control={"what": "w", "result": "r", "discriminates": True})
 
         @REG.claim("Z.par.b", kind="E", paper="x", statement="b")
         def b(ctx):
@@ -826,3 +828,77 @@ def test_cli_regenerate_a_keyerror_inside_a_writer_is_a_crash(capsys, ctx):
     assert code == 1 and "writer failed: KeyError" in err and "Traceback" in err
     code, out, err = _main(capsys, ["--regenerate", "nope", *base], reg, [])
     assert code == 2 and "no registry writer named" in err
+
+
+# --------------------------------------------------------------------------- controls (issue 14)
+
+
+def _control_registry() -> ClaimRegistry:
+    reg = ClaimRegistry()
+    ok = {"what": "the same check on shuffled labels", "result": {"passed": False}, "discriminates": True}
+    blind = {"what": "the same check on shuffled labels", "result": {"passed": True}, "discriminates": False}
+
+    def make(cid, kind, **ev):
+        @reg.claim(cid, kind=kind, paper="thm:toy", statement=cid)
+        def _check(ctx):
+            return Evidence(measured=1.0, tried="1 trial", **ev)
+        return _check
+
+    make("Z.c.none", "E", passed=True)
+    make("Z.c.blind", "E", passed=True, control=blind)
+    make("Z.c.ok", "E", passed=True, control=ok)
+    make("Z.c.prop", "P", passed=True)
+    make("Z.c.regarith", "R/A", passed=True)
+    make("Z.c.propemp", "P/E", passed=True, control=blind)
+    make("Z.c.fail", "E", passed=False)
+    make("Z.c.refuted", "E", passed=False, refuted=True, counterexample={"x": 1})
+    make("Z.c.inc", "E", passed=True, inconclusive={"category": "premise", "reason": "gap too small"})
+    return reg
+
+
+def test_empirical_pass_needs_a_discriminating_control(ctx):
+    """A PASS of an E/R claim must have been able to fail here: no control, or a control
+    that does not discriminate, is INCONCLUSIVE (cannot discriminate), never PASS."""
+    from theorems.claims import enforce_control, needs_control
+    reg = _control_registry()
+    got = {c.id: run_claim(c, ctx) for c in reg}
+    v = {k: r.verdict for k, r in got.items()}
+    assert v["Z.c.ok"] is Verdict.PASS and v["Z.c.prop"] is Verdict.PASS
+    for cid in ("Z.c.none", "Z.c.blind", "Z.c.regarith", "Z.c.propemp"):
+        assert v[cid] is Verdict.INCONCLUSIVE, cid
+        inc = got[cid].evidence.inconclusive
+        assert inc["category"] == "cannot_discriminate" and inc["enforced"] == "harness"
+    assert "no control ran" in got["Z.c.none"].evidence.inconclusive["reason"]
+    assert "shuffled labels" in got["Z.c.blind"].evidence.inconclusive["reason"]
+    # never an upgrade, never a change of an accusation or of another middle verdict
+    assert v["Z.c.fail"] is Verdict.FAIL and v["Z.c.refuted"] is Verdict.REFUTED
+    assert got["Z.c.inc"].evidence.inconclusive == {"category": "premise", "reason": "gap too small"}
+    assert [needs_control(k) for k in ("P", "A", "E", "R", "P/E", "R/A", "E/A")] == \
+        [False, False, True, True, True, True, True]
+    ev = Evidence(passed=True, measured=None, tried="x")
+    assert enforce_control("P", ev) is ev
+    # the JSON shows the enforced reason and the control
+    js = got["Z.c.blind"].to_json()
+    assert js["verdict"] == "INCONCLUSIVE" and js["control"]["discriminates"] is False
+
+
+def test_revised_after_data_is_first_class(ctx):
+    reg = ClaimRegistry()
+    rev = {"what": "band 1.25 -> 1.5", "reason": "first run showed the node spacing"}
+
+    @reg.claim("Z.r.field", kind="P", paper="thm:toy", statement="s")
+    def _a(ctx):
+        return Evidence(passed=True, measured=1, tried="1", revised_after_data=rev)
+
+    @reg.claim("Z.r.details", kind="P", paper="thm:toy", statement="s")
+    def _b(ctx):
+        return Evidence(passed=True, measured=1, tried="1", details={"revised_after_data": [rev]})
+
+    @reg.claim("Z.r.bad", kind="P", paper="thm:toy", statement="s")
+    def _c(ctx):
+        return Evidence(passed=True, measured=1, tried="1", revised_after_data={"what": "band"})
+
+    a, b, c = (run_claim(reg[i], ctx) for i in ("Z.r.field", "Z.r.details", "Z.r.bad"))
+    assert a.verdict is Verdict.PASS and a.to_json()["revised_after_data"] == rev
+    assert b.evidence.revised_after_data == [rev]          # lifted from details
+    assert c.verdict is Verdict.FAIL and "revised_after_data" in c.error

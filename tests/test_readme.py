@@ -34,7 +34,11 @@ def _results_from(snap: dict, **meta) -> dict:
                      "inconclusive": ({"category": c["inconclusive"], "reason": "synthetic"}
                                       if "inconclusive" in c else None),
                      "statement": c.get("statement", f"statement of {c['id']}"),
-                     "harness_error": False, "seconds": 1.0, "measured": {"x": 1}})
+                     "harness_error": False, "seconds": 1.0, "measured": {"x": 1},
+                     "kind": "E" if "control" in c else "P",
+                     "control": (None if c.get("control", "missing") == "missing" else
+                                 {"what": "synthetic", "result": None,
+                                  "discriminates": c["control"] == "discriminates"})})
     doc = {"format": RM.RESULTS_FORMAT, "mode": "all", "seed": snap["run"]["seed"],
            "profile": snap["run"]["profile"], "exit_code": 0, "jobs": 1,
            "command": "python verify.py --all --json /tmp/x.json",
@@ -357,3 +361,37 @@ def test_prose_inconclusive_list_must_name_the_right_category(snap, tmp_path):
     assert any(cid in m and "category" in m for m in RM.prose_problems(bad, snap))
     dropped = text.replace(f"- {own}: `{cid}` (why).\n", "", 1)
     assert any(cid in m and "does not explain" in m for m in RM.prose_problems(dropped, snap))
+
+
+def test_every_empirical_result_in_the_snapshot_has_a_control(snap):
+    """Issue 14: every E/R claim that ran in the committed ``--all`` snapshot carries a
+    control (``discriminates`` set); a PASS among them has one that discriminates."""
+    from theorems import load_claims
+    from theorems.claims import needs_control
+    kinds = {c.id: c.kind for c in load_claims()}
+    missing, blind_pass = [], []
+    for c in snap["claims"]:
+        if c["verdict"] in ("SKIP", "TODO") or not needs_control(kinds.get(c["id"], "")):
+            continue
+        if c.get("control") not in ("discriminates", "blind"):
+            missing.append(c["id"])
+        elif c["verdict"] == "PASS" and c["control"] != "discriminates":
+            blind_pass.append(c["id"])
+    assert not missing, f"E/R results without a control: {missing}"
+    assert not blind_pass, f"PASS with a blind control (the harness should have made them INCONCLUSIVE): {blind_pass}"
+
+
+def test_snapshot_records_the_control_word():
+    doc = {"format": RM.RESULTS_FORMAT, "mode": "all", "seed": 0, "profile": "ci", "exit_code": 0,
+           "jobs": 1, "command": "x", "registry_check": {"errors": [], "warnings": []},
+           "summary": {}, "results": []}
+    rows = [{"id": "A", "kind": "E", "verdict": "PASS",
+             "control": {"what": "w", "result": 1, "discriminates": True}},
+            {"id": "B", "kind": "R/A", "verdict": "INCONCLUSIVE", "control": None,
+             "inconclusive": {"category": "premise", "reason": "r"}},
+            {"id": "C", "kind": "P/E", "verdict": "REFUTED",
+             "control": {"what": "w", "result": 1, "discriminates": False}},
+            {"id": "D", "kind": "P", "verdict": "PASS", "control": None},
+            {"id": "E", "kind": "E", "verdict": "SKIP", "control": None}]
+    words = [RM._control_word(r) for r in rows]
+    assert words == ["discriminates", "missing", "blind", None, None]

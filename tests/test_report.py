@@ -27,6 +27,9 @@ PNG_SIG = b"\x89PNG\r\n\x1a\n"
 CHROMIUM = Path("/usr/bin/chromium")
 
 
+TOY_CONTROL = {"what": "the toy check on shuffled labels", "result": "failed", "discriminates": True}
+
+
 def _toy_registry() -> ClaimRegistry:
     reg = ClaimRegistry()
 
@@ -34,7 +37,7 @@ def _toy_registry() -> ClaimRegistry:
                reference=1.0, tolerance=0.1)
     def _pass(ctx):
         return Evidence(passed=True, measured={"x": 1.02}, tried="3 toy cases", reference=1.0,
-                        tolerance=0.1, agrees=True)
+                        tolerance=0.1, agrees=True, control=TOY_CONTROL)
 
     @reg.claim("Z.rep.fail", kind="P", paper="lem:toy", statement="toy statement that should hold")
     def _fail(ctx):
@@ -53,7 +56,8 @@ def _toy_registry() -> ClaimRegistry:
     @reg.claim("Z.rep.differs", kind="E", paper="tab:toy", statement="a number that does not reproduce",
                reference=2.0, tolerance=0.01)
     def _differs(ctx):
-        return Evidence(passed=True, measured=2.5, tried="1 run", reference=2.0, tolerance=0.01, agrees=False)
+        return Evidence(passed=True, measured=2.5, tried="1 run", reference=2.0, tolerance=0.01, agrees=False,
+                        control=TOY_CONTROL)
 
     @reg.claim("Z.rep.inconclusive", kind="E", paper="prop:toy", statement="holds above a toy gap")
     def _inconclusive(ctx):
@@ -281,7 +285,7 @@ def test_inconclusive_and_control_are_shown(tmp_path):
     ids = ["Z.rep.pass", "Z.rep.inconclusive", "Z.rep.weak_control"]
     results = _results(ids)
     assert _verdicts(results)["Z.rep.inconclusive"] is Verdict.INCONCLUSIVE
-    assert _verdicts(results)["Z.rep.weak_control"] is Verdict.PASS
+    assert _verdicts(results)["Z.rep.weak_control"] is Verdict.INCONCLUSIVE   # enforced: control is blind
     reg = _toy_registry()
     declared = [DeclaredClaim(c.id, c.kind, c.statement) for c in reg]
     outs = [R.write_report(tmp_path / n, results, META, registry=reg, declared=declared, figures=False,
@@ -293,9 +297,9 @@ def test_inconclusive_and_control_are_shown(tmp_path):
     desc = INCONCLUSIVE_CATEGORIES["premise"]
     reason = "gap 0.1 below the toy premise 0.2"
     # summary: banner and counts
-    assert "No claim FAILs (3 claims: 2 PASS, 0 REFUTED, 1 INCONCLUSIVE, 0 SKIP, 0 TODO)." in md
-    assert "No claim FAILs (3 claims: 2 PASS, 0 REFUTED, 1 INCONCLUSIVE, 0 SKIP, 0 TODO)." in page
-    assert "| PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP | TODO |\n|---|---|---|---|---|---|\n| 2 | 0 | 0 | 1 | 0 | 0 |" in md
+    assert "No claim FAILs (3 claims: 1 PASS, 0 REFUTED, 2 INCONCLUSIVE, 0 SKIP, 0 TODO)." in md
+    assert "No claim FAILs (3 claims: 1 PASS, 0 REFUTED, 2 INCONCLUSIVE, 0 SKIP, 0 TODO)." in page
+    assert "| PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP | TODO |\n|---|---|---|---|---|---|\n| 1 | 0 | 0 | 2 | 0 | 0 |" in md
     # claim table: the reason stands in for the measured value; the control column
     assert f"| `Z.rep.inconclusive` | E | **INCONCLUSIVE** | premise: {reason} | 4 toy seeds |" in md
     assert "| agrees | control discriminates | s |" in md
@@ -303,7 +307,7 @@ def test_inconclusive_and_control_are_shown(tmp_path):
     weak_row = next(l for l in md.splitlines() if l.startswith("| `Z.rep.weak_control` |"))
     pass_row = next(l for l in md.splitlines() if l.startswith("| `Z.rep.pass` |"))
     assert inc_row.endswith("| yes | 0.2 |") and weak_row.endswith("| **no** | 0.2 |")
-    assert pass_row.endswith("|  | 0.2 |")
+    assert pass_row.endswith("| yes | 0.2 |")
     assert re.search(r'<tr class="v-INCONCLUSIVE" id="claim-Z-rep-inconclusive"><td><code>Z\.rep\.inconclusive'
                      r"</code></td><td>E</td><td><strong>INCONCLUSIVE</strong></td><td>premise: gap 0\.1 below", page)
     assert '<td><a href="#detail-claim-Z-rep-inconclusive">yes</a></td>' in page
@@ -311,18 +315,18 @@ def test_inconclusive_and_control_are_shown(tmp_path):
     # details: category, its description, reason, control (what / result / discriminates)
     assert "### `Z.rep.inconclusive` — INCONCLUSIVE" in md
     assert f"**Inconclusive** — `premise` ({desc}): {reason}\n\nMeasured: `{{\"gap\":0.1}}`" in md
-    assert ("**Control** (the same check on input where the statement should fail): the toy check on "
+    assert ("**Control** (the same check on input with a known outcome): the toy check on "
             "shuffled labels — it discriminates.") in md
     assert '"rejected": 4' in md
-    assert "### `Z.rep.weak_control` — PASS" in md and "— **it does not discriminate**." in md
+    assert "### `Z.rep.weak_control` — INCONCLUSIVE" in md and "— **it does not discriminate**." in md
     assert "Control result: `passed too`" in md
-    assert "### `Z.rep.pass`" not in md                                   # no control, PASS: no details
+    assert "### `Z.rep.pass` — PASS" in md                                # its control is in the details
     assert 'id="detail-claim-Z-rep-inconclusive"' in page and 'id="detail-claim-Z-rep-weak_control"' in page
     assert (f"<p><strong>Inconclusive</strong> — <code>premise</code> ({desc}): {reason}</p>") in page
     assert "the toy check on shuffled labels — it discriminates." in page and "&quot;rejected&quot;: 4" in page
     assert "<strong>it does not discriminate</strong>" in page and "<code>passed too</code>" in page
     # the theorem map counts INCONCLUSIVE on its own (not as 'not run')
-    tmap = f"PASS 2, FAIL 0, REFUTED 0, INCONCLUSIVE 1, SKIP 0, not run {len(reg) - len(ids)}, TODO 0."
+    tmap = f"PASS 1, FAIL 0, REFUTED 0, INCONCLUSIVE 2, SKIP 0, not run {len(reg) - len(ids)}, TODO 0."
     assert tmap in md and tmap in page
     assert "| stated | impl. | PASS | FAIL | REFUTED | INCONCLUSIVE | SKIP/not run | TODO | status |" in md
 
@@ -414,3 +418,35 @@ def test_report_renders_in_headless_browser(built, tmp_path):
     assert stat.stddev[0] > 10, "the screenshot is blank"
     hist = im.histogram()
     assert sum(hist[:200]) / (im.size[0] * im.size[1]) > 0.01, "the screenshot has almost no ink"
+
+
+def test_missing_control_and_revised_after_data_are_shown(tmp_path):
+    """An E claim with no control reads 'missing' in the control column (and cannot PASS);
+    a criterion revised after data is marked in the tolerance cell and explained in the
+    details."""
+    from theorems.claims import ClaimRegistry
+    reg = ClaimRegistry()
+
+    @reg.claim("Z.rep.nocontrol", kind="E", paper="thm:toy", statement="an empirical pass without a control")
+    def _nc(ctx):
+        return Evidence(passed=True, measured=1.0, tried="1 toy run")
+
+    @reg.claim("Z.rep.revised", kind="E", paper="thm:toy", statement="a band chosen after the data",
+               reference=1.0, tolerance=0.25)
+    def _rv(ctx):
+        return Evidence(passed=True, measured=1.1, tried="1 toy run", reference=1.0, tolerance=0.25,
+                        agrees=True, control=TOY_CONTROL,
+                        revised_after_data={"what": "band 0.1 -> 0.25", "reason": "node spacing seen in run 1"})
+
+    ctx = Context(quiet=True)
+    results = [run_claim(c, ctx) for c in reg]
+    assert [r.verdict for r in results] == [Verdict.INCONCLUSIVE, Verdict.PASS]
+    out = R.write_report(tmp_path / "r", results, META, registry=reg,
+                         declared=[DeclaredClaim(c.id, c.kind, c.statement) for c in reg], figures=False,
+                         mutation_path=tmp_path / "none.json")
+    md = out["md"].read_text(encoding="utf-8")
+    nc = next(l for l in md.splitlines() if l.startswith("| `Z.rep.nocontrol` |"))
+    rv = next(l for l in md.splitlines() if l.startswith("| `Z.rep.revised` |"))
+    assert "| **missing** |" in nc and "cannot_discriminate: no control ran" in nc
+    assert "| 0.25 (revised after data) |" in rv
+    assert "**Revised after data** — band 0.1 -> 0.25. Reason: node spacing seen in run 1" in md

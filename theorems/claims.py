@@ -25,6 +25,10 @@ Verdict derivation (:func:`derive_verdict`), in this order::
     the check raised                   -> FAIL      (traceback summary in details)
     declared in CLAIMS.md, no check    -> TODO
 
+then, for a claim whose kind contains E or R, a PASS without a ``control`` whose
+``discriminates`` is True becomes INCONCLUSIVE (``cannot_discriminate``,
+:func:`enforce_control`): a PASS must have been able to fail here.
+
 Registries of claims are :class:`ClaimRegistry` objects. The global one
 (:data:`REGISTRY`, re-exported as ``theorems.CLAIMS``) is filled by the module-level
 :func:`claim` decorator; tests build isolated ones (``ClaimRegistry()``) and use
@@ -56,7 +60,7 @@ __all__ = [
     "ClaimDeclarationError", "SkipClaim", "REGISTRY", "claim", "run_claim",
     "derive_verdict", "DeclaredClaim", "declared_claims", "declared_claim_ids",
     "parse_claims_md", "resolve_code_path", "within", "printed_tolerance",
-    "to_jsonable", "KINDS", "INCONCLUSIVE_CATEGORIES",
+    "to_jsonable", "KINDS", "INCONCLUSIVE_CATEGORIES", "needs_control", "enforce_control",
 ]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -98,8 +102,17 @@ class Evidence:
     inconclusive:   set -> verdict INCONCLUSIVE: ``{"category": one of
                     INCONCLUSIVE_CATEGORIES, "reason": prose}``; the check ran, but
                     what it found neither certifies nor refutes the statement here
-    control:        for an empirical check, the same check on input where the
-                    statement should fail: ``{"what", "result", "discriminates"}``
+    control:        for an empirical or registry check (kind contains E or R), the
+                    same check on input whose outcome is known: where the statement
+                    should fail for a check that passes here (``discriminates``: the
+                    check failed there), where it holds by construction for a check
+                    that refutes or fails here (``discriminates``: the check passed
+                    there). ``{"what", "result", "discriminates"}``. An E/R PASS
+                    without a discriminating control is INCONCLUSIVE
+                    ("cannot_discriminate"): see :func:`enforce_control`.
+    revised_after_data: a criterion (band, tolerance, reading) changed after a first
+                    look at data: ``{"what", "reason"}`` or a list of them; the
+                    report shows it. ``details["revised_after_data"]`` is lifted here.
     """
 
     passed: bool
@@ -115,6 +128,7 @@ class Evidence:
     skip_reason: str | None = None
     inconclusive: Mapping[str, str] | None = None
     control: Mapping[str, Any] | None = None
+    revised_after_data: Any = None
 
     @classmethod
     def skip(cls, reason: str, **kw: Any) -> "Evidence":
@@ -187,7 +201,48 @@ def _evidence_problems(ev: Evidence) -> list[str]:
                 or not isinstance(ctl.get("discriminates"), (bool, np.bool_)):
             problems.append("Evidence.control must be {'what': str, 'result': ..., "
                             "'discriminates': bool}")
+    rev = ev.revised_after_data
+    if rev is not None:
+        items = rev if isinstance(rev, (list, tuple)) else [rev]
+        if not items or not all(isinstance(i, Mapping) and i.get("what") and i.get("reason")
+                                for i in items):
+            problems.append("Evidence.revised_after_data must be {'what': str, 'reason': str} "
+                            f"or a non-empty list of them, got {rev!r}")
     return problems
+
+
+def needs_control(kind: str) -> bool:
+    """An empirical or registry claim (kind ``E``, ``R`` or a combination containing
+    one, e.g. ``P/E``, ``R/A``) must show its check can fail here (DESIGN.md, "Verdicts")."""
+    return bool({"E", "R"} & set(kind.split("/")))
+
+
+def enforce_control(kind: str, ev: Evidence) -> Evidence:
+    """The harness side of "a PASS says this check could have failed here".
+
+    For a claim with :func:`needs_control`, evidence that would PASS without a
+    ``control``, or with one whose ``discriminates`` is False, is turned into
+    INCONCLUSIVE (``cannot_discriminate``) with the reason. Everything else is returned
+    unchanged. This is applied by :func:`run_claim`, so no check can opt out.
+    """
+    if not needs_control(kind) or derive_verdict(ev) is not Verdict.PASS:
+        return ev
+    ctl = ev.control
+    if ctl is None:
+        reason = ("no control ran: the check was never shown to fail on input where the "
+                  "statement should fail")
+    elif not ctl.get("discriminates"):
+        reason = (f"the control does not discriminate: {ctl.get('what', '?')} -> "
+                  f"{_short(ctl.get('result'))}")
+    else:
+        return ev
+    return dataclasses.replace(ev, inconclusive={"category": "cannot_discriminate", "reason": reason,
+                                                 "enforced": "harness"})
+
+
+def _short(x: Any, limit: int = 160) -> str:
+    t = x if isinstance(x, str) else repr(to_jsonable(x))
+    return t if len(t) <= limit else t[:limit - 1] + "…"
 
 
 # --------------------------------------------------------------------------- claims
@@ -510,6 +565,7 @@ class Result:
             "explanation": e.explanation if e else "", "skip_reason": e.skip_reason if e else None,
             "inconclusive": dict(e.inconclusive) if e and e.inconclusive else None,
             "control": dict(e.control) if e and e.control else None,
+            "revised_after_data": e.revised_after_data if e else None,
             "details": e.details if e else {}, "seconds": round(self.seconds, 3),
             "error": self.error, "harness_error": self.harness_error,
         })
@@ -587,9 +643,13 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
         return Result(c, Verdict.FAIL, bad, seconds, error=bad.explanation)
     if warned and isinstance(ev.details, dict):  # recorded, not printed over the progress
         ev = dataclasses.replace(ev, details={**ev.details, "warnings": warned})
+    if ev.revised_after_data is None and isinstance(ev.details, dict) \
+            and ev.details.get("revised_after_data") is not None:
+        ev = dataclasses.replace(ev, revised_after_data=ev.details["revised_after_data"])
     problems = _evidence_problems(ev)
     if problems:
         return Result(c, Verdict.FAIL, ev, seconds, error="malformed evidence: " + "; ".join(problems))
+    ev = enforce_control(c.kind, ev)
     res = Result(c, derive_verdict(ev), ev, seconds)
     if not overrides:
         _RESULT_MEMO[(c.id, _memo_key(ctx))] = res
