@@ -114,6 +114,24 @@ def test_noise_tail_fails_when_fluctuations_do_not_shrink(ctx):
     assert _v("T3.lem.noise_tail", ctx, shell_scale=lambda rng: rng.lognormal(0.0, 0.3)) is Verdict.FAIL
 
 
+def test_noise_tail_control_present_and_discriminates(ctx):
+    r = run_claim(CLAIMS["T3.lem.noise_tail"], ctx)
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is True
+    assert set(ctl["result"]) == set(t3.NOISE_TAIL_CONTROLS)
+    assert not any(v["passed"] for v in ctl["result"].values())
+
+
+def test_noise_tail_control_flips_on_noise_that_meets_the_premise(ctx):
+    """The control helper on a small grid: premise-violating noise fails the check; plain
+    Gaussian-entropy noise (the premise holds) passes it, so that 'control' does not
+    discriminate."""
+    ns, reps = (25, 50, 100, 200), 5
+    assert t3.noise_tail_control(ctx, ns, reps)["discriminates"] is True
+    plain = t3.noise_tail_control(ctx, ns, reps, controls={"no extra noise": lambda n: None})
+    assert plain["discriminates"] is False and plain["result"]["no extra noise"]["passed"] is True
+
+
 def test_t3_elbow_registry_regenerates_to_its_frozen_values(tmp_path):
     """The pinned elbow counterexamples come from a seeded, derandomized search: its
     writer must give the committed values (the frozen file had gone stale once: it was

@@ -143,3 +143,56 @@ def test_winding_passes_and_fails_without_branch_cut(ctx):
 def test_winding_fails_for_a_lock_without_hysteresis(ctx):
     no_hyst = lambda *a, **kw: winding_lock(*a, **{**kw, "hysteresis": 1e-6})
     assert _run("T3.h1.winding", ctx, lock=no_hyst).verdict is Verdict.FAIL
+
+
+# ------------------------------------------------------------------ controls
+def test_annulus_control_present_and_discriminates(ctx):
+    r = _run("T3.h1.annulus", ctx)
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is True
+    assert ctl["result"]["passed (cases)"] == "0/6"
+    assert {c["kind"] for c in ctl["result"]["cases"]} == {"disc", "cut annulus"}
+
+
+def test_annulus_control_flips_for_a_check_that_cannot_fail(ctx):
+    from theorems.t3_h1 import annulus_control, cut_annulus_points
+    always = lambda case, barcode: (True, dict(top=1.0, second=0.0, n_bars=1, expected=[0, 1]))
+    assert annulus_control(ctx, check=always)["discriminates"] is False
+    # the same per-case check: holds on an annulus, fails on the same draw with a wedge cut out
+    # (its only bar is born late, when the thickening bridges the cut: not a hole of the coverage)
+    from theorems.t3_h1 import _annulus_ok
+    case = dict(r_in=5.0, width=2.0, noise=0.05, density=5.0, centre=(0.0, 0.0), scale=1.0, seed=7)
+    assert _annulus_ok(case, h1_barcode)[0]
+    ok, info = _annulus_ok(dict(case, gap=np.pi / 2), h1_barcode)
+    assert not ok and info["birth"] != 0.0
+    pts = cut_annulus_points(np.random.default_rng(7), 5.0, 2.0, 0.05, 5.0, np.pi / 2)
+    assert not (np.mod(np.arctan2(pts[:, 1], pts[:, 0]), 2 * np.pi) < np.pi / 2).any()
+
+
+def test_maze_control_present_and_discriminates(ctx):
+    r = _run("T3.h1.maze", ctx)
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is True
+    assert set(ctl["result"]) == {"above only", "below only"}
+    assert all(not v["passed"] and v["n_trajectories"] > 0 for v in ctl["result"].values())
+
+
+def test_maze_control_flips_for_a_check_that_cannot_fail(ctx):
+    from theorems.t3_h1 import _maze_data, maze_control
+    trajs = _maze_data(ctx)
+    always = lambda sub, barcode: (True, {"full": {"dominant": True, "n_bars": 1}}, 3)
+    assert maze_control(trajs, check=always)["discriminates"] is False
+    assert maze_control(trajs)["discriminates"] is True
+
+
+def test_winding_control_present_and_discriminates(ctx):
+    r = _run("T3.h1.winding", ctx)
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is True and ctl["result"]["passed"] is False
+    assert ctl["result"]["winding switches on dithering paths"] > 0
+
+
+def test_winding_control_flips_for_a_check_that_cannot_fail():
+    from theorems.t3_h1 import winding_control
+    always = lambda *a, **kw: {"ok": True, "winding switches": 0, "control": []}
+    assert winding_control([], [], (0.0, 0.0), [0.0, 1.0], [], [0, 1], check=always)["discriminates"] is False

@@ -418,6 +418,52 @@ def noise_only_persistence(n, reps, rng, measure="entropy", dim=3, shell_scale=N
     return np.asarray(out)
 
 
+def _noise_tail_rows(ns, reps, rng, measure, scale_for_n):
+    """q95 / max of the max noise persistence per shell size n, and the fitted C, the held
+    bound and the log-log slope: the claim's check. ``scale_for_n(n)`` gives the
+    ``shell_scale`` of :func:`noise_only_persistence` at size n (None: no extra scale)."""
+    rows = {}
+    for n in ns:
+        p = noise_only_persistence(n, reps, rng, measure=measure, shell_scale=scale_for_n(n))
+        rows[n] = dict(q95=float(np.quantile(p, 0.95)), max=float(p.max()),
+                       scale=math.sqrt(math.log(n) / n))
+    half = len(ns) // 2
+    C = max(rows[n]["q95"] / rows[n]["scale"] for n in ns[:half + 1])
+    held = {n: rows[n]["max"] <= C * rows[n]["scale"] for n in ns[half + 1:]}
+    slope = float(np.polyfit(np.log(ns), np.log([rows[n]["q95"] for n in ns]), 1)[0])
+    return dict(rows=rows, C=C, held=held, slope=slope, passed=all(held.values()))
+
+
+#: control inputs for T3.lem.noise_tail: noise-only shells whose log-domain fluctuation does
+#: not shrink like 1/√n (the lemma's sub-Gaussian parameter σ_n/√n_ρ violated): a per-shell
+#: log-normal scale with a constant σ = 0.3, and one with σ = 0.3·(25/n)^{1/4}
+NOISE_TAIL_CONTROLS = {
+    "constant log-scale noise, σ = 0.3": lambda n: (lambda rng: rng.lognormal(0.0, 0.3)),
+    "log-scale noise shrinking like n^-1/4, σ = 0.3·(25/n)^(1/4)":
+        lambda n: (lambda rng, s=0.3 * (25.0 / n) ** 0.25: rng.lognormal(0.0, s)),
+}
+
+
+def noise_tail_control(ctx, ns, reps, measure="entropy", *, controls=None, check=None) -> dict:
+    """The same check (same n grid, reps, C fit on the small half, bound on the large half) on
+    noise-only shells whose log fluctuation shrinks slower than the lemma's premise allows.
+    ``discriminates`` is True iff the check fails on every control input."""
+    controls = NOISE_TAIL_CONTROLS if controls is None else controls
+    check = check or _noise_tail_rows
+    res = {}
+    for name, scale_for_n in controls.items():
+        out = check(ns, reps, ctx.rng(f"T3.lem.noise_tail/control/{name}"), measure, scale_for_n)
+        res[name] = {"passed": bool(out["passed"]), "C": round(out["C"], 3),
+                     "bound held at large n": out["held"], "q95 log-log slope": round(out["slope"], 3)}
+    return {"what": ("negative control: the same check (C fitted on the small half of the n grid, "
+                     "bound max ≤ C√(log n/n) checked on the large half) on noise-only shells whose "
+                     "log-domain fluctuation does not shrink like 1/√n: each shell's points scaled by "
+                     "a log-normal factor with σ = 0.3 (constant) and with σ = 0.3·(25/n)^(1/4). The "
+                     "persistence then decays slower than √(log n/n) (not at all, or like n^-1/4), so "
+                     "the bound with C fitted at small n should fail at large n."),
+            "result": res, "discriminates": not any(r["passed"] for r in res.values())}
+
+
 @claim("T3.lem.noise_tail", kind="E", paper="lem:noise-tail",
        statement="noise-only valleys have persistence ≤ C √(log n/n) w.h.p. (fit C, check the rate)",
        code=("topogates.shells.shell_profile", "topogates.shells.detrend"))
@@ -425,24 +471,21 @@ def noise_tail(ctx, *, measure="entropy", shell_scale=None):
     """Gaussian-entropy shells meet the lemma's sub-Gaussian log-fluctuation premise
     (log det of a sample covariance fluctuates as 1/√n); C is fitted on the smaller
     half of the n grid (q95 of the max noise persistence over √(log n/n)) and the bound
-    is checked on the larger half; the log-log rate is reported against −1/2."""
+    is checked on the larger half; the log-log rate is reported against −1/2. The control
+    (:func:`noise_tail_control`) runs the same check on noise that violates the premise."""
     ns = (25, 50, 100, 200, 400) if ctx.quick else (25, 50, 100, 200, 400, 800, 1600)
     reps = 10 if ctx.quick else 20
     rng = ctx.rng("T3.lem.noise_tail")
-    rows = {}
-    for n in ns:
-        p = noise_only_persistence(n, reps, rng, measure=measure, shell_scale=shell_scale)
-        rows[n] = dict(q95=float(np.quantile(p, 0.95)), max=float(p.max()),
-                       scale=math.sqrt(math.log(n) / n))
-    half = len(ns) // 2
-    C = max(rows[n]["q95"] / rows[n]["scale"] for n in ns[:half + 1])
-    held = {n: rows[n]["max"] <= C * rows[n]["scale"] for n in ns[half + 1:]}
-    slope = float(np.polyfit(np.log(ns), np.log([rows[n]["q95"] for n in ns]), 1)[0])
-    passed = all(held.values())
-    return Evidence(passed=passed, measured={"C (fitted on small n)": round(C, 3),
-                                             "bound held at large n": held,
-                                             "q95 log-log slope": round(slope, 3)},
+    out = _noise_tail_rows(ns, reps, rng, measure, lambda n: shell_scale)
+    C, held, slope, rows = out["C"], out["held"], out["slope"], out["rows"]
+    control = noise_tail_control(ctx, ns, reps, measure)
+    return Evidence(passed=out["passed"], measured={"C (fitted on small n)": round(C, 3),
+                                                    "bound held at large n": held,
+                                                    "q95 log-log slope": round(slope, 3),
+                                                    "premise-violating noise (control) passes": {
+                                                        k: v["passed"] for k, v in control["result"].items()}},
                     reference=-0.5, tolerance={"atol": 0.15},
-                    agrees=abs(slope + 0.5) <= 0.15,
-                    tried=f"{len(ns)} shell sizes × {reps} noise-only profiles ({measure})",
+                    agrees=abs(slope + 0.5) <= 0.15, control=control,
+                    tried=f"{len(ns)} shell sizes × {reps} noise-only profiles ({measure}); control: "
+                          f"{len(control['result'])} premise-violating noise models, same grid",
                     details={"rows": rows})

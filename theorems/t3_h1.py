@@ -75,10 +75,26 @@ def annulus_cases(draw):
                 seed=draw(st.integers(0, 2**31 - 1)))
 
 
-def _annulus_ok(case, barcode_fn):
+def cut_annulus_points(rng, r_in, width, noise, density, gap, centre=(0.0, 0.0), scale=1.0):
+    """:func:`annulus_points` with the wedge of angle ``gap`` (radians, from angle 0 about
+    ``centre``) removed: a C-shaped band, simply connected (no hole) when the wedge is wider
+    than the raster's dilation."""
+    p = annulus_points(rng, r_in, width, noise, density, centre, scale)
+    ang = np.mod(np.arctan2(p[:, 1] - centre[1], p[:, 0] - centre[0]), 2 * np.pi)
+    return p[ang >= gap]
+
+
+def _case_points(case):
     rng = np.random.default_rng(case["seed"])
-    pts = annulus_points(rng, case["r_in"], case["width"], case["noise"], case["density"],
-                         case["centre"], case["scale"])
+    if case.get("gap"):
+        return cut_annulus_points(rng, case["r_in"], case["width"], case["noise"], case["density"],
+                                  case["gap"], case["centre"], case["scale"])
+    return annulus_points(rng, case["r_in"], case["width"], case["noise"], case["density"],
+                          case["centre"], case["scale"])
+
+
+def _annulus_ok(case, barcode_fn):
+    pts = _case_points(case)
     B = barcode_fn(pts)
     h = B.raster.h
     ri, sig = case["r_in"] * case["scale"], case["noise"] * case["scale"]
@@ -90,6 +106,48 @@ def _annulus_ok(case, barcode_fn):
               and np.isfinite(loc).all() and np.linalg.norm(loc - np.asarray(case["centre"])) < ri)
     return ok, dict(n_points=len(pts), h=h, top=life, second=B.second, birth=birth,
                     expected=[lo_, hi_], n_bars=int(len(B.lifetimes)), n_essential=B.n_essential)
+
+
+def annulus_control_cases(rng, k=3):
+    """``k`` filled discs (the annulus's outer radius, no hole) and ``k`` cut annuli (a wedge
+    of 90°–180° removed: C-shaped, no hole), other parameters drawn from the ranges of
+    :func:`annulus_cases` with ``rng``."""
+    cases = []
+    for kind in ("disc", "cut annulus"):
+        for _ in range(k):
+            r_in, width = float(rng.uniform(2.0, 10.0)), float(rng.uniform(0.75, 4.0))
+            case = dict(kind=kind, noise=float(rng.uniform(0.0, 0.15)),
+                        density=float(rng.uniform(2.0, 8.0)),
+                        centre=(float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20))),
+                        scale=float(rng.choice([1.0, 1.0, 1.0, 6.0])),
+                        seed=int(rng.integers(0, 2**31 - 1)))
+            if kind == "disc":
+                case.update(r_in=0.0, width=r_in + width)
+            else:
+                case.update(r_in=r_in, width=width, gap=float(rng.uniform(0.5 * np.pi, np.pi)))
+            cases.append(case)
+    return cases
+
+
+def annulus_control(ctx, *, barcode=h1_barcode, check=None) -> dict:
+    """The same per-case check (:func:`_annulus_ok`) on coverages without a hole: a filled
+    disc and a C-shaped cut annulus. ``discriminates`` is True iff it fails on every one."""
+    check = check or _annulus_ok
+    rows = []
+    for case in annulus_control_cases(ctx.rng("T3.h1.annulus/control")):
+        ok, info = check(case, barcode)
+        rows.append(dict(kind=case["kind"], passed=bool(ok), top=info["top"], second=info["second"],
+                         n_bars=info["n_bars"], expected_lifetime=info["expected"]))
+    return {"what": ("negative control: the same per-case check (one dominant finite H1 bar, born at "
+                     "0, lifetime ≈ the inner radius, located inside) on 3 filled discs (the annulus's "
+                     "outer radius, no hole) and 3 C-shaped annuli (a 90°–180° wedge removed), other "
+                     "parameters from the property's ranges (seeded from ctx). The coverage has no "
+                     "loop, so the statement should fail on every one (a cut annulus can still give a "
+                     "late-born bar once the thickening bridges the cut; the check's birth-at-0 and "
+                     "lifetime ≈ r_in conditions are what reject it)."),
+            "result": {"passed (cases)": f"{sum(r['passed'] for r in rows)}/{len(rows)}",
+                       "cases": rows},
+            "discriminates": not any(r["passed"] for r in rows)}
 
 
 @claim("T3.h1.annulus", kind="P/E", paper="app:h1 (synthetic annulus sanity check)",
@@ -111,12 +169,13 @@ def annulus(ctx, *, barcode=h1_barcode):
                  seed=ctx.seed_for("T3.h1.annulus/fixed") % 2**32)
     ok_fixed, info_fixed = _annulus_ok(fixed, barcode)
     md = seen["min dominance"]
-    return Evidence(passed=bool(out.passed and ok_fixed),
+    control = annulus_control(ctx, barcode=barcode)
+    return Evidence(passed=bool(out.passed and ok_fixed), control=control,
                     measured={"property": out.message, "min top/second over draws":
                               (round(md, 2) if math.isfinite(md) else "no second bar"),
                               "draws with budget rescaling": seen["rescaled"],
                               "fixed annulus r_in=5": {k: info_fixed[k] for k in ("top", "second", "birth", "h")}},
-                    tried=out.tried + " + 1 fixed annulus", counterexample=out.counterexample,
+                    tried=out.tried + f" + 1 fixed annulus; control: {len(control['result']['cases'])} hole-free coverages", counterexample=out.counterexample,
                     details={"paper": "synthetic annulus bar [0, 4.596] (parameters not given; not a reference)",
                              "dominance rule": f"top ≥ {DOMINANCE} × second, ≥ 2 cells, finite"})
 
@@ -144,11 +203,9 @@ def _maze_data(ctx):
     return _MAZE_CACHE[key]
 
 
-@claim("T3.h1.maze", kind="E", paper="app:h1 (full-data result, subsampling stability)",
-       statement="coverage of a domain whose routes fork around a central obstacle: a dominant finite H1 bar located on the obstacle, retained under 70% trajectory subsampling (seeds 1–3)",
-       code=("topogates.homology.h1_barcode",))
-def maze(ctx, *, barcode=h1_barcode):
-    trajs = _maze_data(ctx)
+def _maze_check(trajs, barcode):
+    """The claim's check on one coverage: a dominant finite bar located on the obstacle, on
+    the full data and on each 70 % trajectory subsample (seeds 1–3)."""
     runs = {}
     for label, keep in [("full", np.arange(len(trajs)))] + [
             (f"70% seed {s}", np.random.default_rng(s).choice(len(trajs), int(round(SUBSAMPLE * len(trajs))),
@@ -163,10 +220,50 @@ def maze(ctx, *, barcode=h1_barcode):
     retained = sum(r["dominant"] and r["on_obstacle"] for k, r in runs.items() if k != "full")
     full = runs["full"]
     passed = bool(full["dominant"] and full["on_obstacle"] and retained == len(SUB_SEEDS))
-    return Evidence(passed=passed,
+    return passed, runs, retained
+
+
+def passes_above(traj) -> bool:
+    """Does a trajectory pass the obstacle above (mean y over the obstacle's x-range above the
+    obstacle's middle)? Ground truth, used to build the control only."""
+    x0, y0, x1, y1 = OBSTACLE
+    m = (traj[:, 0] >= x0) & (traj[:, 0] <= x1)
+    return bool(np.mean(traj[m, 1]) > 0.5 * (y0 + y1))
+
+
+def maze_control(trajs, *, barcode=h1_barcode, check=None) -> dict:
+    """The same check on the one-route coverages of the same data (the trajectories that pass
+    above the obstacle; those that pass below): each covers a simply connected band, no loop.
+    ``discriminates`` is True iff the check fails on both."""
+    check = check or _maze_check
+    rows = {}
+    for side, want in (("above only", True), ("below only", False)):
+        sub = [t for t in trajs if passes_above(t) == want]
+        ok, runs, retained = check(sub, barcode)
+        rows[side] = dict(n_trajectories=len(sub), passed=bool(ok),
+                          full_dominant=runs["full"]["dominant"], full_n_bars=runs["full"]["n_bars"],
+                          retained=f"{retained}/{len(SUB_SEEDS)}")
+    return {"what": ("negative control: the same check (dominant finite H1 bar on the obstacle, full "
+                     "data and 3 × 70% subsamples) on the coverage of the trajectories that pass the "
+                     "obstacle on one side only (above; below), taken from the same data: a bent band "
+                     "around the obstacle, no loop, so the statement should fail on both."),
+            "result": rows, "discriminates": not any(r["passed"] for r in rows.values())}
+
+
+@claim("T3.h1.maze", kind="E", paper="app:h1 (full-data result, subsampling stability)",
+       statement="coverage of a domain whose routes fork around a central obstacle: a dominant finite H1 bar located on the obstacle, retained under 70% trajectory subsampling (seeds 1–3)",
+       code=("topogates.homology.h1_barcode",))
+def maze(ctx, *, barcode=h1_barcode):
+    trajs = _maze_data(ctx)
+    passed, runs, retained = _maze_check(trajs, barcode)
+    control = maze_control(trajs, barcode=barcode)
+    full = runs["full"]
+    return Evidence(passed=passed, control=control,
                     measured={"full": full, "retained under 70% subsampling": f"{retained}/{len(SUB_SEEDS)}",
-                              "subsamples": {k: v for k, v in runs.items() if k != "full"}},
-                    tried=f"{len(trajs)} trajectories; full + 3 subsamples",
+                              "subsamples": {k: v for k, v in runs.items() if k != "full"},
+                              "one-route coverages (control) pass": {
+                                  k: v["passed"] for k, v in control["result"].items()}},
+                    tried=f"{len(trajs)} trajectories; full + 3 subsamples; control: the 2 one-route subsets",
                     details={"obstacle": list(OBSTACLE), "paper": "t2/t5: dominant bar in 3/3 subsamples "
                              "(PointMaze/AntMaze coverage; our walled domain is synthetic)"})
 
@@ -254,6 +351,59 @@ def dither_paths(rng, n, final_route, *, amplitude, dithers=2, other_side=False)
     return [t[:, :2] for t in dom.trajectories(rng, n, step=STEP)]
 
 
+def lock_check(dith, gen_paths, hole, a, refs, cls_of, *, lock=winding_lock,
+               cumulative=cumulative_winding):
+    """The route-lock part of the claim's check. ``dith``: (amplitude, route, path) of
+    fork-dithering paths that end on ``route``; ``gen_paths``: (route, path) of paths committed
+    to ``route`` that physically take the other one; ``cls_of[route]`` = the data class the
+    lock commits to. OK iff the winding lock makes zero switches on ``dith`` where the
+    geometric lock switches, and exactly one switch, to the class taken, on ``gen_paths``.
+    None when the route windings are not discriminating (the lock would fall back)."""
+    rows, gen = [], []
+    for amp, route, p in dith:
+        c0 = cls_of[route]
+        wl = lock(p, hole, a, c0, hysteresis=HYSTERESIS, winding=cumulative)
+        if wl is None:
+            return None
+        gl = geometric_lock(p, refs, c0, margin=GEO_MARGIN)
+        rows.append(dict(amplitude=amp, route=route, winding=count_switches(wl),
+                         geometric=count_switches(gl)))
+    for route, p in gen_paths:   # committed to one route, physically takes the other
+        c0 = cls_of[route]
+        wl = lock(p, hole, a, c0, hysteresis=HYSTERESIS, winding=cumulative)
+        if wl is None:
+            return None
+        gen.append(dict(route=route, winding=count_switches(wl), final=int(wl[-1]),
+                        taken=cls_of[1 - route],
+                        geometric=count_switches(geometric_lock(p, refs, c0, margin=GEO_MARGIN))))
+    w_total = sum(r["winding"] for r in rows)
+    g_total = sum(r["geometric"] for r in rows)
+    control_ok = all(g["winding"] == 1 and g["final"] == g["taken"] for g in gen)
+    return {"ok": bool(w_total == 0 and g_total > 0 and control_ok and cls_of[0] != cls_of[1]),
+            "rows": rows, "control": gen, "winding switches": w_total, "geometric switches": g_total,
+            "geometric paths": sum(r["geometric"] > 0 for r in rows), "genuine change ok": control_ok}
+
+
+def winding_control(dith, gen_paths, hole, a, refs, cls_of, *, lock=winding_lock,
+                    cumulative=cumulative_winding, check=None) -> dict:
+    """The same lock check on the same paths with the two route labels swapped (every path
+    committed to the class of the route it does not take). ``discriminates`` is True iff the
+    check fails there."""
+    check = check or lock_check
+    swapped = [cls_of[1], cls_of[0]]
+    L = check(dith, gen_paths, hole, a, refs, swapped, lock=lock, cumulative=cumulative)
+    res = ({"passed": False, "note": "route windings not discriminating"} if L is None else
+           {"passed": L["ok"], "winding switches on dithering paths": L["winding switches"],
+            "genuine-change paths with exactly one switch to the class taken":
+                f"{sum(g['winding'] == 1 and g['final'] == g['taken'] for g in L['control'])}/{len(L['control'])}"})
+    return {"what": ("negative control: the same route-lock check on the same synthetic paths with the "
+                     "route labels swapped (each path committed to the class of the route it does not "
+                     "take). A lock committed to the wrong side must switch on the way, so 'zero "
+                     "switches on dithering paths, exactly one on genuine side changes' should fail. "
+                     "The closed-path property part does not depend on labels and is not re-run."),
+            "result": res, "discriminates": not res["passed"]}
+
+
 @claim("T3.h1.winding", kind="P/E", paper="app:h1 (winding-number route lock)",
        statement="the winding-number signature is an integer that changes only on circumnavigation; the half-turn-hysteresis winding lock makes zero route switches on fork-dithering paths where the nearest-waypoint lock switches",
        code=("topogates.homology.winding_number", "topogates.homology.cumulative_winding",
@@ -275,47 +425,33 @@ def winding(ctx, *, winding_fn=winding_number, cumulative=cumulative_winding, lo
               for R in ROUTES]
     rng = ctx.rng("T3.h1.winding/paths")
     per = 4 if ctx.quick else 10
-    rows, gen = [], []
-    for amp in (1.5, 2.0, 2.5):
-        for route in (0, 1):
-            for p in dither_paths(rng, per, route, amplitude=amp):
-                c0 = cls_of[route]
-                wl = lock(p, hole, a, c0, hysteresis=HYSTERESIS, winding=cumulative)
-                if wl is None:    # not discriminating: the lock would fall back; counts as failure here
-                    return Evidence(passed=False, tried=out.tried + "; winding lock on the maze routes",
-                                    measured={"property": out.message,
-                                              "lock": f"route windings {a} not discriminating"},
-                                    counterexample=out.counterexample)
-                gl = geometric_lock(p, refs, c0, margin=GEO_MARGIN)
-                rows.append(dict(amplitude=amp, route=route, winding=count_switches(wl),
-                                 geometric=count_switches(gl)))
-    for route in (0, 1):   # positive control: committed to one route, physically takes the other
-        for p in dither_paths(rng, per, route, amplitude=1.5, other_side=True):
-            c0 = cls_of[route]
-            wl = lock(p, hole, a, c0, hysteresis=HYSTERESIS, winding=cumulative)
-            if wl is None:
-                return Evidence(passed=False, tried="winding lock on the control paths",
-                                measured=f"route windings {a} not discriminating")
-            gen.append(dict(route=route, winding=count_switches(wl), final=int(wl[-1]),
-                            taken=cls_of[1 - route],
-                            geometric=count_switches(geometric_lock(p, refs, c0, margin=GEO_MARGIN))))
-    w_total = sum(r["winding"] for r in rows)
-    g_total = sum(r["geometric"] for r in rows)
-    g_paths = sum(r["geometric"] > 0 for r in rows)
-    control_ok = all(g["winding"] == 1 and g["final"] == g["taken"] for g in gen)
-    passed = bool(out.passed and w_total == 0 and g_total > 0 and control_ok
-                  and cls_of[0] != cls_of[1])
+    dith = [(amp, route, p) for amp in (1.5, 2.0, 2.5) for route in (0, 1)
+            for p in dither_paths(rng, per, route, amplitude=amp)]
+    gen_paths = [(route, p) for route in (0, 1)
+                 for p in dither_paths(rng, per, route, amplitude=1.5, other_side=True)]
+    L = lock_check(dith, gen_paths, hole, a, refs, cls_of, lock=lock, cumulative=cumulative)
+    if L is None:    # not discriminating: the lock would fall back; counts as failure here
+        return Evidence(passed=False, tried=out.tried + "; winding lock on the maze routes",
+                        measured={"property": out.message,
+                                  "lock": f"route windings {a} not discriminating"},
+                        counterexample=out.counterexample)
+    rows, gen = L["rows"], L["control"]
+    w_total, g_total, g_paths = L["winding switches"], L["geometric switches"], L["geometric paths"]
+    passed = bool(out.passed and L["ok"])
+    control = winding_control(dith, gen_paths, hole, a, refs, cls_of, lock=lock, cumulative=cumulative)
     return Evidence(
-        passed=passed,
+        passed=passed, control=control,
         measured={"property": out.message if not out.passed else f"held on {out.n_examples} closed paths",
                   "route signatures of the coverage": {int(c): int(np.sum(sig == c)) for c in classes},
                   "route windings (turns)": [round(v, 3) for v in a],
                   "fork-dithering paths": len(rows),
                   "route switches, winding lock": w_total,
                   "route switches, geometric lock": f"{g_total} ({g_paths}/{len(rows)} paths switch)",
-                  "genuine route change (control): winding lock switched exactly once":
-                      f"{sum(g['winding'] == 1 and g['final'] == g['taken'] for g in gen)}/{len(gen)}"},
-        tried=f"{out.n_examples} hypothesis closed paths; {len(rows)} dithering + {len(gen)} control paths",
+                  "genuine route change (built-in positive case): winding lock switched exactly once":
+                      f"{sum(g['winding'] == 1 and g['final'] == g['taken'] for g in gen)}/{len(gen)}",
+                  "swapped route labels (control) pass": control["result"]["passed"]},
+        tried=(f"{out.n_examples} hypothesis closed paths; {len(rows)} dithering + {len(gen)} "
+               f"genuine-change paths; control: the same paths with swapped route labels"),
         counterexample=out.counterexample,
         explanation=("Zero switches on paths that never pass the hole on the other side is what the "
                      "lock's construction guarantees (their accumulated winding stays within a quarter "
