@@ -58,7 +58,9 @@ def test_locality_passes_and_fails_on_random_pairs(ctx):
 
 
 def test_fidelity_fails_on_inverted_ratio_test(ctx):
-    assert _verdict("T2.filter.fidelity", ctx, filter_fn=inverted_filter).verdict is Verdict.FAIL
+    r = _verdict("T2.filter.fidelity", ctx, filter_fn=inverted_filter)
+    assert r.verdict is Verdict.FAIL
+    assert isinstance(r.evidence.control["discriminates"], bool)          # the control rides along
 
 
 def test_soundness_inconclusive_vacuous_and_fails_when_pin_stops_refuting(ctx):
@@ -74,6 +76,7 @@ def test_soundness_inconclusive_vacuous_and_fails_when_pin_stops_refuting(ctx):
     assert r.evidence.details["revised_after_data"]["what"]
     probe = r.evidence.details["nonvacuous_probe"]["rows"]
     assert all(p["budget"] < 1 for p in probe) and not t2.probe_refutes(probe)
+    assert r.evidence.control["discriminates"] and "positive control" in r.evidence.control["what"]
     # a filter that deletes every edge no longer lets the pinned crossing through -> FAIL
     assert _verdict("T2.filter.soundness", ctx, filter_fn=delete_everything).verdict is Verdict.FAIL
 
@@ -98,7 +101,12 @@ def test_consistency_and_label_fail_on_wall_blind_graph(ctx):
     assert _verdict("T2.consistency", ctx).verdict is Verdict.PASS
     assert _verdict("T2.consistency", ctx, graph_fn=wall_blind_graph).verdict is Verdict.FAIL
     assert _verdict("T2.label", ctx, graph_fn=wall_blind_graph).verdict is Verdict.FAIL
-    assert _verdict("T2.label", ctx).verdict is Verdict.PASS
+    # T2.label's shrink rule also passes on the glued-wall (wall-blind) control graph, whose
+    # eps_label plateaus near 0.2: the check cannot discriminate, the harness says so
+    r = _verdict("T2.label", ctx)
+    assert r.verdict is Verdict.INCONCLUSIVE
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
+    assert r.evidence.passed and r.evidence.control["discriminates"] is False
 
 
 def test_operating_point_fails_when_the_carrier_changes(ctx, monkeypatch):
@@ -125,3 +133,86 @@ def test_paper_arithmetic_for_the_operating_point():
     assert b["c_k"] == pytest.approx(12 / np.log(6e4))
     assert b["k_nonvacuous"] == 177          # the paper prints 178
     assert 16 * np.log(6e4) < 177 and 16 * np.log(6e4) > 176
+
+
+# ------------------------------------------------------------------ controls
+def _control(ev):
+    c = ev.control
+    assert c is not None and {"what", "result", "discriminates"} <= set(c)
+    assert isinstance(c["discriminates"], bool) and c["what"]
+    return c
+
+
+def test_locality_control_present_and_flips(ctx, monkeypatch):
+    r = _verdict("T2.filter.locality", ctx)
+    c = _control(r.evidence)
+    assert r.verdict is Verdict.PASS and c["discriminates"]
+    assert c["result"]["max(max_len/δ_P)"] > 1.0                       # density floor violated -> fails
+    cases = t2._sweep_cases(ctx, (250, 500, 1000, 2000))
+    uniform = t2.locality_control(ctx, cases, keep=1.0)                # no thinning: statement holds
+    assert uniform["discriminates"] is False and uniform["result"]["max(max_len/δ_P)"] <= 1.0
+    # a control that cannot fail makes the harness report INCONCLUSIVE (cannot discriminate)
+    monkeypatch.setattr(t2, "LOCALITY_CONTROL_KEEP", 1.0)
+    r2 = _verdict("T2.filter.locality", ctx)
+    assert r2.verdict is Verdict.INCONCLUSIVE and r2.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_fidelity_control_discriminates_and_flips(ctx):
+    c = t2.fidelity_control(ctx)                         # what the claim attaches with the default filter
+    assert c["discriminates"] and c["result"]["instances failing"] >= 1
+    # the control's one change flips the same per-instance test on the same audited instance
+    case = next(k for k in t2._sweep_cases(ctx, (4000,)) if k.wall_width == 1.0 and k.n_nuisance == 4)
+    A = t2.audit_case(case)
+    assert t2._fidelity_audit(A, A["free"])[0]                                     # true free chords: holds
+    assert not t2._fidelity_audit(A, np.ones(A["a"].size, bool))[0]               # walls erased: fails
+
+
+def test_soundness_positive_control_and_flip(ctx, monkeypatch):
+    pin = t2.read_registry("t2_filter", registry_dir=ctx.registry_dir).values["counterexample"]
+    pos = t2.soundness_control(ctx, pin, positive=True)
+    assert pos["discriminates"] and "0/" in pos["result"]["pinned case"]
+    neg = t2.soundness_control(ctx, pin, positive=False)                 # no filter: survivors found
+    assert neg["discriminates"] and not neg["result"]["pinned case"].startswith("0/")
+    # if the "ground-truth" filter kept the crossings, the positive control must say so
+    monkeypatch.setattr(t2, "wall_aware_filter", lambda dom: t2.keep_all_filter)
+    assert t2.soundness_control(ctx, pin, positive=True)["discriminates"] is False
+
+
+def test_depth_positive_control_and_flip(ctx, monkeypatch):
+    pin = t2.read_registry("t2_filter", registry_dir=ctx.registry_dir).values["depth_counterexample"]
+    pos = t2.depth_control(ctx, pin, positive=True)
+    assert pos["discriminates"] and pos["result"]["complete crossings"] > 0 and pos["result"]["R_k < h"] == 0
+    neg = t2.depth_control(ctx, None, positive=False)                    # data enter the walls
+    assert neg["discriminates"] and neg["result"]["R_k < h"] > 0
+    monkeypatch.setattr(t2, "doorless", lambda case: case)                # doors left open: the pin's R_k < h
+    flipped = t2.depth_control(ctx, pin, positive=True)
+    assert flipped["discriminates"] is False and flipped["result"]["R_k < h"] >= 1
+
+
+def test_soundness_and_depth_evidence_carry_controls(ctx):
+    r = _verdict("T2.filter.soundness.depth", ctx)
+    assert r.verdict is Verdict.REFUTED and _control(r.evidence)["discriminates"]
+    assert "positive control" in r.evidence.control["what"]
+
+
+def test_consistency_control_present_and_flips(ctx):
+    r = _verdict("T2.consistency", ctx)
+    c = _control(r.evidence)
+    assert r.verdict is Verdict.PASS and c["discriminates"] and c["result"]["rule passes"] is False
+    Ps = (500, 1000, 2000, 4000)
+    assert t2.consistency_control(ctx, "eps", Ps, graph_fn=None)["discriminates"] is False   # true graph
+    assert t2.consistency_control(ctx, "eps", Ps)["discriminates"] is True
+
+
+def test_operating_point_control_present_and_flips(ctx):
+    r = _verdict("T2.operating_point", ctx)
+    c = _control(r.evidence)
+    assert r.verdict is Verdict.PASS and c["discriminates"] and c["result"]["unedited copy accepted"]
+    assert all(v.startswith("rejected") for k, v in c["result"].items() if k != "unedited copy accepted")
+    # the same acceptance rule, the frozen values standing in for their (matching) recomputation
+    doc = t2.read_registry("t2_operating_point", registry_dir=ctx.registry_dir)
+    fresh = doc.values
+    assert t2._operating_point_accepts(doc.values, fresh, doc.tolerances, True)[0]
+    for edited in t2._perturbed_operating_points(doc.values).values():
+        assert not t2._operating_point_accepts(edited, fresh, doc.tolerances, True)[0]
+    assert not t2._operating_point_accepts(doc.values, fresh, doc.tolerances, False)[0]   # config differs

@@ -13,6 +13,7 @@ the filter and the graph never see it.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 
@@ -80,13 +81,14 @@ def _case_from_json(d: dict) -> T2Case:
     return T2Case(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
 
-def audit_case(case: T2Case, *, k=K, ratio=RATIO, filter_fn=dual_filter):
+def audit_case(case: T2Case, *, k=K, ratio=RATIO, filter_fn=dual_filter, data=None):
     """Candidates, filter decisions and the exact wall geometry of one instance.
 
     crossing: the xy chord meets a slab in an interval |I| ≥ w_min (``lem:filter`` (iii));
     short crossing: additionally ℓ_xy ≤ 2 w_min (the lemma's hypothesis).
+    ``data``: (domain, xy, X) to audit instead of ``case.data()`` (controls only).
     """
-    dom, xy, X = case.data()
+    dom, xy, X = case.data() if data is None else data
     a, b, length, kd = knn_candidates(X, k)
     keep, _ = filter_fn(X, xy, a, b, kd, k=k, ratio=ratio, length=length)
     lxy = np.linalg.norm(xy[b] - xy[a], axis=1)
@@ -151,19 +153,64 @@ def _sweep_cases(ctx, Ps):
 
 
 # ------------------------------------------------------------------ (i) locality
+#: density of the locality control's samples right of the first wall, relative to the left
+LOCALITY_CONTROL_KEEP = 0.01
+
+
+def thinned_data(case: T2Case, rng: np.random.Generator, keep: float = LOCALITY_CONTROL_KEEP):
+    """The locality control's input: ``case.P`` samples of ``case``'s domain (same fibers)
+    whose density right of the first wall's left face is ``keep`` times the density left of
+    it (i.i.d. uniform draws, each right of it kept with probability ``keep``). ρ_min of
+    this sample is ≈ ``keep`` × the uniform ρ_min that δ_P(case) is computed from."""
+    n = 4 * case.P
+    while True:
+        _, xy, X = dataclasses.replace(case, P=n).data()
+        sel = (xy[:, 0] < case.wall_x[0]) | (rng.random(n) < keep)
+        if sel.sum() >= case.P:
+            return X[sel][:case.P]
+        n *= 2
+
+
+def _locality_rows(cases, knn, data):
+    """max_len / δ_P per instance; ``data(case)`` gives the (P, 2 + q) samples."""
+    rows = []
+    for case in cases:
+        X = data(case)
+        _, _, length, _ = knn(X, K)
+        rows.append(dict(w=case.wall_width, q=case.n_nuisance, P=case.P,
+                         max_len=float(length.max()), delta_P=delta_P(case)))
+    worst = max(r["max_len"] / r["delta_P"] for r in rows)
+    return rows, worst
+
+
+def locality_control(ctx, cases, knn=knn_candidates, keep: float | None = None) -> dict:
+    """Negative control of T2.filter.locality: the same instances and the same δ_P, but the
+    samples violate the density floor δ_P rests on (right of the wall ``keep`` = 1/100 as
+    dense; ``keep`` = 1 gives uniform samples, on which the statement holds)."""
+    keep = LOCALITY_CONTROL_KEEP if keep is None else keep
+    rows, worst = _locality_rows(
+        cases, knn, lambda c: thinned_data(c, ctx.rng(f"T2.filter.locality/control:{c.seed}:{c.P}"), keep))
+    worst_row = max(rows, key=lambda r: r["max_len"] / r["delta_P"])
+    return {"what": (f"negative control: the same {len(rows)} instances, same kNN candidates and same δ_P "
+                     f"(computed from the uniform density's ρ_min), but samples whose density right of the "
+                     f"wall's left face is {keep:g} × that left of it (seeded thinning); "
+                     f"the sample's ρ_min is ~{keep:g} × the one δ_P assumes, so kNN "
+                     f"balls in the thin half need radius ~{keep:g}^(-1/d) × larger and "
+                     f"'length ≤ δ_P' should fail"),
+            "result": {"max(max_len/δ_P)": round(worst, 4),
+                       "instances with max_len > δ_P": sum(r["max_len"] > r["delta_P"] for r in rows),
+                       "worst instance": {k: (round(v, 4) if isinstance(v, float) else v)
+                                          for k, v in worst_row.items()}},
+            "discriminates": bool(worst > 1.0)}
+
+
 @claim("T2.filter.locality", kind="E", paper="lem:filter (i)",
        statement="all candidate kNN edges have length ≤ δ_P (synthetic walled domains, growing P)",
        code=("topogates.carrier.knn_candidates",))
 def locality(ctx, *, knn=knn_candidates):
     Ps = (250, 500, 1000, 2000) if ctx.quick else (250, 500, 1000, 2000, 4000, 8000)
-    rows, worst = [], 0.0
-    for case in _sweep_cases(ctx, Ps):
-        _, _, X = case.data()
-        _, _, length, _ = knn(X, K)
-        dP = delta_P(case)
-        worst = max(worst, float(length.max() / dP))
-        rows.append(dict(w=case.wall_width, q=case.n_nuisance, P=case.P,
-                         max_len=float(length.max()), delta_P=dP))
+    cases = _sweep_cases(ctx, Ps)
+    rows, worst = _locality_rows(cases, knn, lambda c: c.data()[2])
     # the rate: max length ∝ P^{-1/d} (fit per fiber setting)
     slopes = {}
     for q in sorted({r["q"] for r in rows}):
@@ -172,13 +219,48 @@ def locality(ctx, *, knn=knn_candidates):
             "fitted": float(np.polyfit(np.log([r["P"] for r in sel]),
                                        np.log([r["max_len"] for r in sel]), 1)[0]),
             "-1/d": -1.0 / (2 + q)}
+    control = locality_control(ctx, cases, knn)
     return Evidence(passed=worst <= 1.0, measured={"max(max_len/δ_P)": round(worst, 4),
-                                                   "log-log slope": slopes},
+                                                   "log-log slope": slopes,
+                                                   "control: max(max_len/δ_P), density floor violated":
+                                                       control["result"]["max(max_len/δ_P)"]},
                     tried=f"{len(rows)} instances (2 walls × 3 fibers × P={list(Ps)})",
-                    details={"rows": rows})
+                    control=control, details={"rows": rows})
 
 
 # ------------------------------------------------------------------ (ii) fidelity
+def _fidelity_audit(A, free):
+    """The fidelity test on one audited instance, with ``free`` the candidates whose chord
+    lies in free space: (ok, info, n_free, max probe ratio on them)."""
+    mid, pr, _ = _probe_ratios_tree(A["X"], A["xy"], A["a"], A["b"], K)
+    mr = float(max(mid[free].max(initial=0), pr[free].max(initial=0)))
+    dropped = int((free & ~A["keep"]).sum())
+    return (dropped == 0 and mr < RATIO,
+            {"free candidates": int(free.sum()), "deleted": dropped, "max probe ratio": mr},
+            int(free.sum()), mr)
+
+
+def fidelity_control(ctx, filter_fn=dual_filter) -> dict:
+    """Negative control of T2.filter.fidelity: the sweep's P = 4000 instances with the walls
+    erased from the ground truth (every candidate counts as a free chord) while the samples
+    still avoid the slabs, i.e. a free space F = the whole box with density 0 on the slabs."""
+    rows = []
+    for case in _sweep_cases(ctx, (4000,)):
+        A = audit_case(case, filter_fn=filter_fn)
+        ok, info, _, _ = _fidelity_audit(A, np.ones(A["a"].size, bool))
+        rows.append(dict(w=case.wall_width, q=case.n_nuisance, P=case.P, passed=bool(ok),
+                         deleted=info["deleted"], max_ratio=round(info["max probe ratio"], 4)))
+    return {"what": ("negative control: the sweep's 6 instances at P = 4000 (w ∈ {0.4, 1.0} × q ∈ {0, 2, 4}) "
+                     "with the walls erased from the ground truth, the samples unchanged: F is the whole box "
+                     "but the density is 0 on the slabs (ρ ≥ ρ_min fails), so chords across a slab are 'free' "
+                     "chords whose probes sit in an empty region, and 'every free chord kept, probe ratio < 2.5' "
+                     "should fail where the filter sees them; same audit, same ratio test, same per-instance rule"),
+            "result": {"instances failing": sum(not r["passed"] for r in rows), "instances": len(rows),
+                       "free chords deleted": sum(r["deleted"] for r in rows),
+                       "max probe ratio": max(r["max_ratio"] for r in rows), "rows": rows},
+            "discriminates": bool(any(not r["passed"] for r in rows))}
+
+
 @claim("T2.filter.fidelity", kind="P/E", paper="lem:filter (ii) (eq:ratio)",
        statement="every candidate edge whose chord lies in free space is kept; its probe ratio R_k(z)/d_end ≤ 2+o(1) < 2.5",
        code=("topogates.carrier.dual_filter",))
@@ -187,22 +269,23 @@ def fidelity(ctx, *, filter_fn=dual_filter):
 
     def prop(case):
         A = audit_case(case, filter_fn=filter_fn)
-        mid, pr, _ = _probe_ratios_tree(A["X"], A["xy"], A["a"], A["b"], K)
-        f = A["free"]
-        mr = float(max(mid[f].max(initial=0), pr[f].max(initial=0)))
-        seen["free"] += int(f.sum())
+        ok, info, n_free, mr = _fidelity_audit(A, A["free"])
+        seen["free"] += n_free
         seen["max_ratio"] = max(seen["max_ratio"], mr)
-        dropped = int((f & ~A["keep"]).sum())
-        return dropped == 0 and mr < RATIO, {"free candidates": int(f.sum()), "deleted": dropped,
-                                             "max probe ratio": mr}
+        return ok, info
     out = run_property(t2_cases(), prop, ctx=ctx, tag="T2.filter.fidelity")
+    control = fidelity_control(ctx, filter_fn)
     return Evidence(passed=out.passed,
                     measured={"max probe ratio on free chords": round(seen["max_ratio"], 4),
-                              "free candidates checked": seen["free"]} if out.passed else out.message,
+                              "free candidates checked": seen["free"],
+                              "control (walls erased from the truth)": (
+                                  f"{control['result']['instances failing']}/{control['result']['instances']} "
+                                  f"instances fail, max ratio {control['result']['max probe ratio']}")}
+                    if out.passed else out.message,
                     reference=2.0, tolerance={"atol": 0.5},
                     agrees=seen["max_ratio"] <= 2.5 if out.passed else None,
                     tried=out.tried if not out.passed else f"{out.n_examples} domains",
-                    counterexample=out.counterexample)
+                    counterexample=out.counterexample, control=control)
 
 
 # ------------------------------------------------------------------ (iii) soundness
@@ -237,6 +320,11 @@ def filter_budget_rows(Ps, k=K) -> list[dict]:
 NONVACUOUS_PROBE = dict(Ps=(400, 1600, 3200, 6400), seeds=5, wall_width=1.0, budget_target=0.5)
 
 
+def _probe_case(spec, P: int, seed: int) -> T2Case:
+    """One instance of the non-vacuous probe: one slab of width spec["wall_width"], pure xy."""
+    return T2Case((3.0,), spec["wall_width"], (2.0,), 0.6, 0, 0.0, P, seed)
+
+
 def nonvacuous_k(P: int, target: float = 0.5) -> int:
     """Smallest k with P^{1−c_k/16} = P e^{−k/16} ≤ target (c_k = k/ln P)."""
     return int(math.ceil(16 * math.log(P / target)))
@@ -253,8 +341,7 @@ def nonvacuous_probe(ctx, spec=NONVACUOUS_PROBE, filter_fn=dual_filter) -> list[
         budget = filter_budget(float(P), k)["budget"]
         viol, crossings = 0, 0
         for s in range(spec["seeds"]):
-            case = T2Case((3.0,), spec["wall_width"], (2.0,), 0.6, 0, 0.0, P,
-                          ctx.seed_for(f"T2.filter.soundness.nonvacuous:{P}:{s}"))
+            case = _probe_case(spec, P, ctx.seed_for(f"T2.filter.soundness.nonvacuous:{P}:{s}"))
             A = audit_case(case, k=k, filter_fn=filter_fn)
             crossings += int(A["short_crossing"].sum())
             viol += bool((A["short_crossing"] & A["keep"]).any())
@@ -382,6 +469,64 @@ def rederive_t2_filter(ctx, doc, key: str):
     return diff, how
 
 
+def wall_aware_filter(dom):
+    """A filter with the ground truth: it deletes exactly the candidates whose xy chord meets
+    a wall of ``dom`` (so no wall-crossing candidate survives, by construction)."""
+    def filt(coords, xy, a, b, kd, *, k, ratio, length=None, **kw):
+        return ~dom.crosses_wall(xy[a], xy[b]), {"filter": "wall-aware (ground truth)"}
+    return filt
+
+
+def keep_all_filter(coords, xy, a, b, kd, *, k, ratio, length=None, **kw):
+    """No filter: every candidate survives (every wall-crossing candidate too)."""
+    return np.ones(len(a), bool), {"filter": "none"}
+
+
+#: sizes of the soundness control's probe: the probe's sizes where short crossings exist
+SOUNDNESS_CONTROL_PS = NONVACUOUS_PROBE["Ps"][:2]
+
+
+def soundness_control(ctx, pin: dict | None, *, positive: bool) -> dict:
+    """The survivor detection of T2.filter.soundness (short-crossing audit + the non-vacuous
+    probe and its rule) on the pinned case and the probe's first two sizes, with a filter for
+    which the statement holds by construction (``positive``: the ground-truth wall-aware
+    filter) or fails by construction (not ``positive``: no filter at all)."""
+    spec = dict(NONVACUOUS_PROBE, Ps=SOUNDNESS_CONTROL_PS)
+    filt = wall_aware_filter(_probe_case(spec, 100, 0).domain()) if positive else keep_all_filter
+    rows = nonvacuous_probe(ctx, spec, filter_fn=filt)
+    result = {"probe": {r["P"]: f"k={r['k']}: {r['violating_instances']}/{r['instances']} instances violate, "
+                                f"{r['short_crossings']} short crossings" for r in rows},
+              "probe rule refutes": probe_refutes(rows)}
+    crossings = sum(r["short_crossings"] for r in rows)
+    viol = sum(r["violating_instances"] for r in rows)
+    pin_ok = True
+    if pin is not None:
+        case = _case_from_json(pin["case"])
+        A, surv = _short_crossing_survivors(
+            case, wall_aware_filter(case.domain()) if positive else keep_all_filter)
+        result["pinned case"] = f"{int(surv.size)}/{int(A['short_crossing'].sum())} short crossings survive"
+        crossings += int(A["short_crossing"].sum())
+        pin_ok = surv.size == 0 if positive else surv.size > 0
+    if positive:
+        what = ("positive control: the same survivor detection (kNN candidates, exact slab-crossing geometry, "
+                "short-crossing survivors, the non-vacuous probe and its rule) with the dual filter replaced by the "
+                "ground-truth filter that deletes exactly the chords meeting a wall, on the pinned case and the "
+                f"probe's instances at P = {list(SOUNDNESS_CONTROL_PS)}: every short crossing is deleted by "
+                "construction, so the check must report no survivor; it shows the survivors it reports with the "
+                "dual filter are the filter's keep decisions, not an artefact of the geometry or the indexing")
+        disc = bool(crossings > 0 and viol == 0 and pin_ok and not probe_refutes(rows))
+    else:
+        what = ("negative control: the same survivor detection with no filter (every candidate kept) on the "
+                f"probe's instances at P = {list(SOUNDNESS_CONTROL_PS)} (and the pinned case when there is one): "
+                "every short crossing survives by construction, so the check must report survivors")
+        disc = bool(crossings > 0 and viol > 0 and pin_ok)
+    return {"what": what, "result": result, "discriminates": disc}
+
+
+def _no_control(why: str) -> dict:
+    return {"what": f"none: {why}", "result": None, "discriminates": False}
+
+
 @claim("T2.filter.soundness", kind="P/E", paper="lem:filter (iii)",
        statement="every candidate edge whose chord crosses a wall slab (length ≤ 2 w_min) is deleted by the xy three-probe test",
        code=("topogates.carrier.dual_filter",), registry="t2_filter")
@@ -392,7 +537,10 @@ def soundness(ctx, *, filter_fn=dual_filter):
     sweep = doc.values.get("sweep", [])
     diff, how = rederive_t2_filter(ctx, doc, "counterexample")
     if not diff.ok:
-        return mismatch_evidence(diff, registry="t2_filter", how=how, counterexample=pin)
+        return dataclasses.replace(
+            mismatch_evidence(diff, registry="t2_filter", how=how, counterexample=pin),
+            control=_no_control("the stored registry does not hold what its recomputation gives (a FAIL of "
+                                "the file, not of the statement); no control of the statement applies"))
     stored = stamp(diff, how=how) + ("" if not ctx.quick else
                                      "; quick mode: the sweep counts are read from the frozen registry")
     counts = dict(short_crossings=sum(r["short_crossing"] for r in sweep),
@@ -400,13 +548,16 @@ def soundness(ctx, *, filter_fn=dual_filter):
     live = search_soundness_counterexample(ctx, filter_fn)
     if pin is None:
         # nothing pinned: the statement held on the frozen search; the live search must agree
+        # (a PASS carries the negative control, a FAIL the positive one)
         return Evidence(passed=live.passed, measured={"sweep": counts, "stored values": stored},
-                        tried=live.tried, counterexample=live.counterexample)
+                        tried=live.tried, counterexample=live.counterexample,
+                        control=soundness_control(ctx, None, positive=not live.passed))
+    control = soundness_control(ctx, pin, positive=True)
     ok, why = confirm_soundness_counterexample(pin, filter_fn)
     if not ok:
         # a pinned counterexample that stops refuting is a FAIL (regression or changed filter)
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
-                        tried="1 pinned counterexample", counterexample=pin)
+                        tried="1 pinned counterexample", counterexample=pin, control=control)
     # w.h.p. statement: a counterexample refutes only where the probability bound is < 1
     budget = filter_budget_rows([pin["case"]["P"]] + [r["case"]["P"] for r in sweep])
     probe = nonvacuous_probe(ctx, filter_fn=filter_fn)
@@ -422,7 +573,8 @@ def soundness(ctx, *, filter_fn=dual_filter):
                     r["P"]: f"k={r['k']}, budget {r['budget']}, {r['violating_instances']}/{r['instances']} "
                             f"instances violate, {r['short_crossings']} short crossings"
                     for r in probe},
-                "stored values": stored}
+                "stored values": stored,
+                "positive control (ground-truth filter)": control["result"]}
     details = {"sweep": sweep, "sweep survived/short crossings by P": by_P, "budget": budget,
                "nonvacuous_probe": {"spec": {k: list(v) if isinstance(v, tuple) else v
                                              for k, v in NONVACUOUS_PROBE.items()}, "rows": probe},
@@ -439,7 +591,7 @@ def soundness(ctx, *, filter_fn=dual_filter):
              f"live search {live.tried}; non-vacuous probe {len(probe)} sizes × {NONVACUOUS_PROBE['seeds']} seeds")
     if probe_refutes(probe):
         return Evidence(passed=False, refuted=True, counterexample=pin, measured=measured, tried=tried,
-                        details=details, explanation=(
+                        details=details, control=control, explanation=(
                             "the bound is vacuous at k = 12, but at k with budget ≤ 1/2 the violation "
                             "rate is significant at every probed P and does not fall with P"))
     reason = (f"lem:filter (iii) holds w.p. ≥ 1 − O(P^(1−c_k/16)); at k = 12 the budget is "
@@ -452,7 +604,7 @@ def soundness(ctx, *, filter_fn=dual_filter):
               "candidates disappear as P grows")
     return Evidence(passed=False, inconclusive={"category": "vacuous", "reason": reason},
                     counterexample=pin, explanation=SOUNDNESS_EXPLANATION, measured=measured,
-                    tried=tried, details=details)
+                    tried=tried, details=details, control=control)
 
 
 def _complete_crossings(A):
@@ -475,12 +627,13 @@ def _complete_crossings(A):
     return out
 
 
-def depth_audit(case, filter_fn=dual_filter, probes=XY_PROBES):
+def depth_audit(case, filter_fn=dual_filter, probes=XY_PROBES, data=None):
     """The proof's deterministic chain on every complete short crossing:
     (a) eq:depth — the deepest probe's perpendicular depth h(p*) ≥ w_min/8 (geometry);
     (b) "data do not enter the walls, R_k(p*) ≥ h(p*)";
-    (c) margin regime d_end < w_min/20 ⇒ deleted."""
-    A = audit_case(case, filter_fn=filter_fn)
+    (c) margin regime d_end < w_min/20 ⇒ deleted.
+    ``data``: as for :func:`audit_case` (controls only)."""
+    A = audit_case(case, filter_fn=filter_fn, data=data)
     xy, dom = A["xy"], A["dom"]
     tree = cKDTree(xy)
     Rend = tree.query(xy, k=K + 1)[0][:, K]
@@ -563,6 +716,58 @@ def confirm_depth_counterexample(pin: dict, filter_fn=dual_filter):
     return ok, ("R_k(p*) < h(p*) confirmed by brute force" if ok else f"not reproduced: {r}")
 
 
+def doorless(case: T2Case) -> T2Case:
+    """``case`` with every door moved outside the box: each slab spans the full height."""
+    return dataclasses.replace(case, door_y=tuple(BOX[1] + 1.0 for _ in case.wall_x))
+
+
+def through_wall_data(case: T2Case, rng: np.random.Generator):
+    """(domain, xy, X) with ``case``'s walls but samples uniform on the whole box, slabs
+    included (data enter the walls), fibers as in ``case``."""
+    dom = case.domain()
+    xy = rng.uniform([0.0, 0.0], [dom.width, dom.height], size=(case.P, 2))
+    fib = rng.uniform(0.0, case.nuisance_scale, size=(case.P, case.n_nuisance))
+    return dom, xy, np.hstack([xy, fib])
+
+
+def depth_control(ctx, pin: dict | None, *, positive: bool, filter_fn=dual_filter, probes=XY_PROBES) -> dict:
+    """The depth check's per-crossing audit (eq:depth, R_k(p*) ≥ h(p*), margin rule) on the
+    pinned case (if any) and the sweep's q = 4, P = 4000 instances, either with every slab
+    made door-less (``positive``: R_k(p*) ≥ dist(p*, F) = h(p*) by construction) or with the
+    samples drawn through the walls (not ``positive``: data enter the walls)."""
+    cases = [_case_from_json(pin["case"])] if pin is not None else []
+    cases += [c for c in _sweep_cases(ctx, (4000,)) if c.n_nuisance == 4]
+    rows = []
+    for c in cases:
+        if positive:
+            _, rs = depth_audit(doorless(c), filter_fn, probes)
+        else:
+            data = through_wall_data(c, ctx.rng(f"T2.filter.soundness.depth/control:{c.seed}:{c.P}"))
+            _, rs = depth_audit(c, filter_fn, probes, data=data)
+        rows.append(dict(w=c.wall_width, q=c.n_nuisance, P=c.P, crossings=len(rs),
+                         eq_depth_violated=sum(not r["geometry_ok"] for r in rs),
+                         rk_lt_h=sum(r["geometry_ok"] and not r["rk_ge_h"] for r in rs),
+                         margin_kept=sum(r["margin"] and r["kept"] for r in rs)))
+    tot = {k: sum(r[k] for r in rows) for k in ("crossings", "eq_depth_violated", "rk_lt_h", "margin_kept")}
+    result = {"complete crossings": tot["crossings"], "eq:depth violated": tot["eq_depth_violated"],
+              "R_k < h": tot["rk_lt_h"], "margin regime kept": tot["margin_kept"], "rows": rows}
+    if positive:
+        what = ("positive control: the same per-crossing audit (complete short crossings, deepest probe's "
+                "depth h, R_k by tree query, margin rule) on the pinned case and the sweep's q = 4, P = 4000 "
+                "instances with every door moved outside the box, so each slab spans the full height: no "
+                "sample lies within h of a probe at depth h, R_k(p*) ≥ dist(p*, F) = h(p*) by construction, "
+                "and the check must find no R_k < h; it shows the pinned R_k < h comes from the slab's end "
+                "(door), not from how h or R_k are measured")
+        disc = bool(tot["crossings"] > 0 and tot["rk_lt_h"] == 0 and tot["eq_depth_violated"] == 0
+                    and tot["margin_kept"] == 0)
+    else:
+        what = ("negative control: the same per-crossing audit on the sweep's q = 4, P = 4000 instances (and "
+                "the pinned case when there is one) with samples drawn uniform on the whole box, walls "
+                "included: data enter the walls, so R_k(p*) < h(p*) should appear on some complete crossing")
+        disc = bool(tot["rk_lt_h"] > 0)
+    return {"what": what, "result": result, "discriminates": disc}
+
+
 @claim("T2.filter.soundness.depth", kind="P/E", paper="lem:filter (iii) proof (eq:depth)",
        statement="on every complete short crossing the deepest probe has h(p*) ≥ w_min/8 and R_k(p*) ≥ h(p*) ('data do not enter the walls')",
        code=("topogates.carrier.dual_filter",), registry="t2_filter", depends=("T2.filter.soundness",))
@@ -575,8 +780,11 @@ def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
     doc = read_registry("t2_filter", registry_dir=ctx.registry_dir)
     diff, how = rederive_t2_filter(ctx, doc, "depth_counterexample")
     if not diff.ok:
-        return mismatch_evidence(diff, registry="t2_filter", how=how,
-                                 counterexample=doc.values.get("depth_counterexample"))
+        return dataclasses.replace(
+            mismatch_evidence(diff, registry="t2_filter", how=how,
+                              counterexample=doc.values.get("depth_counterexample")),
+            control=_no_control("the stored registry does not hold what its recomputation gives (a FAIL of "
+                                "the file, not of the statement); no control of the statement applies"))
     stored = stamp(diff, how=how)
     geo = {"complete crossings": 0, "eq:depth violated": 0, "R_k < h": 0, "margin regime": 0,
            "margin regime kept": 0}
@@ -592,23 +800,30 @@ def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
         bad = [r for r in rows if not r["geometry_ok"] or (r["margin"] and r["kept"])]
         return not bad, {"violations": bad[:3]}
     out = run_property(t2_cases(), prop, ctx=ctx, tag="T2.filter.soundness.depth/geometry")
+    pin = doc.values.get("depth_counterexample")
     if not out.passed:
         return Evidence(passed=False, measured=out.message, tried=out.tried,
-                        counterexample=out.counterexample)
-    pin = doc.values.get("depth_counterexample")
+                        counterexample=out.counterexample,
+                        control=depth_control(ctx, pin, positive=True, filter_fn=filter_fn, probes=probes))
     if pin is None:
-        return Evidence(passed=geo["R_k < h"] == 0, measured={**geo, "stored values": stored},
-                        tried=out.tried)
+        # a PASS carries the negative control (data through the walls), a FAIL the positive one
+        held = geo["R_k < h"] == 0
+        return Evidence(passed=held, measured={**geo, "stored values": stored}, tried=out.tried,
+                        control=depth_control(ctx, None, positive=not held, filter_fn=filter_fn, probes=probes))
+    control = depth_control(ctx, pin, positive=True, filter_fn=filter_fn, probes=probes)
     ok, why = confirm_depth_counterexample(pin, filter_fn)
     if not ok:
         return Evidence(passed=False, measured=f"pinned counterexample no longer refutes: {why}",
-                        tried="1 pinned counterexample", counterexample=pin)
+                        tried="1 pinned counterexample", counterexample=pin, control=control)
     return Evidence(passed=False, refuted=True, counterexample=pin, explanation=DEPTH_EXPLANATION,
                     details={"refutes": "the proof step 'R_k(p*) ≥ h(p*)' of lem:filter (iii), "
                                         "not lem:filter (iii) (see T2.filter.soundness)",
                              "premise": depth_pin_premise(pin)},
-                    measured={**geo, "stored values": stored}, tried=f"{out.n_examples} domains (eq:depth held on all); pinned "
-                                        f"counterexample re-checked by brute force")
+                    measured={**geo, "stored values": stored,
+                              "positive control (door-less slabs): R_k < h": control["result"]["R_k < h"]},
+                    control=control,
+                    tried=f"{out.n_examples} domains (eq:depth held on all); pinned "
+                          f"counterexample re-checked by brute force")
 
 
 # ------------------------------------------------------------------ consistency and labels
@@ -658,18 +873,64 @@ def _rate(rows, key):
     return res.slope, res.slope + 1.96 * res.stderr
 
 
+def _shrink_rule(rows, key, Ps):
+    """The statement's test: ε shrinks as P grows — the fitted log-log rate's 95% upper limit
+    is below 0 and the mean ε at the largest P is below that at the smallest."""
+    slope, upper = _rate(rows, key)
+    by_P = {int(P): round(float(np.mean([r[key] for r in rows if r["P"] == P])), 4) for P in Ps}
+    passed = bool(upper < 0 and by_P[Ps[-1]] < by_P[Ps[0]])
+    return passed, by_P, slope, upper
+
+
+def wall_blind_graph(xy, dom=None):
+    """The consistency control's graph: the k-NN graph (k = 12, no filter) built in a chart of
+    the two-room domain that glues the wall's two faces together (x ↦ x − w right of the wall),
+    each edge weighted by its true Euclidean chord length. Samples on either side of the wall
+    become neighbours: chords through the wall, for every P."""
+    dom = two_rooms() if dom is None else dom
+    x0, _, x1, _ = dom.walls[0]
+    chart = np.array(xy, float, copy=True)
+    chart[chart[:, 0] >= x1, 0] -= x1 - x0
+    a, b, _, _ = knn_candidates(chart, K)
+    w = np.linalg.norm(xy[a] - xy[b], axis=1)
+    import scipy.sparse as sp
+    n = len(xy)
+    return sp.coo_matrix((np.r_[w, w], (np.r_[a, b], np.r_[b, a])), shape=(n, n)).tocsr()
+
+
+_CONTROL_ROWS: dict = {}
+
+
+def consistency_control(ctx, key, Ps, graph_fn=wall_blind_graph) -> dict:
+    """Negative control of T2.consistency / T2.label: the same rows (same samples, sources,
+    true geodesics) and the same shrink rule on the wall-blind graph (``graph_fn``; None: the
+    project's filtered graph, on which the statement holds)."""
+    memo = (ctx.seed, tuple(Ps), graph_fn)
+    if memo not in _CONTROL_ROWS:   # T2.consistency and T2.label share the control's graphs
+        _CONTROL_ROWS[memo] = _consistency_rows(ctx, Ps, seeds=(0, 1, 2), graph_fn=graph_fn)
+    rows = _CONTROL_ROWS[memo]
+    passed, by_P, slope, upper = _shrink_rule(rows, key, Ps)
+    return {"what": ("negative control: the same samples, sources, exact free-space geodesics and shrink rule "
+                     f"({key}) on a wall-blind graph: the unfiltered 12-NN graph of a chart that glues the two "
+                     "faces of the wall, edges weighted by their true length, so samples on either side of the "
+                     "wall are joined through it at every P; its metric converges to one that ignores the wall, "
+                     f"not to d_M, so {key} should plateau instead of shrinking"),
+            "result": {f"mean {key} by P": by_P, "rate (log-log slope)": round(float(slope), 3),
+                       "slope 95% upper": round(float(upper), 3), "rule passes": passed},
+            "discriminates": bool(not passed)}
+
+
 def _consistency_evidence(ctx, key, graph_fn):
     Ps = (500, 1000, 2000, 4000) if ctx.quick else (500, 1000, 2000, 4000, 8000, 16000)
     rows = _consistency_rows(ctx, Ps, seeds=(0, 1, 2), graph_fn=graph_fn)
-    slope, upper = _rate(rows, key)
-    by_P = {int(P): round(float(np.mean([r[key] for r in rows if r["P"] == P])), 4) for P in Ps}
-    first, last = by_P[Ps[0]], by_P[Ps[-1]]
-    # the statement: ε shrinks as P grows — the fitted rate's 95% upper limit is below 0
-    passed = bool(upper < 0 and last < first)
+    passed, by_P, slope, upper = _shrink_rule(rows, key, Ps)
+    control = consistency_control(ctx, key, Ps)
     return Evidence(passed=passed, measured={f"mean {key} by P": by_P, "rate (log-log slope)": round(slope, 3),
-                                             "slope 95% upper": round(upper, 3)},
+                                             "slope 95% upper": round(upper, 3),
+                                             f"control (wall-blind graph): mean {key} by P":
+                                                 control["result"][f"mean {key} by P"]},
                     tried=f"{len(rows)} graphs (P={list(Ps)} × 3 seeds), pairs with d_M ≥ 1",
-                    details={"rows": rows})
+                    control=control, details={"rows": rows})
 
 
 @claim("T2.consistency", kind="E", paper="thm:t2 (eq:t2)",
@@ -740,6 +1001,52 @@ def write_t2_operating_point(ctx):
                                        "*.budget": {"atol": 0.0, "rtol": 1e-9}})
 
 
+def _operating_point_accepts(frozen_values, fresh_json, tolerances, config_matches):
+    """The R half of T2.operating_point: (accepted, Diff). The frozen values must equal their
+    recomputation under the frozen tolerances, the config must match, and every carrier's
+    graph must reach the goal."""
+    from theorems.store import compare
+    diff = compare(frozen_values, fresh_json, tolerances, root="$.values")
+    connected = all(d.get("reaches_goal") is True for d in frozen_values.values())
+    return bool(diff.ok and config_matches and connected), diff
+
+
+def _perturbed_operating_points(values) -> dict:
+    """Edited copies of the frozen values (the attack of theorems.rederive.edited_registry_copy,
+    in memory): a deleted edge claimed on the largest carrier (its CP95 bound made consistent
+    with the claim), and a disconnected graph claimed on another."""
+    import copy
+    names = sorted(values, key=lambda n: -values[n]["P"])
+    one = copy.deepcopy(values)
+    d = one[names[0]]
+    d.update(deleted=d["deleted"] + 1, deleted_xy=d["deleted_xy"] + 1,
+             cp95=clopper_pearson_upper(d["deleted"] + 1, d["candidates"]))
+    cut = copy.deepcopy(values)
+    cut[names[-1]].update(components=cut[names[-1]]["components"] + 1, reaches_goal=False)
+    return {f"{names[0]}: deleted +1 (cp95 consistent)": one,
+            f"{names[-1]}: components +1, reaches_goal false": cut}
+
+
+def operating_point_control(cmp) -> dict:
+    """Negative control of T2.operating_point: the same comparison (same recomputation, same
+    frozen tolerances, same connectivity rule) against perturbed copies of the frozen values."""
+    from theorems.store import _to_registry_json
+    fresh = _to_registry_json(dict(cmp.fresh.values), cmp.frozen.path, "$.values")
+    same, _ = _operating_point_accepts(cmp.frozen.values, fresh, cmp.frozen.tolerances, cmp.config_matches)
+    result = {"unedited copy accepted": same}
+    for what, vals in _perturbed_operating_points(cmp.frozen.values).items():
+        ok, diff = _operating_point_accepts(vals, fresh, cmp.frozen.tolerances, cmp.config_matches)
+        result[what] = "accepted" if ok else f"rejected ({diff.n_differ} values differ)"
+    return {"what": ("negative control: perturbed copies of the frozen registry (in memory, as "
+                     "theorems.rederive.edited_registry_copy edits it) compared with the same recomputation "
+                     "under the same tolerances and connectivity rule: one claims a deleted edge on the largest "
+                     "carrier (with its Clopper–Pearson bound recomputed to match), one claims a disconnected "
+                     "graph; the recomputed counts are 0 deletions and one component, so both must be rejected"),
+            "result": result,
+            "discriminates": bool(same and all(v != "accepted" for k, v in result.items()
+                                               if k != "unedited copy accepted"))}
+
+
 @claim("T2.operating_point", kind="R/A", paper="lem:filter, rem:t5-numeric, app:regime",
        statement="deleted-edge count and connectivity on the project's graphs; CP95 bound for a zero count; c_k = k/ln P; budget P^{1−c_k/16}; k needed for non-vacuity",
        code=("topogates.carrier.build_carrier",), registry="t2_operating_point",
@@ -747,11 +1054,15 @@ def write_t2_operating_point(ctx):
        tolerance_reason="half a unit in the last printed digit")
 def operating_point(ctx):
     from theorems.rederive import describe, mismatch_evidence
-    from theorems.store import check_against_registry
+    from theorems.store import _to_registry_json, check_against_registry
     cmp = check_against_registry("t2_operating_point", ctx)   # the writer re-run (≈ 2 s), every mode
     if not cmp.diff.ok:
-        return mismatch_evidence(cmp.diff, registry="t2_operating_point",
-                                 how="the writer re-run on the project's carriers, whole registry compared")
+        return dataclasses.replace(
+            mismatch_evidence(cmp.diff, registry="t2_operating_point",
+                              how="the writer re-run on the project's carriers, whole registry compared"),
+            control=_no_control("the frozen registry differs from its recomputation: the check has already "
+                                "rejected its input; a perturbed copy would tell nothing more"))
+    control = operating_point_control(cmp)
     ours = {n: {k: v for k, v in d.items() if k in ("P", "candidates", "deleted", "components", "cp95", "c_k", "k_nonvacuous")}
             for n, d in cmp.frozen.values.items()}
     # the paper's arithmetic from its own inputs
@@ -759,8 +1070,9 @@ def operating_point(ctx):
               **{k: v for k, v in filter_budget(PAPER_T2["P"], PAPER_T2["k"]).items() if k != "c_k"},
               c_k=filter_budget(PAPER_T2["P"], PAPER_T2["k"])["c_k"])
     per = {k: within(re[k], PAPER_T2["printed"][k], operating_point_tol[k]) for k in PAPER_T2["printed"]}
-    connected_ok = all(d["reaches_goal"] for d in cmp.frozen.values.values())
-    passed = cmp.diff.ok and cmp.config_matches and connected_ok
+    passed = _operating_point_accepts(cmp.frozen.values,
+                                      _to_registry_json(dict(cmp.fresh.values), cmp.frozen.path, "$.values"),
+                                      cmp.frozen.tolerances, cmp.config_matches)[0]
     return Evidence(passed=passed,
                     measured={"ours": ours, "paper arithmetic recomputed": {k: (round(v, 9) if isinstance(v, float) else v) for k, v in re.items()},
                               "registry": describe(cmp.diff),
@@ -770,6 +1082,7 @@ def operating_point(ctx):
                     reference=PAPER_T2["printed"], tolerance=operating_point_tol,
                     agrees=all(per.values()),
                     tried=f"{len(ours)} carriers recomputed against the frozen registry; paper arithmetic from P=6e4, k=12, 0/420292",
+                    control=control,
                     details={"paper_agreement": per,
                              "note": "k_nonvacuous: smallest k with c_k > 16, i.e. k > 16 ln P = "
                                      f"{16 * math.log(PAPER_T2['P']):.2f} at P = 6e4"})
