@@ -88,8 +88,13 @@ def test_regeneration_is_bit_identical(world, tmp_path):
 EXPECTED_INCONCLUSIVE = {"T5.success": "vacuous"}     # π̄ ≤ ℓ − 2ε_T2 < 0 there too
 #: δ claims that may be INCONCLUSIVE (issue #14): the premise (Delaunay-adjacent switches)
 #: is not met on the tiny world either, so a failed closure is no refutation there
-MAY_BE_INCONCLUSIVE = {"T5.delta.closure": {"premise", "not_significant"}, "T5.delta.rivals": {"premise"},
-                       "T5.delta.per_traj": {"premise", "cannot_discriminate"}}
+MAY_BE_INCONCLUSIVE = {"T5.delta.closure": {"premise", "not_significant", "cannot_discriminate"},
+                       "T5.delta.rivals": {"premise", "cannot_discriminate"},
+                       "T5.delta.per_traj": {"premise", "cannot_discriminate"},
+                       # 2 live rollouts: the two undirected random walks of the control may both descend
+                       "T1.empirical.descent": {"cannot_discriminate"}}
+#: every claim here but the property claim carries a control (CLAIMS.md kinds E, E/A)
+CONTROLLED = [c for c in T5_IDS if c != "T5.lem.martingale"]
 
 
 def test_all_claims_hold_or_refute_on_the_tiny_world(world):
@@ -105,6 +110,17 @@ def test_all_claims_hold_or_refute_on_the_tiny_world(world):
         assert r.verdict in (Verdict.PASS, Verdict.REFUTED), (cid, r.verdict, r.error, r.evidence.measured)
         if r.verdict is Verdict.REFUTED:
             assert r.evidence.counterexample is not None and r.evidence.explanation
+        if r.verdict is Verdict.PASS and cid in CONTROLLED:
+            assert r.evidence.control["discriminates"] is True, (cid, r.evidence.control)
+
+
+def test_every_empirical_claim_carries_a_control(world):
+    for cid in CONTROLLED:
+        r = _run(cid, world)
+        ctl = r.evidence.control
+        assert ctl is not None, cid
+        assert {"what", "result", "discriminates"} <= set(ctl) and isinstance(ctl["discriminates"], bool), (cid, ctl)
+        assert ctl["what"] and ctl["result"] is not None, cid
 
 
 def test_quick_mode_skips_without_cached_data(world, tmp_path):
@@ -409,3 +425,248 @@ def test_premise_failure_is_inconclusive_not_refuted(world, monkeypatch):
 
 
 _REAL_COUNT_TEST = t5.count_test
+
+
+
+# ---------------------------------------------------------------- controls (a PASS must have been able to fail)
+def _tiny_run(world):
+    return t5.load_run(world, TINY_LIVE, allow_compute=False)
+
+
+def keep_anchors(carrier, ep, rng):
+    """A 'control' that changes nothing: the rollout itself."""
+    return np.asarray(ep["anchor"], np.int64)
+
+
+def test_lazy_random_walk_stays_on_the_graph_and_keeps_the_switch_rate(world):
+    run = _tiny_run(world)
+    key = ("medium", 3, "position")
+    c, ep = run.carriers[key], run.episodes[key][0]
+    w = t5.lazy_random_walk(c, ep, np.random.default_rng(5))
+    assert w.shape == ep["anchor"].shape and w[0] == ep["anchor"][0]
+    sw = w[1:] != w[:-1]
+    g = c.graph.tocsr()
+    assert all(g[a, b] > 0 for a, b in zip(w[:-1][sw], w[1:][sw]))             # graph neighbours only
+    rate = np.mean(ep["anchor"][1:] != ep["anchor"][:-1])
+    assert abs(sw.mean() - rate) < 0.15
+    np.testing.assert_array_equal(w, t5.lazy_random_walk(c, ep, np.random.default_rng(5)))   # seeded
+
+
+def test_descent_test_fails_on_the_time_reversed_rollouts(world):
+    run = _tiny_run(world)
+    real = {t5._tkey(t5.PRIMARY, "medium", 3): t5._episode_table(run, t5.PRIMARY, "medium", 3)}
+    rev = {t5._tkey(t5.PRIMARY, "medium", 3): t5._episode_table(
+        run, t5.PRIMARY, "medium", 3, anchors=lambda c, ep: t5.time_reversed(c, ep, None))}
+    assert t5.descent_test(real)["passed"]
+    out = t5.descent_test(rev)
+    assert not out["passed"] and len(out["drift_bad"]) == out["rollouts"] and not out["median_ok"]
+
+
+def test_descent_control_flips_with_its_input(world):
+    r = _run("T1.empirical.descent", world, controls=(t5.time_reversed,))
+    assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True
+    assert r.evidence.control["result"]["time_reversed"]["check"] == "fails"
+    r = _run("T1.empirical.descent", world, controls=(keep_anchors,))          # the rollouts themselves
+    assert r.evidence.control["discriminates"] is False
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_threestate_content_detects_a_missing_atom_and_a_symmetric_split():
+    ok = t5.threestate_content(plateau=400, forward=550, bounce=50, n=1000)
+    assert ok["passed"] and ok["atom"] and ok["asymmetric"] and ok["atom_cp_lower"] > 0
+    no_atom = t5.threestate_content(plateau=0, forward=950, bounce=50, n=1000)
+    assert not no_atom["passed"] and not no_atom["atom"] and no_atom["asymmetric"]
+    sym = t5.threestate_content(plateau=400, forward=300, bounce=300, n=1000)
+    assert not sym["passed"] and sym["atom"] and not sym["asymmetric"]
+    # the paper's own shares (37.8 / 54.5 / 7.7 % of 19029 steps) pass
+    assert t5.threestate_content(plateau=7193, forward=10371, bounce=1465, n=19029)["passed"]
+
+
+def test_threestate_controls_break_the_atom_and_the_asymmetry(world):
+    r = _run("T5.delta.threestate", world)
+    assert r.verdict is Verdict.PASS
+    res = r.evidence.control["result"]
+    assert res["continuous_potential"]["atom"] is False and res["sign_symmetrised"]["asymmetric"] is False
+    assert r.evidence.control["discriminates"] is True
+    same = lambda carrier, planner, eps, deltas, rng: deltas                  # the real increments
+    r = _run("T5.delta.threestate", world, controls=(same,))
+    assert r.evidence.control["discriminates"] is False
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_threestate_fails_when_the_increments_are_symmetric(world, monkeypatch):
+    """The content is part of the PASS: with a sign-symmetrised reading of the live increments
+    (the frozen counts as stored) the asymmetry test fails and so does the claim."""
+    real = t5._live_threestate_counts
+    monkeypatch.setattr(t5, "_live_threestate_counts", lambda run, deltas_of: real(
+        run, lambda c, pl, eps: t5.sign_symmetrised(c, pl, eps, deltas_of(c, pl, eps), np.random.default_rng(0))))
+    r = _fails("T5.delta.threestate", world)
+    assert r.evidence.details["content"]["live"]["asymmetric"] is False
+
+
+def test_net_progress_control_flips_with_its_potential(world):
+    r = _run("T5.net_progress", world)
+    assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True
+    assert r.evidence.control["result"]["median net rate"] < 0
+    r = _run("T5.net_progress", world, control_potential=lambda carrier, eps: carrier.radial)   # r itself
+    assert r.evidence.control["discriminates"] is False
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_net_progress_test_needs_every_maze_positive():
+    t = lambda rates: {"net_rate": rates, "success": [1] * len(rates)}
+    ok = t5.net_progress_test({"position/medium/1": t([0.1, 0.2]), "position/large/1": t([0.3, 0.1])})
+    assert ok["passed"] and ok["per_maze"] == {"medium": pytest.approx(0.15), "large": pytest.approx(0.2)}
+    bad = t5.net_progress_test({"position/medium/1": t([0.1, 0.2]), "position/large/1": t([-0.3, -0.1, 0.5])})
+    assert not bad["passed"] and bad["per_maze"]["large"] < 0
+
+
+def identity_rule(carrier, planner, eps):
+    return [np.asarray(ep["anchor"], np.int64) for ep in eps]
+
+
+def test_anchoring_failure_controls_find_failures_and_flip(world):
+    run = _tiny_run(world)
+    for rule in t5.BLINDED_ANCHORS:
+        a = rule(run.carriers[("medium", 3, "position")], run.planners[("medium", 3, "position")],
+                 run.episodes[("medium", 3, "position")])
+        assert [x.shape for x in a] == [ep["anchor"].shape for ep in run.episodes[("medium", 3, "position")]]
+    for cid in ("T5.p_anchor", "T5.delta.wallcross"):
+        r = _run(cid, world)
+        assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True, (cid, r.evidence.control)
+        assert r.evidence.control["result"]["total"] > 0
+        r = _run(cid, world, control_rules=(identity_rule,))                # the planner's own anchors: no failure
+        assert r.evidence.control["result"]["total"] == 0 and r.evidence.control["discriminates"] is False
+        assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_a_certified_wall_crossing_bounce_refutes(world, monkeypatch):
+    real = t5.wallcross_events
+    fake = {"bounces": 9, "wallcross": 1, "events": [{"cell": "position/medium/3", "step": 4}]}
+    monkeypatch.setattr(t5, "wallcross_events", lambda run, cond=t5.PRIMARY: fake if run.exp.conditions != ("position",)
+                        else real(run, cond))                              # the live run only, not the control
+    r = _run("T5.delta.wallcross", world)
+    assert r.verdict is Verdict.REFUTED and r.evidence.counterexample["live count"] == 1
+
+
+def test_a_certified_anchoring_failure_refutes(world, monkeypatch):
+    real = t5.anchoring_values
+
+    def one_failure(run, **kw):
+        out = real(run, **kw)
+        if run.exp.conditions != ("position",):                          # the live run only, not the control
+            out["pooled"] = dict(out["pooled"], failures=1)
+        return out
+    monkeypatch.setattr(t5, "anchoring_values", one_failure)
+    r = _run("T5.p_anchor", world)
+    assert r.verdict is Verdict.REFUTED and "frozen per maze" in r.evidence.counterexample
+    assert "Anchoring failures observed" in r.evidence.explanation
+
+
+def _lattice_run(n_side=30, steps=30000, seed=0):
+    """A synthetic carrier (lattice nodes, r = distance to a corner + jitter) and one long
+    successful 'rollout': a lazy random walk over its Delaunay neighbours."""
+    from types import SimpleNamespace
+    from topogates.planner import voronoi_pairs
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(np.arange(n_side), np.arange(n_side)), -1).reshape(-1, 2) * 0.01
+    xy = g + rng.uniform(-1e-3, 1e-3, g.shape)
+    radial = np.linalg.norm(xy, axis=1) + rng.uniform(0, 1e-3, len(xy))
+    pairs = voronoi_pairs(xy)
+    nb = [[] for _ in range(len(xy))]
+    for a, b in pairs:
+        nb[a].append(b), nb[b].append(a)
+    u, walk = 0, [0]
+    for _ in range(steps):
+        if rng.random() < 0.6:
+            u = nb[u][rng.integers(len(nb[u]))]
+        walk.append(u)
+    car = SimpleNamespace(xy=xy, radial=radial, n_nodes=len(xy),
+                          edges=lambda: (pairs[:, 0], pairs[:, 1], np.ones(len(pairs))))
+    return SimpleNamespace(exp=SimpleNamespace(cells=lambda: [("medium", 1)]),
+                           carriers={("medium", 1, "position"): car},
+                           episodes={("medium", 1, "position"): [dict(anchor=np.array(walk), success=True)]})
+
+
+def test_closure_positive_control_passes_by_construction_and_flips(world):
+    run = _lattice_run()
+    ok = t5.closure_control(world, run, reps=3)
+    assert ok["discriminates"] is True and ok["result"]["draws passing"] == "3/3"
+
+    def beyond_every_tolerance(run, rng, *, pairs_fn, increments):        # tail = every bounce: eq:delta-factor false
+        return lambda radial, anchors: np.where(increments(radial, anchors) > 0, 1.0, increments(radial, anchors))
+    bad = t5.closure_control(world, run, reps=3, magnitudes=beyond_every_tolerance)
+    assert bad["discriminates"] is False and bad["result"]["draws passing"] == "0/3"
+
+
+def test_prior_magnitudes_keep_the_events_and_draw_from_the_prior():
+    run = _lattice_run(n_side=12, steps=3000)
+    car = run.carriers[("medium", 1, "position")]
+    a = run.episodes[("medium", 1, "position")][0]["anchor"]
+    from topogates.planner import increments, voronoi_pairs
+    inc = t5.prior_magnitudes(run, np.random.default_rng(0), pairs_fn=voronoi_pairs)
+    d, real = inc(car.radial, a), increments(car.radial, a)
+    np.testing.assert_array_equal(np.sign(d), np.sign(real))               # same plateau / forward / bounce events
+    np.testing.assert_array_equal(d[real <= 0], real[real <= 0])
+    p = voronoi_pairs(car.xy)
+    pool = np.abs(car.radial[p[:, 0]] - car.radial[p[:, 1]])
+    assert np.isin(d[real > 0], pool).all()
+
+
+def _frozen_closure(world, bounce_factor=1):
+    import copy
+    from types import SimpleNamespace
+    doc = store.read_registry("delta_closure", registry_dir=world.registry_dir)
+    vals = copy.deepcopy(doc.values)
+    for t in vals["episodes"].values():
+        t["bounce"] = [b * bounce_factor for b in t["bounce"]]
+    for c in vals["cells"].values():                # the kNN-edge rival predicts p_bounce · prior_knn
+        c["rivals"]["knn_edge_prior"] *= bounce_factor
+    return SimpleNamespace(values=vals, provenance=doc.provenance)
+
+
+def knn_tails(rng, bounce, cell):
+    """Tails generated by a rival model: each bounce beyond the tolerance with the
+    full-kNN-edge prior's probability."""
+    return rng.binomial(np.asarray(bounce, np.int64), cell["prior_knn"])
+
+
+def double_prior_tails(rng, bounce, cell):
+    """Tails generated by a wrong model: twice the Voronoi prior's probability."""
+    return rng.binomial(np.asarray(bounce, np.int64), min(1.0, 2 * cell["prior_voronoi"]))
+
+
+def test_rivals_and_per_traj_positive_controls_flip_with_the_counts(world):
+    many = _frozen_closure(world, bounce_factor=300)          # ~500 bounces per trajectory
+    assert t5.rivals_control(world, many, reps=40)["discriminates"] is True
+    assert t5.per_traj_control(world, many, reps=40)["discriminates"] is True
+    # tails from another model: the three-state comparison must not pass
+    assert t5.rivals_control(world, many, reps=40, tails=knn_tails)["discriminates"] is False
+    assert t5.per_traj_control(world, many, reps=40, tails=double_prior_tails)["discriminates"] is False
+    # the measured counts (a few bounces per trajectory): the per-trajectory median cannot discriminate
+    few = t5.per_traj_control(world, _frozen_closure(world), reps=40)
+    assert few["discriminates"] is False and few["result"]["median bounces per successful trajectory"] < 10
+
+
+def test_refuted_without_a_passing_positive_control_is_inconclusive():
+    ctl = {"discriminates": False, "result": {"draws passing": "1/5"}}
+    v = t5._gate_on_positive_control(dict(passed=False, refuted=True, counterexample={"x": 1}, explanation="misses"),
+                                     ctl, {"x": 1}, "the test misses by construction too")
+    assert "refuted" not in v and v["inconclusive"]["category"] == "cannot_discriminate"
+    assert "misses" in v["inconclusive"]["reason"] and "1/5" in v["inconclusive"]["reason"]
+    keep = dict(passed=False, refuted=True, counterexample={"x": 1}, explanation="misses")
+    assert t5._gate_on_positive_control(keep, {**ctl, "discriminates": True}, {}, "") is keep
+    inc = t5._gate_on_positive_control(t5._inconclusive("premise", "no premise", {}), ctl, {}, "blind")
+    assert inc["inconclusive"]["category"] == "premise" and "blind" in inc["inconclusive"]["reason"]
+
+
+def test_eq_t5_positive_control_holds_by_construction_and_flips(world):
+    frozen = store.read_registry("pointmaze_success", registry_dir=world.registry_dir)
+    adv = store.read_registry("anchoring", registry_dir=world.registry_dir).values["advance"]
+    ok = t5.eq_t5_positive_control(world, frozen, adv)
+    assert ok["discriminates"] is True and ok["result"]["tested"] == ok["result"]["of"] >= 1
+    assert not ok["result"]["violated"]
+    bad = t5.eq_t5_positive_control(world, frozen, adv, docked=False)       # failures never docked: SR < bound
+    assert bad["discriminates"] is False and bad["result"]["violated"]
+    r = _run("T5.success", world)
+    assert r.evidence.control["discriminates"] is True and r.verdict is Verdict.INCONCLUSIVE

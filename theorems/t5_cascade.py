@@ -365,10 +365,16 @@ def episode_metrics(radial: np.ndarray, ep: dict, *, increments=increments) -> d
                 docked=int(np.any(ep["waypoint"] == -1)))
 
 
-def _episode_table(run: Run, cond: str, maze: str, task: int, **kw) -> dict:
-    """Per-episode lists (in exp.episode_keys order) for one task and condition."""
+def _episode_table(run: Run, cond: str, maze: str, task: int, *, radial=None, anchors=None, **kw) -> dict:
+    """Per-episode lists (in exp.episode_keys order) for one task and condition.
+    Controls only: ``radial`` replaces the carrier's r, ``anchors(carrier, ep)`` each
+    rollout's anchor sequence (everything else of the episode is kept)."""
     c = run.carriers[(maze, task, cond)]
-    rows = [episode_metrics(c.radial, ep, **kw) for ep in run.episodes[(maze, task, cond)]]
+    eps = run.episodes[(maze, task, cond)]
+    if anchors is not None:
+        eps = [dict(ep, anchor=np.asarray(anchors(c, ep), np.int64)) for ep in eps]
+    r = c.radial if radial is None else radial
+    rows = [episode_metrics(r, ep, **kw) for ep in eps]
     keys = run.exp.episode_keys()
     out = {"seed": [k[0] for k in keys], "episode": [k[1] for k in keys]}
     for name in rows[0]:
@@ -615,6 +621,43 @@ def eq_t5_decision(cells: dict) -> dict:
                 all_vacuous=bool(cells) and len(vac) == len(cells))
 
 
+def eq_t5_positive_control(ctx, doc, adv: dict, *, share: float = 0.2, docked: bool = True,
+                           tag: str = "T5.success") -> dict:
+    """Positive control of T5.success: eq:t5 where it holds by construction and is not
+    vacuous. On the frozen per-episode records of every position task with a measured ε_T2,
+    a seeded ``share`` of the episodes is turned into failures that reached terminal
+    docking (``docked``): then SR = 1 − F/n ≥ 1 − ε_term ≥ 1 − ε_plan − 2α − ε_term; ε_T2 is
+    set to 0 (a radial coordinate equal to the manifold distance: π̄ ≤ ℓ, the hypothesis
+    possible). The same task_summary → decomposition → :func:`eq_t5_cells` →
+    :func:`eq_t5_decision` must test the bound and find it holding."""
+    fv, exp = doc.values, _frozen_exp(doc)
+    rng = ctx.rng(f"{tag}/control")
+    decomp = {}
+    for k, table in fv["episodes"].items():
+        if not k.startswith(PRIMARY + "/") or k not in adv:
+            continue
+        t = {n: list(v) for n, v in table.items()}
+        n = len(t["success"])
+        for i in rng.choice(n, size=max(1, int(round(share * n))), replace=False):
+            t["success"][int(i)] = 0
+            t["docked"][int(i)] = int(bool(docked))
+        decomp[k] = decomposition(task_summary(t, exp.seeds, exp.steps(k.split("/")[1])), fv["carriers"][k])
+    cells = eq_t5_cells(decomp, {k: dict(adv[k], eps_t2=0.0) for k in decomp})
+    dec = eq_t5_decision(cells)
+    ok = bool(dec["checked"]) and not dec["violated"]
+    return dict(
+        what=(f"positive control: the same eq:t5 decision on the frozen position records with a seeded "
+              f"{100 * share:g}% of each task's episodes turned into failures that "
+              f"{'reached' if docked else 'never reached'} terminal docking and ε_T2 := 0 (π̄ > 0 possible): "
+              + ("SR = 1 − F/n ≥ 1 − ε_term, so SR ≥ 1 − ε_plan − 2α − ε_term holds by construction and the bound "
+                 "must be tested and hold" if docked else "the bound is violated by construction")),
+        result={"tested": len(dec["checked"]), "of": len(cells), "violated": dec["violated"],
+                "vacuous": dec["vacuous"], "undetermined": dec["undetermined"],
+                "SR vs bound (first)": {k: [round(cells[k]["sr"], 3), round(cells[k]["bound"], 3)]
+                                        for k in list(cells)[:3]}},
+        discriminates=ok)
+
+
 # =========================================================================== T5.success
 PAPER_SR = {"sr": 100.0, "sr_std": 0.0}
 PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the last digit
@@ -641,7 +684,12 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     condition) keeps the proxy test. Where ℓ − 2ε_T2 ≤ 0 the bound is vacuous. Nothing
     failed and every position task vacuous: INCONCLUSIVE (vacuous), naming the numbers,
     with the measured SR beside; tested tasks all holding: INCONCLUSIVE (cannot_discriminate:
-    ε_term comes from the same outcomes and no control is run)."""
+    ε_term comes from the same outcomes, and the control is a positive one).
+
+    Control (:func:`eq_t5_positive_control`, positive): the same eq:t5 decision on the
+    frozen position records altered so that the bound holds by construction and is not
+    vacuous (failures that reached docking, ε_T2 := 0); it discriminates when the decision
+    tests the bound there and finds it holding."""
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -722,11 +770,12 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
             f"SR ≥ bound on the {len(dec['checked'])} task(s) where π̄ ≤ ℓ − 2ε_T2 is positive "
             f"({dec['checked']}), but there π̄ > 0 is not established (ε_π, L_δ are input bounds) and ε_term "
             "is measured on the same outcomes, so SR ≥ 1 − ε_plan − 2α − ε_term fails only through episodes "
-            "that never docked; no control was run"
+            "that never docked; the control is a positive one (the decision holds where the bound holds by "
+            "construction), no input where eq:t5 must fail was run"
             + (f"; vacuous on {dec['vacuous']}" if dec["vacuous"] else "")))
     return Evidence(
         passed=passed, measured=measured, reference=PAPER_SR, tolerance=PAPER_SR_TOL, agrees=agrees,
-        inconclusive=inconclusive,
+        inconclusive=inconclusive, control=eq_t5_positive_control(ctx, frozen, adv),
         tried=(f"live {len(live['tasks'])} task×condition cells × {len(live_exp.episode_keys())} α-paired episodes "
                f"vs frozen {len(fv['tasks'])} cells × {len(fexp.episode_keys())} episodes"),
         explanation=("Paper reference compared on the position condition (OGBench's PointMaze observes "
@@ -760,17 +809,108 @@ def _eq_t5_text(cells: dict, dec: dict) -> str:
 PAPER_DESCENT = 0.951
 
 
+def descent_test(tables: dict, cond: str = PRIMARY) -> dict:
+    """The statistical Lyapunov reading of ``rem:statlyap`` (ii) on per-episode tables
+    (:func:`episode_metrics` rows): negative drift — every successful rollout has mean
+    increment < 0 (net_rate > 0) — and the median stepwise non-increase rate over the
+    successful ``cond`` rollouts ≥ 1/2. The one decision rule of T1.empirical.descent,
+    used on the live rollouts and on its controls."""
+    drift_bad = [(k, t["seed"][i], t["episode"][i]) for k, t in tables.items()
+                 for i, ok in enumerate(t["success"]) if ok and not t["net_rate"][i] > 0]   # mean Δ = −net_rate
+    rates = [r for k, t in tables.items() if k.startswith(cond + "/")
+             for r, ok in zip(t["nonincrease"], t["success"]) if ok]
+    med = _median(rates)
+    return dict(passed=bool(not drift_bad and med is not None and med >= 0.5), drift_bad=drift_bad,
+                median=med, rollouts=len(rates), drift_ok=not drift_bad,
+                median_ok=bool(med is not None and med >= 0.5))
+
+
+def lazy_random_walk(carrier, ep: dict, rng: np.random.Generator) -> np.ndarray:
+    """Control trajectory of T1.empirical.descent (a planner with no goal direction): a
+    lazy simple random walk on the carrier graph from the rollout's first anchor, as long
+    as the rollout, that switches on a step with the rollout's own switch rate (its
+    plateau share kept) to a uniformly drawn graph neighbour."""
+    a = np.asarray(ep["anchor"], np.int64)
+    n = int(a.size)
+    g = carrier.graph.tocsr()
+    indptr, indices = g.indptr, g.indices
+    rate = float(np.mean(a[1:] != a[:-1])) if n > 1 else 0.0
+    move = rng.random(max(n - 1, 0)) < rate
+    pick = rng.random(max(n - 1, 0))
+    out = np.empty(n, np.int64)
+    u = int(a[0])
+    out[0] = u
+    for t in range(n - 1):
+        if move[t]:
+            lo, hi = int(indptr[u]), int(indptr[u + 1])
+            if hi > lo:
+                u = int(indices[lo + min(int(pick[t] * (hi - lo)), hi - lo - 1)])
+        out[t + 1] = u
+    return out
+
+
+def time_reversed(carrier, ep: dict, rng: np.random.Generator) -> np.ndarray:
+    """Control trajectory of T1.empirical.descent: the rollout's anchors played backward
+    (from the goal to the start)."""
+    return np.asarray(ep["anchor"], np.int64)[::-1].copy()
+
+
+DESCENT_CONTROLS = (lazy_random_walk, time_reversed)
+_CONTROL_NOTES = {
+    lazy_random_walk: ("a lazy random walk on the carrier graph from the rollout's first anchor, same length and "
+                       "switch rate, no goal direction"),
+    time_reversed: "the rollout played from goal to start",
+}
+
+
+def _control_note(fn) -> str:
+    """One line on a control input: the known ones by name, others by their docstring."""
+    if fn in _CONTROL_NOTES:
+        return _CONTROL_NOTES[fn]
+    doc = (getattr(fn, "__doc__", None) or "").strip().split("\n")[0]
+    return doc or "a caller-supplied input"
+
+
+def descent_control(ctx, run: Run, controls=DESCENT_CONTROLS, *, increments=increments,
+                    tag: str = "T1.empirical.descent") -> dict:
+    """The control of T1.empirical.descent: :func:`descent_test` on the live successful
+    position rollouts with each rollout's anchors replaced by ``control(carrier, ep,
+    rng)`` (default: an undirected lazy random walk and the time-reversed rollout), r and
+    the success flags kept. Discriminates when the test fails on every control input."""
+    res = {}
+    for fn in controls:
+        name = getattr(fn, "__name__", str(fn))
+        rng = ctx.rng(f"{tag}/control/{name}")
+        tabs = {_tkey(PRIMARY, m, t): _episode_table(run, PRIMARY, m, t, increments=increments,
+                                                     anchors=lambda c, ep, fn=fn, rng=rng: fn(c, ep, rng))
+                for m, t in run.exp.cells() if (m, t, PRIMARY) in run.episodes}
+        out = descent_test(tabs)
+        res[name] = {"check": "passes" if out["passed"] else "fails",
+                     "rollouts without net descent": f"{len(out['drift_bad'])}/{out['rollouts']}",
+                     "median non-increase rate": None if out["median"] is None else round(out["median"], 3),
+                     "median ≥ 1/2": out["median_ok"]}
+    return dict(
+        what=("the same descent test (every successful rollout with mean Δ < 0, median non-increase ≥ 1/2) on the "
+              "live successful position rollouts with their anchors replaced by: "
+              + "; ".join(f"{getattr(fn, '__name__', fn)}: {_control_note(fn)}" for fn in controls)
+              + ". r along such a trajectory is no Lyapunov function, so the test should fail on each. Note: on "
+              "genuinely successful rollouts the drift part follows from reaching the goal (r(q(s_T)) ≈ 0 < r(q(s_0)))"),
+        result=res, discriminates=bool(res) and all(v["check"] == "fails" for v in res.values()))
+
+
 @claim("T1.empirical.descent", kind="E", paper="rem:statlyap, fig:mechanism (b)",
        statement="along live rollouts, stepwise non-increase rate of r(q(s_t)) (paper: median 95.1%, 21 rollouts, AntMaze-giant)",
        code=("topogates.planner.increments", "topogates.planner.nonincrease_rate"),
        registry="pointmaze_success", reference=PAPER_DESCENT, tolerance=printed_tolerance("0.951"),
        tolerance_reason="printed digits (95.1%); the paper's rollouts are AntMaze-giant, ours PointMaze",
        depends=("T1.c.characteristic",))
-def t1_descent(ctx, *, experiment=None, increments=increments):
+def t1_descent(ctx, *, experiment=None, increments=increments, controls=DESCENT_CONTROLS):
     """Statement checked: the statistical Lyapunov reading of ``rem:statlyap`` (ii) —
     negative drift: on every successful rollout the mean increment is < 0 and the median
-    stepwise non-increase rate is ≥ 1/2 — plus agreement of the live readings with the
-    frozen registry. The paper's 95.1% is a reference."""
+    stepwise non-increase rate is ≥ 1/2 (:func:`descent_test`) — plus agreement of the
+    live readings with the frozen registry. The paper's 95.1% is a reference.
+    Control (:func:`descent_control`): the same test along undirected random walks and
+    time-reversed rollouts, where it must fail."""
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -788,21 +928,15 @@ def t1_descent(ctx, *, experiment=None, increments=increments):
         return {"descent_success": task_summary(t, live_exp.seeds, 1)["descent_success"],
                 "descent_all": task_summary(t, live_exp.seeds, 1)["descent_all"]}
     diff, _ = _live_vs_frozen(frozen, tables, summ, live_exp)
-    drift_bad = []
-    for k, t in tables.items():
-        for i, ok in enumerate(t["success"]):
-            if ok and not t["net_rate"][i] > 0:       # mean Δ = −net_rate
-                drift_bad.append((k, t["seed"][i], t["episode"][i]))
-    rates = [r for k, t in tables.items() if k.startswith(PRIMARY)
-             for r, ok in zip(t["nonincrease"], t["success"]) if ok]
-    med = _median(rates)
+    test = descent_test(tables)
+    drift_bad, med = test["drift_bad"], test["median"]
     fz = frozen.values["tasks"]
     frozen_rates = {c: _median([r for k, t in frozen.values["episodes"].items() if k.startswith(c)
                                 for r, ok in zip(t["nonincrease"], t["success"]) if ok])
                     for c in _frozen_exp(frozen).conditions}
     frozen_all = {c: _median([r for k, t in frozen.values["episodes"].items() if k.startswith(c)
                               for r in t["nonincrease"]]) for c in _frozen_exp(frozen).conditions}
-    passed = bool(diff.ok and not drift_bad and med is not None and med >= 0.5)
+    passed = bool(diff.ok and test["passed"])
     return Evidence(
         passed=passed,
         measured={"stored values": stored, "live median non-increase (position, successful)": med,
@@ -813,8 +947,9 @@ def t1_descent(ctx, *, experiment=None, increments=increments):
         reference=PAPER_DESCENT, tolerance=printed_tolerance("0.951"),
         agrees=(within(frozen_rates[PRIMARY], PAPER_DESCENT, printed_tolerance("0.951"))
                 if frozen_rates.get(PRIMARY) is not None else None),
-        tried=f"{len(rates)} live successful rollouts; frozen: {sum(v['n'] for v in fz.values())} rollouts",
+        tried=f"{test['rollouts']} live successful rollouts; frozen: {sum(v['n'] for v in fz.values())} rollouts",
         counterexample=drift_bad[:5] or None,
+        control=descent_control(ctx, run, controls, increments=increments),
         details={"diff": diff.to_json(), "per_task_frozen": {k: v["descent_success"] for k, v in fz.items()}})
 
 
@@ -1023,19 +1158,249 @@ def _verdict_fields(frozen_ok: bool, reproducible: bool, recheck_ok: bool, pin: 
     return dict(passed=False, explanation="the pinned counterexample does not re-check: " + explanation)
 
 
-def _recheck_pooled(frozen) -> dict:
-    """The pooled δ-closure readings recomputed from the frozen per-episode counts and the
-    stored graph priors (the arithmetic behind every pinned δ counterexample)."""
+def _recheck_pooled(frozen, episodes: dict | None = None) -> dict:
+    """The pooled δ-closure readings recomputed from the frozen per-episode counts (or
+    ``episodes`` in their place: the positive controls) and the stored graph priors and
+    rival predictions (the arithmetic behind every pinned δ counterexample)."""
     fv = frozen.values
+    eps = fv["episodes"] if episodes is None else episodes
     cells = {}
     for k, cell in fv["cells"].items():
-        c = closure_summary(fv["episodes"][k], cell["prior_voronoi"], cell["prior_knn"])
+        c = closure_summary(eps[k], cell["prior_voronoi"], cell["prior_knn"])
         c["prior_voronoi"], c["prior_knn"], c["rivals"] = cell["prior_voronoi"], cell["prior_knn"], cell["rivals"]
         cells[k] = c
     return pool_closure(list(cells.values()))
 
 
+# --------------------------------------------------------------------------- positive controls of the δ claims
+#: replicate draws of the δ claims' positive controls (the live sweep is ~1 s a draw; the
+#: count-level ones are cheap); a positive control discriminates when the check passes on
+#: at least 1 − α of its draws (fixed before the run)
+CLOSURE_CONTROL_REPS = 5
+COUNT_CONTROL_REPS = 100
+
+
+def _memo_pairs(pairs_fn):
+    """``pairs_fn`` memoised per point array (one Delaunay triangulation per carrier and
+    claim run, shared by the check and its control)."""
+    memo: dict = {}
+
+    def f(xy):
+        k = id(xy)
+        if k not in memo:
+            memo[k] = (xy, pairs_fn(xy))       # the array is kept alive: its id stays unique
+        return memo[k][1]
+    f.__name__ = getattr(pairs_fn, "__name__", "pairs_fn")
+    f.__qualname__ = getattr(pairs_fn, "__qualname__", f.__name__)
+    f.__module__ = getattr(pairs_fn, "__module__", __name__)
+    return f
+
+
+def prior_magnitudes(run: Run, rng: np.random.Generator, *, pairs_fn=voronoi_pairs, increments=increments,
+                     cond: str = PRIMARY):
+    """Positive-control input of T5.delta.closure (``eq:delta-factor`` true by
+    construction): an ``increments`` that keeps every step's event (plateau / forward /
+    bounce and which steps switch between Delaunay neighbours: the rollout dynamics) and
+    replaces each bounce's magnitude by an independent draw from its carrier's
+    Voronoi-pair |Δr| distribution (pairs with |Δr| > 0) — event and magnitude
+    independent, magnitude distributed as the prior."""
+    pools = {}
+    for (maze, task, c_), c in run.carriers.items():
+        if c_ != cond:
+            continue
+        pairs = pairs_fn(c.xy)
+        d = np.abs(np.asarray(c.radial)[pairs[:, 0]] - np.asarray(c.radial)[pairs[:, 1]])
+        pools[id(c.radial)] = d[np.isfinite(d) & (d > 0)]
+
+    def inc(radial, anchors):
+        d = np.array(increments(radial, anchors), dtype=float)
+        b = np.flatnonzero(d > 0)
+        pool = pools.get(id(radial))
+        if pool is None:
+            raise ValueError("prior_magnitudes: radial is not one of the run's carriers")
+        if b.size and pool.size:
+            d[b] = pool[rng.integers(pool.size, size=b.size)]
+        return d
+    return inc
+
+
+def _premise_tests(sweep: dict) -> dict:
+    """Per spacing-tied tolerance, the Delaunay-adjacent count test of a sweep, and the
+    refutation rule of T5.delta.closure (b): outside the band at every one of them."""
+    prem = {lab: sweep["pooled"][lab]["delaunay"] for lab in sweep["premise_labels"] if lab in sweep["pooled"]}
+    return dict(tests=prem, fires=len(prem) == len(sweep["premise_labels"]) and all(ct["outside_band"] for ct in prem.values()),
+                any_outside=any(ct["outside_band"] for ct in prem.values()))
+
+
+def closure_control(ctx, run: Run, *, increments=increments, pairs_fn=voronoi_pairs, reps: int = CLOSURE_CONTROL_REPS,
+                    magnitudes=prior_magnitudes, tag: str = "T5.delta.closure") -> dict:
+    """Positive control of T5.delta.closure: the same spacing-tied sweep and count tests
+    (:func:`closure_sweep`, :func:`count_test`, band 1.14×) on the live rollouts with the
+    bounce magnitudes drawn by ``magnitudes`` (default :func:`prior_magnitudes`: the
+    statement true by construction, same events and counts). The check passes on a draw
+    when no spacing-tied Delaunay-adjacent test is outside the band; discriminates when
+    it passes on ≥ 1 − α of ``reps`` seeded draws (so a refutation is no artefact of the
+    test at these counts)."""
+    draws, ok = [], 0
+    for i in range(int(reps)):
+        rng = ctx.rng(f"{tag}/control/{i}")
+        sw = closure_sweep(run, increments=magnitudes(run, rng, pairs_fn=pairs_fn, increments=increments),
+                           pairs_fn=pairs_fn)
+        pt = _premise_tests(sw)
+        ok += int(not pt["any_outside"])
+        draws.append({lab: [_round(ct["ratio"], 3), _round(ct["ratio_ci"], 3), ct["outside_band"]]
+                      for lab, ct in pt["tests"].items()})
+    frac = ok / reps if reps else 0.0
+    return dict(
+        what=(f"positive control: the same spacing-tied sweep (Delaunay-adjacent bounces, count test against the "
+              f"{PAPER_BAND}× band) on the live rollouts with each bounce's magnitude replaced by an independent draw "
+              f"from its carrier's Voronoi-pair |Δr| distribution ({getattr(magnitudes, '__name__', magnitudes)}): "
+              f"events and counts as measured, eq:delta-factor true by construction, so the test should find no "
+              f"miss; {reps} seeded draws, passes on a draw when no tolerance is outside the band"),
+        result={"draws passing": f"{ok}/{reps}", "per draw (δ_pred/δ_emp, 95% CI, outside band)": draws},
+        discriminates=bool(reps and frac >= 1 - ALPHA))
+
+
+def binomial_tails(rng: np.random.Generator, bounce, cell: dict) -> np.ndarray:
+    """Tail counts of the ``eq:delta-factor`` model: tail_i ~ Binomial(bounce_i, P_Voronoi)
+    — each bounce independently beyond the tolerance with the probability of its task's
+    Voronoi magnitude prior (``cell["prior_voronoi"]``)."""
+    return rng.binomial(np.asarray(bounce, np.int64), float(cell["prior_voronoi"]))
+
+
+def synthetic_tail_episodes(fv: dict, rng: np.random.Generator, tails=binomial_tails) -> dict:
+    """The frozen per-episode δ tables with each episode's tail count redrawn by
+    ``tails(rng, bounces, cell of its task)`` (everything else as measured)."""
+    out = {}
+    for k, t in fv["episodes"].items():
+        tt = dict(t)
+        tt["tail"] = [int(x) for x in np.asarray(tails(rng, t["bounce"], fv["cells"][k])).ravel()]
+        out[k] = tt
+    return out
+
+
+def _tails_note(tails) -> str:
+    name = getattr(tails, "__name__", str(tails))
+    return (f"{name} (tail_i ~ Binomial(bounces_i, P_Voronoi))" if tails is binomial_tails
+            else f"{name} (caller-supplied, not the three-state model)")
+
+
+def _count_control(ctx, frozen, decide, reps: int, tails, tag: str):
+    """(passing draws, first summaries): ``decide(synthetic episodes) -> (passes, summary)`` on
+    ``reps`` seeded redraws of the frozen tail counts (:func:`synthetic_tail_episodes`)."""
+    rng = ctx.rng(f"{tag}/control")
+    ok, ex = 0, []
+    for i in range(int(reps)):
+        passes, summary = decide(synthetic_tail_episodes(frozen.values, rng, tails))
+        ok += int(passes)
+        if i < 3:
+            ex.append(summary)
+    return ok, ex
+
+
 PAPER_SHARES = {"plateau": 0.378, "forward": 0.545, "bounce": 0.077}
+
+
+def threestate_content(plateau: int, forward: int, bounce: int, n: int, alpha: float = ALPHA) -> dict:
+    """``prop:threestate``'s quantitative content on step counts (the sign split itself is
+    exhaustive by definition and cannot fail):
+
+    * (i) the plateau is an **atom**: a positive share of the (moving) steps has Δ = 0
+      exactly — the one-sided Clopper–Pearson 1−α lower bound of the plateau share is > 0
+      (a continuously distributed Δ puts no mass at 0);
+    * (ii)/(iii) the split is **asymmetric**: among anchor switches the forward state
+      dominates, P(Δ < 0 | Δ ≠ 0) > 1/2 by an exact one-sided binomial test at level α (a
+      symmetric two-sided model gives 1/2; "the skew ... rule[s] out any symmetric
+      two-sided model structurally")."""
+    plateau, forward, bounce, n = int(plateau), int(forward), int(bounce), int(n)
+    lo = float(stats.beta.ppf(alpha, plateau, n - plateau + 1)) if 0 < plateau <= n else 0.0
+    sw = forward + bounce
+    p = float(stats.binomtest(forward, sw, 0.5, alternative="greater").pvalue) if sw else 1.0
+    atom, asym = bool(lo > 0), bool(p < alpha)
+    return dict(steps=n, plateau=plateau, forward=forward, bounce=bounce,
+                plateau_share=plateau / n if n else None, atom_cp_lower=lo,
+                forward_share_of_switches=forward / sw if sw else None, sign_test_p=p,
+                atom=atom, asymmetric=asym, passed=bool(atom and asym))
+
+
+def _moving(ep: dict) -> np.ndarray:
+    """Steps t whose xy changed from s_t to s_{t+1} (the agent moved)."""
+    xy = np.asarray(ep["states"])[:, :2]
+    return np.any(xy[1:] != xy[:-1], axis=1)
+
+
+def continuous_potential(carrier, planner, eps: list, deltas: list, rng, k: int = 4) -> list:
+    """Control of T5.delta.threestate (no discrete anchoring): Δ read through a
+    continuous potential — r interpolated at the state by inverse-distance weighting over
+    its ``k`` nearest carrier nodes in d_η — instead of r at the anchor. Without the
+    anchor's discreteness there is no atom at zero: prop:threestate (i) must fail."""
+    from scipy.spatial import cKDTree
+    tree = cKDTree(planner.coords)
+    kk = min(int(k), planner.coords.shape[0])
+    out = []
+    for ep in eps:
+        obs = np.asarray(ep["states"])[:, list(planner.config.state_dims)] * planner.weights
+        dist, idx = tree.query(obs, k=kk)
+        dist, idx = dist.reshape(len(obs), -1), idx.reshape(len(obs), -1)
+        w = 1.0 / np.maximum(dist, 1e-12)
+        out.append(np.diff((w * np.asarray(carrier.radial)[idx]).sum(axis=1) / w.sum(axis=1)))
+    return out
+
+
+def sign_symmetrised(carrier, planner, eps: list, deltas: list, rng) -> list:
+    """Control of T5.delta.threestate (shuffled increments): each increment with an
+    independent fair random sign — the plateau atom kept, the forward/bounce asymmetry
+    removed (a symmetric two-sided model): prop:threestate (ii)/(iii) must fail."""
+    return [np.asarray(d, float) * np.where(rng.random(np.size(d)) < 0.5, -1.0, 1.0) for d in deltas]
+
+
+THREESTATE_CONTROLS = (continuous_potential, sign_symmetrised)
+_CONTROL_NOTES.update({
+    continuous_potential: ("r interpolated at the state (inverse-distance weights over the 4 nearest nodes in d_η), "
+                           "no discrete anchoring, so no atom"),
+    sign_symmetrised: "each Δ with a fair random sign, a symmetric two-sided model",
+})
+
+
+def _live_threestate_counts(run: Run, deltas_of) -> dict:
+    """Plateau / forward / bounce counts over the moving steps of the live position rollouts,
+    the increments of each task's rollouts given by ``deltas_of(carrier, planner, eps)``."""
+    tot = dict(plateau=0, forward=0, bounce=0, n=0)
+    for (maze, task, cond), eps in run.episodes.items():
+        if cond != PRIMARY:
+            continue
+        c, pl = run.carriers[(maze, task, cond)], run.planners[(maze, task, cond)]
+        for ep, d in zip(eps, deltas_of(c, pl, eps)):
+            ts = three_state(np.asarray(d, float)[_moving(ep)])
+            for n in tot:
+                tot[n] += ts[n]
+    return tot
+
+
+def threestate_control(ctx, run: Run, controls=THREESTATE_CONTROLS, *, increments=increments,
+                       tag: str = "T5.delta.threestate") -> dict:
+    """The control of T5.delta.threestate: :func:`threestate_content` on the moving steps of
+    the live rollouts with the increments replaced by each ``control(carrier, planner, eps,
+    deltas, rng)``. Discriminates when the content test fails on every control input."""
+    res = {}
+    for fn in controls:
+        name = getattr(fn, "__name__", str(fn))
+        rng = ctx.rng(f"{tag}/control/{name}")
+        counts = _live_threestate_counts(run, lambda c, pl, eps, fn=fn, rng=rng: fn(
+            c, pl, eps, [np.asarray(increments(c.radial, ep["anchor"]), float) for ep in eps], rng))
+        out = threestate_content(**counts)
+        res[name] = {"check": "passes" if out["passed"] else "fails",
+                     "plateau share (CP95 lower)": [_round(out["plateau_share"], 4), _round(out["atom_cp_lower"], 4)],
+                     "forward share of switches (sign-test p)": [_round(out["forward_share_of_switches"], 4),
+                                                                 float(f"{out['sign_test_p']:.3g}")],
+                     "atom": out["atom"], "asymmetric": out["asymmetric"]}
+    return dict(
+        what=("the same content test (plateau atom: CP95 lower bound of the Δ = 0 share of moving steps > 0; "
+              "asymmetry: forward share of switches > 1/2, one-sided exact binomial at α) on the live position "
+              "rollouts with Δ replaced by: "
+              + "; ".join(f"{getattr(fn, '__name__', fn)}: {_control_note(fn)}" for fn in controls)
+              + ". prop:threestate is false on each, so the test should fail on each"),
+        result=res, discriminates=bool(res) and all(v["check"] == "fails" for v in res.values()))
 
 
 @claim("T5.delta.threestate", kind="E", paper="prop:threestate (i)-(iii)",
@@ -1044,11 +1409,19 @@ PAPER_SHARES = {"plateau": 0.378, "forward": 0.545, "bounce": 0.077}
        registry="delta_closure", reference=PAPER_SHARES,
        tolerance={"atol": printed_tolerance("37.8")["atol"] / 100, "rtol": 0.0},
        tolerance_reason="printed digits of the shares (%); the paper's rollouts are AntMaze-giant")
-def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_check=None):
+def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_check=None,
+                     controls=THREESTATE_CONTROLS):
     """Statement: the split is exhaustive and the plateau is an atom — Δ_t = 0 exactly
     when the anchor does not switch (or switches between nodes of equal r, e.g. two goal
     nodes). Certificates: the stored anchors are re-derived by brute-force d_η nearest
-    node on a sample of steps, and Δ is recomputed from them."""
+    node on a sample of steps, and Δ is recomputed from them.
+
+    Quantitative content (:func:`threestate_content`, fixed before the run): the plateau
+    is an atom of positive mass (on the moving steps of the live rollouts and on every
+    step of the frozen successful rollouts) and the forward state dominates the switches
+    (exact sign test at α); both are part of the PASS. Control
+    (:func:`threestate_control`): the same content test with Δ read through a continuous
+    potential (no atom) and with symmetrised signs (no asymmetry), where it must fail."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -1085,19 +1458,38 @@ def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_chec
     pooled = frozen.values["pooled"]["all"]
     shares = pooled["shares"]
     tol = {"atol": printed_tolerance("37.8")["atol"] / 100, "rtol": 0.0}
-    passed = bool(nonexh == 0 and atom_mismatch == 0 and not problems and live["diff"].ok and live["prior_diff"].ok)
+    fe = frozen.values["episodes"]
+    fcounts = {n: int(sum(np.asarray(t[n])[np.asarray(t["success"]) == 1].sum() for t in fe.values()))
+               for n in ("plateau", "forward", "bounce", "n")}
+    content_frozen = threestate_content(**fcounts)
+    content_live = threestate_content(**_live_threestate_counts(
+        run, lambda c, pl, eps: [increments(c.radial, ep["anchor"]) for ep in eps]))
+    content_ok = content_frozen["passed"] and content_live["passed"]
+    passed = bool(nonexh == 0 and atom_mismatch == 0 and not problems and content_ok
+                  and live["diff"].ok and live["prior_diff"].ok)
+    ctext = lambda x: (f"plateau {x['plateau']}/{x['steps']} (CP95 lower {x['atom_cp_lower']:.3g}), forward share of "
+                       f"switches {_round(x['forward_share_of_switches'], 4)} (sign-test p {x['sign_test_p']:.3g})")
+    counter = problems[:3] or None
+    if counter is None and not content_ok:
+        counter = {"frozen": content_frozen, "live (moving steps)": content_live}
     return Evidence(
         passed=passed,
         measured={"stored values": stored, "frozen shares (successful, pooled)": {k: round(v, 4) for k, v in shares.items()},
                   "non-exhaustive rollouts": nonexh, "plateau-atom mismatches": atom_mismatch,
                   "anchors re-derived by brute force": f"{checked - len(problems)}/{checked}",
+                  "content, frozen (all steps)": ctext(content_frozen),
+                  "content, live (moving steps)": ctext(content_live),
+                  "atom / asymmetry (frozen, live)": [[content_frozen["atom"], content_frozen["asymmetric"]],
+                                                      [content_live["atom"], content_live["asymmetric"]]],
                   "skewness (per task, frozen)": {k: (round(v["skewness"], 2) if v["skewness"] is not None else None)
                                                   for k, v in frozen.values["cells"].items()},
                   "live vs frozen": live["diff"].summary().split("\n")[0]},
         reference=PAPER_SHARES, tolerance=tol, agrees=within(shares, PAPER_SHARES, tol),
         tried=f"live {sum(len(v['seed']) for v in live['values']['episodes'].values())} rollouts; frozen {pooled['steps']} steps of {pooled['rollouts']} successful rollouts",
-        counterexample=problems[:3] or None,
+        counterexample=counter,
+        control=threestate_control(ctx, run, controls, increments=increments),
         details={"per_task_frozen": {k: v["shares"] for k, v in frozen.values["cells"].items()},
+                 "content": {"frozen": content_frozen, "live": content_live},
                  "diff": live["diff"].to_json()})
 
 
@@ -1295,13 +1687,30 @@ def _inconclusive(category: str, reason: str, pin: dict) -> dict:
     return dict(passed=False, inconclusive={"category": category, "reason": reason}, counterexample=pin)
 
 
+def _gate_on_positive_control(v: dict, control: dict, pin: dict, why: str) -> dict:
+    """Verdict fields after a positive control: a REFUTED whose positive control does not
+    pass becomes INCONCLUSIVE (cannot_discriminate: the miss may be the test's); an
+    INCONCLUSIVE keeps its category and says so in its reason."""
+    if control["discriminates"]:
+        return v
+    note = f"{why} ({control['result'].get('draws passing', '?')} draws passing)"
+    if v.get("refuted"):
+        return _inconclusive("cannot_discriminate", f"{v.get('explanation', '')}; but {note}", pin)
+    if v.get("inconclusive"):
+        inc = dict(v["inconclusive"])
+        inc["reason"] = f"{inc['reason']}; moreover {note}"
+        return {**v, "inconclusive": inc}
+    return v
+
+
 @claim("T5.delta.closure", kind="E", paper="prop:threestate (eq:delta-factor), rem:delta-closure",
        statement="δ_pred = p_bounce × P_Voronoi(|Δdist|>0.05) (Delaunay dual of planar node coords) vs δ_emp = P(Δ_t>0.05); paper 0.0772×0.662=0.0511 vs 0.0483, ratio 1.06",
        code=("topogates.planner.voronoi_pairs", "topogates.planner.magnitude_prior", "topogates.planner.increments"),
        registry="delta_closure", reference=PAPER_CLOSURE, tolerance=PAPER_CLOSURE_TOL,
        tolerance_reason="half a unit in the last printed digit; tol 0.05 → 0.0125 (×1/4, OGBench cells)",
        depends=("T5.delta.threestate",))
-def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
+def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
+                  control_magnitudes=prior_magnitudes):
     """Statement: δ_pred agrees with δ_emp at the "1.0×-level" — read, from the paper's own
     numbers, as |log(δ_pred/δ_emp)| < log 1.14 (:data:`PAPER_BAND`; 1.25 is reported, see
     :data:`BAND_REVISED`) — and the live rollouts reproduce the frozen per-episode counts.
@@ -1314,10 +1723,16 @@ def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voron
     Delaunay-adjacent, at tolerances 1×, 2×, 5× each carrier's median nearest-node spacing
     (:func:`closure_sweep`). REFUTED only when (a)'s premise holds and (a) fails
     significantly, or when (b) fails significantly at every spacing-tied tolerance and
-    re-checks with independently computed Voronoi ridges; otherwise INCONCLUSIVE."""
+    re-checks with independently computed Voronoi ridges; otherwise INCONCLUSIVE.
+
+    Positive control (:func:`closure_control`): the same sweep on the live rollouts with
+    the bounce magnitudes drawn from the Voronoi prior (the statement true by
+    construction, same events and counts); a REFUTED whose positive control does not pass
+    is INCONCLUSIVE (cannot_discriminate): the miss could be the test's."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
+    pairs_fn = _memo_pairs(pairs_fn)
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -1380,8 +1795,13 @@ def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voron
                           f"the tolerance {TOL:g} is several median nearest-node spacings ({spacing}). Literal: "
                           f"{lit_txt}. Premise-enforced (Delaunay-adjacent bounces, live) per tolerance: {del_txt}: "
                           f"not outside the {PAPER_BAND}× band significantly at every spacing-tied tolerance", pin)
+    control = closure_control(ctx, live["run"], increments=increments, pairs_fn=pairs_fn,
+                              magnitudes=control_magnitudes)
+    v = _gate_on_positive_control(v, control, pin, "the same sweep also misses on rollouts where eq:delta-factor "
+                                  "holds by construction, so a miss may be the test's, not the statement's")
     return Evidence(
         **v,
+        control=control,
         measured={"stored values": stored, "frozen pooled (all tasks)": {k: (round(v_, 4) if v_ is not None else None) for k, v_ in ours.items()},
                   "frozen count test (tail steps observed vs predicted)": _round(literal, 4),
                   "per maze ratio": {m: (round(x["ratio"], 3) if x.get("ratio") else None) for m, x in pooled.items() if m != "all"},
@@ -1402,6 +1822,33 @@ def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voron
                  "diff": live["diff"].to_json(), "prior_diff": live["prior_diff"].to_json()})
 
 
+def rivals_verdict(ratio, rival_ratios: dict) -> tuple[bool, list]:
+    """(three-state model closest to δ_emp, rivals at least as close): |log ratio| of the
+    three-state prediction strictly below that of every rival (T5.delta.rivals)."""
+    losers = [n for n, r in rival_ratios.items()
+              if r is not None and ratio is not None and r > 0 and abs(math.log(r)) <= abs(math.log(ratio))]
+    return ratio is not None and ratio > 0 and not losers, losers
+
+
+def rivals_control(ctx, frozen, *, tails=binomial_tails, reps: int = COUNT_CONTROL_REPS,
+                   tag: str = "T5.delta.rivals") -> dict:
+    """Positive control of T5.delta.rivals: :func:`rivals_verdict` on the frozen pooled
+    readings (:func:`_recheck_pooled`: same priors and rival predictions) with the tail
+    counts redrawn by ``tails`` (default: from the three-state model itself)."""
+    def decide(eps):
+        p = _recheck_pooled(frozen, eps)
+        ok, losers = rivals_verdict(p.get("ratio"), p.get("rival_ratios", {}))
+        return ok, {"three_state": _round(p.get("ratio"), 3), **_round(p.get("rival_ratios", {}), 3), "not beaten": losers}
+    ok, ex = _count_control(ctx, frozen, decide, reps, tails, tag)
+    return dict(
+        what=(f"positive control: the same comparison (|log δ_pred/δ_emp| of the three-state model below every "
+              f"rival's) on the frozen pooled set with each successful episode's tail count redrawn by "
+              f"{_tails_note(tails)}: the three-state model generates the data by construction, rival predictions "
+              f"and priors as stored; {reps} seeded draws"),
+        result={"draws passing": f"{ok}/{reps}", "first draws (ratios to δ_emp)": ex},
+        discriminates=bool(reps and ok / reps >= 1 - ALPHA))
+
+
 PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, "three_state": 1.06}
 
 
@@ -1411,24 +1858,29 @@ PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, 
        registry="delta_closure", reference=PAPER_RIVALS,
        tolerance={k: printed_tolerance(s) for k, s in dict(gaussian="3.62", skew_mixture="1.37", knn_edge_prior="1.14", three_state="1.06").items()},
        tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
-def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
+def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
+                 control_tails=binomial_tails):
     """Statement: |log ratio| of the three-state (Voronoi) prediction is smaller than that
     of every rival, on the frozen pooled set (and reported on the live set, pooled, at the
     spacing-tied tolerances of :func:`closure_sweep`). The three-state model rests on the
     premise that switches join Delaunay neighbours: where that fails (T5.delta.closure) a
-    lost comparison is INCONCLUSIVE (premise), not a refutation."""
+    lost comparison is INCONCLUSIVE (premise), not a refutation.
+
+    Positive control (:func:`rivals_control`): the same comparison on the frozen pooled
+    set with every episode's tail count redrawn from the three-state model
+    (tail_i ~ Binomial(bounces_i, prior)); it discriminates when the three-state model
+    wins on ≥ 1 − α of the draws. A REFUTED whose positive control does not pass is
+    INCONCLUSIVE (cannot_discriminate)."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
+    pairs_fn = _memo_pairs(pairs_fn)
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
 
     def verdict(p):
-        r3 = p["ratio"]
-        rr = p["rival_ratios"]
-        losers = [n for n, r in rr.items() if r is not None and r3 is not None and abs(math.log(r)) <= abs(math.log(r3))]
-        return r3 is not None and not losers, losers
+        return rivals_verdict(p["ratio"], p["rival_ratios"])
     fz = frozen.values["pooled"]["all"]
     lv = live["values"]["pooled"]["all"]
     ok_f, lose_f = verdict(fz)
@@ -1457,8 +1909,12 @@ def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=vorono
                           f"neighbours) is not met at our operating point — {100 * (share or 0):.0f}% of switches, "
                           f"below {100 * PREMISE_SHARE:.0f}% — so the comparison does not test the paper's model. "
                           f"Live, at tolerances tied to the node spacing (ratios to δ_emp): {table}", pin)
+    control = rivals_control(ctx, frozen, tails=control_tails)
+    v = _gate_on_positive_control(v, control, pin, "the same comparison does not reliably pick the three-state model "
+                                  "when that model generates the tail counts")
     return Evidence(
         **v,
+        control=control,
         measured={"stored values": stored, "frozen predicted δ (δ_emp = " + f"{fz['delta_emp']:.4g})": {**{k: (round(x, 5) if x is not None else None) for k, x in fz["rivals"].items()},
                                                                            "three_state": round(fz["delta_pred"], 5)},
                   "frozen ratios to δ_emp": {k: (round(x, 3) if x is not None else None) for k, x in ours.items()},
@@ -1505,35 +1961,80 @@ def _traj_summary(x: list) -> dict:
     return dict(n=int(a.size), median=q(50), q25=q(25), q75=q(75))
 
 
+def per_traj_decision(episodes: dict, cells: dict, mazes) -> dict:
+    """Per maze of ``mazes``: the per-trajectory ratios of the successful episodes
+    (:func:`per_traj_ratios`), their median and quartiles over trajectories with tail
+    steps and with the bounce-but-no-tail ones as +∞; ``bad_fin`` / ``bad_inf`` the mazes
+    whose median is outside the 1.14× band (the decision rule of T5.delta.per_traj)."""
+    per_maze, per_maze_inf, counts = {}, {}, {}
+    for m in mazes:
+        r = per_traj_ratios(episodes, cells, [k for k in cells if k.split("/")[1] == m])
+        per_maze[m] = dict(n=len(r["finite"]), median=_median(r["finite"]),
+                           q25=float(np.percentile(r["finite"], 25)) if r["finite"] else None,
+                           q75=float(np.percentile(r["finite"], 75)) if r["finite"] else None)
+        per_maze_inf[m] = _traj_summary(r["with_inf"])
+        counts[m] = dict(tail=len(r["finite"]), bounce_no_tail=r["bounce_no_tail"], undefined=r["undefined"])
+    return dict(per_maze=per_maze, per_maze_inf=per_maze_inf, counts=counts,
+                bad_fin=[m for m, x in per_maze.items() if not _in_band(x["median"])],
+                bad_inf=[m for m, x in per_maze_inf.items() if not _in_band(x["median"])])
+
+
+def per_traj_control(ctx, frozen, *, tails=binomial_tails, reps: int = COUNT_CONTROL_REPS,
+                     tag: str = "T5.delta.per_traj") -> dict:
+    """Positive control of T5.delta.per_traj: :func:`per_traj_decision` on the frozen
+    episodes with the tail counts redrawn by ``tails`` (default: from the three-state
+    model); the check passes on a draw when no maze's median (finite, with +∞) leaves the
+    band."""
+    mazes = _frozen_exp(frozen).mazes
+    fmt = lambda x: None if x is None else ("+inf" if x == math.inf else round(x, 3))
+
+    def decide(eps):
+        d = per_traj_decision(eps, frozen.values["cells"], mazes)
+        return (not d["bad_fin"] and not d["bad_inf"],
+                {m: [fmt(d["per_maze"][m]["median"]), fmt(d["per_maze_inf"][m]["median"])] for m in mazes})
+    ok, ex = _count_control(ctx, frozen, decide, reps, tails, tag)
+    bounces = [b for t in frozen.values["episodes"].values() for b, s in zip(t["bounce"], t["success"]) if s]
+    return dict(
+        what=(f"positive control: the same per-maze median of b_i·prior/tail_i (finite, and with bounce-but-no-tail "
+              f"trajectories as +∞) against the {PAPER_BAND}× band on the frozen episodes with each tail count redrawn "
+              f"by {_tails_note(tails)}: the closure holds trajectory by trajectory by construction; {reps} seeded "
+              "draws"),
+        result={"draws passing": f"{ok}/{reps}", "median bounces per successful trajectory": _median(bounces),
+                "first draws (median finite / with +inf, per maze)": ex},
+        discriminates=bool(reps and ok / reps >= 1 - ALPHA))
+
+
 @claim("T5.delta.per_traj", kind="E", paper="rem:delta-closure (per-trajectory statistics)",
        statement="per-trajectory prediction/measurement ratio (paper median 1.09, IQR 0.97–1.12, n=21)",
        code=("topogates.planner.increments", "topogates.planner.magnitude_prior"),
        registry="delta_closure", reference=PAPER_PER_TRAJ,
        tolerance={k: printed_tolerance(s) for k, s in dict(median="1.09", q25="0.97", q75="1.12").items()},
        tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
-def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs):
+def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
+                   control_tails=binomial_tails):
     """Statement: the agreement is not an accident of individual trajectories — the median
     per-trajectory ratio p_bounce,i · prior / δ_emp,i lies in the paper's 1.14× band
     (:data:`PAPER_BAND`) on every maze of the frozen set. Trajectories with bounces but no
     tail step have ratio +∞; both medians are reported — over trajectories with δ_emp,i > 0
     (the paper's n = 21 all had tail steps) and with the +∞ ones — and the statement is
     judged only when both agree. Where the closure's premise fails (T5.delta.closure) a
-    failure is INCONCLUSIVE (premise)."""
+    failure is INCONCLUSIVE (premise).
+
+    Positive control (:func:`per_traj_control`): the same per-maze medians with every
+    episode's tail count redrawn from the three-state model (tail_i ~ Binomial(bounces_i,
+    prior)); it discriminates when both medians are in the band on every maze on ≥ 1 − α
+    of the draws (at a few bounces per trajectory b·p/K is noisy, biased and often +∞). A
+    REFUTED whose positive control does not pass is INCONCLUSIVE (cannot_discriminate)."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
+    pairs_fn = _memo_pairs(pairs_fn)
     frozen, live, bad = _closure_live(ctx, experiment, increments=increments, pairs_fn=pairs_fn)
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
     fv = frozen.values
-    per_maze, per_maze_inf, counts = {}, {}, {}
-    for m in _frozen_exp(frozen).mazes:
-        r = per_traj_ratios(fv["episodes"], fv["cells"], [k for k in fv["cells"] if k.split("/")[1] == m])
-        per_maze[m] = dict(n=len(r["finite"]), median=_median(r["finite"]),
-                           q25=float(np.percentile(r["finite"], 25)) if r["finite"] else None,
-                           q75=float(np.percentile(r["finite"], 75)) if r["finite"] else None)
-        per_maze_inf[m] = _traj_summary(r["with_inf"])
-        counts[m] = dict(tail=len(r["finite"]), bounce_no_tail=r["bounce_no_tail"], undefined=r["undefined"])
+    dec = per_traj_decision(fv["episodes"], fv["cells"], _frozen_exp(frozen).mazes)
+    per_maze, per_maze_inf, counts = dec["per_maze"], dec["per_maze_inf"], dec["counts"]
     allr = per_traj_ratios(fv["episodes"], fv["cells"], list(fv["cells"]))
     fin = allr["finite"]
     ours = dict(median=_median(fin), q25=float(np.percentile(fin, 25)) if fin else None,
@@ -1549,8 +2050,7 @@ def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voro
                trajectory_counts=counts, live_median=live_med, live_median_with_inf=live_med_inf,
                live_n=len(live_r["finite"]), band=PAPER_BAND, band_reported=CLOSURE_BAND,
                frozen_switch_delaunay_share=share, premise_share=PREMISE_SHARE)
-    bad_fin = [m for m, x in per_maze.items() if not _in_band(x["median"])]
-    bad_inf = [m for m, x in per_maze_inf.items() if not _in_band(x["median"])]
+    bad_fin, bad_inf = dec["bad_fin"], dec["bad_inf"]
     fmt = lambda x: "—" if x is None else ("+∞" if x == math.inf else f"{x:.2f}")
     by_maze = ", ".join(f"{m}: {fmt(per_maze[m]['median'])} / {fmt(per_maze_inf[m]['median'])}" for m in per_maze)
     txt = (f"pooled median per-trajectory δ_pred/δ_emp {fmt(ours['median'])} over the {len(fin)} trajectories with tail "
@@ -1572,8 +2072,15 @@ def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voro
     else:
         # per_maze was recomputed from the frozen per-episode records above: that is the re-check
         v = _verdict_fields(False, True, True, pin, f"{txt}: the closure fails trajectory by trajectory, not only in the pool")
+    control = per_traj_control(ctx, frozen, tails=control_tails)
+    v = _gate_on_positive_control(v, control, pin, "the same per-maze medians leave the band also when the "
+                                  "three-state model generates the tail counts: at "
+                                  f"{control['result']['median bounces per successful trajectory']} bounces per "
+                                  "trajectory (median) b·p/K is noisy, biased and often +∞, so the statistic cannot "
+                                  "discriminate at these counts")
     return Evidence(
         **v,
+        control=control,
         measured={"stored values": stored, "frozen, trajectories with tail steps": {k: round(x, 3) for k, x in ours.items() if x is not None},
                   "frozen, bounce-but-no-tail trajectories as +∞": {k: (round(x, 3) if isinstance(x, float) and math.isfinite(x) else x)
                                                                     for k, x in ours_inf.items()},
@@ -1591,16 +2098,96 @@ def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voro
                  "revised_after_data": BAND_REVISED})
 
 
+def blinded_anchor_rule(axis: int):
+    """Control anchoring rule of T5.delta.wallcross / T5.p_anchor: q(s) = the nearest carrier
+    node in d_η with the rectitude weight of xy axis ``axis`` set to 0 — a d_η blind to
+    that axis, so nodes of another corridor at the same x (or y) can be nearest, across a
+    wall (``def:anchorfail``'s failure mode). ``rule(carrier, planner, eps)`` returns one
+    anchor sequence per episode."""
+    from scipy.spatial import cKDTree
+
+    def rule(carrier, planner, eps):
+        w = np.array(planner.weights, float)
+        w[int(axis)] = 0.0
+        dims = list(planner.config.state_dims)
+        tree = cKDTree(np.asarray(carrier.states)[:, :len(dims)] * w)
+        return [tree.query(np.asarray(ep["states"])[:, dims] * w)[1].astype(np.int64) for ep in eps]
+    rule.__name__ = rule.__qualname__ = f"anchor_blind_to_{'xy'[int(axis)]}"
+    return rule
+
+
+BLINDED_ANCHORS = (blinded_anchor_rule(0), blinded_anchor_rule(1))
+
+
+def _reanchored_run(run: Run, rule, cond: str = PRIMARY) -> Run:
+    """``run`` restricted to condition ``cond`` with every rollout's anchors replaced by
+    ``rule(carrier, planner, eps)`` (states, waypoints and success as recorded)."""
+    eps = {}
+    for key, E in run.episodes.items():
+        if key[2] != cond:
+            continue
+        anchors = rule(run.carriers[key], run.planners[key], E)
+        eps[key] = [dict(ep, anchor=np.asarray(a, np.int64)) for ep, a in zip(E, anchors)]
+    return dataclasses.replace(run, episodes=eps, exp=dataclasses.replace(run.exp, conditions=(cond,)))
+
+
+def wallcross_events(run: Run, cond: str = PRIMARY) -> dict:
+    """Wall-crossing anchor failures among the bounces of the successful ``cond`` rollouts
+    (:func:`bounce_audit`, the registry's count) and the first few such steps."""
+    n_b, n_w, events = 0, 0, []
+    for (maze, task, c_), eps in run.episodes.items():
+        if c_ != cond:
+            continue
+        geom = MazeGeometry.of(maze)
+        c = run.carriers[(maze, task, c_)]
+        for ep in eps:
+            if not ep["success"]:
+                continue
+            d = np.asarray(increments(c.radial, ep["anchor"]), float)
+            au = bounce_audit(c, geom, ep, d)
+            n_b += au["bounce"]
+            n_w += au["wallcross"]
+            if au["wallcross"] and len(events) < 5:
+                b = np.flatnonzero(d > 0)
+                s1, q1 = ep["states"][b + 1, :2], c.xy[ep["anchor"][b + 1]]
+                hit = (geom.distance_to_wall(s1) < UNITS.omega) & geom.segment_crosses_wall(s1, q1)
+                events += [dict(cell=_tkey(c_, maze, task), seed=int(ep["seed"]), episode=int(ep["episode"]),
+                                step=int(t) + 1, state=s1[i].tolist(), anchor_xy=q1[i].tolist())
+                           for i, t in zip(np.flatnonzero(hit), b[hit])][:5 - len(events)]
+    return dict(bounces=n_b, wallcross=n_w, events=events)
+
+
+def anchor_rule_control(run: Run, count, rules=BLINDED_ANCHORS, *, statement: str) -> dict:
+    """Control of the anchoring-failure counts: ``count(re-anchored run) -> (failures,
+    out of, note)`` on the live position rollouts re-anchored by each rule (default: d_η
+    blind to x, then to y); discriminates when the count is > 0 on the control input (the
+    check's count criterion reports failure there)."""
+    res, total = {}, 0
+    for rule in rules:
+        f, n, note = count(_reanchored_run(run, rule))
+        total += int(f)
+        res[getattr(rule, "__name__", str(rule))] = f"{f}/{n}" + (f" ({note})" if note else "")
+    return dict(
+        what=(f"the same count ({statement}) on the live position rollouts re-anchored by: {', '.join(res)} — the "
+              "nearest carrier node in a d_η whose rectitude weight of one xy axis is 0, so a node of another "
+              "corridor at the same x (or y) can be nearest across a wall: the statement should fail there"),
+        result={**res, "total": total}, discriminates=bool(total > 0))
+
+
 @claim("T5.delta.wallcross", kind="E", paper="rem:delta-closure (conditional decomposition), def:anchorfail",
        statement="wall-crossing anchor failures among bounces (paper 0)",
        code=("topogates.envs.pointmaze.MazeGeometry.segment_crosses_wall", "topogates.envs.pointmaze.MazeGeometry.distance_to_wall"),
        registry="delta_closure", reference=0, tolerance={"atol": 0, "rtol": 0},
        tolerance_reason="a count", depends=("T5.delta.threestate",))
-def delta_wallcross(ctx, *, experiment=None, crosses=None):
-    """Statement: count of bounce steps whose new anchor is a wall-crossing anchor failure
-    (``def:anchorfail``, ω = 0.25). Certificate: on every live bounce the exact
+def delta_wallcross(ctx, *, experiment=None, crosses=None, control_rules=BLINDED_ANCHORS):
+    """Statement: no bounce step's new anchor is a wall-crossing anchor failure
+    (``def:anchorfail``, ω = 0.25; paper: 0 of 1469) — the count is 0 on the frozen full
+    set and on the live rollouts (part of the PASS; a certified nonzero count is
+    REFUTED, pinned by its steps). Certificate: on every live bounce the exact
     Liang–Barsky crossing test agrees with an independent dense-sampling oracle (points
-    every 1e-3 along the segment tested for wall-cell membership)."""
+    every 1e-3 along the segment tested for wall-cell membership). Control
+    (:func:`anchor_rule_control`): the same count with the live states re-anchored in a
+    d_η blind to one xy axis, where anchors across walls occur."""
     stored_fail, stored = _stored_or_fail(ctx, "delta_closure")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -1631,15 +2218,30 @@ def delta_wallcross(ctx, *, experiment=None, crosses=None):
         disagree += [dict(maze=maze, battery=b) for b in crossing_battery(geom, crosses or geom.segment_crosses_wall)[:3]]
     fz = frozen.values["pooled"]["all"]["bounces"]
     per_maze = {m: v["bounces"] for m, v in frozen.values["pooled"].items() if m != "all" and v.get("bounces")}
-    passed = bool(not disagree and live["diff"].ok)
+    lw = wallcross_events(run)
+    count_ok = bool(fz["wallcross"] == 0 and lw["wallcross"] == 0)
+    certified = bool(not disagree and live["diff"].ok)
+    control = anchor_rule_control(run, lambda r: (lambda w: (w["wallcross"], w["bounces"], "of the bounces"))(wallcross_events(r)),
+                                  control_rules, statement="wall-crossing anchor failures among the bounces of "
+                                                           "successful rollouts")
+    fields = {}
+    if certified and not count_ok:
+        fields = dict(refuted=True, explanation=(
+            f"{fz['wallcross']} frozen and {lw['wallcross']} live bounces are wall-crossing anchor failures "
+            "(crossing test certified by the dense oracle on every live bounce): bounces are not free of anchoring "
+            "failures here"),
+            counterexample={"frozen per maze": {m: v.get("wallcross") for m, v in per_maze.items()},
+                            "live events": lw["events"], "live count": lw["wallcross"]})
     return Evidence(
-        passed=passed,
+        passed=bool(certified and count_ok),
         measured={"stored values": stored, "frozen wall-crossing anchor failures among bounces": f"{fz['wallcross']}/{fz['n']}",
+                  "live wall-crossing anchor failures among bounces": f"{lw['wallcross']}/{lw['bounces']}",
                   "bounce anchors across a wall (any distance)": fz["crossing_any"],
                   "per maze": per_maze, "live crossing test vs dense oracle": f"{n_seg - len(disagree)}/{n_seg} agree"},
         reference=0, tolerance={"atol": 0, "rtol": 0}, agrees=fz["wallcross"] == 0,
         tried=f"{fz['n']} frozen bounce events; {n_seg} live bounce segments re-checked",
-        counterexample=disagree[:3] or None)
+        control=control,
+        **({"counterexample": disagree[:3] or None} if not fields else {}), **fields)
 
 
 def crossing_battery(geom: MazeGeometry, fn) -> list[dict]:
@@ -1929,12 +2531,19 @@ PAPER_ANCHOR = dict(failures=0, steps=48029, near_wall_share=0.239, near_wall=11
        registry="anchoring", reference={"failures": 0, "cp95": 6.2e-5},
        tolerance={"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")},
        tolerance_reason="a count; the bound to half a unit in its last printed digit")
-def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wall_distance=None):
+def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wall_distance=None,
+             control_rules=BLINDED_ANCHORS):
     """E: count E_t = {s_t within ω = 0.25 of a wall and q(s_t) across a wall} over every
     planning step, CP95 upper bound. Certificates: the crossing test agrees with the
     dense-sampling oracle on every live near-wall step, the wall distance with a brute-force
     distance over all wall cells, and the CP bound with the closed form 1 − 0.05^{1/n} at a
-    zero count. A: the paper's own numbers — CP95(0, 48029) and 11494/48029."""
+    zero count. A: the paper's own numbers — CP95(0, 48029) and 11494/48029.
+
+    Statement judged (fixed before the run): no anchoring failure — the count is 0 on the
+    frozen full set and on the live rollouts (the paper's 0/48029); a certified nonzero
+    count is REFUTED, pinned by its episodes. Control (:func:`anchor_rule_control`): the
+    same count with the live states re-anchored in a d_η blind to one xy axis, where
+    anchors across walls occur."""
     stored_fail, stored = _stored_or_fail(ctx, "anchoring")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -1986,26 +2595,93 @@ def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wa
         within(arith["near_share_recomputed"], 0.239, printed_tolerance("0.239"))
     ours = {"failures": pooled["failures"], "cp95": pooled["cp95"]}
     tol = {"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")}
+    live_pool = live["pooled"]
+    live_fail = int(live_pool["failures"])
+    count_ok = bool(pooled["failures"] == 0 and live_fail == 0)
+    certified = bool(not problems and diff.ok and cp_ok)
+    control = anchor_rule_control(
+        run, lambda r: (lambda v: (v["failures"], v["steps"], f"near-wall {v['near_wall']}"))(
+            anchoring_values(r, with_advance=False)["pooled"]),
+        control_rules, statement="anchoring failures E_t over every planning step")
+    fields = {"counterexample": problems[:3] or None}
+    if certified and not count_ok:
+        fields = dict(refuted=True, counterexample={
+            "frozen per maze": {m: f"{v['failures']}/{v['steps']}" for m, v in frozen.values["mazes"].items()},
+            "live episodes with failures": [dict(cell=k, seed=t["seed"][i], episode=t["episode"][i], failures=f)
+                                            for k, t in live["episodes"].items()
+                                            for i, f in enumerate(t["failures"]) if f][:5]})
     return Evidence(
-        passed=bool(not problems and diff.ok and cp_ok),
+        passed=bool(certified and count_ok),
+        control=control,
         measured={"stored values": stored, "frozen (position)": f"{pooled['failures']}/{pooled['steps']} steps, CP95 {pooled['cp95']:.3g}",
                   "near-wall share (ω=0.25)": round(pooled["near_wall_share"], 4),
                   "failures | near-wall": pooled["failures_given_near"],
                   "per maze": {m: f"{v['failures']}/{v['steps']}" for m, v in frozen.values["mazes"].items()},
                   "paper arithmetic": {"CP95(0, 48029)": f"{paper_cp:.4g}", "11494/48029": round(arith["near_share_recomputed"], 4),
                                        "agrees with printed": arith_ok},
+                  "live failures": f"{live_fail}/{live_pool['steps']}",
                   "live certificates": f"{n_checked} near-wall steps: crossing = dense oracle, distance = brute force"
                                        + ("" if not problems else f"; {len(problems)} mismatching rollouts"),
                   "live vs frozen": diff.summary().split("\n")[0]},
         reference={"failures": 0, "cp95": 6.2e-5}, tolerance=tol,
         agrees=bool(ours["failures"] == 0 and within(pooled["cp95"], 6.2e-5, tol["cp95"])),
         tried=f"{pooled['steps']} frozen planning steps; {n_checked} live near-wall steps re-checked",
-        counterexample=problems[:3] or None,
-        explanation="Paper arithmetic reproduces (CP95 for 0/48029 = 6.24e-5); our bound differs because the step count differs.",
+        **fields,
+        explanation=("Paper arithmetic reproduces (CP95 for 0/48029 = 6.24e-5); our bound differs because the step count differs."
+                     + ("" if count_ok else f" Anchoring failures observed: {pooled['failures']} frozen, {live_fail} live.")),
         details={"cells": frozen.values["cells"], "diff": diff.to_json()})
 
 
 PAPER_NET = 0.103
+
+
+def net_progress_test(tables: dict, cond: str = PRIMARY) -> dict:
+    """The decision rule of T5.net_progress on per-episode tables: the median over the
+    successful ``cond`` rollouts of the net rate (r(q(s_0)) − r(q(s_T))) / T is > 0, pooled
+    and on every maze."""
+    rows = {k: t for k, t in tables.items() if k.startswith(cond + "/")}
+    pick = lambda ks: _median([r for k in ks for r, ok in zip(rows[k]["net_rate"], rows[k]["success"]) if ok])
+    mazes = sorted({k.split("/")[1] for k in rows}, key=lambda m: _MAZE_ORDER.index(m) if m in _MAZE_ORDER else 99)
+    per_maze = {m: pick([k for k in rows if k.split("/")[1] == m]) for m in mazes}
+    allm = pick(list(rows))
+    return dict(all=allm, per_maze=per_maze,
+                passed=bool(allm is not None and allm > 0 and all(v is not None and v > 0 for v in per_maze.values())))
+
+
+def start_radial(carrier, eps: list) -> np.ndarray:
+    """Control potential of T5.net_progress (a reversed radial coordinate): the radial
+    coordinate of the wrong goal set — graph distance to the rollouts' initial anchors, by
+    the same multi-source Dijkstra as r (``def:radial``). Rollouts that move from the
+    start to the goal climb it."""
+    from topogates.carrier import radial_coordinate
+    starts = np.unique([int(ep["anchor"][0]) for ep in eps])
+    r, _ = radial_coordinate(carrier.graph, starts, allow_disconnected=True)
+    return r
+
+
+def net_progress_control(run: Run, potential=start_radial, *, increments=increments) -> dict:
+    """The control of T5.net_progress: :func:`net_progress_test` on the live successful
+    position rollouts read in ``potential(carrier, eps)`` instead of r (default: the
+    distance to the rollouts' start anchors); discriminates when the test fails there."""
+    tabs = {}
+    for m, t in run.exp.cells():
+        key = (m, t, PRIMARY)
+        if key not in run.episodes:
+            continue
+        pot = potential(run.carriers[key], run.episodes[key])
+        tabs[_tkey(PRIMARY, m, t)] = _episode_table(run, PRIMARY, m, t, radial=pot, increments=increments)
+    out = net_progress_test(tabs)
+    r6 = lambda x: None if x is None else round(x, 6)
+    return dict(
+        what=(f"the same test (median net r-progress per step of the successful rollouts > 0, pooled and per maze) on "
+              f"the live successful position rollouts read in {getattr(potential, '__name__', potential)}: the graph "
+              "distance to the rollouts' own start anchors (the radial coordinate of the wrong goal set, same "
+              "Dijkstra), which rollouts from start to goal climb, so net progress must be negative. Note: on "
+              "successful rollouts the sign in r itself follows from reaching the goal (r(q(s_T)) ≈ 0 < r(q(s_0))); "
+              "the control shows the check reads the sign of progress toward its goal, not more"),
+        result={"check": "passes" if out["passed"] else "fails", "median net rate": r6(out["all"]),
+                "per maze": {m: r6(v) for m, v in out["per_maze"].items()}},
+        discriminates=not out["passed"])
 
 
 @claim("T5.net_progress", kind="E", paper="rem:t5-numeric (units and operating-point verification)",
@@ -2013,9 +2689,11 @@ PAPER_NET = 0.103
        code=("topogates.planner.increments",), registry="pointmaze_success",
        reference=PAPER_NET, tolerance=printed_tolerance("0.103"),
        tolerance_reason="printed digits; ours converted to OGBench progress units (÷ scale = ×4); the paper's 12 rollouts are AntMaze")
-def net_progress(ctx, *, experiment=None, increments=increments):
+def net_progress(ctx, *, experiment=None, increments=increments, control_potential=start_radial):
     """Statement: the median over successful rollouts of (r(q(s_0)) − r(q(s_T))) / T is > 0
-    (frozen full set, every maze, and live); live readings reproduce the frozen ones."""
+    (frozen full set, every maze, and live; :func:`net_progress_test`); live readings
+    reproduce the frozen ones. Control (:func:`net_progress_control`): the same test in
+    the distance to the start, where it must fail."""
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
@@ -2030,25 +2708,24 @@ def net_progress(ctx, *, experiment=None, increments=increments):
     summ = lambda t, k: {"net_rate_success": task_summary(t, live_exp.seeds, 1)["net_rate_success"]}
     diff, _ = _live_vs_frozen(frozen, tables, summ, live_exp)
     fe = frozen.values["episodes"]
-
-    def med(cells, cond):
-        return _median([r for k, t in cells.items() if k.startswith(cond + "/")
-                        for r, ok in zip(t["net_rate"], t["success"]) if ok])
-    per_maze = {m: med({k: v for k, v in fe.items() if k.split("/")[1] == m}, PRIMARY) for m in _frozen_exp(frozen).mazes}
-    allm = med(fe, PRIMARY)
-    live_m = med(tables, PRIMARY)
+    ftest = net_progress_test(fe)
+    per_maze = {m: ftest["per_maze"].get(m) for m in _frozen_exp(frozen).mazes}
+    allm = ftest["all"]
+    ltest = net_progress_test(tables)
+    live_m = ltest["all"]
     ours_ogb = allm / UNITS.scale if allm is not None else None
-    passed = bool(diff.ok and allm is not None and allm > 0 and all(v is not None and v > 0 for v in per_maze.values())
-                  and live_m is not None and live_m > 0)
+    passed = bool(diff.ok and ftest["passed"] and all(v is not None and v > 0 for v in per_maze.values())
+                  and ltest["passed"])
     return Evidence(
         passed=passed,
         measured={"stored values": stored, "frozen median (position, successful), our units": allm,
                   "in OGBench progress units (×4)": ours_ogb, "per maze": per_maze, "live median": live_m,
-                  "state condition (all rollouts)": med({k: v for k, v in fe.items()}, "state") if any(k.startswith("state/") for k in fe) else None,
+                  "state condition (all rollouts)": net_progress_test(fe, "state")["all"] if any(k.startswith("state/") for k in fe) else None,
                   "live vs frozen": diff.summary().split("\n")[0]},
         reference=PAPER_NET, tolerance=printed_tolerance("0.103"),
         agrees=within(ours_ogb, PAPER_NET, printed_tolerance("0.103")) if ours_ogb is not None else None,
-        tried=f"{sum(sum(t['success']) for k, t in fe.items() if k.startswith(PRIMARY))} frozen successful rollouts")
+        tried=f"{sum(sum(t['success']) for k, t in fe.items() if k.startswith(PRIMARY))} frozen successful rollouts",
+        control=net_progress_control(run, control_potential, increments=increments))
 
 
 @claim("T5.lem.advance", kind="E", paper="lem:advance (eq:advance), def:planner",
