@@ -184,8 +184,8 @@ def shell_profile(ctx, *, maze: str = "medium", task: int = 1):
         ax2.vlines(x, b.birth, b.birth + b.persistence, color=col, lw=2, alpha=0.6)
         ax2.annotate(f"{b.persistence:.2f}", (x, b.birth + b.persistence), textcoords="offset points",
                      xytext=(3, 2), fontsize=7, color=col)
-    ax2.plot([], [], "v", color=C_SURV, ms=9, label="survivor, load-bearing (pers > τ); bar = persistence")
-    ax2.plot([], [], "v", color=C_MARG, ms=9, label="survivor, marginal (pers = τ)")
+    ax2.plot([], [], "v", color=C_SURV, ms=9, label="survivor, load-bearing (not elbow-tied); bar = persistence")
+    ax2.plot([], [], "v", color=C_MARG, ms=9, label="survivor, marginal (elbow-tied: at τ, < 2× the largest rejected)")
     ax2.set_xlabel("r (shell centre)")
     ax2.set_ylabel("log m̂_det")
     gap = "—" if ro.gap is None else f"{ro.gap:.3f}"

@@ -213,8 +213,8 @@ CATALOGUE: tuple[Mutant, ...] = (
     M("G04", "topogates/gates.py", 'curve = detrended if domain == "log" else np.exp(detrended)',
       'curve = np.exp(detrended) if domain == "log" else detrended',
       "log / linear domain swapped"),
-    M("G05", "topogates/gates.py", "marginal=bool(b.persistence == tau)))",
-      "marginal=bool(b.persistence > tau)))", "marginal flag set on the load-bearing gates"),
+    M("G05", "topogates/gates.py", "nodes=nodes, marginal=tied[id(b)]))",
+      "nodes=nodes, marginal=not tied[id(b)]))", "marginal flag set on the load-bearing gates"),
     # ---------------------------------------------------------------- embedding.py
     M("E01", "topogates/embedding.py", "return torch.linalg.vector_norm(z, dim=-1)", "return (z * z).sum(-1)",
       "latent potential ‖z‖² instead of ‖z‖ (gradient norm ≠ 1)"),

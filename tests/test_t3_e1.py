@@ -98,6 +98,10 @@ def test_mechinv_e1_passes_with_paper_ratio_reported(ctx):
     r = _run("T3.mechinv.e1", ctx)
     assert r.verdict is Verdict.PASS, r.evidence.measured
     assert r.evidence.agrees is False          # the paper's ratios do not reproduce (a result)
+    ctl = r.evidence.control                   # the no-neck control ran and the check failed there
+    assert ctl is not None and ctl["discriminates"] is True and ctl["result"]["passed"] is False
+    crit = r.evidence.measured["criterion (strongest at the neck ±1 bin and the sole load-bearing survivor, all 4)"]
+    assert crit["tie (counted)"] is True and crit["exact (the paper's literal words)"] is False
 
 
 def test_mechinv_e1_fails_when_r_is_measured_from_a_wrong_cell(ctx):
@@ -116,8 +120,13 @@ def test_mechinv_e1_fails_on_broken_elbow(ctx):
     assert _run("T3.mechinv.e1", ctx, elbow=lambda l: float(np.median(l))).verdict is Verdict.FAIL
 
 
-def test_mechinv_swap_passes_and_fails_on_a_wrong_waypoint(ctx):
-    assert _run("T3.mechinv.swap", ctx).verdict is Verdict.PASS
+def test_mechinv_swap_holds_but_cannot_discriminate_and_fails_on_a_wrong_waypoint(ctx):
+    r = _run("T3.mechinv.swap", ctx)
+    assert r.evidence.passed                     # the counts are the paper's, registry matches
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is False   # non-gate waypoints: same pattern
+    assert r.verdict is Verdict.INCONCLUSIVE
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
     # a waypoint inside the left corridor: the right executor cannot reach it after the block
     assert _run("T3.mechinv.swap", ctx, waypoint=(2, 8)).verdict is Verdict.FAIL
 
@@ -128,3 +137,69 @@ def test_mechinv_swap_fails_with_an_executor_that_ignores_the_block(ctx):
         return type(res)(res.waypoint, res.trials, dict(res.successes, **{"left/blocked": res.trials}),
                          res.infeasible, res.max_steps)
     assert _run("T3.mechinv.swap", ctx, executor=leaky).verdict is Verdict.FAIL
+
+
+# ------------------------------------------------------------------ load-bearing survivors and controls
+def test_load_bearing_uses_the_one_marginal_definition():
+    """Primary data: the neck is the sole survivor, at τ; 'tie' (factor 2) counts it as
+    load-bearing (it clears the largest sub-threshold persistence by > 3x), the literal 'exact'
+    reading calls it marginal, and a tie factor above the measured separation makes it marginal."""
+    R = e1.readout(e1.PRIMARY, "M")
+    tie = e1.load_bearing(R)
+    assert tie["load_bearing_bins"] == [R.neck_bin] and tie["sole_neck"]
+    assert tie["neck_over_tau"] == pytest.approx(1.0)
+    assert tie["neck_over_next"] > 3.0
+    ex = e1.load_bearing(R, rule="exact")
+    assert ex["load_bearing_bins"] == [] and not ex["sole_neck"]
+    strict = e1.load_bearing(R, tie_factor=1.01 * tie["neck_over_next"])
+    assert strict["load_bearing_bins"] == [] and strict["marginal_bins"] == [R.neck_bin]
+    assert not e1.e1_statement({reg: e1.readout(e1.PRIMARY, reg) for reg in REGIMES}, rule="exact")["ok"]
+
+
+def test_open_room_control_world_has_no_neck():
+    L = e1.open_room_layout()
+    no_neck = L.free.copy()
+    no_neck[L.neck] = False
+    assert np.isfinite(bfs_distance(no_neck, [L.goal])[tuple(L.start_cells.T)]).all()
+    assert L.route_length == 31
+    (x0, x1), _ = L.goal_room
+    assert L.free[x0:x1 + 1, L.neck[1]].all()
+    # everything but the opened row is the E1 grid
+    diff = L.free ^ e1_layout().free
+    assert set(map(tuple, np.argwhere(diff))) == {(x, L.neck[1]) for x in range(x0, x1 + 1)} - {L.neck}
+
+
+def test_e1_no_neck_control_fails_there_and_flips_with_a_criterion_that_cannot_fail():
+    ctl = e1.e1_no_neck_control()
+    assert ctl["discriminates"] is True and ctl["result"]["passed"] is False
+    assert {"what", "result", "discriminates"} <= set(ctl)
+    always = lambda readouts, **kw: dict(rows={reg: dict(strongest_bin=0, neck_bin=0, hit=True,
+                                                         load_bearing_bins=[0], neck_persistence=1.0,
+                                                         ok=True) for reg in readouts}, ok=True)
+    assert e1.e1_no_neck_control(statement=always)["discriminates"] is False
+
+
+def test_mechinv_e1_control_reads_inconclusive_with_a_criterion_that_cannot_fail(ctx):
+    def always(readouts, *, rule="tie", tie_factor=2.0):
+        st = e1.e1_statement(readouts, rule=rule, tie_factor=tie_factor)
+        return dict(st, ok=True)
+    r = _run("T3.mechinv.e1", ctx, statement=always)
+    assert r.evidence.control["discriminates"] is False
+    assert r.verdict is Verdict.INCONCLUSIVE
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_swap_control_flips_for_an_executor_that_honours_gates():
+    L = e1_layout()
+    assert not any(e1.is_cut_cell(L, wp) for wp in e1.SWAP_CONTROL_WAYPOINTS.values())
+    assert e1.is_cut_cell(L, L.neck)
+    ctl = e1.swap_control(L)
+    assert ctl["discriminates"] is False         # the real swap: non-gates give 50/50, 0/50, 50/50
+
+    def gate_aware(layout, waypoint, **kw):     # a (hypothetical) swap that fails off the gates
+        res = executor_swap(layout, waypoint, **kw)
+        if e1.is_cut_cell(layout, waypoint):
+            return res
+        return type(res)(res.waypoint, res.trials, {k: 0 for k in res.successes}, res.infeasible,
+                         res.max_steps)
+    assert e1.swap_control(L, executor=gate_aware)["discriminates"] is True

@@ -77,6 +77,46 @@ def test_detection_fails_without_gates(ctx):
     assert r.verdict == Verdict.FAIL
     found, total = r.evidence.measured["recall (necks outside trivial zones)"].split("/")
     assert int(found) == 0 < int(total)
+    # the positive control (oracle gates, the same check) passes: the FAIL is the readout's
+    ctl = r.evidence.control
+    assert ctl["discriminates"] is True and ctl["what"].startswith("positive control")
+
+
+def test_detection_positive_control_flips(ctx, medium1):
+    """Oracle gates at every must-pass neck pass the detection check by construction; a
+    detection check that can never match (negative radius) fails on them, so its control
+    says the FAIL is the check's, not the data's."""
+    entry, _, D = medium1
+    oe = t3g.oracle_entry(entry, D["geom"])
+    assert len(oe["survivors"]) == len(t3g.necks(entry["must_pass"])) > 0
+    ok = t3g.detection(oe, D["geom"], D["carrier"])
+    assert ok["recall"] == 1.0 and ok["precision"] == 1.0 and ok["precision_route"] == 1.0
+    res = {"medium/1": medium1}
+    assert t3g.detection_positive_control(res)["discriminates"] is True
+    blind = functools.partial(t3g.detection, radius=-1.0)
+    assert t3g.detection_positive_control(res, detect=blind)["discriminates"] is False
+    r = _v("T3.d.detection", ctx, detect=blind)
+    assert r.verdict == Verdict.FAIL and r.evidence.control["discriminates"] is False
+
+
+def test_single_survivor_tasks_now_carry_a_load_bearing_gate(ctx):
+    """Issue 14, item 5: under the paper's literal reading (pers == τ) every single-survivor
+    task had no load-bearing gate (giant/4: persistence 2.006, gap 1.358); the default
+    elbow_tied rule counts it, the literal one does not, and the claims report both."""
+    res = t3g._entries(ctx)
+    e, ro, _ = res["giant/4"]
+    assert len(ro.gates) == 1 and ro.gates[0].persistence == pytest.approx(2.006, abs=5e-4)
+    assert ro.gap == pytest.approx(1.358, abs=5e-4)
+    assert len(ro.load_bearing) == 1 and not e["survivors"][0]["marginal"]
+    assert ro.load_bearing_under("exact") == []
+    assert len(ro.load_bearing_under("tie", 3.0)) == 1          # ratio τ / below_max = 3.1
+    sens = t3g.marginal_sensitivity({k: r for k, (_, r, _) in res.items()})
+    assert sens["totals"] == {"tie x2 (default)": 28, "exact (paper's literal)": 18, "tie x1.5": 32, "tie x3": 24}
+    single = [k for k, (_, r, _) in res.items() if len(r.gates) == 1]
+    assert set(single) == {"giant/4", "giant/5", "large/3", "large/5"}
+    assert all(sens["gained_over_exact"][k] == "0 -> 1" for k in single)
+    p = t3g.detection(e, res["giant/4"][2]["geom"], res["giant/4"][2]["carrier"])
+    assert p["n_load_bearing"] == 1
 
 
 # ------------------------------------------------------------------ T3.b.separation
@@ -103,7 +143,32 @@ def no_removal(carrier, readout, entry, geom):
 
 
 def test_separation_claim_fails(ctx):
-    assert _v("T3.b.separation", ctx, separate=no_removal).verdict == Verdict.FAIL
+    r = _v("T3.b.separation", ctx, separate=no_removal)
+    assert r.verdict == Verdict.FAIL
+    # positive control: the same (broken) check on jump-free carriers still fails -> the FAIL is the check's
+    assert r.evidence.control["what"].startswith("positive control") and r.evidence.control["discriminates"] is False
+
+
+def test_separation_positive_control_flips(medium1):
+    """On a carrier whose gate shells are jumped (spliced edges) separation fails; on the
+    jump-free carrier (every edge over a load-bearing gate shell deleted) it holds by
+    construction, for the real check, and not for a check that never removes anything."""
+    entry, ro, D = medium1
+    car = D["carrier"]
+    g = ro.load_bearing[0]
+    outer = np.flatnonzero(car.radial >= g.radius_hi)[:50]
+    tgt = np.resize(car.goal_nodes, outer.size)
+    A = car.graph.tocsr() + sp.csr_matrix((np.full(2 * outer.size, 10.0),
+                                           (np.r_[outer, tgt], np.r_[tgt, outer])), shape=car.graph.shape)
+    bad = dataclasses.replace(car, graph=A.tocsr())
+    assert any(not x["separated"] for x in t3g.separation(bad, ro, entry, D["geom"]))
+    fixed, n = t3g.jump_free_carrier(bad, ro)
+    assert n >= outer.size
+    rows = t3g.separation(fixed, ro, entry, D["geom"])
+    assert rows and all(x["separated"] for x in rows if x["reach_before"] > 0)
+    res = {"medium/1": (entry, ro, dict(D, carrier=bad))}
+    assert t3g.separation_positive_control(res, t3g.separation)["discriminates"] is True
+    assert t3g.separation_positive_control(res, no_removal)["discriminates"] is False
 
 
 def test_separation_is_inconclusive_on_pointmaze(ctx):
@@ -189,8 +254,14 @@ def toy_witness(lam2, gate_rhs, null_phi):
 
 def test_cheeger_verdict_reasoning_on_toys(ctx):
     null = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
-    # witness fails at the gate -> FAIL
-    assert _v("T3.c.cheeger", ctx, witness=toy_witness(1.0, 0.2, null)).verdict == Verdict.FAIL
+    # witness fails at the gate -> FAIL; λ2/2 = 0.5 also exceeds the sparser non-gate cuts, which
+    # Cheeger forbids: the positive control (the inequality at the non-gate cuts) fails too
+    r = _v("T3.c.cheeger", ctx, witness=toy_witness(1.0, 0.2, null))
+    assert r.verdict == Verdict.FAIL
+    assert r.evidence.control["what"].startswith("positive control") and r.evidence.control["discriminates"] is False
+    # a violation at the gate only, the non-gate cuts satisfying it: the control passes
+    r = _v("T3.c.cheeger", ctx, witness=toy_witness(0.5, 0.2, null[1:]))
+    assert r.verdict == Verdict.FAIL and r.evidence.control["discriminates"] is True
     # λ2/2 below most null cuts' conductance fails at most of them: the control discriminates -> PASS
     r = _v("T3.c.cheeger", ctx, witness=toy_witness(1.3, 0.66, null))
     assert r.verdict == Verdict.PASS and r.evidence.control["discriminates"] is True
@@ -216,8 +287,23 @@ def noisy_discover(carrier, **kw):
 
 
 def test_layout_n_fails(ctx):
-    assert _v("X.layout.N", ctx, discover=discover_with_map).verdict == Verdict.FAIL
-    assert _v("X.layout.N", ctx, discover=noisy_discover).verdict == Verdict.FAIL
+    for bad in (discover_with_map, noisy_discover):
+        r = _v("X.layout.N", ctx, discover=bad)
+        assert r.verdict == Verdict.FAIL
+        # positive control: the same identity test with the default discover on the same data holds
+        assert r.evidence.control["what"].startswith("positive control") and r.evidence.control["discriminates"]
+
+
+def test_layout_n_control_flips(ctx, medium1):
+    """The covered-cell obstacle changes the data (valid for the new layout), so the identity
+    test reports a change; a 'discovery' that ignores its data reports none there, i.e. the
+    control would not discriminate for it."""
+    entry, ro, D = medium1
+    c = t3g.covered_cell_control(ctx, D, "medium/1")
+    assert c["deleted"] > 0 and c["data_valid"] and c["identical"] is False
+    assert c["cell"] not in entry["must_pass"] and c["cell"] not in (list(D["cells"][0]), list(D["cells"][1]))
+    frozen = t3g.covered_cell_control(ctx, D, "medium/1", discover=lambda car: ro)
+    assert frozen["identical"] is True and frozen["cell"] == c["cell"]
 
 
 # ------------------------------------------------------------------ X.layout.AB
@@ -243,7 +329,11 @@ def test_cheeger_inconclusive_and_layout_n_pass(ctx):
     assert r.verdict == Verdict.INCONCLUSIVE, r.evidence.measured
     assert r.evidence.inconclusive["category"] == "cannot_discriminate"
     assert r.evidence.control["discriminates"] is False    # Cheeger: λ2/2 ≤ φ at every non-gate cut
-    assert _v("X.layout.N", ctx).verdict == Verdict.PASS
+    assert "marginal readings" in r.evidence.measured
+    n = _v("X.layout.N", ctx)
+    assert n.verdict == Verdict.PASS
+    ctl = n.evidence.control      # an obstacle in a covered cell: the identity test must report the change
+    assert ctl["discriminates"] is True and ctl["result"] and not any(x["identical"] for x in ctl["result"])
 
 
 def test_shuffled_entry_keeps_size_and_avoids_gates(medium1):
@@ -256,20 +346,25 @@ def test_shuffled_entry_keeps_size_and_avoids_gates(medium1):
 
 
 def test_detection_is_inconclusive_not_refuted(ctx):
-    """Issue #14, re-judged: precision in the paper's (route-conditioned) reading is 18/18,
-    global must-pass precision 9/18 reported beside it; recall 13/18 is the miss, but clause
-    (d) is w.h.p. without constants -> INCONCLUSIVE (vacuous), never REFUTED. The shuffled
-    control loses recall and global precision but not route-conditioned precision."""
+    """Issue #14, re-judged: precision in the paper's (route-conditioned) reading is 28/28
+    under the default marginal rule (18/18 under the literal pers == τ reading), global
+    must-pass precision 15/28 (9/18) reported beside it; recall 13/18 is the miss, but clause
+    (d) is w.h.p. without constants -> INCONCLUSIVE (vacuous), never REFUTED. The control is
+    the positive one (oracle gates pass the same check); the shuffled sets lose recall and
+    global precision. Needs the t3_gates registry regenerated under the default rule."""
     r = _v("T3.d.detection", ctx)
     ev = r.evidence
     assert r.verdict == Verdict.INCONCLUSIVE, ev.measured
     assert ev.inconclusive["category"] == "vacuous" and "O(n_ρ^-c)" in ev.inconclusive["reason"]
-    assert ev.measured["precision, route-conditioned (paper's reading)"].startswith("18/18")
-    assert ev.measured["precision (load-bearing)"] == "9/18"
+    assert ev.measured["precision, route-conditioned (paper's reading)"].startswith("28/28")
+    assert ev.measured["precision (load-bearing)"] == "15/28"
     assert ev.measured["recall (necks outside trivial zones)"] == "13/18"
-    res = ev.control["result"]
-    assert res["recall"]["discriminates"] and res["precision"]["discriminates"]
-    assert not res["precision_route"]["discriminates"] and ev.control["discriminates"] is False
+    by = ev.measured["precision (global / route-conditioned) by reading"]
+    assert by["exact (paper's literal)"] == "9/18 / 18/18" and by["tie x2 (default)"] == "15/28 / 28/28"
+    assert "giant/4 0 -> 1" in ev.measured["marginal readings"]
+    assert ev.control["what"].startswith("positive control") and ev.control["discriminates"] is True
+    neg = ev.details["negative_control"]["result"]
+    assert neg["recall"]["discriminates"] and neg["precision"]["discriminates"]
     assert all(x["subthreshold"] for x in ev.details["missed_necks"])
     assert "revised_after_data" in ev.details
 
@@ -299,3 +394,12 @@ def test_layout_ab_rule_fails_below_the_papers_fractions(ctx):
         return x
     r = _v("X.layout.AB", ctx, perturb=sparse)
     assert r.verdict == Verdict.FAIL
+    # positive control: the blocked readout the statement describes passes the same rule
+    ctl = r.evidence.control
+    assert ctl["what"].startswith("positive control") and ctl["discriminates"] is True
+    # ... and an empty blocked readout does not (nothing persists): the rule can fail on the control input
+    rows = r.evidence.details["per_task"]
+    keyed = [(k, b) for k, x in sorted(rows.items()) for b in x["blocks"] if b["corridor_gates"] or b["other_gates"]]
+    res = t3g._entries(ctx)
+    assert t3g._ab_rule_on(res, rows, keyed, t3g._planted_afters(res, rows, keyed))["holds"] is True
+    assert t3g._ab_rule_on(res, rows, keyed, [[] for _ in keyed])["holds"] is False

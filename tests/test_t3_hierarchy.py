@@ -184,6 +184,28 @@ def test_live_claim_on_the_band_reading(live):
     assert live.evidence.agrees is True and m["max depth"] == 2
 
 
+def test_live_controls_and_marginal_readings(live):
+    """The PASS carries a should-fail control (narrowness on non-gate shells, 27/105 pass); the
+    positive control (band test at the non-gate levels, separating by construction) is in the
+    details and passes. The marginal rule does not enter the recursion; it is reported: on
+    medium/1 the default makes all 3 main links load-bearing (2 under the literal reading)."""
+    e = live.evidence
+    assert e.control["discriminates"] is True
+    pos = e.details["positive_control"]
+    assert pos["what"].startswith("positive control") and pos["discriminates"] is True
+    r = e.details["marginal_readings"]
+    assert r["tie x2 (default)"]["main-chain links load-bearing"] == "3/3"
+    assert r["exact (paper's literal)"]["main-chain links load-bearing"] == "2/3"
+    assert all(x["counted sub-gates elbow-tied"].endswith("/2") for x in r.values())
+
+
+def test_band_positive_control_flips():
+    row = lambda sep, reach=5: dict(reach_before=reach, separated=sep)  # noqa: E731
+    assert t3h.band_positive_control([row(True), row(True), row(False, 0)])["discriminates"] is True
+    assert t3h.band_positive_control([row(True), row(False)])["discriminates"] is False
+    assert t3h.band_positive_control([row(False, 0)])["discriminates"] is False       # nothing tested
+
+
 def test_band_is_never_jumped_and_shell_can_be(fork):
     """band_separation: no edge spans the band (so removing it separates whenever the
     outer part reached V_g), while a shell thinner than the edges may be jumped."""
@@ -224,6 +246,7 @@ def test_stopping_early_fails(ctx, live):
                     s.children, s.termination = [], "rule"
     r = run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK, hierarchy=_inject(ctx, stop))
     assert r.verdict is Verdict.FAIL and r.evidence.measured["verification problems"] > 0
+    assert r.evidence.control == t3h.NO_CHEAP_POSITIVE     # said so, never a silent missing control
 
 
 def test_never_terminating_recursion_fails(ctx, live):

@@ -80,14 +80,76 @@ def test_outcome_consistency_is_fisher_on_the_counts():
                                        dict(X=0, K=8, gates=80, gates_within=5))["consistent"]
 
 
-def test_claim_live(ctx):
-    res = run_claim(CLAIMS["T3.seed_robustness"], dataclasses.replace(ctx, mode="all"))
+@pytest.fixture(scope="module")
+def live(ctx):
+    """The default claim in mode 'all' (retrains read from the checkpoint cache), computed once
+    for every test that reads it (it also fills the readout memo the injected runs reuse)."""
+    return run_claim(CLAIMS["T3.seed_robustness"], dataclasses.replace(ctx, mode="all"))
+
+
+def test_claim_live(live):
+    res = live
     e = res.evidence
     assert res.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), e.measured
     assert e.control is not None and isinstance(e.control["discriminates"], bool)
     if res.verdict == Verdict.REFUTED:
         pin = e.counterexample
         assert pin["task"] == t3s.VERDICT_TASK and pin["X"] <= 1
+
+
+def test_live_control_matches_the_verdict(live):
+    """A would-be PASS carries the should-fail control (random shell sites); any other verdict
+    the positive one (seed-0 gates planted back within the radius), which must pass."""
+    e = live.evidence
+    neg, pos = e.details["negative_control"], e.details["positive_control"]
+    assert isinstance(neg["discriminates"], bool) and isinstance(pos["discriminates"], bool)
+    if live.verdict is Verdict.PASS:
+        assert e.control == neg and neg["discriminates"]
+    else:
+        assert e.control == pos and pos["what"].startswith("positive control")
+        assert pos["discriminates"] is True and pos["result"]["X"] == pos["result"]["K"]
+
+
+def test_live_marginal_readings(live):
+    """The readings are reported beside the verdict: on task 2 the elbow survivor of seed 0 does
+    not clear 2 × the sub-threshold maximum (ratio 1.81), so the default and the literal reading
+    agree (2 load-bearing gates); tie factor 1.5 makes it load-bearing (3)."""
+    r = live.evidence.details["marginal_readings"]
+    two = r[str(t3s.VERDICT_TASK)]
+    assert two["tie x2 (default)"]["n_load_bearing"] == two["exact (paper's literal)"]["n_load_bearing"] == 2
+    assert two["tie x1.5"]["n_load_bearing"] == 3
+    assert two["tie x2 (default)"]["X"] == live.evidence.details["statistic"]["X"]
+    assert r["5"]["tie x2 (default)"]["n_load_bearing"] == r["5"]["exact (paper's literal)"]["n_load_bearing"] + 1
+
+
+def test_planted_control_flips():
+    """The positive control passes where the seed-0 gates are planted back within the radius
+    and chance rarely re-localizes; it fails when the plants land outside the radius, and when
+    the random-site null passes as well (the sites are the gates themselves)."""
+    base = [[0.0, 0.0], [5.0, 5.0]]
+    summ = _toy_summary(base, [[[20.0, 20.0]]] * 8)              # retrains with nothing near the base gates
+    far = {i: [10.0 + i, 10.0] for i in range(40)}
+    near = {i: [0.0, 0.0] if i % 2 else [5.0, 5.0] for i in range(2)}
+    rng = lambda: np.random.default_rng([0, t3s.PLANT_TAG])    # noqa: E731
+    ok = t3s.planted_control(summ, far, rng())
+    assert ok["discriminates"] and ok["result"]["X"] == ok["result"]["K"] == 8
+    assert not t3s.planted_control(summ, far, rng(), offset=3.0)["discriminates"]    # planted beyond the radius
+    assert not t3s.planted_control(summ, near, rng())["discriminates"]               # the null passes too
+    assert t3s.planted_control(summ, far, rng()) == ok                               # deterministic
+    stored = dict(discriminates=True, result=dict(decision="below"))
+    assert t3s.planted_control(summ, None, rng(), null=stored)["discriminates"]       # --quick: stored null
+
+
+def test_marginal_readings_toy():
+    g = lambda xy, p, m: dict(bin=0, persistence=p, xy=list(xy), marginal=m)  # noqa: E731
+    base = dict(seed=0, gates=[g([0, 0], 5.0, False), g([3, 3], 1.0, True)], _tau=1.0, _below_max=0.4)
+    retr = [dict(seed=s, gates=[g([0, 0], 5.0, False)]) for s in (1, 2)]
+    r = t3s.marginal_readings({"2": ([base, *retr], retr)})["2"]
+    assert r["exact (paper's literal)"]["n_load_bearing"] == 1          # pers == τ: marginal
+    assert r["tie x2 (default)"]["n_load_bearing"] == 2                 # 1.0 ≥ 2 × 0.4: load-bearing
+    assert r["tie x3"]["n_load_bearing"] == 1                           # 1.0 < 3 × 0.4
+    assert r["exact (paper's literal)"]["X"] == 2 and r["tie x2 (default)"]["X"] == 0
+    assert t3s.marginal_readings({"2": ([{k: v for k, v in base.items() if k != "_tau"}, *retr], retr)}) is None
 
 
 def test_claim_quick_rederives_the_stored_statistic(ctx, tmp_path):
@@ -136,3 +198,5 @@ def test_gates_of_another_task_fail(ctx):
     # task 2's seed-0 gates compared against the retrains of task 5
     res = run_claim(CLAIMS["T3.seed_robustness"], _all(ctx), retrain_task={2: 5})
     assert res.verdict == Verdict.FAIL, res.evidence.measured
+    assert res.evidence.control["what"].startswith("positive control")
+    assert isinstance(res.evidence.control["discriminates"], bool)

@@ -51,9 +51,10 @@ from theorems.store import RegistryPayload, read_registry, registry_writer
 from theorems.t5_cascade import Experiment, build_carriers, load_dplus
 from topogates.envs.oracle import split_trajectories
 from topogates.envs.pointmaze import UNITS, MazeGeometry, task_cells
-from topogates.gates import discover_gates
+from topogates.gates import DEFAULT_READING, EXACT_READING, MARGINAL_READINGS, TIE_FACTOR, discover_gates
 
-__all__ = ["layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
+__all__ = ["marginal_sensitivity", "sensitivity_text", "oracle_entry", "covered_cell_control",
+           "layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
            "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks",
            "null_percentile", "null_control"]
 
@@ -161,6 +162,40 @@ def _dist_to_cell(xy, cell, geom: MazeGeometry) -> float:
     dx = max(abs(xy[0] - c[0]) - 0.5, 0.0)
     dy = max(abs(xy[1] - c[1]) - 0.5, 0.0)
     return float(np.hypot(dx, dy))
+
+
+# =========================================================================== marginal readings
+def marginal_sensitivity(readouts: dict, gates_of=None) -> dict:
+    """Load-bearing gates under every reading of ``topogates.gates.MARGINAL_READINGS`` (ours,
+    the paper's literal ``pers == τ``, tie factors 1.5 and 3), per task of ``readouts``
+    ({task: GateReadout}). ``gates_of(task, readout, marginal_flags)`` optionally counts
+    something else than the load-bearing gates (e.g. the (class, gate) pairs of T3.b).
+    Returns totals per reading, the per-task counts, the tasks whose count differs from the
+    default under each reading, and the tasks that gain a gate over the literal reading."""
+    per = {}
+    for k, ro in sorted(readouts.items()):
+        row = {}
+        for name, (rule, tf) in MARGINAL_READINGS.items():
+            flags = ro.marginal_under(rule, tf)
+            row[name] = sum(not m for m in flags) if gates_of is None else int(gates_of(k, ro, flags))
+        per[k] = row
+    changed = {name: {k: f"{p[DEFAULT_READING]} -> {p[name]}" for k, p in per.items() if p[name] != p[DEFAULT_READING]}
+               for name in MARGINAL_READINGS if name != DEFAULT_READING}
+    return dict(totals={name: sum(p[name] for p in per.values()) for name in MARGINAL_READINGS},
+                per_task=per, changed_from_default=changed,
+                gained_over_exact={k: f"{p[EXACT_READING]} -> {p[DEFAULT_READING]}" for k, p in per.items()
+                                   if p[DEFAULT_READING] != p[EXACT_READING]},
+                rule=f"topogates.gates.elbow_tied, default rule 'tie', tie_factor {TIE_FACTOR}")
+
+
+def sensitivity_text(sens: dict, what: str = "load-bearing gates") -> str:
+    """One line for ``measured``: the totals per reading and the tasks that changed over the
+    paper's literal reading."""
+    t = sens["totals"]
+    gained = ", ".join(f"{k} {v}" for k, v in sens["gained_over_exact"].items()) or "none"
+    return (f"{what}: {t[DEFAULT_READING]} (ours, tie x{TIE_FACTOR:g}); " +
+            "; ".join(f"{n} {v}" for n, v in t.items() if n != DEFAULT_READING) +
+            f" | changed over the literal reading: {gained}")
 
 
 # =========================================================================== readout side
@@ -387,6 +422,69 @@ def detection_control(res: dict, *, draws: int = SHUFFLE_DRAWS, seed: int = 0, d
                     draws=draws, passing=passing[f] / draws) for f in keys}
 
 
+def oracle_entry(entry: dict, geom: MazeGeometry) -> dict:
+    """Positive control input of the detection check: ``entry`` with its survivors replaced
+    by one load-bearing gate at the centre of the middle cell of every must-pass neck
+    (:func:`necks`), chained (per-route location = the same point) for every major route
+    class whose region holds that cell. On it both readings of clause (d) hold by
+    construction: every neck is matched (distance 0), and a global must-pass cell is
+    must-pass within every class region that connects start to goal."""
+    regions = {c["id"]: {tuple(x) for x in c["region"]} for c in entry["route_classes"] if c["n_traj"] >= MIN_CLASS}
+    survivors, chains = [], {str(cid): [] for cid in regions}
+    for nk in necks(entry["must_pass"]):
+        cell = nk[len(nk) // 2]
+        xy = [float(v) for v in geom.cell_center(np.asarray(cell, float))]
+        i = len(survivors)
+        survivors.append(dict(bin=-1, xy=xy, marginal=False))
+        for cid, reg in regions.items():
+            if tuple(cell) in reg:
+                chains[str(cid)].append(dict(gate=i, xy=xy, radius_lo=0.0, n_nodes=0, spread=0.0))
+    return dict(entry, survivors=survivors, chains=chains)
+
+
+def _detection_rule(per: dict) -> tuple[list, list]:
+    """(tasks failing recall, tasks failing route-conditioned precision): the all-tasks rule."""
+    return (sorted(k for k, p in per.items() if p["recall"] not in (None, 1.0)),
+            sorted(k for k, p in per.items() if p["precision_route"] not in (None, 1.0)))
+
+
+def detection_positive_control(res: dict, *, detect=None, route_mp: dict | None = None) -> dict:
+    """The detection check (``detect``, default :func:`detection`) on :func:`oracle_entry`
+    of every task, under the claim's all-tasks rule; ``discriminates`` = it passes there."""
+    detect = detection if detect is None else detect
+    rmp = route_mp or {k: route_must_pass(e, D["geom"]) for k, (e, _, D) in res.items()}
+    per = {k: detect(oracle_entry(e, D["geom"]), D["geom"], D["carrier"], route_mp=rmp[k])
+           for k, (e, _, D) in sorted(res.items())}
+    rec_bad, prec_bad = _detection_rule(per)
+    n = sum(p["n_load_bearing"] for p in per.values())
+    return {"what": "positive control (the claim is not a PASS): the same detection check and all-tasks rule on an "
+                    "oracle gate set, one gate at the centre of every must-pass neck, chained for every route class "
+                    "whose region holds it; recall 1 and route-conditioned precision 1 hold there by construction, "
+                    "so a miss on the real gates is not an artefact of the matching, the zones or the route regions",
+            "result": {"recall": f"{sum(p['found'] for p in per.values())}/{sum(p['n_necks'] for p in per.values())}",
+                       "precision_route": f"{sum(round((p['precision_route'] or 0) * p['n_load_bearing']) for p in per.values())}/{n}",
+                       "tasks failing": sorted(set(rec_bad) | set(prec_bad))},
+            "discriminates": bool(not rec_bad and not prec_bad)}
+
+
+def _detection_under_readings(res: dict, detect, rmp: dict) -> dict:
+    """Precision of the registered gates under every marginal reading (recall does not
+    depend on it: every survivor can match a neck)."""
+    out = {}
+    for name, (rule, tf) in MARGINAL_READINGS.items():
+        per = {}
+        for k, (e, ro, D) in res.items():
+            flags = ro.marginal_under(rule, tf)
+            e2 = dict(e, survivors=[dict(sv, marginal=bool(m)) for sv, m in zip(e["survivors"], flags)])
+            per[k] = detect(e2, D["geom"], D["carrier"], route_mp=rmp[k])
+        nlb = sum(p["n_load_bearing"] for p in per.values())
+        out[name] = {"load-bearing": nlb,
+                     "precision (global)": f"{sum(p['with_waist'] for p in per.values())}/{nlb}",
+                     "precision (route-conditioned)":
+                         f"{sum(round((p['precision_route'] or 0.0) * p['n_load_bearing']) for p in per.values())}/{nlb}"}
+    return out
+
+
 # =========================================================================== clause (b)
 def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float = SEPARATION_EPS,
                null: bool = False) -> list:
@@ -450,6 +548,39 @@ def separation(carrier, readout, entry: dict, geom: MazeGeometry, *, eps: float 
             rows.append(dict(route=int(cid), gate=int(link["gate"]), bin=int(g.bin), spread=spread(sh),
                              n_class_nodes=int(sh.sum()), **row))
     return rows
+
+
+def jump_free_carrier(carrier, readout):
+    """Positive control input of the separation check: ``carrier`` with every graph edge
+    deleted that jumps a load-bearing gate shell (one end r ≥ ρ_hi, the other r < ρ_lo).
+    Removing a gate shell's nodes then disconnects {r ≥ ρ_hi} from V_g by construction."""
+    import dataclasses
+    A = sp.triu(carrier.graph.tocsr(), 1).tocoo()
+    r = carrier.radial
+    lo_end, hi_end = np.minimum(r[A.row], r[A.col]), np.maximum(r[A.row], r[A.col])
+    jump = np.zeros(A.nnz, bool)
+    for g in readout.load_bearing:
+        jump |= (lo_end < g.radius_lo) & (hi_end >= g.radius_hi)
+    keep = ~jump
+    U = sp.csr_matrix((A.data[keep], (A.row[keep], A.col[keep])), shape=A.shape)
+    return dataclasses.replace(carrier, graph=(U + U.T).tocsr()), int(jump.sum())
+
+
+def separation_positive_control(res: dict, separate) -> dict:
+    """The separation check (``separate``) on :func:`jump_free_carrier` of every task;
+    ``discriminates`` = every tested (class, gate) pair separates there."""
+    rows, removed = [], 0
+    for k, (e, ro, D) in sorted(res.items()):
+        car, n = jump_free_carrier(D["carrier"], ro)
+        removed += n
+        rows += separate(car, ro, e, D["geom"])
+    tested = [x for x in rows if x["reach_before"] > 0]
+    ok = sum(bool(x["separated"]) for x in tested)
+    return {"what": "positive control (the claim is not a PASS): the same separation check on each carrier with "
+                    "every edge that jumps a load-bearing gate shell deleted; removing the shell separates there by "
+                    "construction, so a failure on the real carriers is not an artefact of the check",
+            "result": {"separated": f"{ok}/{len(tested)}", "edges deleted": removed},
+            "discriminates": bool(tested) and ok == len(tested)}
 
 
 def null_percentile(value: float, null) -> float | None:
@@ -584,7 +715,8 @@ def write_t3_gates(ctx):
     values = {k: e for k, (e, _, _) in res.items()}
     return RegistryPayload(values=dict(tasks=values, gate_radius=UNITS.gate_radius),
                            config=dict(experiment=GATE_EXP.key(), dwell=DWELL, min_class=MIN_CLASS,
-                                       discover="topogates.gates.discover_gates(defaults)"),
+                                       discover="topogates.gates.discover_gates(defaults)",
+                                       marginal=dict(rule="tie", tie_factor=TIE_FACTOR)),
                            seeds=[0], data_sha256={k: D["sha"] for k, (_, _, D) in res.items()},
                            tolerances={})
 
@@ -667,54 +799,73 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
     Verdict. Clause (d) holds "with probability ≥ 1 − O(n_ρ^{-c})" (thm:t3-app) with neither
     the constant nor c stated: no violation rate at a finite n_ρ exceeds that bound, so a
     miss is not a refutation (DESIGN, REFUTED for w.h.p. statements) -> INCONCLUSIVE
-    (vacuous) when either reading fails. Control: :func:`detection_control`, shuffled gate
-    sets of the same size (non-gate shells outside the zones); a reading discriminates when
-    at most :data:`DISCRIMINATES_AT` of the draws pass its all-tasks rule.
+    (vacuous) when either reading fails. Control of a PASS: :func:`detection_control`,
+    shuffled gate sets of the same size (non-gate shells outside the zones); a reading
+    discriminates when at most :data:`DISCRIMINATES_AT` of the draws pass its all-tasks rule.
+    Any other verdict carries the positive control (:func:`detection_positive_control`: the
+    same check and rule on :func:`oracle_entry`, where they hold by construction); both are
+    in the details. Load-bearing = not elbow-tied (``topogates.gates.elbow_tied``, default
+    rule); the counts and precisions under the paper's literal reading and tie factors 1.5
+    and 3 are reported beside the verdict (:func:`marginal_sensitivity`).
     """
+    import dataclasses
     from theorems.rederive import mismatch_evidence, stamp
     res = _entries(ctx, discover)
+    rmp = {k: route_must_pass(e, D["geom"]) for k, (e, _, D) in res.items()}
+    positive = detection_positive_control(res, detect=detect, route_mp=rmp)
     drift = _live_matches_registry(ctx, res) if discover is discover_gates else []
     stored = "not compared (injected discover)"
     if discover is discover_gates:
         diff = registry_diff(ctx)
         how = "the whole registry rebuilt from the live readout of the cached carriers"
         if not diff.ok:
-            return mismatch_evidence(diff, registry="t3_gates", how=how,
-                                     tried=f"{len(res)} tasks' live readouts vs the frozen registry")
+            return dataclasses.replace(
+                mismatch_evidence(diff, registry="t3_gates", how=how,
+                                  tried=f"{len(res)} tasks' live readouts vs the frozen registry"), control=positive)
         stored = stamp(diff, how=how)
-    per = {k: detect(e, D["geom"], D["carrier"]) for k, (e, _, D) in res.items()}
+    per = {k: detect(e, D["geom"], D["carrier"], route_mp=rmp[k]) for k, (e, _, D) in res.items()}
     found = sum(p["found"] for p in per.values())
     nmp = sum(p["n_necks"] for p in per.values())
     good = sum(p["with_waist"] for p in per.values())
     nlb = sum(p["n_load_bearing"] for p in per.values())
     rgood = sum(round((p["precision_route"] or 0.0) * p["n_load_bearing"]) for p in per.values())
     with_gates = [k for k, p in per.items() if p["n_load_bearing"]]
+    sens = marginal_sensitivity({k: ro for k, (_, ro, _) in res.items()})
+    sens["detection"] = _detection_under_readings(res, detect, rmp)
     measured = {"recall (necks outside trivial zones)": f"{found}/{nmp}",
                 "precision, route-conditioned (paper's reading)": f"{rgood}/{nlb} "
                                                                   f"({len(with_gates)} tasks with gates)",
                 "precision (load-bearing)": f"{good}/{nlb}", "registry drift": drift,
-                "stored values": stored}
+                "stored values": stored,
+                "marginal readings": sensitivity_text(sens),
+                "precision (global / route-conditioned) by reading":
+                    {n: f"{x['precision (global)']} / {x['precision (route-conditioned)']}"
+                     for n, x in sens["detection"].items()}}
     tried = f"{len(per)} tasks (medium, large, giant), gate radius {UNITS.gate_radius} (1.5 OGBench units)"
     if drift:   # the live readout no longer reproduces the frozen registry: a regression
-        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per})
-    rec_bad = sorted(k for k, p in per.items() if p["recall"] not in (None, 1.0))
-    prec_bad = sorted(k for k, p in per.items() if p["precision_route"] not in (None, 1.0))
+        return Evidence(passed=False, measured=measured, tried=tried, control=positive,
+                        details={"per_task": per, "marginal_readings": sens})
+    rec_bad, prec_bad = _detection_rule(per)
     glob_bad = sorted(k for k, p in per.items() if p["precision"] not in (None, 1.0))
     bad = sorted(set(rec_bad) | set(prec_bad))
     if not (discover is discover_gates and detect is detection):
-        # injected readout / check (the must-FAIL tests): the paper's reading, no control
-        return Evidence(passed=not bad, measured=measured, tried=tried, details={"per_task": per})
-    ctl = detection_control(res)
+        # injected readout / check (the must-FAIL tests): the paper's reading; the positive
+        # control says whether the same check passes where the statement holds
+        return Evidence(passed=not bad, measured=measured, tried=tried, control=positive,
+                        details={"per_task": per, "marginal_readings": sens})
+    ctl = detection_control(res, seed=ctx.seed)
     disc = {f: ctl[f]["passing"] <= DISCRIMINATES_AT for f in ctl}
-    control = {"what": f"shuffled gate sets: each task's load-bearing survivors replaced by as many non-gate "
-                       f"shells outside the trivial zones, localised and chained as the gates are "
-                       f"({SHUFFLE_DRAWS} draws per task, seed 0); a reading discriminates when at most "
-                       f"{DISCRIMINATES_AT} of the draws pass its all-tasks rule",
-               "result": {f: dict(ctl[f], discriminates=disc[f]) for f in ctl},
-               "discriminates": bool(disc["precision_route"] and disc["recall"])}
+    negative = {"what": f"shuffled gate sets: each task's load-bearing survivors replaced by as many non-gate "
+                        f"shells outside the trivial zones, localised and chained as the gates are "
+                        f"({SHUFFLE_DRAWS} draws per task, seed {ctx.seed}); a reading discriminates when at most "
+                        f"{DISCRIMINATES_AT} of the draws pass its all-tasks rule",
+                "result": {f: dict(ctl[f], discriminates=disc[f]) for f in ctl},
+                "discriminates": bool(disc["precision_route"] and disc["recall"])}
     measured["control: shuffled sets passing (route precision / recall)"] = \
         f"{ctl['precision_route']['passing']:.2f} / {ctl['recall']['passing']:.2f} of draws " \
         f"(rates {ctl['precision_route']['rate']:.2f} / {ctl['recall']['rate']:.2f})"
+    measured["positive control: oracle gates (recall / route precision)"] = \
+        f"{positive['result']['recall']} / {positive['result']['precision_route']}"
     by_maze = {}
     for k, p in per.items():
         m = k.split("/")[0]
@@ -723,7 +874,8 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
     n_rho = {m: float(np.median([e["n_nodes"] / e["bins"] for k, (e, _, _) in res.items() if k.startswith(m + "/")]))
              for m in by_maze}
     missed = _missed_neck_valleys(res, per)
-    details = {"per_task": per, "control": control["result"], "missed_necks": missed,
+    details = {"per_task": per, "control": negative["result"], "negative_control": negative,
+               "positive_control": positive, "missed_necks": missed, "marginal_readings": sens,
                "recall_by_maze": {m: f"{f}/{n}" for m, (f, n) in sorted(by_maze.items())},
                "median_shell_size_n_rho": n_rho,
                "tasks failing recall": rec_bad, "tasks failing route-conditioned precision": prec_bad,
@@ -734,14 +886,14 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
                    "reason": "issue #14: the 9 global 'false positives' lie in shells crossed by two or more "
                              "routes; the paper's gates are route-conditioned (sec:method-ph-roadmap, thm:t3 (b), "
                              "app:calibers), and clause (d) is a w.h.p. statement without constants. Revised after "
-                             "the first run (9/18 global, 18/18 route-conditioned, recall 13/18); the shuffled "
-                             "control was added with its rule fixed before it was run"}}
+                             "the first run (9/18 global, 18/18 route-conditioned, recall 13/18, under the literal "
+                             "marginal reading); the shuffled control was added with its rule fixed before it was run"}}
     ours = (f"global must-pass precision {good}/{nlb} (fails on {len(glob_bad)} tasks: {', '.join(glob_bad)})")
     if not bad:
-        if control["discriminates"]:
-            return Evidence(passed=True, measured=measured, tried=tried, control=control, details=details,
+        if negative["discriminates"]:
+            return Evidence(passed=True, measured=measured, tried=tried, control=negative, details=details,
                             explanation=f"paper's reading holds; ours beside it: {ours}")
-        return Evidence(passed=True, measured=measured, tried=tried, control=control, details=details,
+        return Evidence(passed=True, measured=measured, tried=tried, control=negative, details=details,
                         inconclusive={"category": "cannot_discriminate",
                                       "reason": "shuffled gate sets of the same size pass the same rule"},
                         explanation=f"ours beside it: {ours}")
@@ -752,16 +904,18 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
                     f"draws (a route region is a one-cell corridor, so nearly every shell's per-route location "
                     f"lies on a route-conditioned must-pass cell)" if not disc["precision_route"] else "")
                  + f"; ours beside it: {ours}.")
-    reason = (f"recall {found}/{nmp} (misses on {', '.join(rec_bad)}) violates 'no misses', but clause (d) holds "
-              f"with probability ≥ 1 − O(n_ρ^-c) with neither the constant nor c stated, so no finite-size miss "
+    reason = (f"recall {found}/{nmp} (misses on {', '.join(rec_bad) or 'none'}) violates 'no misses', but clause (d) "
+              f"holds with probability ≥ 1 − O(n_ρ^-c) with neither the constant nor c stated, so no finite-size miss "
               f"rate exceeds the bound (the statement is not deterministic). Recall by maze "
               f"{details['recall_by_maze']} falls as the maze grows, but at the same shell size (median n_ρ "
               f"{sorted(set(n_rho.values()))}): the geometry changes, not n_ρ, so there is no size trend in the "
               f"bound's sense. {n_sub}/{len(missed)} missed necks "
               f"carry a subthreshold candidate valley (persistence < τ): the recall-loss direction the paper names "
               f"for an elbow outside the gap (rem:elbow-robust (i)); that a must-pass corridor is a (w0,w1)-waist "
-              f"(def:neck) is our ground truth, not established. " + prec_note)
-    return Evidence(passed=False, measured=measured, tried=tried, control=control, details=details,
+              f"(def:neck) is our ground truth, not established. " + prec_note +
+              f" Positive control (oracle gates at every neck): {'passes' if positive['discriminates'] else 'FAILS'} "
+              f"({positive['result']['recall']} necks, route precision {positive['result']['precision_route']}).")
+    return Evidence(passed=False, measured=measured, tried=tried, control=positive, details=details,
                     inconclusive={"category": "vacuous", "reason": reason},
                     explanation="Recall is the substantive miss; the precision 'false positives' of the global "
                                 "reading are gates of one route (issue #14). Shuffled gate sets lose recall "
@@ -793,7 +947,10 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     reading decides: every gate pair at percentile ≤ :data:`NULL_PERCENTILE` *and* its own
     control (:func:`null_control`, leave-one-out on the non-gate shells per class, pooled)
     discriminating → PASS on narrowness; else INCONCLUSIVE (cannot_discriminate), with the
-    separation control attached."""
+    separation control attached (it is why the verdict is not a PASS). A FAIL carries the
+    positive control :func:`separation_positive_control` (the same check on jump-free
+    carriers, where it holds by construction). The load-bearing gates and (class, gate) pairs
+    under the literal marginal reading and tie factors 1.5 and 3 are reported beside it."""
     res = _entries(ctx, discover)
     rows, null_rows = [], []
     for k, (e, ro, D) in res.items():
@@ -804,11 +961,20 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     jumps = sum(x["jump_edges"] for x in rows)
     longer = sum(x["edges_longer_than_width"] for x in rows)
     edges = sum(x["class_edges"] for x in rows)
+    ros = {k: ro for k, (_, ro, _) in res.items()}
+    sens = marginal_sensitivity(ros)
+    pairs = marginal_sensitivity(ros, gates_of=lambda k, ro, flags: sum(
+        not flags[link["gate"]] for chain in res[k][0]["chains"].values() for link in chain))
+    sens["pairs"] = pairs
     measured = {"separated": f"{len(ok)}/{len(tested)}", "jump edges": jumps,
-                "edges longer than shell width": f"{longer}/{edges}"}
+                "edges longer than shell width": f"{longer}/{edges}",
+                "marginal readings": sensitivity_text(sens),
+                "(class, gate) pairs by reading": sensitivity_text(pairs, "(class, load-bearing gate) pairs")}
     tried = f"{len(rows)} (route class, gate) pairs on {len(res)} tasks"
     if not tested or len(ok) < len(tested):
-        return Evidence(passed=False, measured=measured, tried=tried, details={"rows": rows})
+        return Evidence(passed=False, measured=measured, tried=tried,
+                        control=separation_positive_control(res, separate),
+                        details={"rows": rows, "marginal_readings": sens})
     for k, (e, ro, D) in res.items():
         for row in separate(D["carrier"], ro, e, D["geom"], null=True):
             null_rows.append(dict(task=k, **row))
@@ -837,7 +1003,8 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     measured.update({"non-gate shells separated": sep_control["result"],
                      "narrow (spread pct ≤ %.2f)" % NULL_PERCENTILE: f"{narrow}/{len(tested)}",
                      "median gate spread percentile": None if not known else round(float(np.median(known)), 3)})
-    details = {"rows": rows, "null_rows": null_rows, "narrowness_control": narrow_control}
+    details = {"rows": rows, "null_rows": null_rows, "narrowness_control": narrow_control,
+               "marginal_readings": sens}
     if sep_control["discriminates"]:
         return Evidence(passed=True, measured=measured, tried=tried, control=sep_control, details=details)
     if narrow == len(tested) and narrow_control["discriminates"]:
@@ -882,7 +1049,9 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
     :data:`DISCRIMINATES_AT`: then PASS. If not, the sparsity reading decides: every gate
     at percentile ≤ :data:`NULL_PERCENTILE` *and* its control (:func:`null_control`,
     leave-one-out on the null cuts per task, pooled) discriminating → PASS on sparsity;
-    else INCONCLUSIVE (cannot_discriminate), with the witness control attached."""
+    else INCONCLUSIVE (cannot_discriminate), with the witness control attached. A FAIL
+    carries the positive control: the same inequality at the non-gate cuts, where Cheeger's
+    inequality makes it hold by construction."""
     res = _entries(ctx, discover)
     per = {}
     for k, (e, ro, D) in res.items():
@@ -899,8 +1068,19 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
     tried = f"{len(per)} tasks, {sum(len(p['gates']) for p in per.values())} load-bearing gates"
     ref = dict(reference={"LHS": 0.072, "RHS": 0.081, "ratio": 0.89},
                tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005}, agrees=agrees)
+    sens = marginal_sensitivity({k: res[k][1] for k in per})
+    measured["marginal readings"] = sensitivity_text(sens)
     if not all(p["witness_holds"] for p in per.values()):
-        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per}, **ref)
+        n_null = sum(len(p.get("null_cuts", [])) for p in per.values())
+        n_hold = sum(p.get("null_witness", 0) for p in per.values())
+        positive = {"what": "positive control (the claim is not a PASS): the same inequality λ₂/2 ≤ conductance at the "
+                            "level cuts of every non-gate shell edge of the same carriers, where Cheeger's inequality "
+                            "makes it hold by construction; a violation at a gate is an artefact of the spectrum or "
+                            "the cut unless it holds there",
+                    "result": f"{n_hold}/{n_null} non-gate cuts satisfy it",
+                    "discriminates": bool(n_null) and n_hold == n_null}
+        return Evidence(passed=False, measured=measured, tried=tried, control=positive,
+                        details={"per_task": per, "marginal_readings": sens}, **ref)
     n_null = sum(len(p.get("null_cuts", [])) for p in per.values())
     n_hold = sum(p.get("null_witness", 0) for p in per.values())
     wit_control = {"what": "the same inequality λ₂/2 ≤ conductance on the level cuts at every non-gate shell "
@@ -921,7 +1101,7 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
                                                     f"{'n/a' if g['percentile'] is None else round(g['percentile'], 3)}"
                                                     f" ({g['rank']}/{len(per[g['task']]['null_cuts']) + 1})"
                                                     for g in gates]})
-    details = {"per_task": per, "sparsity_control": sparse_control}
+    details = {"per_task": per, "sparsity_control": sparse_control, "marginal_readings": sens}
     note = ("paper's ratio (app:regime, LHS/RHS = h / gate-cut conductance ≤ 0.89): ours "
             f"{measured['ratio']} ({'meets' if ratio <= 0.89 + 0.005 else 'exceeds'} 0.89; ≤ 1 by construction); "
             f"the printed values LHS ≤ 0.072, RHS ≥ 0.081 against ours {measured['LHS']} / {measured['RHS']}: "
@@ -945,10 +1125,22 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
        statement="an obstacle in a zero-coverage cell leaves the data, hence the gate set, bit-identical; the discovery API takes no map argument",
        code=("topogates.gates.discover_gates",))
 def layout_n(ctx, *, discover=discover_gates):
+    """app:layout (N). The check: the discovery API takes no map argument, and for each task
+    an obstacle in its first zero-coverage cell leaves the data valid and the readout
+    bit-identical (gate bins, curve, gate nodes). Bit-identity follows from the construction
+    (the data do not change and discovery is deterministic and map-free).
+
+    Control (the same identity test where the statement should fail, rule fixed before it
+    was run): :func:`covered_cell_control`, an obstacle in a *covered* cell, the
+    trajectories it invalidates deleted (as the paper's A/B arms do) and the readout re-run
+    on the survivors; one task per maze (the first with a zero-coverage cell). The
+    statement's conclusion is false there (the data change), so the identity test must
+    report a change. On a FAIL the control is the positive one: the same test with the
+    default ``discover_gates`` on the same data, which holds by construction."""
     params = set(inspect.signature(discover).parameters)
     leaks = sorted(params & {"maze", "geom", "maze_map", "geometry", "layout", "walls"})
     data = _data(ctx)
-    rows = []
+    rows, ros = [], {}
     for (maze, task), D in sorted(data.items()):
         if ctx.quick and maze != "medium":
             continue   # --quick: the medium tasks only
@@ -960,27 +1152,98 @@ def layout_n(ctx, *, discover=discover_gates):
         mod = D["geom"].maze_map.copy()
         mod[cell[0], cell[1]] = 1
         g2 = MazeGeometry.of(mod)
-        # the data are valid for the modified layout: no state in the new wall, no step through it
-        st = D["states"][:, :2]
-        trajs = D["trajs"]
-        p = np.concatenate([t[:-1, :2] for t in trajs])
-        q = np.concatenate([t[1:, :2] for t in trajs])
-        valid = bool(not np.any(g2.maze_map[tuple(g2.cell_of(st).T)] == 1)) and \
-            not bool(g2.segment_crosses_wall(p, q).any())
+        valid = _data_valid(g2, D["trajs"])   # no state in the new wall, no step through it
         a = discover(D["carrier"])
         b = discover(D["carrier"])   # the same data under the modified layout
-        same = [x.bin for x in a.gates] == [x.bin for x in b.gates] and \
-            np.array_equal(a.curve, b.curve, equal_nan=True) and \
-            all(np.array_equal(x.nodes, y.nodes) for x, y in zip(a.gates, b.gates))
-        rows.append(dict(task=f"{maze}/{task}", cell=cell, data_valid=valid, identical=bool(same)))
+        rows.append(dict(task=f"{maze}/{task}", cell=cell, data_valid=valid, identical=_identical(a, b)))
+        ros[f"{maze}/{task}"] = a
     tested = [x for x in rows if x["identical"] is not None]
-    return Evidence(passed=not leaks and bool(tested) and all(x["identical"] and x["data_valid"] for x in tested),
-                    measured={"bit-identical": f"{sum(x['identical'] for x in tested)}/{len(tested)}",
-                              "map arguments of discover": leaks},
+    passed = not leaks and bool(tested) and all(x["identical"] and x["data_valid"] for x in tested)
+    first = {}
+    for x in tested:
+        first.setdefault(x["task"].split("/")[0], x["task"])
+    sens = marginal_sensitivity(ros)
+    details = {"rows": rows, "marginal_readings": sens,
+               "marginal_note": "not used by this claim: it compares every registered survivor (load-bearing "
+                                "or marginal) bit for bit, so the marginal rule does not enter its verdict"}
+    measured = {"bit-identical": f"{sum(x['identical'] for x in tested)}/{len(tested)}",
+                "map arguments of discover": leaks}
+    if passed:
+        ctl = [covered_cell_control(ctx, data[(k.split("/")[0], int(k.split("/")[1]))], k, discover=discover)
+               for k in first.values()]
+        control = {"what": "an obstacle in a covered cell (not start/goal, not must-pass; the one whose state-based "
+                           "deletion fraction is nearest 1/4), the trajectories it invalidates deleted and the readout "
+                           "re-run on the survivors (valid data for the new layout); the same identity test must "
+                           "report a change there, one task per maze",
+                   "result": [dict(task=c["task"], cell=c["cell"], deleted=c["deleted"], data_valid=c["data_valid"],
+                                   identical=c["identical"]) for c in ctl],
+                   "discriminates": bool(ctl) and all(c["data_valid"] and not c["identical"] for c in ctl)}
+        measured["control: covered-cell obstacle bit-identical"] = f"{sum(c['identical'] for c in ctl)}/{len(ctl)}"
+    else:
+        k = next(iter(first.values()), None)
+        ok = None
+        if k is not None:
+            car = data[(k.split("/")[0], int(k.split("/")[1]))]["carrier"]
+            ok = _identical(discover_gates(car), discover_gates(car))
+        control = {"what": "positive control (the claim FAILs): the same identity test with the default, map-free "
+                           f"discover_gates run twice on the same data ({k}), where it holds by construction",
+                   "result": {"task": k, "identical": ok}, "discriminates": bool(ok)}
+    return Evidence(passed=passed, measured=measured,
                     tried=f"{len(rows)} tasks ({len(tested)} with a zero-coverage cell), first such cell each",
+                    control=control,
                     explanation="bit-identity follows from the construction (the data do not change and "
                                 "discovery is deterministic and map-free); it is not evidence of robustness",
-                    details={"rows": rows})
+                    details=details)
+
+
+def _identical(a, b) -> bool:
+    """The N arm's identity test: same gate bins, the same filtered curve, the same gate nodes."""
+    return bool([x.bin for x in a.gates] == [x.bin for x in b.gates] and
+                np.array_equal(a.curve, b.curve, equal_nan=True) and
+                len(a.gates) == len(b.gates) and
+                all(np.array_equal(x.nodes, y.nodes) for x, y in zip(a.gates, b.gates)))
+
+
+def _data_valid(geom: MazeGeometry, trajs) -> bool:
+    """No state in a wall cell of ``geom`` and no step through one."""
+    if not trajs:
+        return True
+    st = np.concatenate([t[:, :2] for t in trajs])
+    p = np.concatenate([t[:-1, :2] for t in trajs])
+    q = np.concatenate([t[1:, :2] for t in trajs])
+    return bool(not np.any(geom.maze_map[tuple(geom.cell_of(st).T)] == 1)) and \
+        not bool(geom.segment_crosses_wall(p, q).any())
+
+
+COVERED_FRACTION = 0.25   # covered-cell control: the obstacle cell deleting closest to this share
+
+
+def covered_cell_control(ctx, D, key: str, *, discover=discover_gates, fraction: float = COVERED_FRACTION) -> dict:
+    """The X.layout.N identity test where the data change: an obstacle in a covered free
+    cell (not the start / goal cell, not must-pass: start and goal stay connected) whose
+    share of trajectories with a state in it is nearest ``fraction``; every trajectory with
+    a state in it or a step through it is deleted, the carrier rebuilt from the rest
+    (:func:`_blocked_carrier`, cached) and ``discover`` re-run. Returns the cell, how many
+    trajectories were deleted, whether the survivors are valid for the new layout and
+    whether the identity test (:func:`_identical`) still reports the same readout."""
+    geom = D["geom"]
+    s, g = D["cells"]
+    mp = {tuple(c) for c in must_pass_cells(geom, s, g)} | {tuple(int(v) for v in s), tuple(int(v) for v in g)}
+    trajs = D["trajs"]
+    visits = Counter(c for t in trajs for c in set(map(tuple, geom.cell_of(t[:, :2]).tolist())))
+    cand = sorted((abs(n / len(trajs) - fraction), c) for c, n in visits.items() if c not in mp)
+    if not cand:
+        return dict(task=key, cell=None, deleted=0, data_valid=False, identical=True)
+    cell = cand[0][1]
+    mod = geom.maze_map.copy()
+    mod[cell[0], cell[1]] = 1
+    g2 = MazeGeometry.of(mod)
+    deleted = np.array([bool(np.any((geom.cell_of(t[:, :2]) == np.asarray(cell)).all(axis=1))) or
+                        bool(len(t) > 1 and g2.segment_crosses_wall(t[:-1, :2], t[1:, :2]).any()) for t in trajs])
+    car = _blocked_carrier(ctx, D, key, deleted)
+    return dict(task=key, cell=[int(cell[0]), int(cell[1])], deleted=int(deleted.sum()),
+                data_valid=_data_valid(g2, [t for t, d in zip(trajs, deleted) if not d]),
+                identical=_identical(discover(D["carrier"]), discover(car)))
 
 
 # =========================================================================== X.layout.AB
@@ -1112,6 +1375,37 @@ def _unrelated_afters(rows: dict, blocks_of: list) -> list:
     return out
 
 
+def _planted_afters(res: dict, rows: dict, keyed: list) -> list:
+    """Positive control input of AB: for each (task, block), the blocked readout the statement
+    describes, built by hand: the full readout's gates and the other route's per-route gate
+    locations, minus every one within the gate radius of the blocked corridor."""
+    R = UNITS.gate_radius
+    out = []
+    for k, b in keyed:
+        e, ro, D = res[k]
+        corridor = rows[k]["corridors"][0 if b["blocked"] == "A" else 1]
+        pts = [list(g.xy) for g in ro.gates] + [list(xy) for xy in b["other_xy"]]
+        out.append([dict(xy=xy) for xy in pts if not _near(xy, corridor, D["geom"], R)])
+    return out
+
+
+def _ab_rule_on(res: dict, rows: dict, keyed: list, afters: list) -> dict:
+    """The AB rule with each block's blocked readout replaced by ``afters``: removal
+    recomputed against the blocked corridor, persistence by :func:`_persist_fraction`."""
+    R = UNITS.gate_radius
+    tol = AB_TOL["atol"]
+    blocks = [b for _, b in keyed]
+    gone = []
+    for (k, b), after in zip(keyed, afters):
+        if b["corridor_gates"]:
+            corridor = rows[k]["corridors"][0 if b["blocked"] == "A" else 1]
+            gone.append(not any(_near(h["xy"], corridor, res[k][2]["geom"], R) for h in after))
+    fr = {str(r): _persist_fraction(blocks, float(r), afters) for r in AB_RADII}
+    holds = bool(gone) and all(gone) and all(n and h / n >= AB_PAPER[r] - tol for r, (h, n) in fr.items())
+    return dict(removed=f"{sum(gone)}/{len(gone)}", persist={f"@{r}": f"{h}/{n}" for r, (h, n) in fr.items()},
+                holds=holds)
+
+
 @claim("X.layout.AB", kind="E", paper="app:layout (AB)",
        statement="blocking a corridor (deleting the trajectories through it) removes that corridor's gates while the other route's skeleton persists, at the paper's own fractions (2/4 within the gate radius 1.5, 3/4 within 2.5)",
        code=("topogates.gates.discover_gates", "theorems.t3_gates.layout_ab"), registry="t3_gates",
@@ -1126,7 +1420,9 @@ def layout_ab_claim(ctx, *, discover=discover_gates, perturb=layout_ab):
     more than :data:`AB_TOL`, and the control fails that rule at both calibers (the other
     route's gates matched against the blocked readout of an unrelated task of the same maze).
     Ours beside it: every gate within 1.5 (the first encoding). Rules fixed before the
-    control was run; revised after the first run (recorded in ``revised_after_data``)."""
+    control was run; revised after the first run (recorded in ``revised_after_data``). A
+    verdict other than PASS carries the positive control (:func:`_planted_afters`: the blocked
+    readout the statement describes, on which the same rule holds by construction)."""
     res = _entries(ctx)
     if ctx.quick:
         res = {k: v for k, v in res.items() if k.startswith("medium/")}
@@ -1167,8 +1463,19 @@ def layout_ab_claim(ctx, *, discover=discover_gates, perturb=layout_ab):
                                                      "task, route-class trajectory deletion"},
                "literal (ours)": {"holds": literal, "persist @1.5": f"{p15}/{other}"},
                "revised_after_data": revised}
+    sens = marginal_sensitivity({k: res[k][1] for k in rows})
+    details["marginal_readings"] = sens
+    details["marginal_note"] = ("not used by this claim: corridor and other-route gates are every registered "
+                                "survivor in the routes' chains (load-bearing or marginal), as app:layout compares "
+                                "gate sets; the marginal rule does not enter its verdict")
+    pos = _ab_rule_on(res, rows, keyed, _planted_afters(res, rows, keyed)) if keyed else None
+    positive = {"what": "positive control (the claim is not a PASS): the same rule with each blocked readout "
+                        "replaced by the one the statement describes (the full readout's gates and the other "
+                        "route's per-route gate locations, minus all within the gate radius of the blocked "
+                        "corridor); it holds there by construction",
+                "result": pos, "discriminates": bool(pos and pos["holds"])}
     if not (discover is discover_gates and perturb is layout_ab):
-        return Evidence(passed=holds_paper, measured=measured, tried=tried, details=details)
+        return Evidence(passed=holds_paper, measured=measured, tried=tried, details=details, control=positive)
     afters = _unrelated_afters(rows, [(k, b["blocked"]) for k, b in keyed])
     use = [i for i, a in enumerate(afters) if a is not None]
     cblocks = [blocks[i] for i in use]
@@ -1177,21 +1484,24 @@ def layout_ab_claim(ctx, *, discover=discover_gates, perturb=layout_ab):
         h, n = _persist_fraction(cblocks, float(r), [afters[i] for i in use])
         cfr[r] = (h, n)
     ctl_fails = all(n and h / n < AB_PAPER[r] - tol for r, (h, n) in cfr.items())
-    control = {"what": "the other route's gates matched against the blocked readout of an unrelated task "
-                       "(the same block of the next two-route task of the same maze)",
-               "result": {f"persist @{r}": f"{h}/{n}" for r, (h, n) in cfr.items()},
-               "discriminates": bool(ctl_fails)}
+    negative = {"what": "the other route's gates matched against the blocked readout of an unrelated task "
+                        "(the same block of the next two-route task of the same maze)",
+                "result": {f"persist @{r}": f"{h}/{n}" for r, (h, n) in cfr.items()},
+                "discriminates": bool(ctl_fails)}
+    details["negative_control"], details["positive_control"] = negative, positive
     measured["control (unrelated task) @1.5 / @2.5"] = f"{cfr[r15][0]}/{cfr[r15][1]} / {cfr[r25][0]}/{cfr[r25][1]}"
-    kw = dict(measured=measured, tried=tried, control=control, details=details, reference=AB_PAPER,
+    kw = dict(measured=measured, tried=tried, details=details, reference=AB_PAPER,
               tolerance=AB_TOL, agrees=agrees)
     if holds_paper:
-        if not control["discriminates"]:
+        if not negative["discriminates"]:
             return Evidence(passed=True, inconclusive={"category": "cannot_discriminate",
                                                        "reason": "gates of an unrelated task pass the same rule"},
-                            explanation=ours, **kw)
+                            explanation=ours, control=negative, **kw)
         return Evidence(passed=True, explanation="the paper's reading holds (removal in every tested block; "
                                                  f"persistence {p15}/{other} within 1.5 and {p25}/{other} within 2.5 "
-                                                 f"against its 2/4 and 3/4, atol {tol}); " + ours, **kw)
+                                                 f"against its 2/4 and 3/4, atol {tol}); " + ours,
+                        control=negative, **kw)
+    kw["control"] = positive
     first = next(b for b in blocks if b["persist"][r25] < b["other_gates"]
                  or (b["corridor_gates"] and not b["disappeared"]))
     return Evidence(passed=False, refuted=True, counterexample=to_jsonable(first),

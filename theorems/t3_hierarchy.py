@@ -59,12 +59,13 @@ from theorems.store import RegistryPayload, read_registry, registry_writer
 from theorems.t3_gates import DISCRIMINATES_AT, NULL_PERCENTILE, null_control
 from theorems.t5_cascade import CARRIER_KW
 from topogates.carrier import build_carrier, radial_coordinate
-from topogates.gates import discover_gates
+from topogates.gates import MARGINAL_READINGS, TIE_FACTOR, discover_gates
 from topogates.hierarchy import (BOOT_REPS, NULL_REPS, _segments, band_separation, bootstrap_stability, certificate,
                                  counts, discover_hierarchy, noise_level, segment_pieces,
                                  shell_separation, state_radial)
 
-__all__ = ["verify_hierarchy", "hierarchy_entry", "task_hierarchy", "band_rows", "MAX_DEPTH", "TASKS", "QUICK_TASKS"]
+__all__ = ["verify_hierarchy", "hierarchy_entry", "task_hierarchy", "band_rows", "marginal_readings",
+           "band_positive_control", "MAX_DEPTH", "TASKS", "QUICK_TASKS"]
 
 MAX_DEPTH = 3                      # hard guard: one level beyond the paper's "depth ≤ 2"
 TASKS = tuple(f"medium/{t}" for t in (1, 2, 3, 4, 5))
@@ -375,6 +376,52 @@ def band_rows(H, *, separate=band_separation) -> dict:
     return dict(gates=gates, null=null)
 
 
+# =========================================================================== marginal readings / controls
+def marginal_readings(res: dict) -> dict:
+    """The marginal rule (``topogates.gates.elbow_tied``) is not used by the hierarchy: every
+    main survivor is a chain link and a sub-gate counts by the recursion's own rule
+    (survivor, above the noise level, bootstrap-stable; ``topogates.hierarchy.counts``).
+    Reported beside the verdict: per reading of ``MARGINAL_READINGS``, the main-chain links
+    that are load-bearing and the counted sub-gates that are elbow-tied marginals of their
+    segment readout."""
+    out = {}
+    for name, (rule, tf) in MARGINAL_READINGS.items():
+        links = lb_links = sub = tied = 0
+        for k, (H, _, _, _) in res.items():
+            m = dict(zip([g.bin for g in H.readout.gates], H.readout.marginal_under(rule, tf)))
+            for rh in H.routes.values():
+                links += len(rh.chain)
+                lb_links += sum(not m.get(g.bin, False) for g in rh.chain)
+            for s in H.walk():
+                if not s.counted or s.readout is None:
+                    continue
+                sm = dict(zip([g.bin for g in s.readout.gates], s.readout.marginal_under(rule, tf)))
+                sub += len(s.counted)
+                tied += sum(bool(sm.get(g["gate"].bin, False)) for g in s.counted)
+        out[name] = {"main-chain links load-bearing": f"{lb_links}/{links}",
+                     "counted sub-gates elbow-tied": f"{tied}/{sub}"}
+    return out
+
+
+def band_positive_control(n_rows: list) -> dict:
+    """Positive control: the band test at the non-gate levels of the same segment readouts,
+    where it holds by construction (the band is at least as wide as every edge crossing its
+    lower level: the graph intermediate-value theorem); discriminates iff it holds there."""
+    tested = [x for x in n_rows if x["reach_before"] > 0]
+    ok = sum(bool(x["separated"]) for x in tested)
+    return {"what": "positive control (the claim is not a PASS): the same band test at every non-gate level of the "
+                    "same segment readouts, where it separates by construction (no edge spans the band); a failure "
+                    "at a sub-gate is an artefact of the test unless it holds there",
+            "result": f"{ok}/{len(tested)} non-gate segment levels separate",
+            "discriminates": bool(tested) and ok == len(tested)}
+
+
+NO_CHEAP_POSITIVE = {"what": "no cheap positive control for the re-derivation itself: a hierarchy right by construction "
+                             "needs a fresh recursion (minutes per task on two shared cores), so this FAIL (the "
+                             "hierarchy is not what its readout, rule and certificates re-derive) stands on its own",
+                     "result": None, "discriminates": False}
+
+
 # =========================================================================== claim
 @claim("T3.hierarchy", kind="E", paper="sec:method-recursion, alg:discovery line 6",
        statement="recursive re-application of the readout on inter-gate segments terminates (depth ≤ 2 observed) and every sub-gate carries its own segment certificate",
@@ -423,8 +470,11 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
         rdiff = registry_diff(ctx, {k: p["entry"] for k, p in per.items()})
         how = f"the per-task entries of {', '.join(per)} recomputed live"
         if not rdiff.ok:
-            return mismatch_evidence(rdiff, registry="t3_hierarchy", how=how,
-                                     tried=f"{len(per)} task(s) recomputed against the frozen registry")
+            import dataclasses
+            return dataclasses.replace(
+                mismatch_evidence(rdiff, registry="t3_hierarchy", how=how,
+                                  tried=f"{len(per)} task(s) recomputed against the frozen registry"),
+                control=NO_CHEAP_POSITIVE)
         stored = stamp(rdiff, how=how) + ("" if len(per) == len(TASKS) else
                                           f"; the other {len(TASKS) - len(per)} task(s) are not recomputed "
                                           "in this run (quick mode: one task; their frozen entries are "
@@ -437,7 +487,11 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
                 ok = g["certificate"] is not None and g["certificate"]["passed"]
                 n, m = by_level.get(str(g["level"]), (0, 0))
                 by_level[str(g["level"])] = (n + ok, m + 1)
+    readings = marginal_readings(res)
     measured = {"max depth": max_d, "depth per task/route": {k: p["depth"] for k, p in per.items()},
+                "marginal readings (not used by the recursion)":
+                    {n: f"{x['main-chain links load-bearing']} main links load-bearing, "
+                        f"{x['counted sub-gates elbow-tied']} counted sub-gates elbow-tied" for n, x in readings.items()},
                 "segments stopped by the guard": guard,
                 "sub-gates with a passing certificate": f"{n_ok}/{n_sub}",
                 "passing certificates by level": {lv: f"{a}/{b}" for lv, (a, b) in sorted(by_level.items())},
@@ -448,9 +502,13 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
     ref = dict(reference={"max depth": 2}, tolerance={"max depth": 0},
                agrees=bool(depths) and max_d <= 2 and guard == 0)
     details = {"per_task": {k: {f: v for f, v in p.items() if f != "entry"} for k, p in per.items()},
-               "problems": problems[:50], "failing_certificates": bad_certs[:50]}
+               "problems": problems[:50], "failing_certificates": bad_certs[:50],
+               "marginal_readings": readings,
+               "marginal_note": "not used by this claim: the hierarchy chains every main survivor and counts a "
+                                "sub-gate by its own rule (topogates.hierarchy.counts); elbow_tied, rule 'tie', "
+                                f"tie_factor {TIE_FACTOR}, is reported beside it"}
     if problems or drift:
-        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=NO_CHEAP_POSITIVE,
                         explanation="the hierarchy is not what its own readout, rule and certificates "
                                     "re-derive (or the live hierarchy drifted from the frozen registry)", **ref)
     # ---- the band reading (issue #14): the certificate's shell test is kept as registered
@@ -486,11 +544,12 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
         "non-gate segment levels separated (band)": sep_control["result"],
         "narrow (shell spread pct ≤ %.2f)" % NULL_PERCENTILE: f"{narrow}/{len(tested)}",
         "median sub-gate spread percentile": None if not known else round(float(np.median(known)), 3)})
+    positive = band_positive_control(n_rows)
     details.update(band_rows=g_rows, band_null_rows_sample=n_rows[:100],
-                   narrowness_control=narrow_control, band_control=sep_control)
+                   narrowness_control=narrow_control, band_control=sep_control, positive_control=positive)
     other_bad = [c for c in bad_certs if not all(v for f, v in c["checks"].items() if f != "separated")]
     if other_bad:
-        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=positive,
                         explanation="a counted sub-gate's certificate fails a check other than separation "
                                     "(elbow, noise level or gap)", **ref)
     band_bad = [x for x in tested if not x["separated"]]
@@ -500,17 +559,17 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
             pin = lvl2[0]
             recheck = _recheck(res[pin["task"]], pin)
             return Evidence(passed=False, refuted=bool(recheck["rechecked"]), measured=measured, tried=tried,
-                            counterexample={**to_jsonable(pin), **recheck},
+                            counterexample={**to_jsonable(pin), **recheck}, control=positive,
                             explanation="A sub-neck of a segment between two main gates counts by the rule, yet "
                                         "removing a radial band at its level at least as wide as every edge "
                                         "crossing that level does not separate the segment's upper part from its "
                                         "goal set: the recursive gate does not carry the T3 (b) certificate on "
                                         "the continuous-path reading.",
                             details=details, **ref)
-        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=positive,
                         explanation="a sub-gate's band separation fails", **ref)
     if not tested:
-        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=positive,
                         inconclusive={"category": "premise", "reason": "no counted sub-gate whose segment's "
                                                                        "upper part reaches its goal set"}, **ref)
     depth_note = (f"observed depth {max_d} (paper: ≤ 2): {'agrees' if ref['agrees'] else 'differs'}")

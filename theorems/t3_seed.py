@@ -56,7 +56,14 @@ Choices (the paper is silent on them; fixed before the first measurement):
   gate set is replaced by the same number of gates at shells drawn uniformly from the
   measured, non-trivial shells of the carrier (:data:`N_NULL` draws per retrain; a gate's xy
   is its shell's median, so the null gates sit where real gates could). The control
-  discriminates when the rule does not PASS on it.
+  discriminates when the rule does not PASS on it. A verdict other than PASS carries the
+  positive control instead (:func:`planted_control`: the seed-0 load-bearing gates planted
+  back into every real retrain at :data:`PLANT_OFFSET` × the gate radius, seeded directions;
+  the same rule must PASS there); both are in the details.
+* **Load-bearing** = not elbow-tied under ``topogates.gates.elbow_tied`` (default rule
+  "tie", factor 2). The paper's literal reading (pers == τ) and tie factors 1.5 and 3 are
+  re-derived from each seed-0 readout's τ and sub-threshold maximum and reported beside the
+  verdict (not in ``--quick``: the registry does not store them).
 * **Frozen vs live.** When the live numerics (``topogates.numerics.numerics_key``) equal the
   ones the registry was frozen under, the live readout is expected to equal the frozen one
   (xy to :data:`XY_ATOL`) and that is reported; a different readout is information, never a
@@ -81,12 +88,13 @@ from theorems.claims import Evidence, claim, within
 from theorems.store import RegistryPayload, read_registry, registry_writer
 from theorems.t5_cascade import Experiment, build_carriers, load_dplus
 from topogates.envs.pointmaze import UNITS
-from topogates.gates import discover_gates
+from topogates.gates import DEFAULT_READING, MARGINAL_READINGS, TIE_FACTOR, discover_gates, elbow_tied
 from topogates.numerics import key_from_info, numerics_key
 from topogates.shells import shell_assign
 
 __all__ = ["nearest_deviation", "relocalization", "seed_readout", "task_summary",
-           "retrain_statistic", "decide", "null_control", "outcome_consistency",
+           "retrain_statistic", "decide", "null_control", "outcome_consistency", "planted_control",
+           "marginal_readings",
            "TASKS", "SEEDS", "VERDICT_SEEDS", "VERDICT_TASK"]
 
 MAZE = "medium"
@@ -104,6 +112,8 @@ ALPHA = 0.05                    # one-sided exact binomial tests of the verdict
 ALPHA_DRIFT = 0.01              # Fisher exact test, frozen vs live outcomes (other numerics)
 N_NULL = 200                    # null draws per retrain (control)
 NULL_SEED = 20261216            # the control's Generator seed (fixed)
+PLANT_OFFSET = 0.5              # positive control: planted gates at this fraction of the gate radius
+PLANT_TAG = 3                   # positive control: Generator seed = [ctx.seed, PLANT_TAG]
 #: paper medians (OGBench units), task 2 then task 5, per retrain
 REFERENCE = {"2": [0.17, 0.27], "5": [0.21, 0.385]}
 #: fixed in advance: our field is not the paper's, agreement only in magnitude is asked
@@ -183,6 +193,7 @@ def seed_readout(ctx, carrier, seed: int, *, discover=discover_gates) -> dict:
                 gates=[dict(bin=int(g.bin), persistence=float(g.persistence),
                             xy=[float(v) for v in g.xy], marginal=bool(g.marginal)) for g in ro.gates],
                 train=dict(steps=int(rep.steps), val_total=float(rep.val["total"])),
+                _tau=float(ro.tau), _below_max=ro.below_max,   # the marginal readings (not stored)
                 _sites=shell_sites(carrier, ro) if seed == 0 else None,
                 _seconds=dict(train=t_train, optimisation=float(rep.seconds), total=time.perf_counter() - t0,
                               from_cache=bool(getattr(rep, "from_cache", False))))
@@ -277,6 +288,60 @@ def null_control(summ: dict, sites: dict, *, radius: float = RADIUS, matcher=nea
                 discriminates=bool(d["decision"] != "above"))
 
 
+def planted_control(summ: dict, sites: dict | None, rng, *, radius: float = RADIUS, matcher=nearest_deviation,
+                    offset: float = PLANT_OFFSET, null: dict | None = None) -> dict:
+    """Positive control: the verdict rule on retrains where the statement holds by
+    construction. Each real retrain's gate set gets every seed-0 load-bearing gate planted
+    back at ``offset`` × ``radius`` in a direction drawn by ``rng``; the rule (exact binomial
+    test of X *and* the random-site null of :func:`null_control` not passing) must PASS.
+    ``sites`` None (``--quick``: no shell sites in the registry): the null part is ``null``,
+    the stored control of the real retrains."""
+    base = summ["seeds"][0]
+    ref = [g for g in base["gates"] if not g["marginal"]]
+    seeds = [base]
+    for row in summ["seeds"][1:]:
+        ang = rng.uniform(0.0, 2.0 * np.pi, size=len(ref))
+        moved = [dict(g, xy=[g["xy"][0] + offset * radius * float(np.cos(a)), g["xy"][1] + offset * radius * float(np.sin(a))],
+                      marginal=False) for g, a in zip(ref, ang)]
+        seeds.append(dict(row, gates=list(row["gates"]) + moved))
+    planted = task_summary(seeds, radius=radius, matcher=matcher)
+    stat = retrain_statistic(planted)
+    dec = decide(stat["X"], stat["K"])
+    nul = null_control(planted, sites, radius=radius, matcher=matcher) if sites is not None else null
+    holds = dec["decision"] == "above" and bool(nul and nul["discriminates"])
+    return dict(what=f"positive control (the claim is not a PASS): every real retrain's gate set with the seed-0 "
+                     f"load-bearing gates planted back at {offset} × the gate radius (seeded directions); the same "
+                     f"rule (binomial test of X and the random-site null) must pass there"
+                     + ("" if sites is not None else "; --quick: the null part is the stored control of the real "
+                                                     "retrains (no shell sites in the registry)"),
+                result=dict(X=stat["X"], K=stat["K"], decision=dec["decision"],
+                            null_decision=None if not nul else nul["result"]["decision"]),
+                discriminates=bool(holds))
+
+
+def marginal_readings(pairs: dict, *, radius: float = RADIUS, matcher=nearest_deviation) -> dict | None:
+    """The seed statistic under every reading of ``topogates.gates.MARGINAL_READINGS``:
+    ``pairs`` = {task: (rows, retrain_rows)} as the claim compares them; the seed-0 gates'
+    marginal flags are re-derived from the readout's τ and sub-threshold maximum (``_tau``,
+    ``_below_max`` of :func:`seed_readout`; not stored, so None in ``--quick``)."""
+    out = {}
+    for t, (rows, retr) in pairs.items():
+        base = rows[0]
+        if "_tau" not in base:
+            return None
+        per = {}
+        for name, (rule, tf) in MARGINAL_READINGS.items():
+            b = dict(base, gates=[dict(g, marginal=elbow_tied(g["persistence"], base["_tau"], base["_below_max"],
+                                                              rule=rule, tie_factor=tf)) for g in base["gates"]])
+            st = retrain_statistic(task_summary([b, *rows[1:]], radius=radius, matcher=matcher,
+                                                retrain_rows=[b, *retr]))
+            per[name] = dict(n_load_bearing=st["n_load_bearing"], X=st["X"], K=st["K"],
+                             gates_within=f"{st['gates_within']}/{st['gates']}",
+                             decision=decide(st["X"], st["K"])["decision"])
+        out[str(t)] = per
+    return out
+
+
 def outcome_consistency(frozen_stat: dict, live_stat: dict, *, alpha: float = ALPHA_DRIFT) -> dict:
     """Frozen vs live under other numerics: Fisher's exact test on X/K and on the pooled
     re-localized gates; consistent when both p ≥ alpha (the binomial seed spread)."""
@@ -346,6 +411,10 @@ def _frozen_numerics(frozen_doc) -> dict | None:
     return key_from_info(info) if isinstance(info, dict) else None
 
 
+_NO_RUN = {"what": "no control: the frozen registry could not be read, so nothing was checked (this FAIL is "
+                   "about the registry file, not the statement)", "result": None, "discriminates": False}
+
+
 # =========================================================================== claim
 @claim("T3.seed_robustness", kind="E", paper="rem:t3-constants (Field dependence, seed axis)",
        statement="under fresh retrains of ψθ every seed-0 load-bearing gate (medium task 2) re-localizes within the gate radius (1.5 OGBench units); median xy deviation 0.17/0.27 (task 5: 0.21/0.385)",
@@ -362,15 +431,16 @@ def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviatio
     try:
         doc = read_registry("t3_seed_robustness", registry_dir=ctx.registry_dir)
     except Exception as exc:  # noqa: BLE001 - missing / invalid registry
-        return Evidence(passed=False, measured=f"registry unreadable: {exc}", tried="nothing")
+        return Evidence(passed=False, measured=f"registry unreadable: {exc}", tried="nothing", control=_NO_RUN)
     frozen = doc.values
     if "statistic" not in frozen:
         return Evidence(passed=False, measured="registry predates the retrain statistic; regenerate "
-                        "it (python verify.py --regenerate t3_seed_robustness)", tried="nothing")
+                        "it (python verify.py --regenerate t3_seed_robustness)", tried="nothing", control=_NO_RUN)
     live_nk, frozen_nk = numerics_key(), _frozen_numerics(doc)
     same_numerics = frozen_nk is not None and frozen_nk == live_nk
     retrain_task = dict(retrain_task or {})
     problems, comparison, seconds = [], {}, {}
+    pairs = None
     if ctx.quick:
         summ = {t: frozen["tasks"][t] for t in frozen["tasks"]}
         sites = None
@@ -380,12 +450,13 @@ def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviatio
         extra = sorted({retrain_task[t] for t in TASKS if retrain_task.get(t, t) != t} - set(TASKS))
         if extra:
             rd.update(_readouts(ctx, extra, discover, SEEDS))
-        summ = {}
+        summ, pairs = {}, {}
         for t in TASKS:
             src = rd[retrain_task.get(t, t)]
             rows = rd[t]
             retr = [r for r in src[1:] if r["seed"] in TASK_SEEDS[t]]
             summ[str(t)] = task_summary(rows, matcher=matcher, retrain_rows=[rows[0], *retr])
+            pairs[str(t)] = (rows, retr)
             seconds[str(t)] = [r["_seconds"] for r in rows]
         sites = rd[VERDICT_TASK][0]["_sites"]
         live_stat = retrain_statistic(summ[str(VERDICT_TASK)])
@@ -416,7 +487,10 @@ def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviatio
     v = summ[str(VERDICT_TASK)]
     stat = retrain_statistic(v)
     dec = decide(stat["X"], stat["K"])
-    control = null_control(v, sites, matcher=matcher) if sites is not None else frozen["control"]
+    negative = null_control(v, sites, matcher=matcher) if sites is not None else frozen["control"]
+    positive = planted_control(v, sites, np.random.default_rng([ctx.seed, PLANT_TAG]), matcher=matcher,
+                               null=frozen["control"])
+    readings = marginal_readings(pairs, matcher=matcher) if pairs is not None else None
     # the stored numbers the verdict rests on, re-derived from the stored readouts every run
     f_stat = retrain_statistic(frozen["tasks"][str(VERDICT_TASK)])
     for key, fresh in (("statistic", f_stat), ("decision", decide(f_stat["X"], f_stat["K"]))):
@@ -437,19 +511,29 @@ def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviatio
                                     for k, x in s["retrains"].items()})
                   for t, s in summ.items()},
         statistic=stat, decision=dec, frozen_vs_live=comparison, seconds=seconds,
-        gate_radius_cells=RADIUS, numerics=live_nk)
+        gate_radius_cells=RADIUS, numerics=live_nk, negative_control=negative, positive_control=positive,
+        marginal_readings=readings if readings is not None else
+        "--quick: not re-derived (the registry stores no τ / sub-threshold maximum per seed)",
+        marginal_rule=f"topogates.gates.elbow_tied, rule 'tie', tie_factor {TIE_FACTOR}")
     shown = {"X (retrains re-localizing every gate) / K": f"{stat['X']}/{stat['K']}",
              "p CI95": [round(c, 3) for c in dec["ci95"]], "decision vs p0=1/2": dec["decision"],
-             "median deviation (OGBench), retrains 1, 2": measured, "frozen vs live": live_txt}
+             "median deviation (OGBench), retrains 1, 2": measured, "frozen vs live": live_txt,
+             "marginal readings (task 2 X/K, load-bearing seed-0 gates; task 5 load-bearing)":
+                 "n/a in --quick" if readings is None else
+                 {n: f"{readings[str(VERDICT_TASK)][n]['X']}/{readings[str(VERDICT_TASK)][n]['K']}, "
+                     f"{readings[str(VERDICT_TASK)][n]['n_load_bearing']} gates ({readings[str(VERDICT_TASK)][n]['decision']}); "
+                     f"task 5: {readings['5'][n]['n_load_bearing']}" for n in MARGINAL_READINGS}}
     tried = (f"medium task 2: ψθ seeds {list(VERDICT_SEEDS)} (8 retrains); task 5: seeds {list(SEEDS)}; "
              f"default EmbeddingConfig (≤ 2000 steps, early stopping, 1 thread); control: "
              f"{N_NULL} null gate sets per retrain")
+    # a would-be PASS carries the should-fail control; anything else the positive one
+    control = negative if (dec["decision"] == "above" and not problems) else positive
     common = dict(tried=tried, reference=REFERENCE, tolerance=REF_TOL, agrees=agrees, details=details,
                   control=control)
     if problems:
         return Evidence(passed=False, measured={**shown, "problems": problems}, **common)
     if dec["decision"] == "above":
-        if not control["discriminates"]:
+        if not negative["discriminates"]:
             return Evidence(passed=True, measured=shown, inconclusive=dict(
                 category="cannot_discriminate",
                 reason="the rule also passes on random gate sets of the same size: the gate radius "
