@@ -7,8 +7,9 @@ trajectories, ~1 s of MuJoCo) and through --quick's cached-data-only refusal, so
 test runs (none skips) on a clean clone. The frozen-registry tests read the committed
 registries/jacobian_spectrum.json.
 
-Budget: tiny nets (16-16, ≤ 400 steps) throughout, one module-scoped checkpoint cache;
-the whole module takes ~15 s of CPU.
+Budget: tiny nets (16-16, ≤ 400 steps) throughout, one module-scoped checkpoint cache.
+Every E claim's control is asserted where the claim is run, and its helper is made to
+flip on a small input (test_*_control*, test_corrected_controls_flip_*).
 """
 from __future__ import annotations
 
@@ -169,6 +170,9 @@ def test_recovery_runs_a_sweep_and_judges_in_the_theorem_regime(ctx):
     assert r.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), r.evidence.measured
     assert set(r.evidence.details["rows"]["two_rooms"][0]["m_eff"]) == {"isotropic", "bulk", "gap", "noise_floor"}
     assert "stricter reading (ours, not the verdict)" in r.evidence.measured
+    if r.verdict is not Verdict.PASS:       # positive control: the rank-3 map on the same carriers passes
+        assert r.evidence.control["discriminates"] is True, r.evidence.control
+        assert r.evidence.control["what"].startswith("positive control")
 
     def size_dependent(model, carrier, boot_seed=0):   # an MP count that grows with P, window empty
         a = t4.analyse(model, carrier, boot_seed=boot_seed, n_boot=20)
@@ -180,6 +184,8 @@ def test_recovery_runs_a_sweep_and_judges_in_the_theorem_regime(ctx):
     assert "window" in r2.evidence.inconclusive["reason"]
     assert "two_rooms:isotropic: [1, 2] (moves)" in r2.evidence.inconclusive["reason"]   # the finding beside
     assert "moves" in r2.evidence.measured["stricter reading (ours, not the verdict)"]["two_rooms:isotropic"]
+    # the control runs through the same (here: forced empty-window) analysis, so it cannot pass either
+    assert r2.evidence.control["discriminates"] is False and r2.evidence.control["result"]["outcome"] == "premise"
 
     def moving_in_window(model, carrier, boot_seed=0):   # window nonempty, λ₊ inside, count moves off d_ψ
         a = t4.analyse(model, carrier, boot_seed=boot_seed, n_boot=20)
@@ -189,6 +195,44 @@ def test_recovery_runs_a_sweep_and_judges_in_the_theorem_regime(ctx):
     cex = r3.evidence.counterexample
     assert cex["estimator"] == "isotropic" and cex["a"]["m_eff"] != cex["b"]["m_eff"]
     assert cex["b"]["window"]["nonempty"] and cex["b"]["m_eff"] != cex["b"]["d_psi"]
+
+
+def test_recovery_control_rank_map_passes_and_flips(cache):
+    """The positive control directly: the rank-3 map has d_ψ = 3 < m with exact zeros and
+    enters thm:t4 (b)'s regime on the sweep's carriers (outcome pass); an analysis that
+    miscounts (m̂_eff = d_ψ + 1 inside a forced window) makes the same control fail."""
+    c_ctx = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
+    sw = TINY_SWEEP[0]
+    carriers = {sw.source: {P: t4.make_carrier(t4.CarrierSpec(sw.source, sw.n_traj, P, sw.traj_seed), c_ctx)
+                            for P in {P for _, P, _, _ in sw.configs()}}}
+    per = {sw.source: [{"m": 16}]}
+    model = t4.rank_d_map(carriers[sw.source][600].states, 16, seed=0)
+    a = t4.analyse(model, carriers[sw.source][600], n_boot=50)
+    assert a["d_psi"] == 3 and a["numerical_rank"] == 3 and a["window"]["nonempty"]
+    (kind, info), judg, rows = t4.recovery_control(TINY_SWEEP, per, carriers, seed=0)
+    assert kind == "pass" and info[f"{sw.source}:isotropic"] >= 1, judg
+    assert all(r["d_psi"] == 3 for r in rows[sw.source])
+
+    def miscount(model, carrier, boot_seed=0):
+        a = t4.analyse(model, carrier, boot_seed=boot_seed, n_boot=20)
+        return _in_window(a, a["d_psi"] + 1, a["d_psi"])
+    (kind, _), _, _ = t4.recovery_control(TINY_SWEEP, per, carriers, analyse_fn=miscount, seed=0)
+    assert kind == "refuted"
+    with pytest.raises(ValueError, match="d:"):
+        t4.rank_d_map(np.zeros((5, 2)), 16, 3, seed=0)
+
+
+def test_recovery_pass_has_no_negative_control(ctx):
+    """A PASS of T4.b.recovery certifies nothing beyond 'some configuration entered the
+    regime' (m̂_eff = d_ψ there by arithmetic): its control says so, and the harness turns
+    the PASS into INCONCLUSIVE (cannot_discriminate)."""
+    def consistent(model, carrier, boot_seed=0):
+        a = t4.analyse(model, carrier, boot_seed=boot_seed, n_boot=20)
+        return _in_window(a, 1, 1)
+    r = _run("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=tiny_train, analyse_fn=consistent)
+    assert r.evidence.control["discriminates"] is False
+    assert r.evidence.control["what"] == t4.RECOVERY_NO_NEGATIVE_CONTROL
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
 def _toy_row(m_eff, d_psi=2, nonempty=True, lp=0.5):
@@ -243,6 +287,37 @@ def test_second_moment_refuted_with_interval_outside_the_rate(ctx):
     assert hi < t4.SLOPE_RANGE[0] or lo > t4.SLOPE_RANGE[1]
     assert cex["decided by"] == "live design" and r.evidence.measured["bound holds"]
     assert "saturation" in r.evidence.details          # the post-hoc certificate: reported only
+    ctl = r.evidence.control                           # positive control: the random field passes the same rule
+    assert ctl["what"].startswith("positive control") and ctl["discriminates"] is True, ctl
+    assert ctl["result"]["outcome"] == "pass"
+
+
+def _field_bank():
+    trajs = t4.trajectories(t4.CarrierSpec("two_rooms", 60, 10**9, 5))
+    S = np.concatenate(trajs)
+    from scipy.spatial import cKDTree
+    sub = S[np.random.default_rng(0).choice(len(S), 800, replace=False)]
+    return {"states": S, "tid": np.repeat(np.arange(len(trajs)), [len(t) for t in trajs]),
+            "weights": np.ones(S.shape[1]), "r_NN": float(np.median(cKDTree(sub).query(sub, k=2)[0][:, 1]))}
+
+
+FIELD_DESIGN = t4.MomentDesign(n_bank=60, n_trajs=(16,), sizes=(50, 200, 600), reps=8, n_pairs_pts=600, n_bins=20)
+
+
+def test_field_control_passes_by_construction_and_fails_with_a_trajectory_effect():
+    """T4.second_moment's control helper on a small bank: the random field (MSE = σ²S̄/P by
+    construction) passes the rate rule; the same field plus a per-trajectory effect that
+    S̄ does not count must not — and second_moment_control picks the right one."""
+    bank = _field_bank()
+    pos = t4.field_control(bank, FIELD_DESIGN, seed=3)
+    assert pos["outcome"] == "pass", pos
+    res = {"_bank": {**bank, "design": FIELD_DESIGN, "seed": 0}}
+    ctl, neg = t4.second_moment_control(res, passed=True)
+    assert neg["traj_effect"] == t4.FIELD_TRAJ_EFFECT and neg["ell"] == pos["ell"]
+    assert neg["outcome"] != "pass" and neg["slope log MSE ~ log P_eff"] > t4.SLOPE_RANGE[1], neg
+    assert ctl["what"].startswith("negative control") and ctl["discriminates"] is True
+    with pytest.raises(ValueError, match="ell"):
+        t4.field_control(bank, FIELD_DESIGN, seed=3, ell=0.0)
 
 
 def test_rate_outcome_rule():
@@ -289,7 +364,9 @@ def test_frozen_moment_is_rechecked(ctx, tmp_path):
 
 
 def test_second_moment_fails_on_summed_gram(ctx):
-    _fails("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+    r = _fails("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+    # the positive control uses the same broken estimator: the field no longer passes either
+    assert r.evidence.control["discriminates"] is False, r.evidence.control
 
 
 def uncentred_stats(XX, tid, G):
@@ -303,7 +380,57 @@ def test_second_moment_corrected_passes_and_fails_on_summed_gram(ctx):
     rows = r.evidence.details["design_effect_check"]
     assert {x["design"] for x in rows} == {"rollout", "iid"} and all(x["within"] for x in rows)
     assert all(x["DE_predicted"] == 1.0 for x in rows if x["design"] == "iid")
-    _fails("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+    assert all(x["replicates"] == t4.DE_REPS for x in rows)
+    ctl = r.evidence.control                  # negative control: the halved pair term is rejected
+    assert ctl["what"].startswith("negative control") and ctl["discriminates"] is True, ctl
+    assert r.evidence.revised_after_data["what"]
+    f = _fails("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+    # the positive control runs the same (broken) estimator on a synthetic bank: it fails too, which says
+    # the FAIL comes from the estimator, not from the bank
+    assert f.evidence.control["what"].startswith("positive control")
+    assert f.evidence.control["discriminates"] is False
+
+
+def _synthetic_de_res(rho, *, reps=256, seed=0):
+    """A bank of 60 trajectories with summands √ρ·Z_t + √(1−ρ)·ε_f and everything the
+    corrected claim's comparison needs (prediction, 256 replicates per point)."""
+    rng = np.random.default_rng(seed)
+    tid = np.repeat(np.arange(60), rng.integers(40, 80, size=60))
+    Y = np.sqrt(rho) * rng.normal(size=(60, 8))[tid] + np.sqrt(1 - rho) * rng.normal(size=(tid.size, 8))
+    XX = Y[:, :, None]
+    G = XX.mean(0)
+    s2 = float(np.mean(np.sum((XX - G) ** 2, axis=(1, 2))))
+    pts = [(4, 100), (16, 400), (16, 800)]
+    cl = t4.cluster_prediction(t4.trajectory_stats(XX, tid, G), s2, pts, seed=1, n_draws=4000)
+    Yf = (XX - G).reshape(tid.size, -1)
+    by = [np.flatnonzero(tid == t) for t in range(60)]
+    ro, iid = t4.de_replicates(lambda sel: float(np.sum(Yf[sel].mean(0) ** 2)), by, pts, [100, 800],
+                               n_frames=tid.size, reps=reps, seed=2)
+    return {"E_X2": s2, "cluster": cl, "replicates_de": ro, "replicates_de_iid": iid, "_bank": {"tid": tid, "seed": 3}}
+
+
+def test_corrected_controls_flip_on_a_synthetic_cluster_bank():
+    """The corrected claim's comparison on a bank with a strong trajectory effect (ρ = 0.3,
+    DE up to ≈ 15): the right prediction passes, the halved / doubled pair term and DE = 1
+    are rejected (negative control discriminates); the positive control passes with the
+    right prediction and fails with the halved one."""
+    res = _synthetic_de_res(0.3)
+    meas = t4.design_effect_measured(res, n_boot=300)
+    rows = t4.design_effect_check(res, measured=meas)
+    assert all(r["within"] for r in rows), rows
+    assert max(r["DE_predicted"] for r in rows) > 8
+    for wrong in (t4.halved_pair_term, t4.doubled_pair_term, t4.independent_frames):
+        assert not all(r["within"] for r in t4.design_effect_check(res, predict=wrong, measured=meas)), wrong
+    ctl, det = t4.corrected_control(res, rows, meas, ok=True)
+    assert ctl["discriminates"] is True and det["wrong predictions"]["halved pair term"]["rejected"]
+    res["cluster"]["rho_w_bank"] = 0.3
+    pc = t4.cluster_bank_control(res, seed=5, reps=256, n_boot=300)
+    assert pc["passes"], pc
+    ctl, det = t4.corrected_control(res, rows, meas, ok=False)      # the positive control, as the claim uses it
+    assert ctl["what"].startswith("positive control") and ctl["discriminates"] is True, det
+    assert not t4.cluster_bank_control(res, seed=5, reps=256, n_boot=300, predict=t4.halved_pair_term)["passes"]
+    with pytest.raises(ValueError, match="no cluster prediction"):
+        t4.design_effect_check({**res, "cluster": {**res["cluster"], "points": []}}, measured=meas)
 
 
 def test_second_moment_corrected_fails_on_uncentred_rho(ctx):

@@ -18,8 +18,16 @@ Checks:
 * ``T4.second_moment`` (E)   E‖Ĝ − G‖²_F against P_eff (eq:peff) with the covariance-decay
   length d* measured as in ``rem:t4-empirical``; the bound of eq:t4-second.
 * ``T4.second_moment.corrected`` (E)  our restatement (not a paper claim): the measured
-  design effect P·E‖Ĝ−G‖²/E‖X−G‖² at every design point against the cluster-sampling
-  prediction ≈ 1 + (m − 1)ρ̄_w, ρ̄_w measured on the bank (:func:`cluster_prediction`).
+  design effect P·E‖Ĝ−G‖²/E‖X−G‖² at every design point (512 dedicated replicates)
+  against the cluster-sampling prediction ≈ 1 + (m − 1)ρ̄_w, ρ̄_w measured on the bank
+  (:func:`cluster_prediction`), within the replicates' own Monte-Carlo error.
+
+Controls (``Evidence.control``; the same check on an input where the answer is known):
+``T4.b.recovery`` — a rank-3 leaky-ReLU map on the sweep's carriers (positive,
+:func:`recovery_control`); ``T4.second_moment`` — a Gaussian random field on the bank's
+states, MSE = σ²S̄/P by construction (positive; negative: plus a trajectory effect,
+:func:`field_control`); ``T4.second_moment.corrected`` — a wrong prediction, the pair
+term halved (negative; positive: a synthetic cluster bank, :func:`corrected_control`).
 
 Data. Two state spaces. (1) :data:`CARRIER_SOURCE` = ``"pointmaze"``: D⁺ of live OGBench
 PointMaze-medium task 1 (MuJoCo, ``topogates.envs.oracle``; 200 successful trajectories,
@@ -277,6 +285,9 @@ def _spec_mlp(Ws, bs, act):
             for lin in self.layers[:-1]:
                 x = self.act(lin(x))
             return self.layers[-1](x)
+
+        def weight_matrices(self):          # for topogates.embedding.jacobian_bound
+            return [lin.weight.detach().cpu().numpy() for lin in self.layers]
 
     return SpecMLP()
 
@@ -646,17 +657,22 @@ def sweeps_for(traj_seed: int, quick: bool):
     return out
 
 
-def run_sweep(ctx, sw: Sweep, *, train_fn=None, analyse_fn=None, timings: bool = True):
+def run_sweep(ctx, sw: Sweep, *, train_fn=None, analyse_fn=None, timings: bool = True,
+              carriers: dict | None = None):
     """Train and analyse every configuration of a sweep; rows in sweep order. ``timings``
     adds the training wall time (of the original run when loaded from the cache) —
-    left out of the registry, whose bytes must not depend on the machine's load."""
+    left out of the registry, whose bytes must not depend on the machine's load.
+    ``carriers``, when given, receives the carriers by configured size P (for the
+    control of ``T4.b.recovery``)."""
     E = _emb()
     train_fn = train_fn or train
     analyse_fn = analyse_fn or analyse
     rows = []
     for axis, P, seed, L in sw.configs():
         spec = CarrierSpec(sw.source, sw.n_traj, P, sw.traj_seed)
-        c = make_carrier(spec, ctx)
+        c = carriers[P] if carriers is not None and P in carriers else make_carrier(spec, ctx)
+        if carriers is not None:
+            carriers[P] = c
         cfg = replace(E.EmbeddingConfig(), seed=int(seed), max_steps=int(L))
         emb = train_fn(ctx, c, cfg)
         rep = emb.report
@@ -759,12 +775,92 @@ RECOVERY_NOTE = (
     "and 'window nonempty' per state space; 'in regime' counts configurations whose window is "
     "nonempty and whose λ₊ lies inside it.")
 
+RECOVERY_NO_NEGATIVE_CONTROL = (
+    "no negative control exists for a PASS of this check: the window is built from the sample "
+    "spectrum (λ_min⁺ = λ̂_{d_ψ}, ε̂ the noise floor) and d_ψ is the sample's QR rank, so inside the "
+    "regime (ε̂ < λ₊ < λ̂_{d_ψ} − ε̂) the top d_ψ sample eigenvalues exceed λ₊ and the rest are "
+    "numerically zero (< ε̂ < λ₊): m̂_eff = d_ψ follows by arithmetic on any input, and a PASS "
+    "certifies only that some configuration entered the regime (a population λ_min⁺ and ε_P "
+    "would be needed to test the implication)")
+
 RECOVERY_EXPLANATION = (
     "In thm:t4 (b)'s own regime (spectral window (ε̂, λ_min⁺ − ε̂) nonempty and the MP edge "
     "({estimator} σ²) inside it) on the {source} carriers, m̂_eff ≠ d_ψ on {k} of {n} such "
     "configurations (one-sided binomial p = {p:.3g} against the rate η = {eta}): the count moves "
     "although the theorem fixes it at d_ψ (the counterexample gives both spectra, λ₊, d_ψ and "
     "the input dimensions u_{kk} draws on).")
+
+
+def recovery_outcome(judg: dict):
+    """The verdict part of ``T4.b.recovery`` from a :func:`recovery_judgement` (the fit
+    precondition aside): ("refuted", cell) | ("not_significant", {cell: text}) |
+    ("premise", None) | ("pass", {cell: configurations in the regime})."""
+    sig = [v for v in judg.values() if v["significant"]]
+    if sig:
+        return "refuted", sig[0]
+    viol = {k: f"{len(v['violations'])}/{len(v['in_regime'])} (p = {v['p_value']:.3g})"
+            for k, v in judg.items() if v["violations"]}
+    if viol:
+        return "not_significant", viol
+    n_reg = {k: len(v["in_regime"]) for k, v in judg.items()}
+    if not any(n_reg.values()):
+        return "premise", None
+    return "pass", n_reg
+
+
+#: the recovery control's map: its image dimension (the paper's m_eff = 3) and the
+#: negative slope of its leaky ReLU
+CONTROL_D_PSI = 3
+CONTROL_SLOPE = 0.5
+
+
+def rank_d_map(states, m: int, d: int = CONTROL_D_PSI, *, seed: int):
+    """ψ(x) = U·lrelu(V·(x − μ)/s + b): a one-hidden-layer leaky-ReLU MLP ℝ^D → ℝ^d → ℝ^m
+    (negative slope :data:`CONTROL_SLOPE`), V (d × D) orthonormal rows on the standardised
+    state (μ, s: mean and sd of ``states``), b ~ N(0, 0.5²), U (m × d) orthonormal columns.
+    J(x) = U·diag(lrelu'(·))·V/s varies with x (each unit's slope is 1 or 0.5), its image
+    always lies in range U: d_ψ = d < m, the m − d population noise eigenvalues are exactly
+    zero, and the d signal eigenvalues are E[slope²] ∈ [0.25, 1] (up to the scale s): a
+    spectral gap by construction, thm:t4 (b)'s setting."""
+    X = np.asarray(states, float)
+    D = X.shape[1]
+    if not 1 <= d <= min(D, m):
+        raise ValueError(f"d: need 1 <= d <= min(D, m) = {min(D, m)}, got {d}")
+    rng = np.random.default_rng(seed)
+    mu, sd = X.mean(0), X.std(0)
+    sd = np.where(sd > 0, sd, 1.0)
+    V = _orth(rng, d, D) / sd
+    b = -V @ mu + 0.5 * rng.normal(size=d)
+    U = _orth(rng, m, d)
+    return _spec_mlp([V, U], [b, np.zeros(m)], ("leaky_relu", CONTROL_SLOPE))
+
+
+def recovery_control(sweeps, per: dict, carriers: dict, *, analyse_fn=None, seed: int = 0):
+    """``T4.b.recovery``'s positive control: the same analysis (``analyse_fn``, default
+    :func:`analyse`: spectrum, the four λ₊ estimators, d_ψ by QR, noise floor and window)
+    and the same judgement (:func:`recovery_judgement`, :func:`recovery_outcome`) on every
+    (carrier size, seed) of the sweep, with the trained ψθ replaced by
+    :func:`rank_d_map` (d_ψ = 3 < m by construction, seeded by ``seed`` and the
+    configuration's training seed) on the sweep's own carriers. thm:t4 (b)'s premise and
+    conclusion hold there, so the check must PASS. Returns (outcome, judgement, rows)."""
+    analyse_fn = analyse_fn or analyse
+    rows_by = {}
+    for sw in sweeps:
+        m = per[sw.source][0]["m"]
+        rows, seen = [], set()
+        for axis, P, s_tr, _ in sw.configs():
+            if (P, s_tr) in seen:
+                continue
+            seen.add((P, s_tr))
+            c = carriers[sw.source][P]
+            model = rank_d_map(c.states, m, min(CONTROL_D_PSI, c.states.shape[1], m),
+                               seed=int(seed) * 1000 + int(s_tr))
+            a = dict(analyse_fn(model, c, boot_seed=int(s_tr)))
+            a.pop("P", None)
+            rows.append(dict(axis=axis, P=int(c.n_nodes), seed=int(s_tr), **a))
+        rows_by[sw.source] = rows
+    judg = recovery_judgement(rows_by)
+    return recovery_outcome(judg), judg, rows_by
 
 
 @claim("T4.b.recovery", kind="E", paper="thm:t4 (b), def:jac, rem:t4-empirical, open:t4",
@@ -812,12 +908,22 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
     gives no number for o(1) nor the parameter it is asymptotic in, so it does not
     support a numeric rule: any cut-off would be ours, chosen now, after the data; the
     spread is reported per configuration (and along the size axis) instead.
+
+    Control (``Evidence.control``). Not passed (INCONCLUSIVE, REFUTED, FAIL): positive
+    control :func:`recovery_control` — the same analysis and judgement on every carrier
+    size × seed of the sweep with ψθ replaced by :func:`rank_d_map` (d_ψ = 3 < m, exact
+    zeros, a spectral gap by construction); discriminates iff the judgement passes there,
+    i.e. the premise can be met and is then judged. Passed: no negative control exists
+    (:data:`RECOVERY_NO_NEGATIVE_CONTROL`: with the window built from the sample spectrum
+    and d_ψ the sample's QR rank, m̂_eff = d_ψ inside the regime follows by arithmetic), so
+    discriminates is False and a PASS reads INCONCLUSIVE (cannot_discriminate).
     """
     ctx.require("torch")
     sweeps = sweeps if sweeps is not None else _live_sweeps(ctx)
-    per, stab, bad_fit = {}, {}, []
+    per, stab, bad_fit, carriers = {}, {}, [], {}
     for sw in sweeps:
-        rows = run_sweep(ctx, sw, train_fn=train_fn, analyse_fn=analyse_fn)
+        carriers[sw.source] = {}
+        rows = run_sweep(ctx, sw, train_fn=train_fn, analyse_fn=analyse_fn, carriers=carriers[sw.source])
         per[sw.source] = rows
         stab[sw.source] = stability(rows)
         bad_fit += [dict(source=sw.source, axis=r["axis"], P=r["P"], seed=r["seed"], fit=r["fit"])
@@ -850,11 +956,29 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
                "paper": "m_eff = 3 on AntMaze (4 on task 3), '2 base-space + 1–2 residual fiber directions' "
                         "(open:t4 (i)); a different state space: compare the structure (which input "
                         "dimensions the leading eigenvectors draw on, group_shares per row), not the number"}
+    (c_kind, c_info), c_judg, c_rows = recovery_control(sweeps, per, carriers, analyse_fn=analyse_fn,
+                                                         seed=int(ctx.seed))
+    details["control"] = {"outcome": c_kind, "judgement": c_judg,
+                          "rows": {src: [{k: r[k] for k in ("axis", "P", "seed", "m_eff", "d_psi", "window")}
+                                         | {"eigenvalues[:5]": [round(x, 6) for x in r["eigenvalues"][:5]]}
+                                         for r in rr] for src, rr in c_rows.items()}}
+    control = {"what": ("positive control: the same analysis (spectrum, λ₊ estimators, d_ψ by QR, trajectory-block "
+                        "noise floor, window) and the same judgement (window nonempty and λ₊ inside it ⇒ m̂_eff must "
+                        "equal d_ψ; binomial rule) on every carrier size × seed of the sweep, with ψθ replaced by a "
+                        f"leaky-ReLU map whose image is a {CONTROL_D_PSI}-dimensional subspace of ℝ^m (d_ψ = "
+                        f"{CONTROL_D_PSI} < m, noise eigenvalues exactly zero, a spectral gap by construction): "
+                        "thm:t4 (b)'s premise and conclusion hold there, so the check must pass (the fit "
+                        "precondition does not apply: the map is not trained)"),
+               "result": {"outcome": c_kind,
+                          "in regime": {k: f"{len(v['in_regime'])}/{v['n']}" for k, v in c_judg.items()},
+                          "violations": {k: len(v["violations"]) for k, v in c_judg.items()},
+                          "d_ψ": sorted({r["d_psi"] for rr in c_rows.values() for r in rr})},
+               "discriminates": bool(c_kind == "pass")}
     n_cfg = sum(len(r) for r in per.values())
     tried = f"{n_cfg} trained ψθ ({', '.join(f'{s.source}: {len(s.configs())}' for s in sweeps)}), 4 λ₊ estimators each"
     if bad_fit:
         return Evidence(passed=False, measured={"precondition asm:iso violated": bad_fit[:4]},
-                        tried=tried, counterexample=bad_fit[0], details=details,
+                        tried=tried, counterexample=bad_fit[0], details=details, control=control,
                         explanation="a ψθ did not fit eq:loss-app's radial term on held-out data: not the paper's setting")
     sig = [v for v in judg.values() if v["significant"]]
     if sig:
@@ -877,7 +1001,7 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
                         explanation=RECOVERY_EXPLANATION.format(
                             source=src, estimator=e, k=len(v["violations"]), n=len(v["in_regime"]),
                             p=v["p_value"], eta=RECOVERY_ETA, kk=k_edge),
-                        details=details)
+                        details=details, control=control)
     n_reg = {k: len(v["in_regime"]) for k, v in judg.items()}
     viol = {k: f"{len(v['violations'])}/{len(v['in_regime'])} (p = {v['p_value']:.3g})"
             for k, v in judg.items() if v["violations"]}
@@ -886,7 +1010,7 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
                         inconclusive=dict(category="not_significant", reason=(
                             f"in thm:t4 (b)'s regime m̂_eff ≠ d_ψ on {viol}: not significantly above "
                             f"η = {RECOVERY_ETA} at α = {RECOVERY_ALPHA}")),
-                        explanation=RECOVERY_NOTE)
+                        explanation=RECOVERY_NOTE, control=control)
     if not any(n_reg.values()):
         return Evidence(passed=False, measured=measured, tried=tried, details=details,
                         inconclusive=dict(category="premise", reason=(
@@ -894,8 +1018,10 @@ def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
                             "(ε̂, λ_min⁺ − ε̂) is empty (" + _premise_text(per) + "), so the theorem does not "
                             "fix the MP counts. Finding beside it (not a verdict): m̂_eff over the sweep per "
                             "estimator " + _instability_text(judg))),
-                        explanation=RECOVERY_NOTE)
-    return Evidence(passed=True, measured=measured, details=details,
+                        explanation=RECOVERY_NOTE, control=control)
+    control = {"what": RECOVERY_NO_NEGATIVE_CONTROL,
+               "result": {"positive control (reported)": control["result"]}, "discriminates": False}
+    return Evidence(passed=True, measured=measured, details=details, control=control,
                     tried=tried + "; in thm:t4 (b)'s regime: " + ", ".join(f"{k} {n}" for k, n in n_reg.items()),
                     explanation="m̂_eff = d_ψ on every configuration in the regime; outside it reported only")
 
@@ -976,6 +1102,15 @@ def correlation_decay(XX, S, w, n_bins, rng, n_pts):
                 d_star_1e=float(edges[efold]))
 
 
+def measured_alpha(dec):
+    """α of eq:peff as the check measures it: the binned centred cosine of
+    :func:`correlation_decay` clipped to [0, 1], and the cut-off d_max (right edge of the
+    last bin with α > 0; α = 0 beyond)."""
+    a = np.clip(np.asarray(dec["centred"], float), 0.0, 1.0)
+    pos = np.flatnonzero(a > 0)
+    return a, (float(dec["edges"][pos[-1] + 1]) if pos.size else 0.0)
+
+
 def s_bar(Y, alpha_edges, alpha_vals, d_max, *, n_anchor: int | None = None, rng=None):
     """S̄ of eq:peff: (1/P) Σ_i (1 + Σ_{j≠i} α(d_η(x_i, x_j))), α piecewise constant on the
     bins ``alpha_edges`` and 0 beyond ``d_max``. With ``n_anchor`` < P the outer mean runs
@@ -993,7 +1128,8 @@ def s_bar(Y, alpha_edges, alpha_vals, d_max, *, n_anchor: int | None = None, rng
 
 
 def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_seed: int,
-                             source: str = CARRIER_SOURCE, gram_fn=None, stats_fn=None):
+                             source: str = CARRIER_SOURCE, gram_fn=None, stats_fn=None,
+                             de_reps: int = 0, keep_bank: bool = False):
     """Population G from a bank of trajectories; Ĝ from rollout designs (n_traj
     trajectories drawn from the bank, P states subsampled uniformly — the paper's
     design) and from i.i.d. draws of bank states; MSE = mean ‖Ĝ − G‖²_F; P_eff = P/S̄
@@ -1014,8 +1150,16 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
     ``stats_fn`` (default :func:`trajectory_stats`) and its own seeded draws of trajectory
     sets — it never sees Ĝ, ``gram_fn`` or the replicates); ``replicates_iid``: the
     per-replicate errors of the i.i.d. design. Both are used by
-    ``T4.second_moment.corrected``; their RNG streams are separate from the replicates'."""
+    ``T4.second_moment.corrected``; their RNG streams are separate from the replicates'.
+
+    ``de_reps`` > 0 adds ``replicates_de`` / ``replicates_de_iid``: ``de_reps`` further
+    replicates of ‖Ĝ − G‖²_F alone (no S̄) at every retained design point
+    (:func:`de_replicates`, own seeded stream ``traj_seed + 37``), the measured side of
+    ``T4.second_moment.corrected``. ``keep_bank`` adds ``_bank`` (states, trajectory ids,
+    carrier weights; arrays, not JSON) for the claims' controls. Neither is asked for by
+    the registry writer: what the registry stores is unchanged by them."""
     E = _emb()
+    user_gram = gram_fn
     gram_fn = gram_fn or (lambda XXs: XXs.mean(0))
     n_bank = max(design.n_bank, FULL_MOMENT.n_bank) if source == "pointmaze" else design.n_bank
     spec = CarrierSpec(source, n_bank, 10**9, traj_seed)
@@ -1028,10 +1172,8 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
     EX2 = float(np.mean(np.sum((XX - G) ** 2, axis=(1, 2))))
     rng = np.random.default_rng(traj_seed + 17)
     dec = correlation_decay(XX, S, weights, design.n_bins, rng, design.n_pairs_pts)
-    a_meas = np.clip(dec["centred"], 0.0, 1.0)
+    a_meas, dmax = measured_alpha(dec)
     a_step = (dec["edges"][:-1] < dec["d_star_0"]).astype(float)
-    pos = np.flatnonzero(a_meas > 0)
-    dmax = float(dec["edges"][pos[-1] + 1]) if pos.size else 0.0      # α_meas = 0 beyond
     m = J.shape[1]
     M = E.jacobian_bound(model)
     C = 16 * m ** 3 * M ** 4
@@ -1075,10 +1217,59 @@ def second_moment_experiment(ctx, model, weights, design: MomentDesign, *, traj_
     stats = (stats_fn or trajectory_stats)(XX, tid, G)
     pts = [(r["n_traj"], r["P"]) for r in rows if r["design"] == "rollout"]
     cluster = cluster_prediction(stats, EX2, pts, seed=traj_seed + 31)
-    return dict(rows=rows, decay={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dec.items()},
-                E_X2=EX2, M=M, C=C, m=m, population_states=int(len(S)), population_trajectories=len(trajs),
-                slope_bootstrap=slope_bootstrap(reps_ro, seed=traj_seed + 29), replicates=replicates,
-                replicates_iid=replicates_iid, cluster=cluster, data_sha256=arrays_sha256({"states": S}))
+    out = dict(rows=rows, decay={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dec.items()},
+               E_X2=EX2, M=M, C=C, m=m, population_states=int(len(S)), population_trajectories=len(trajs),
+               slope_bootstrap=slope_bootstrap(reps_ro, seed=traj_seed + 29), replicates=replicates,
+               replicates_iid=replicates_iid, cluster=cluster, data_sha256=arrays_sha256({"states": S}))
+    if de_reps:
+        if user_gram is None:           # ‖Ĝ − G‖²_F = ‖mean of the Frobenius-flattened Y‖²
+            Yf = frobenius_flat(XX - G)
+            err_fn = lambda sel: float(np.sum(Yf[sel].mean(0) ** 2))
+        else:
+            err_fn = lambda sel: float(np.sum((gram_fn(XX[sel]) - G) ** 2))
+        out["replicates_de"], out["replicates_de_iid"] = de_replicates(
+            err_fn, by_traj, pts, list(design.sizes), n_frames=len(S), reps=int(de_reps), seed=traj_seed + 37)
+    if keep_bank:
+        out["_bank"] = {"states": S, "tid": tid, "weights": np.asarray(weights, float),
+                        "r_NN": float(np.median([r["r_NN"] for r in rows if r["design"] == "rollout"]))
+                        if pts else float("nan")}
+    return out
+
+
+def frobenius_flat(Y):
+    """(n, m, m) symmetric → (n, m(m+1)/2) with ‖row‖² = ‖Y_i‖²_F (diagonal, √2·upper
+    triangle), so ‖mean of rows‖² = ‖mean of Y_i‖²_F at half the arithmetic."""
+    Y = np.asarray(Y, float)
+    iu = np.triu_indices(Y.shape[1], 1)
+    return np.hstack([np.diagonal(Y, axis1=1, axis2=2), math.sqrt(2.0) * Y[:, iu[0], iu[1]]])
+
+
+def de_replicates(err_fn, by_traj, points, sizes_iid, *, n_frames: int, reps: int, seed: int,
+                  pool_share: float | None = None):
+    """``reps`` replicates of the error ``err_fn(sel)`` (sel: sampled frame indices) at
+    every rollout point (n_traj, P) — n_traj trajectories without replacement, redrawn
+    until P ≤ ``pool_share``·(their frames) (the conditioning of :func:`cluster_prediction`),
+    then P frames without replacement from the pool — and at every i.i.d. size P (P
+    draws with replacement from the ``n_frames`` bank frames; ``pool_share`` defaults to
+    :data:`POOL_SHARE`). One seeded stream."""
+    pool_share = POOL_SHARE if pool_share is None else float(pool_share)
+    rng = np.random.default_rng(seed)
+    ro, iid = [], []
+    for nt, P in points:
+        err, tries = [], 0
+        while len(err) < reps:
+            tries += 1
+            if tries > 100 * reps:
+                raise ValueError(f"points: P = {P} rarely fits {nt} trajectories")
+            ts = rng.choice(len(by_traj), size=int(nt), replace=False)
+            pool = np.concatenate([by_traj[t] for t in ts])
+            if P > pool_share * pool.size:
+                continue
+            err.append(err_fn(rng.choice(pool, size=int(P), replace=False)))
+        ro.append(dict(n_traj=int(nt), P=int(P), mse=err))
+    for P in sizes_iid:
+        iid.append(dict(P=int(P), mse=[err_fn(rng.integers(0, n_frames, size=int(P))) for _ in range(reps)]))
+    return ro, iid
 
 
 #: trajectory sets T drawn per rollout design row by :func:`cluster_prediction`
@@ -1261,6 +1452,129 @@ def _saturation(res):
                 P_eff_ceiling_1_over_abar=float((b["P"] - 1) / (b["S_bar"] - 1)) if b["S_bar"] > 1 else None)
 
 
+#: the random-field control of T4.second_moment (:func:`field_control`): random Fourier
+#: features per realisation, field components, replicates per design point
+FIELD_FEATURES = 256
+FIELD_COMPONENTS = 32
+FIELD_REPS = 8
+#: the negative control's trajectory effect: its standard deviation relative to the field's
+FIELD_TRAJ_EFFECT = 1.0
+
+
+def field_control(bank, design: MomentDesign, *, seed: int, ell: float | None = None,
+                  traj_effect: float = 0.0, reps: int | None = None, gram_fn=None) -> dict:
+    r"""``T4.second_moment``'s rate rule on a summand field whose covariance is known by
+    construction (rem:mixcov's model): on the bank's own states (d_η = ‖η̃ ⊙ (s_i − s_j)‖,
+    the carrier weights) a Gaussian random field Φ: ℝ^D → ℝ^K (K = :data:`FIELD_COMPONENTS`,
+    :data:`FIELD_FEATURES` random Fourier features, redrawn independently for every
+    replicate) with Cov(Φ_k(y), Φ_k(y')) = exp(−‖y − y'‖²/2ℓ²) exactly, ℓ = the median
+    nearest-neighbour distance r_NN of the check's own rollout samples (``bank["r_NN"]``)
+    unless given. Ĝ − G is the mean of Φ over the P sampled frames (G = E Φ = 0), so given
+    the frames E‖Ĝ − G‖² = σ²·S̄_true/P: the 1/P_eff rate of thm:t4-second holds exactly.
+
+    Everything after the summands is the check's own code: α measured as the centred cosine
+    (:func:`correlation_decay` on one realisation at ``2·design.n_pairs_pts`` bank frames),
+    clipped with the check's cut-off (:func:`measured_alpha`), S̄ by :func:`s_bar` with the
+    design's anchors, the rollout design of :func:`second_moment_experiment` (n_traj
+    trajectories, P frames, a point dropped when a draw does not fit), the pooled slope of
+    log MSE on log P_eff, its replicate bootstrap (:func:`slope_bootstrap`) and
+    :func:`_rate_outcome`. ``reps`` defaults to min(design.reps, :data:`FIELD_REPS`).
+
+    ``traj_effect`` τ > 0 adds τ·u_t, u_t ~ N(0, I_K) shared by all frames of trajectory t
+    (redrawn per replicate): a dependence S̄'s spatial α does not count (the bank has
+    hundreds of trajectories, so the measured cosine hardly sees it), MSE gains
+    τ²·K·Σ_t(n_t/P)² and stops falling like 1/P_eff — the negative control.
+
+    ``gram_fn`` is the check's own estimator override (default: the mean), applied to the
+    sampled field values as (P, K, 1) summands, so a broken estimator breaks the control
+    too."""
+    S, tid, w = (np.asarray(bank[k]) for k in ("states", "tid", "weights"))
+    ell = float(bank["r_NN"] if ell is None else ell)
+    if not ell > 0:
+        raise ValueError(f"ell must be > 0, got {ell}")
+    reps = int(min(design.reps, FIELD_REPS) if reps is None else reps)
+    rng = np.random.default_rng(seed)
+    Y = S * w
+    n, D = Y.shape
+    F, K = FIELD_FEATURES, FIELD_COMPONENTS
+    n_t = int(tid.max()) + 1
+    by_traj = [np.flatnonzero(tid == t) for t in range(n_t)]
+
+    def draw():
+        return rng.normal(size=(F, D)) / ell, rng.uniform(0, 2 * np.pi, F), rng.normal(size=(F, K))
+
+    def values(Ys, tids, f, u):          # Φ at the rows of Ys (+ trajectory effect)
+        om, b, A = f
+        v = math.sqrt(2.0 / F) * np.cos(Ys @ om.T + b) @ A
+        return v + traj_effect * u[tids] if traj_effect else v
+
+    sub = rng.choice(n, size=min(n, 2 * design.n_pairs_pts), replace=False)
+    f0, u0 = draw(), rng.normal(size=(n_t, K))
+    dec = correlation_decay(values(Y[sub], tid[sub], f0, u0), S[sub], w, design.n_bins, rng, design.n_pairs_pts)
+    a_meas, dmax = measured_alpha(dec)
+    sigma2 = K * (1.0 + traj_effect ** 2)
+    rows, reps_ro = [], []
+    for nt in design.n_trajs:
+        for P in design.sizes:
+            err, sb = [], []
+            for _ in range(reps):
+                ts = rng.choice(n_t, size=nt, replace=False)
+                pool = np.concatenate([by_traj[t] for t in ts])
+                if P > POOL_SHARE * pool.size:
+                    break
+                sel = rng.choice(pool, size=P, replace=False)
+                v = values(Y[sel], tid[sel], draw(), rng.normal(size=(n_t, K)))
+                err.append(float(np.sum((v.mean(0) if gram_fn is None else gram_fn(v[:, :, None])) ** 2)))
+                sb.append(s_bar(Y[sel], dec["edges"], a_meas, dmax, n_anchor=design.n_anchor, rng=rng))
+            if len(err) < reps:
+                continue
+            e, b_ = np.asarray(err), np.asarray(sb)
+            reps_ro.append((P, e, b_))
+            rows.append(dict(n_traj=int(nt), P=int(P), mse=float(e.mean()), S_bar=float(b_.mean()),
+                             P_eff=float(P / b_.mean()), DE=float(e.mean() * P / sigma2)))
+    slope = _slope([r["P_eff"] for r in rows], [r["mse"] for r in rows])
+    slope_p = _slope([r["P"] for r in rows], [r["mse"] for r in rows])
+    boot = slope_bootstrap(reps_ro, seed=seed + 1)
+    outcome = _rate_outcome(slope, boot["ci95"]) if np.isfinite(slope) and slope_p < 0 else "inconclusive"
+    return {"ell": round(ell, 5), "traj_effect": float(traj_effect), "replicates": reps,
+            "d*_0": round(dec["d_star_0"], 4), "d_max": round(dmax, 4),
+            "slope log MSE ~ log P_eff": round(slope, 3),
+            "slope 95% interval": [round(x, 3) for x in boot["ci95"]] if boot.get("ci95") else None,
+            "slope log MSE ~ log P": round(slope_p, 3), "outcome": outcome,
+            "rows": [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in rows]}
+
+
+def second_moment_control(res, passed: bool, gram_fn=None):
+    """(control, field_control result) of ``T4.second_moment`` (:func:`field_control` on
+    the run's bank).
+    Not passed (REFUTED/FAIL): positive control, the field without trajectory effect,
+    where MSE = σ²S̄/P by construction — discriminates iff the same rule says "pass" there.
+    Passed: negative control, the field plus a trajectory effect S̄ does not count —
+    discriminates iff the rule does not say "pass"."""
+    bank = res["_bank"]
+    if passed:
+        fc = field_control(bank, bank["design"], seed=bank["seed"] + 43, traj_effect=FIELD_TRAJ_EFFECT,
+                           gram_fn=gram_fn)
+        return {"what": ("negative control: the same rate rule (measured centred-cosine α, S̄ of eq:peff, "
+                         "pooled slope on log P_eff, replicate bootstrap, −1 ± 0.5) on a Gaussian random field "
+                         f"over the bank's own states (ℓ = r_NN = {fc['ell']}) plus a per-trajectory effect "
+                         f"(sd {FIELD_TRAJ_EFFECT}× the field's) that S̄ does not count: MSE does not scale like "
+                         "1/P_eff there, so the rule must not say pass"),
+                "result": {k: fc[k] for k in ("outcome", "slope log MSE ~ log P_eff", "slope 95% interval",
+                                              "slope log MSE ~ log P")},
+                "discriminates": bool(fc["outcome"] != "pass")}, fc
+    fc = field_control(bank, bank["design"], seed=bank["seed"] + 41, gram_fn=gram_fn)
+    return {"what": ("positive control: the same rate rule (measured centred-cosine α, S̄ of eq:peff, pooled "
+                     "slope on log P_eff, replicate bootstrap, −1 ± 0.5) on a Gaussian random field over the "
+                     f"bank's own states and rollout design (covariance exp(−d²/2ℓ²), ℓ = r_NN = {fc['ell']}, "
+                     "redrawn per replicate: rem:mixcov's model), where E‖Ĝ−G‖² = σ²S̄/P holds by "
+                     "construction — the rule must say pass there, so the refutation is not an artefact "
+                     "of the α/S̄/slope machinery"),
+            "result": {k: fc[k] for k in ("outcome", "slope log MSE ~ log P_eff", "slope 95% interval",
+                                          "slope log MSE ~ log P")},
+            "discriminates": bool(fc["outcome"] == "pass")}, fc
+
+
 def moment_seed(ctx, source: str = CARRIER_SOURCE) -> int:
     """Seed of the second-moment bank of ``source`` (independent of the carriers'
     trajectories; for "pointmaze" a D⁺ data seed next to the carriers' one, generated once
@@ -1269,6 +1583,9 @@ def moment_seed(ctx, source: str = CARRIER_SOURCE) -> int:
 
 
 _MOMENT_MEMO: dict = {}
+#: keys of the experiment kept out of the evidence: arrays (the bank) and the corrected
+#: claim's 512-replicate lists (summarised per point in its design_effect_check rows)
+_NOT_IN_DETAILS = ("_bank", "replicates_de", "replicates_de_iid")
 
 
 def _moment_run(ctx, gram_fn, design, base_fn=None, stats_fn=None):
@@ -1280,12 +1597,16 @@ def _moment_run(ctx, gram_fn, design, base_fn=None, stats_fn=None):
     spec, c, emb = (base_fn or _base_trained)(ctx)
     res = second_moment_experiment(ctx, emb.model, c.weights, design,
                                    traj_seed=moment_seed(ctx, spec.source),
-                                   source=spec.source, gram_fn=gram_fn, stats_fn=stats_fn)
+                                   source=spec.source, gram_fn=gram_fn, stats_fn=stats_fn,
+                                   de_reps=DE_REPS, keep_bank=True)
+    res["_bank"]["design"] = design
+    res["_bank"]["seed"] = moment_seed(ctx, spec.source)
     summ = second_moment_summary(res)
     tried = (f"{sum(1 for r in res['rows'] if r['design'] == 'rollout')} rollout + "
              f"{sum(1 for r in res['rows'] if r['design'] == 'iid')} iid design points × {design.reps} "
              f"replicates; population {res['population_states']} states")
-    details = {"summary": summ, "experiment": res, "design": asdict(design), "carrier": asdict(spec),
+    details = {"summary": summ, "design": asdict(design), "carrier": asdict(spec),
+               "experiment": {k: v for k, v in res.items() if k not in _NOT_IN_DETAILS},
                "paper": "d* ≈ 1.65 (d_η units), r_NN ≈ 0.37, P_eff ~ 1e2–1e3 on AntMaze (25k points): "
                         "a different state space; compare the structure (short-range centred "
                         "correlation, long-range raw baseline), not the numbers"}
@@ -1338,9 +1659,20 @@ def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
     (rem:t4-empirical (b)) — reported next to the number of trajectories per design row,
     not judged (no tolerance is stated for "same order"). The i.i.d. design is a
     diagnostic of what eq:peff's spatial α measures.
+
+    Control (``Evidence.control``, :func:`second_moment_control`). Not passed (REFUTED,
+    FAIL): positive control — rules 2–3 on a Gaussian random field over the bank's own
+    states and rollout design (:func:`field_control`, rem:mixcov's model, correlation
+    length = the run's median r_NN), where E‖Ĝ−G‖² = σ²S̄/P holds by construction and S̄
+    grows with P; discriminates iff the rule says pass there. Passed: negative control —
+    the same field plus a per-trajectory effect S̄ does not count; discriminates iff the
+    rule does not say pass. (On the PointMaze quick design that negative control is *not*
+    rejected — slope −0.75 —, so a PASS here would read cannot_discriminate: the pooled
+    slope within ±0.5 is a weak test of "scales like 1/P_eff".)
     """
     ctx.require("torch")
     res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn)
+    details = dict(details)              # the memoised run is shared with the corrected claim
     bound_ok = all(r["mse"] <= r["bound"] for r in res["rows"])
     slope = summ["slope log MSE ~ log P_eff (rollout)"]
     boot = res.get("slope_bootstrap") or {}
@@ -1369,16 +1701,21 @@ def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
         measured["P_eff ceiling 1/ā"] = round(sat["P_eff_ceiling_1_over_abar"] or float("nan"), 3)
         measured["P_eff range (rows with most trajectories)"] = [round(sat["a"]["P_eff"], 2),
                                                                  round(sat["b"]["P_eff"], 2)]
+    control, fc = second_moment_control(
+        res, passed=bool(bound_ok and summ["slope log MSE ~ log P (rollout)"] < 0 and outcome == "pass"),
+        gram_fn=gram_fn)
+    details["control_field"] = fc
     if not bound_ok:
         bad = next((r for r in res["rows"] if r["mse"] > r["bound"]), "frozen design")
         return Evidence(passed=False, measured=measured, tried=tried, counterexample=bad, details=details,
+                        control=control,
                         explanation="eq:t4-second's bound failed at a design point (suspect our M or S̄)")
     if not summ["slope log MSE ~ log P (rollout)"] < 0:
-        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=control,
                         counterexample={"slope on P": summ["slope log MSE ~ log P (rollout)"]},
                         explanation="the error of Ĝ does not fall as P grows: not a consistent sample mean (our bug)")
     if outcome == "pass":
-        return Evidence(passed=True, measured=measured, tried=tried, details=details)
+        return Evidence(passed=True, measured=measured, tried=tried, details=details, control=control)
     cex = {"slope": slope, "ci95": ci, "range": list(SLOPE_RANGE), "decided by": decided_by,
            "bootstrap": boot if decided_by == "live design" else details["frozen_full_design"]["bootstrap"],
            "slope on P (live)": summ["slope log MSE ~ log P (rollout)"], "saturation (diagnostic)": sat,
@@ -1388,8 +1725,9 @@ def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
                         explanation=SECOND_MOMENT_EXPLANATION.format(
                             source=details["carrier"]["source"], slope=round(slope, 3), lo=round(ci[0], 3),
                             hi=round(ci[1], 3), slope_p=slope_p),
-                        details=details)
+                        details=details, control=control)
     return Evidence(passed=False, measured=measured, tried=tried, counterexample=cex, details=details,
+                    control=control,
                     explanation="the slope on P_eff is outside −1 ± 0.5 but its 95% interval overlaps the "
                                 "range: inconclusive on this design, not a refutation")
 
@@ -1441,44 +1779,163 @@ def log_mean_se(errors, *, seed, n_boot: int = DE_N_BOOT) -> float:
     return float(np.std(np.log(np.maximum(m, 1e-300)), ddof=1))
 
 
+#: replicates per design point of the corrected claim's measured side (:func:`de_replicates`;
+#: fixed, with the rest of the rule, before it was run on the PointMaze data — see
+#: :func:`second_moment_corrected`, "History")
+DE_REPS = 512
+
+
+def cluster_predict(q, P):
+    """The corrected claim's prediction: DE_pred of :func:`cluster_prediction` (with its
+    relative Monte-Carlo error) at a rollout point ``q``; 1 exactly on the i.i.d. design."""
+    return (q["DE_pred"], q["DE_pred_se"] / q["DE_pred"]) if q else (1.0, 0.0)
+
+
+def halved_pair_term(q, P):
+    """A deliberately wrong prediction (the control): the proof's double sum Σ_{i≠j} read
+    as a sum over unordered pairs i < j, so the correlation term (P − 1)[π_w ρ̄_w + (1 −
+    π_w)ρ_b] is halved: DE = d + (DE_pred − d)/2 (i.i.d.: still 1, there is no pair term)."""
+    return (q["d"] + 0.5 * (q["DE_pred"] - q["d"]), q["DE_pred_se"] / q["DE_pred"]) if q else (1.0, 0.0)
+
+
+def doubled_pair_term(q, P):
+    """The opposite slip (each pair counted twice): DE = d + 2(DE_pred − d). Reported."""
+    return (q["d"] + 2.0 * (q["DE_pred"] - q["d"]), q["DE_pred_se"] / q["DE_pred"]) if q else (1.0, 0.0)
+
+
+def independent_frames(q, P):
+    """DE = 1 everywhere (frames treated as independent: the naive 1/P rate). Reported."""
+    return (1.0, 0.0)
+
+
+def design_effect_measured(res, *, n_boot: int = DE_N_BOOT, boot_seed: int = DE_BOOT_SEED) -> list:
+    """The measured side of :func:`design_effect_check`, computed once: per design point
+    (design, n_traj, P, DE_measured = P·mean(errors)/σ², se of log MSE, R) from the
+    dedicated replicates ``res["replicates_de"]`` / ``res["replicates_de_iid"]``
+    (:func:`de_replicates`)."""
+    s2 = res["E_X2"]
+    pts = [("rollout", r["n_traj"], r["P"], r["mse"]) for r in res["replicates_de"]]
+    pts += [("iid", None, r["P"], r["mse"]) for r in res["replicates_de_iid"]]
+    return [(dsg, nt, P, float(np.mean(errs)) * P / s2, log_mean_se(errs, seed=boot_seed + k, n_boot=n_boot),
+             len(errs)) for k, (dsg, nt, P, errs) in enumerate(pts)]
+
+
 def design_effect_check(res, *, alpha: float = DE_FAMILY_ALPHA, n_boot: int = DE_N_BOOT,
-                        boot_seed: int = DE_BOOT_SEED) -> list:
+                        boot_seed: int = DE_BOOT_SEED, predict=cluster_predict, measured=None) -> list:
     r"""Measured vs predicted design effect at every design point of ``res``.
 
-    Rollout points: DE_pred of ``res["cluster"]`` (:func:`cluster_prediction`); i.i.d.
-    points (P draws with replacement from the bank): DE_pred = 1 exactly. Tolerance on
-    |log(DE_meas/DE_pred)|: z·√(se_meas² + se_pred²), se_meas the replicate-bootstrap sd
-    of log MSE (:func:`log_mean_se`), se_pred the relative Monte-Carlo error of DE_pred,
-    z = the 1 − α/(2K) quantile of Student's t with R − 1 degrees of freedom (R replicates
-    of the point; K points: Bonferroni, family-wise level α). Student's t rather than the
-    normal quantile because the replicate errors are right-skewed (heavy-tailed ‖X − G‖²):
-    on the synthetic two-room bank (tests' tiny design; never the PointMaze data) the
-    normal-quantile interval missed the exact DE 2–5× more often than nominal at R = 16–32,
-    the t-quantile one 1–2.4× (nominal 1% per point)."""
+    Measured: DE_meas = P·mean(errors)/σ² over the R = :data:`DE_REPS` dedicated
+    replicates of the point (``measured``, default :func:`design_effect_measured`).
+    Predicted (``predict(q, P)`` → (DE, relative se)): by default :func:`cluster_predict`
+    — rollout points DE_pred of ``res["cluster"]`` (:func:`cluster_prediction`), i.i.d.
+    points (P draws with replacement from the bank) DE_pred = 1 exactly; the control
+    passes a wrong one (:func:`halved_pair_term`) through the same comparison.
+    Tolerance on |log(DE_meas/DE_pred)|: z·√(se_meas² + se_pred²), se_meas the
+    replicate-bootstrap sd of log MSE (:func:`log_mean_se`), se_pred the relative
+    Monte-Carlo error of DE_pred, z = the 1 − α/(2K) quantile of Student's t with R − 1
+    degrees of freedom (K points: Bonferroni, family-wise level α). Every number of the
+    tolerance comes from the replicates and the prediction's own draws; nothing is a
+    chosen factor. Student's t (≈ normal at R = 512) because the replicate errors are
+    right-skewed (heavy-tailed ‖X − G‖²): on the synthetic two-room bank the
+    normal-quantile interval missed the exact DE 2–5× more often than nominal at R =
+    16–32, the t-quantile one 1–2.4× (nominal 1% per point)."""
     from scipy.stats import t as student_t
-    s2 = res["E_X2"]
+    measured = design_effect_measured(res, n_boot=n_boot, boot_seed=boot_seed) if measured is None else measured
     pred = {(q["n_traj"], q["P"]): q for q in res["cluster"]["points"]}
-    pts = [("rollout", r["n_traj"], r["P"], r["mse"]) for r in res["replicates"]]
-    pts += [("iid", None, r["P"], r["mse"]) for r in res["replicates_iid"]]
     out = []
-    for k, (dsg, nt, P, errs) in enumerate(pts):
+    for dsg, nt, P, de_m, se_m, R in measured:
         q = pred.get((nt, P)) if dsg == "rollout" else None
-        de_p, se_p = (q["DE_pred"], q["DE_pred_se"] / q["DE_pred"]) if q else (1.0, 0.0)
-        de_m = float(np.mean(errs)) * P / s2
-        se_m = log_mean_se(errs, seed=boot_seed + k, n_boot=n_boot)
-        z = float(student_t.ppf(1 - alpha / (2 * len(pts)), df=len(errs) - 1))
+        if dsg == "rollout" and q is None:
+            raise ValueError(f"no cluster prediction for the rollout point n_traj = {nt}, P = {P}")
+        de_p, se_p = predict(q, P)
+        z = float(student_t.ppf(1 - alpha / (2 * len(measured)), df=R - 1))
         tol = z * math.hypot(se_m, se_p)
-        lr = math.log(de_m / de_p) if de_m > 0 else -math.inf
+        lr = math.log(de_m / de_p) if de_m > 0 and de_p > 0 else -math.inf
         row = dict(design=dsg, n_traj=nt, P=P, frames_per_trajectory=round(P / nt, 1) if nt else None,
-                   DE_measured=round(de_m, 4), DE_predicted=round(de_p, 4), log_ratio=round(lr, 4),
-                   tolerance=round(tol, 4), se_log_mse=round(se_m, 4), se_log_pred=round(se_p, 5), z=round(z, 3),
-                   within=bool(abs(lr) <= tol))
+                   replicates=int(R), DE_measured=round(de_m, 4), DE_predicted=round(de_p, 4),
+                   log_ratio=round(lr, 4), tolerance=round(tol, 4), se_log_mse=round(se_m, 4),
+                   se_log_pred=round(se_p, 5), z=round(z, 3), within=bool(abs(lr) <= tol))
         if q:
             row.update(rho_w=round(q["rho_w"], 5), rho_b=round(q["rho_b"], 5), pi_w=round(q["pi_w"], 5),
                        m_star=round(q["m_star"], 2), d=round(q["d"], 4),
                        kish_1_plus_m_minus_1_rho=round(1 + (P / nt - 1) * res["cluster"]["rho_w_bank"], 4))
         out.append(row)
     return out
+
+
+def cluster_bank_control(res, *, seed: int, reps: int = DE_REPS, n_comp: int = 16,
+                         n_boot: int = DE_N_BOOT, predict=cluster_predict, gram_fn=None, stats_fn=None) -> dict:
+    r"""The corrected claim's positive control: its whole chain (:func:`trajectory_stats`,
+    :func:`cluster_prediction`, :func:`de_replicates`, :func:`design_effect_check`) on a
+    synthetic bank where the two-stage design's DE is known in form by construction: the
+    bank's own trajectory lengths, summands Y_f = √ρ·Z_t + √(1 − ρ)·ε_f (Z_t, ε_f ~
+    N(0, I_K) independent, K = ``n_comp``), ρ = the bank's measured ρ̄_w, so DE ≈ 1 +
+    (m − 1)ρ at the run's own design points. Light-tailed: if this passes and the real
+    bank does not, the failure is not in the prediction or the comparison code.
+    ``gram_fn`` / ``stats_fn``: the check's own overrides (defaults: the mean,
+    :func:`trajectory_stats`), so a broken estimator breaks the control too; ``predict``
+    is for the tests (a wrong prediction must make it fail)."""
+    bank = res["_bank"]
+    tid = np.asarray(bank["tid"])
+    rho = float(np.clip(res["cluster"]["rho_w_bank"], 0.0, 0.99))
+    rng = np.random.default_rng(seed)
+    n_t = int(tid.max()) + 1
+    Y = math.sqrt(rho) * rng.normal(size=(n_t, n_comp))[tid] + math.sqrt(1 - rho) * rng.normal(size=(len(tid), n_comp))
+    XX = Y[:, :, None]
+    G = XX.mean(0)
+    s2 = float(np.mean(np.sum((XX - G) ** 2, axis=(1, 2))))
+    pts = [(q["n_traj"], q["P"]) for q in res["cluster"]["points"]]
+    cl = cluster_prediction((stats_fn or trajectory_stats)(XX, tid, G), s2, pts, seed=seed + 1)
+    Yf = (XX - G).reshape(len(tid), -1)
+    by_traj = [np.flatnonzero(tid == t) for t in range(n_t)]
+    err_fn = ((lambda sel: float(np.sum(Yf[sel].mean(0) ** 2))) if gram_fn is None
+              else (lambda sel: float(np.sum((gram_fn(XX[sel]) - G) ** 2))))
+    ro, iid = de_replicates(err_fn, by_traj, pts,
+                            [r["P"] for r in res["replicates_de_iid"]], n_frames=len(tid), reps=reps, seed=seed + 2)
+    rows = design_effect_check({"E_X2": s2, "cluster": cl, "replicates_de": ro, "replicates_de_iid": iid},
+                               n_boot=n_boot, predict=predict)
+    return {"rho": round(rho, 5), "points within tolerance": f"{sum(r['within'] for r in rows)}/{len(rows)}",
+            "passes": bool(all(r["within"] for r in rows)),
+            "rows": [[r["n_traj"], r["P"], r["DE_measured"], r["DE_predicted"], r["tolerance"]] for r in rows]}
+
+
+def corrected_control(res, rows, meas, ok: bool, *, gram_fn=None, stats_fn=None):
+    """(control, details) of ``T4.second_moment.corrected``. Passed: negative control —
+    the same comparison (same replicates, same tolerances) against the deliberately wrong
+    :func:`halved_pair_term` prediction; discriminates iff some point rejects it (the
+    doubled pair term and DE = 1 are reported beside it). Not passed: positive control
+    :func:`cluster_bank_control`; discriminates iff it passes."""
+    if ok:
+        alt = {name: design_effect_check(res, predict=fn, measured=meas)
+               for name, fn in (("halved pair term", halved_pair_term), ("doubled pair term", doubled_pair_term),
+                                ("DE = 1", independent_frames))}
+        summary = {name: {"rejected": not all(r["within"] for r in rr),
+                          "points outside tolerance": sum(not r["within"] for r in rr),
+                          "max |log ratio| / tolerance": round(max(abs(r["log_ratio"]) / max(r["tolerance"], 1e-300)
+                                                                   for r in rr), 3)}
+                   for name, rr in alt.items()}
+        h = alt["halved pair term"]
+        worst = max(h, key=lambda r: abs(r["log_ratio"]) / max(r["tolerance"], 1e-300))
+        control = {"what": ("negative control: the same comparison (the same 512 replicates per point, the same "
+                            "t-quantile × replicate-bootstrap tolerances, Bonferroni over the same points) against a "
+                            "deliberately wrong prediction — the proof's Σ_{i≠j} read as a sum over unordered pairs "
+                            "i < j, halving the correlation term: DE = d + (DE_pred − d)/2. The predicted design "
+                            f"effects here span {min(r['DE_predicted'] for r in rows):.3g}–"
+                            f"{max(r['DE_predicted'] for r in rows):.3g}, so a factor-2 slip in the pair term "
+                            "must be rejected somewhere"),
+                   "result": {**summary["halved pair term"],
+                              "worst point": [worst["n_traj"], worst["P"], worst["DE_measured"], worst["DE_predicted"],
+                                              worst["tolerance"]]},
+                   "discriminates": bool(summary["halved pair term"]["rejected"])}
+        return control, {"wrong predictions": summary}
+    pc = cluster_bank_control(res, seed=int(res["_bank"]["seed"]) + 47, gram_fn=gram_fn, stats_fn=stats_fn)
+    control = {"what": ("positive control: the same chain (per-trajectory statistics, cluster prediction, 512 "
+                        "replicates per point, the same tolerances) on a synthetic bank with the bank's own "
+                        f"trajectory lengths and Gaussian summands √ρ·Z_t + √(1−ρ)·ε_f, ρ = ρ̄_w = {pc['rho']}: "
+                        "the prediction is right there by construction, so the check must pass"),
+               "result": {k: pc[k] for k in ("passes", "points within tolerance")},
+               "discriminates": pc["passes"]}
+    return control, {"positive control": pc}
 
 
 @claim("T4.second_moment.corrected", kind="E", paper="thm:t4-second (proof), asm:mix, rem:t4-empirical (b)",
@@ -1507,50 +1964,79 @@ def second_moment_corrected(ctx, *, gram_fn=None, design=None, base_fn=None, sta
     and fresh seeded draws of trajectory sets (exact within a pool); nothing is fitted
     to the MSEs and ``gram_fn`` enters only the measured side.
 
-    Verdict rule (fixed before it was run on the PointMaze data): PASS iff at every design
-    point (rollout and i.i.d.) |log(DE_measured/DE_predicted)| ≤ z·√(se_meas² + se_pred²),
-    se_meas the replicate-bootstrap sd of the point's log MSE (the Monte-Carlo error of
-    the experiment's replicates; :data:`DE_N_BOOT` resamples), se_pred the Monte-Carlo
-    error of the prediction, z the 1 − α/2K quantile of Student's t with R − 1 degrees of
-    freedom (R replicates per point, K points: Bonferroni, α = :data:`DE_FAMILY_ALPHA` =
-    0.05 family-wise; t, not normal, from a calibration on the synthetic bank, see
-    :func:`design_effect_check`). Else FAIL, with the worst point.
+    Verdict rule (this revision fixed before it was run on the PointMaze data): PASS iff at
+    every design point (rollout and i.i.d.) |log(DE_measured/DE_predicted)| ≤
+    z·√(se_meas² + se_pred²), where DE_measured comes from :data:`DE_REPS` = 512 dedicated
+    replicates of ‖Ĝ − G‖²_F at that point (:func:`de_replicates`, their own seeded stream;
+    the experiment's 16–32 replicates, which also carry S̄, are not used), se_meas is the
+    replicate-bootstrap sd of the point's log MSE (:data:`DE_N_BOOT` resamples), se_pred the
+    Monte-Carlo error of the prediction, z the 1 − α/2K quantile of Student's t with R − 1
+    degrees of freedom (K points: Bonferroni, α = :data:`DE_FAMILY_ALPHA` = 0.05
+    family-wise; see :func:`design_effect_check`). Every part of the tolerance is measured
+    Monte-Carlo spread; none is a chosen factor. Else FAIL, with the worst point.
 
-    History, stated because it matters: the earlier form of this restatement was "DE ≤ 4
+    Control (``Evidence.control``). Passed: the same comparison against a deliberately
+    wrong prediction, the correlation term halved (:func:`halved_pair_term`: Σ_{i≠j} read
+    as Σ_{i<j}, the factor-2 slip the proof's double sum invites); discriminates iff it is
+    rejected at some point. Not passed: the positive control :func:`cluster_bank_control`;
+    discriminates iff it passes.
+
+    History, stated because it matters: (1) the first form of this restatement was "DE ≤ 4
     at every design point and slope of log MSE on log P in [−1.5, −0.5]"; the bound 4 was
     a guess made on the synthetic two-room carrier (~70 frames per trajectory). It was
     refuted by the live PointMaze data (trajectories ~261 frames): DE = 7.40 at 24
-    trajectories × P = 3200 (133 frames per trajectory). That is why the statement was
-    replaced by the quantitative one above, which was written (rule and tolerance
-    included) before being run on that data.
+    trajectories × P = 3200 (133 frames per trajectory). (2) It was replaced by the
+    quantitative rule above, but with DE_measured from the experiment's own 32 replicates
+    per point; their heavy-tailed errors gave tolerances of 0.47–0.87 in |log ratio|
+    (factors 1.6–2.4: DE 3.24 measured against 5.34 predicted passed), too wide to reject a
+    factor-2 error in the pair term. A review pointed that out; the measured side was moved
+    to 512 dedicated replicates per point (tolerance formula unchanged) and the control
+    added, both written, and the coverage of the interval checked on the synthetic
+    two-room bank, before this revision was run on the PointMaze data.
     """
     ctx.require("torch")
     res, summ, tried, details = _moment_run(ctx, gram_fn, design, base_fn, stats_fn)
-    rows = design_effect_check(res)
+    details = dict(details)              # the memoised run is shared with the literal claim
+    meas = design_effect_measured(res)
+    rows = design_effect_check(res, measured=meas)
     worst = max(rows, key=lambda r: abs(r["log_ratio"]) / max(r["tolerance"], 1e-300))
     ok = all(r["within"] for r in rows)
     cl = res["cluster"]
     rw = [q["rho_w"] for q in cl["points"]]
+    tol = [r["tolerance"] for r in rows]
     measured = {"ρ̄_w (bank, within-trajectory pairs)": round(cl["rho_w_bank"], 5),
                 "ρ̄_w (design-weighted) range": [round(min(rw), 5), round(max(rw), 5)] if rw else None,
                 "ρ_b (bank, cross-trajectory pairs)": round(cl["rho_b_bank"], 6),
                 "DE measured/predicted": [[r["n_traj"], r["P"], r["DE_measured"], r["DE_predicted"]] for r in rows],
                 "points within tolerance": f"{sum(r['within'] for r in rows)}/{len(rows)}",
+                "tolerance |log ratio| range": [min(tol), max(tol)],
+                "replicates per point": DE_REPS,
                 "worst |log ratio| / tolerance": [round(abs(worst["log_ratio"]), 4), worst["tolerance"]],
                 "slope log MSE ~ log P (rollout)": summ["slope log MSE ~ log P (rollout)"]}
     details["design_effect_check"] = rows
     details["cluster"] = {k: v for k, v in cl.items() if k != "points"}
     details["rule"] = ("PASS iff |log(DE_meas/DE_pred)| ≤ z·√(se_meas² + se_pred²) at every design point, "
+                       f"DE_meas from {DE_REPS} dedicated replicates per point, "
                        f"z = t_(R−1) quantile at 1 − {DE_FAMILY_ALPHA}/2K, K = {len(rows)} (Bonferroni)")
-    tried = tried + f"; prediction from {cl['n_draws']} trajectory-set draws per rollout row"
+    control, cdet = corrected_control(res, rows, meas, ok, gram_fn=gram_fn, stats_fn=stats_fn)
+    details["control"] = cdet
+    tried = (tried + f"; {DE_REPS} further replicates of ‖Ĝ−G‖² per point for the design effect; "
+             f"prediction from {cl['n_draws']} trajectory-set draws per rollout row")
+    rev = {"what": (f"DE_measured from {DE_REPS} dedicated replicates per design point instead of the "
+                    "experiment's 16–32 (tolerance formula unchanged); the wrong-prediction control added"),
+           "reason": ("review: with 32 heavy-tailed replicates the tolerances were 0.47–0.87 in |log ratio| "
+                      "(DE 3.24 measured vs 5.34 predicted passed), too wide to reject a factor-2 error in the "
+                      "pair term; revised before this rule was run on the PointMaze data")}
     if ok:
-        return Evidence(passed=True, measured=measured, tried=tried, details=details)
+        return Evidence(passed=True, measured=measured, tried=tried, details=details, control=control,
+                        revised_after_data=rev)
     return Evidence(passed=False, measured=measured, tried=tried, details=details, counterexample=worst,
+                    control=control, revised_after_data=rev,
                     explanation=(f"Our corrected statement (not the paper's) fails: at {worst['design']} "
                                  f"n_traj = {worst['n_traj']}, P = {worst['P']} the measured design effect "
                                  f"{worst['DE_measured']} differs from the cluster-sampling prediction "
                                  f"{worst['DE_predicted']} by |log ratio| {abs(worst['log_ratio']):.3f} > "
-                                 f"tolerance {worst['tolerance']} (Monte-Carlo error of the replicates, "
+                                 f"tolerance {worst['tolerance']} (Monte-Carlo error of {DE_REPS} replicates, "
                                  "Bonferroni over the design points)"))
 
 
