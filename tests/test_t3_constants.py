@@ -44,15 +44,53 @@ def no_detrend(profile, sigma):
     return lp, np.zeros_like(lp)
 
 
-def test_constants_pass_and_fail_without_detrending(ctx):
+def test_constants_measured_and_fail_without_detrending(ctx):
+    """The check's own condition holds on the data (evidence.passed), but its control shows
+    it cannot discriminate (shuffled profiles pass it too): INCONCLUSIVE (cannot_discriminate,
+    enforced by the harness). Without detrending it FAILs."""
     ok = _v("T3.constants", ctx)
-    assert ok.verdict is Verdict.PASS, ok.evidence.measured
+    assert ok.evidence.passed and ok.verdict is Verdict.INCONCLUSIVE, ok.evidence.measured
+    assert ok.evidence.inconclusive["category"] == "cannot_discriminate"
     m = ok.evidence.measured
     for k in ("eps_env", "eps_env_q95", "eps_env_sup", "delta_shape", "plus4", "plus2"):
         assert np.isfinite(m[k])
     assert m["eps_env"] <= m["eps_env_q95"] <= m["eps_env_sup"]
+    ctl = ok.evidence.control
+    assert ctl is not None and ctl["discriminates"] is False
+    passes, n = (int(x) for x in ctl["result"]["check passes on shuffled profiles"].split("/"))
+    assert n == t3c.N_SHUFFLE and passes / n > t3c.CONTROL_RATE
+    assert ok.evidence.revised_after_data and "centred" in ok.evidence.revised_after_data["what"]
     bad = _v("T3.constants", ctx, detrender=no_detrend)
     assert bad.verdict is Verdict.FAIL
+
+
+def doubled_detrend(profile, sigma):
+    """The default detrending with the residual scaled ×2: on the data its std stays below the
+    raw std (ratios ≤ 0.41 → ≤ 0.82), on a shuffled profile (ratio ≈ 0.96 → ≈ 1.9) it cannot."""
+    from topogates.shells import detrend
+    res, trend = detrend(profile, sigma)
+    return 2.0 * np.asarray(res, float), trend
+
+
+def test_constants_control_can_discriminate(ctx):
+    """The control flips when the tracking condition separates the data from shuffled
+    profiles: with a residual on a doubled scale the check still passes on the data and
+    fails on every shuffle, so the PASS stands."""
+    r = _v("T3.constants", ctx, detrender=doubled_detrend)
+    assert r.evidence.control["discriminates"] is True, r.evidence.control["result"]
+    assert r.verdict is Verdict.PASS
+
+
+def test_constants_control_is_deterministic_and_shuffles_only_values(ctx):
+    res = t3c._medium(ctx)
+    ros = {k: ro for k, (e, ro, D) in res.items()}
+    a = t3c.tracking_control(ctx, ros, n_draws=20)
+    assert a == t3c.tracking_control(ctx, ros, n_draws=20)
+    ro = ros["medium/1"]
+    sh = t3c.shuffled_profile(ro, np.random.default_rng(0))
+    fin = np.isfinite(ro.profile)
+    assert np.array_equal(np.isfinite(sh.profile), fin)
+    assert sorted(sh.profile[fin]) == sorted(ro.profile[fin]) and not np.array_equal(sh.profile, ro.profile)
 
 
 def test_envelope_segment_rule(ctx):
@@ -100,12 +138,31 @@ def test_js_channel_not_significant_is_inconclusive(ctx):
     info = ev.details["corner-window peaks on a valley edge (information)"]
     assert info["rechecked"] and info["distance (bins)"] < 1
     assert info["hits needed"] is None or info["hits needed"] > info["corner hits"]
-    assert ev.control is not None and ev.control["discriminates"] is False
+    # the control: the same check on a planted J (clause (e) by construction) passes, so the
+    # non-significance on the data is not built into the check
+    ctl = ev.control
+    assert ctl is not None and ctl["kind"] == "positive" and ctl["discriminates"] is True, ctl
+    assert ctl["result"]["check says"] == "PASS"
 
 
 def test_js_channel_positive_control_passes(ctx):
+    """A planted J passes; its control (the same J permuted per task) must then not pass."""
     r = _v("T3.e.js_channel", ctx, js=planted(), n_perm=300)
     assert r.verdict is Verdict.PASS, r.evidence.measured
+    ctl = r.evidence.control
+    assert ctl["kind"] == "negative" and ctl["discriminates"] is True and ctl["result"]["check says"] == "not PASS"
+
+
+def test_js_control_can_flip(ctx):
+    """The control helper is not built to discriminate: a 'positive' J with its peaks on the
+    valley bins (the displacement sub-clause false) makes the positive control fail, and a
+    negative control of a J whose permutation keeps it passing would not discriminate."""
+    res = t3c._medium(ctx)
+    good = t3c.js_control(ctx, res, js=t3c.default_js, corners=t3c.corner_bins, n_perm=300, passed_here=False)
+    assert good["discriminates"] is True
+    bad = t3c.js_control(ctx, res, js=t3c.default_js, corners=t3c.corner_bins, n_perm=300, passed_here=False,
+                         positive_js=t3c.planted_js(np.random.default_rng(0), on_valleys=True))
+    assert bad["discriminates"] is False and bad["result"]["check says"] == "not PASS"
 
 
 def test_js_channel_fails_on_shuffled_shells(ctx):

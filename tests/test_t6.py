@@ -347,13 +347,61 @@ def test_live_outcomes_exact_under_same_numerics_statistical_under_others(monkey
     assert t6.compare_live_outcomes(fv, other, _live_from(fv, flip=10))["problems"]
 
 
-def test_velocity_block_reports_the_unit_control(ctx, corridor):
+def test_velocity_block_reports_the_units_robustness(ctx, corridor):
     """Issue #14: the velocity majority is re-checked with the velocity block on the xy
-    scale; a PASS must carry that control, an unsurvived control makes it INCONCLUSIVE."""
+    scale; an unsurvived rescaling makes a PASS INCONCLUSIVE."""
     r = run_claim(CLAIMS["T6.velocity_block"], ctx, world=corridor)
-    ctl = r.evidence.control
-    assert ctl is not None and "rescaled" in ctl["what"]
-    share = ctl["result"]["velocity share (rescaled)"]
-    assert ctl["discriminates"] is (share > 0.5)
+    units = r.evidence.details["units_robustness"]
+    assert "rescaled" in units["what"]
+    share = units["velocity share (rescaled)"]
+    assert units["survives (> ½)"] is (share > 0.5)
     if r.verdict is not Verdict.FAIL:
         assert r.verdict is (Verdict.PASS if share > 0.5 else Verdict.INCONCLUSIVE)
+
+
+# ---------------------------------------------------------------- controls (the harness turns an E PASS
+# without a discriminating control into INCONCLUSIVE, so each control is shown to be able to flip)
+def test_ordering_control_breaks_the_ordering_on_corridor(ctx, corridor):
+    r = run_claim(CLAIMS["T6.rules.ordering"], ctx, world=corridor)
+    ctl = r.evidence.control
+    assert r.verdict is Verdict.PASS and ctl["discriminates"] is True, ctl
+    assert ctl["result"]["relations"]["loose < synth"] is False
+    assert ctl["result"]["valid steps"] > 0 and "against the path" in ctl["what"]
+
+
+def test_ordering_control_flips_when_the_control_rule_is_the_loose_rule(ctx, corridor):
+    """A 'control' that is the correct loose rule satisfies the ordering: the control
+    does not discriminate and the harness makes the PASS INCONCLUSIVE."""
+    r = run_claim(CLAIMS["T6.rules.ordering"], ctx, world=corridor, control_rule=RULES["loose"])
+    assert r.evidence.control["discriminates"] is False
+    assert r.verdict is Verdict.INCONCLUSIVE
+    assert r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_ordering_control_is_deterministic(ctx, corridor):
+    from theorems.t6_wasserstein import interface_table, ordering_control, RULE_CFG, TABLE_SEED
+    t = interface_table(corridor, RULE_CFG, TABLE_SEED)
+    a, b = ordering_control(ctx, corridor, t, n=8), ordering_control(ctx, corridor, t, n=8)
+    assert a == b and a["result"]["valid steps"] == 8
+
+
+def test_velocity_control_reports_no_dominance_on_matched_velocities(ctx, corridor):
+    r = run_claim(CLAIMS["T6.velocity_block"], ctx, world=corridor)
+    ctl = r.evidence.control
+    assert r.verdict is Verdict.PASS and ctl["discriminates"] is True, ctl
+    assert ctl["result"]["velocity share"] == pytest.approx(0.0, abs=1e-9)   # a translate: exact
+
+
+def test_velocity_control_flips_with_a_non_optimal_coupling(ctx, corridor):
+    """The control run with the product coupling (feasible, not optimal) sees velocity
+    mismatch that an optimal plan avoids: it no longer discriminates, and a PASS with such
+    a control is INCONCLUSIVE."""
+    from theorems.t6_wasserstein import interface_table, velocity_control, RULE_CFG, TABLE_SEED
+    t = interface_table(corridor, RULE_CFG, TABLE_SEED)
+    bad = velocity_control(ctx, corridor, t, coupling=product_coupling, n=8)
+    assert bad["result"]["velocity share"] > 0.5 and bad["discriminates"] is False
+
+    def weak_control(ctx, w, table, *, coupling, velocity_dims):
+        return velocity_control(ctx, w, table, coupling=product_coupling, velocity_dims=velocity_dims, n=8)
+    r = run_claim(CLAIMS["T6.velocity_block"], ctx, world=corridor, control_frames=weak_control)
+    assert r.evidence.control["discriminates"] is False and r.verdict is Verdict.INCONCLUSIVE

@@ -202,3 +202,67 @@ def test_edited_registry_value_the_table_rests_on_fails(tmp_path):
     r = _run(ctx, evidence_of=fake_evidence())
     assert r.verdict is Verdict.FAIL
     assert "$.values.pooled.steps" in f"{r.evidence.measured!r} {r.evidence.explanation}"
+
+
+# ------------------------------------------------------------------ the control (two-sided)
+def test_control_is_present_and_discriminates(ctx):
+    """Positive: premises met, dependencies PASS (ε_T2 := ℓ/4 on the frozen registries)
+    gives PASS; negative: each value moved across its bound REFUTEs exactly its rows."""
+    r = _run(ctx, evidence_of=fake_evidence({"T4.b.recovery": Verdict.INCONCLUSIVE}))
+    assert r.verdict is Verdict.INCONCLUSIVE
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is True, ctl
+    assert ctl["result"]["positive"] == "PASS"
+    assert any("eps_t2" in e for e in ctl["result"]["edits"])
+    assert any("T4.b.recovery" in e for e in ctl["result"]["edits"])
+    moved = ctl["result"]["moved across the bound"]
+    assert len(moved) == len(xo.MOVES) and all(v.startswith("REFUTED") for v in moved.values())
+
+
+def test_control_flips_on_a_table_that_never_certifies_t5(ctx):
+    """A table builder that marks the T5 row vacuous whatever ε_T2 is: the positive control
+    cannot PASS, so the control does not discriminate (the check's INCONCLUSIVE would be
+    built in)."""
+    def stuck(ctx, evidence_of=None, read=None):
+        rows = xo.operating_point_table(ctx, evidence_of=evidence_of, read=read)
+        for row in rows:
+            if row["bound"] == "T5 success factors":
+                row.update(status=xo.VACUOUS, certified=False)
+        return rows
+    r = _run(ctx, table=stuck, evidence_of=fake_evidence())
+    ctl = r.evidence.control
+    assert r.verdict is Verdict.INCONCLUSIVE and ctl["discriminates"] is False
+    assert ctl["result"]["positive"].startswith("INCONCLUSIVE")
+
+
+def test_control_flips_on_a_table_blind_to_wall_crossings(ctx):
+    """A table builder that ignores the wall-crossing audit: moving that value across its
+    bound no longer REFUTEs, so the control does not discriminate."""
+    def blind(ctx, evidence_of=None, read=None):
+        rows = xo.operating_point_table(ctx, evidence_of=evidence_of, read=read)
+        for row in rows[:2]:
+            row.update(status=xo.CERTIFIED, certified=True)
+        return rows
+    reg = _non_vacuous(_registries(ctx))
+    r = _run(ctx, table=functools.partial(blind, read=reg.__getitem__), evidence_of=fake_evidence())
+    ctl = r.evidence.control
+    assert ctl["discriminates"] is False
+    assert not ctl["result"]["moved across the bound"][xo.MOVES[0][0]].startswith("REFUTED")
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
+
+
+def test_judge_matches_the_module_rule():
+    row = lambda b, s: {"bound": b, "status": s}
+    assert xo.judge([row("a", xo.CERTIFIED)])[0] == "PASS"
+    assert xo.judge([row("a", xo.CERTIFIED), row("b", xo.VACUOUS)])[0] == "INCONCLUSIVE"
+    assert xo.judge([row("a", xo.VIOLATED), row("b", xo.VACUOUS)])[0] == "REFUTED"
+
+
+def test_a_failing_table_still_carries_a_control_that_does_not_pass_it(ctx):
+    """FAIL paths carry the control too; a table that drops a row cannot PASS its positive
+    control, so the control does not discriminate."""
+    def short(ctx, evidence_of=None, read=None):
+        return xo.operating_point_table(ctx, evidence_of=evidence_of, read=read)[:-1]
+    r = _run(ctx, table=short, evidence_of=fake_evidence())
+    assert r.verdict is Verdict.FAIL
+    assert r.evidence.control is not None and r.evidence.control["discriminates"] is False

@@ -36,6 +36,7 @@ Readings (the paper is vague; all fixed before any number was looked at):
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 
 import numpy as np
@@ -47,12 +48,15 @@ from topogates.persistence import kneedle
 from topogates.shells import detrend, js_channel
 
 __all__ = ["envelope_residuals", "js_survivors", "shape_jumps", "corner_bins", "js_peak_table",
-           "arithmetic_check", "REFERENCE"]
+           "arithmetic_check", "REFERENCE", "tracks_envelope", "tracking_control", "shuffled_profile",
+           "corner_association", "planted_js", "permuted_js", "js_control"]
 
 NEAR = 2                 # bins: envelope-segment exclusion and corner window (±2)
 MIN_PTS = 8              # JS channel needs this many points per shell (discover_gates default)
 N_PERM = 2000            # permutation baseline draws
 ALPHA = 0.05             # one-sided level of the corner association (fixed before the run)
+N_SHUFFLE = 200          # shuffled-profile draws of the T3.constants control
+CONTROL_RATE = 0.05      # T3.constants control: the check may pass on at most this share of shuffles
 REFERENCE = {"eps_env": 0.361, "eps_env_q95": 0.72, "eps_env_sup": 1.12, "delta_shape": 0.346,
              "plus4": 1.79, "plus2": 1.067}
 TOL = {"rtol": 0.5, "atol": 0.0}
@@ -217,7 +221,180 @@ def arithmetic_check() -> dict:
                 rounding_explains_1_067=bool(both))
 
 
+def tracks_envelope(env: dict) -> bool:
+    """``asm:shell`` (ii) as T3.constants reads it on one task: the residual's std on the
+    envelope segment is below the std of the raw log measure on the same bins."""
+    return env["std"] is not None and env["raw_std"] is not None and env["std"] < env["raw_std"]
+
+
+def _default_detrender(profile, sigma):
+    return detrend(profile, sigma)
+
+
+def shuffled_profile(readout, rng):
+    """The readout with its measured shell values (finite, > 0) permuted across their bins:
+    the same values with no radial structure, so no envelope for a Gaussian window to track.
+    Zones and bars (hence the envelope-segment bins) are the readout's own."""
+    p = np.asarray(readout.profile, float).copy()
+    with np.errstate(invalid="ignore"):
+        fin = np.flatnonzero(np.isfinite(p) & (p > 0))
+    p[fin] = p[rng.permutation(fin)]
+    return dataclasses.replace(readout, profile=p)
+
+
+def tracking_control(ctx, readouts: dict, *, detrender=None, n_draws: int = N_SHUFFLE,
+                     rate: float = CONTROL_RATE) -> dict:
+    """The T3.constants PASS condition (:func:`envelope_residuals` + :func:`tracks_envelope`
+    on every task, the check's detrender; default ``topogates.shells.detrend`` with the
+    readout's σ, which reproduces ``readout.detrended``) on shuffled profiles
+    (:func:`shuffled_profile`, ``n_draws`` seeded draws of every task at once). The statement
+    "the residual tracks the envelope" is false there. ``discriminates``: the check fails on
+    at least 1 − ``rate`` of the draws (``rate`` fixed before the run, the project's 5%)."""
+    det = detrender or _default_detrender
+    rng = ctx.rng("T3.constants/control-shuffle")
+    keys = sorted(readouts)
+    per_task = {k: 0 for k in keys}
+    ratios = {k: [] for k in keys}
+    passes = 0
+    for _ in range(n_draws):
+        ok = True
+        for k in keys:
+            env = envelope_residuals(shuffled_profile(readouts[k], rng), detrender=det)
+            t = tracks_envelope(env)
+            per_task[k] += int(t)
+            ok &= t
+            if env["std"] is not None and env["raw_std"]:
+                ratios[k].append(env["std"] / env["raw_std"])
+        passes += int(ok)
+    frac = passes / n_draws if n_draws else 1.0
+    return dict(
+        what=(f"negative control: the same PASS condition (residual std < raw log-measure std on the envelope "
+              f"segment of every task, same detrending, same segment bins) on {n_draws} seeded draws of the five "
+              "profiles with their measured shell values permuted across bins (no radial structure, so no "
+              f"envelope to track); discriminates if the check fails on ≥ {1 - rate:.0%} of the draws"),
+        result={"check passes on shuffled profiles": f"{passes}/{n_draws}",
+                "per task (tracking holds)": {k: f"{v}/{n_draws}" for k, v in per_task.items()},
+                "median std ratio (residual / raw), shuffled": {k: round(float(np.median(v)), 3) if v else None
+                                                                for k, v in ratios.items()}},
+        discriminates=bool(frac <= rate))
+
+
+# --------------------------------------------------------------------------- JS association
+def corner_association(ctx, per: dict, n_perm: int, tag: str = "T3.e.js_channel/permutation") -> dict:
+    """The corner-association statistic of T3.e.js_channel on peak tables ``per``
+    (:func:`js_peak_table` per task): pooled corner rate, the seeded permutation baseline,
+    one-sided p, the displacement sub-clause and the verdict-relevant flags."""
+    rows = [r for p in per.values() for r in p["rows"]]
+    n = len(rows)
+    hits = sum(r["near_corner"] for r in rows)
+    rate = hits / n if n else None
+    rng = ctx.rng(tag)
+    perm = np.zeros(n_perm)
+    for p in per.values():
+        valid = np.asarray(p["valid"])
+        m = len(p["rows"])
+        if m == 0 or valid.size == 0:
+            continue
+        for t in range(n_perm):
+            pos = rng.choice(valid, size=min(m, valid.size), replace=False)
+            perm[t] += sum(_near_corner(int(b), p["corner_bins"]) for b in pos)
+    perm_rate = perm / n if n else perm
+    pval = (1 + int(np.sum(perm_rate >= rate))) / (1 + n_perm) if n else None
+    corner_rows = [r for r in rows if r["near_corner"] and r["valley_dist"] is not None]
+    displaced = sum(r["valley_dist"] >= 1 for r in corner_rows)
+    significant = bool(n and pval is not None and pval <= ALPHA)
+    passed = bool(significant and corner_rows and displaced == len(corner_rows))
+    # power: the fewest corner hits (of n) whose p would reach ALPHA under this baseline
+    need = next((k for k in range(n + 1) if (1 + int(np.sum(perm_rate >= k / n))) / (1 + n_perm) <= ALPHA),
+                None) if n else None
+    return dict(rows=rows, n=n, hits=hits, rate=rate, perm_rate=perm_rate, pval=pval, corner_rows=corner_rows,
+                displaced=displaced, significant=significant, passed=passed, need=need)
+
+
+def planted_js(rng, corners=None, *, on_valleys: bool = False):
+    """A JS override with unit bumps at every third corner-window entry displaced ≥ 1 bin
+    from every surviving valley (``on_valleys``: on the valley bins instead, where the
+    statement is false) over a small seeded background: clause (e) holds by construction."""
+    corners = corners or corner_bins
+    background = {}
+
+    def js(ctx, D, ro):
+        nb = ro.edges.size - 1
+        cb = corners(D, ro)["bins"]
+        valleys = [g.bin for g in ro.gates]
+        key = id(ro)
+        if key not in background:
+            background[key] = 0.01 * rng.random(nb - 1)
+        curve = background[key].copy()
+        if on_valleys:
+            pos = [v for v in valleys if v < nb - 1 and _near_corner(v, cb)]
+        else:
+            pos = [b for b in range(nb - 1) if _near_corner(b, cb)
+                   and all(abs(b + 0.5 - v) >= 1 for v in valleys)][::3]
+        curve[pos] = 1.0 + 0.05 * np.arange(len(pos))
+        from topogates.persistence import sublevel_persistence
+        return curve, sublevel_persistence(-curve)
+    return js
+
+
+def permuted_js(js, rng):
+    """``js`` with its finite entries permuted per task (the JS of shuffled shells: peaks
+    land anywhere, so clause (e)'s corner association is false)."""
+    def out(ctx, D, ro):
+        c, _ = js(ctx, D, ro)
+        c = np.asarray(c, float).copy()
+        fin = np.flatnonzero(np.isfinite(c))
+        c[fin] = c[rng.permutation(fin)]
+        if fin.size == 0:
+            return c, []
+        from topogates.persistence import sublevel_persistence
+        return c, sublevel_persistence(-c)
+    return out
+
+
+def js_control(ctx, res: dict, *, js, corners, n_perm: int, passed_here: bool, positive_js=None) -> dict:
+    """The control of T3.e.js_channel: the same pipeline (:func:`js_survivors`,
+    :func:`js_peak_table`, :func:`corner_association`, same ALPHA and permutation count) on
+    a J whose outcome is known. The check did not pass here → positive control: a planted
+    J (:func:`planted_js`) on the same readouts and corner bins, where clause (e) holds by
+    construction; ``discriminates`` iff the check passes there. The check passed → negative
+    control: the same J permuted per task (:func:`permuted_js`); ``discriminates`` iff the
+    check does not pass there. ``positive_js`` replaces the planted J (tests)."""
+    rng = ctx.rng("T3.e.js_channel/control")
+    if passed_here:
+        ctl_js, kind = permuted_js(js, rng), "negative"
+        what = ("negative control: the same check on the same J with its finite entries permuted per task "
+                "(seeded; peaks land anywhere, so the corner association is false)")
+    else:
+        ctl_js, kind = positive_js or planted_js(rng, corners), "positive"
+        what = ("positive control: the same check (same readouts, corner bins, survivors rule, permutation test, "
+                f"ALPHA = {ALPHA}) on a planted J: unit bumps at every third ±{NEAR}-bin corner-window entry "
+                "displaced ≥ 1 bin from every surviving valley, over a seeded 0.01 background; clause (e) holds "
+                "by construction")
+    per = {}
+    for k, (e, ro, D) in res.items():
+        jc, bars = ctl_js(ctx, D, ro)
+        per[k] = js_peak_table(jc, js_survivors(jc, bars), ro, corners(D, ro))
+    a = corner_association(ctx, per, n_perm, tag="T3.e.js_channel/control-permutation")
+    result = {"corner rate": None if a["rate"] is None else round(a["rate"], 3),
+              "p (one-sided)": None if a["pval"] is None else round(a["pval"], 4),
+              "corner peaks displaced ≥1 bin": f"{a['displaced']}/{len(a['corner_rows'])}",
+              "surviving peaks": a["n"], "check says": "PASS" if a["passed"] else "not PASS"}
+    return dict(what=what, result=result, kind=kind,
+                discriminates=bool(a["passed"]) if kind == "positive" else not a["passed"])
+
+
 # =========================================================================== claims
+#: the recorded revision of T3.constants' PASS condition (its docstring)
+REVISION = {"what": "PASS condition: 'the residual tracks the envelope' (residual std on the envelope segment < std "
+                    "of the raw log measure on the same bins, every task) replaced the first version's centred "
+                    "residuals (|mean| <= std per task)",
+            "reason": "the first version failed on medium/1 (mean 0.24, std 0.12) because the ±2-bin valley "
+                      "exclusion of our segment rule removes the low residuals, so the segment mean is positive by "
+                      "construction; the paper states no such condition. Replaced before any reference comparison "
+                      "was read"}
+
+
 @claim("T3.constants", kind="R/A", paper="rem:t3-constants, eq:sep, asm:shell (ii)(iii)",
        statement="ε_env (cross-task max std of log residuals on envelope segments; q95 and sup calibers), Δ_shape (max jump of log q across in-domain non-gate JS peaks) and Δ_shape+4ε_env, Δ_shape+2ε_env measured on PointMaze medium",
        code=("theorems.t3_constants.envelope_residuals", "theorems.t3_constants.shape_jumps",
@@ -234,7 +411,13 @@ def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js)
     0.24, std 0.12) for a reason of our segment rule, not of the paper: dropping ±2 bins
     around every valley removes the low residuals, so the segment mean is positive by
     construction. The paper states no such condition; it was replaced by the tracking
-    condition above before any reference comparison was read."""
+    condition above before any reference comparison was read (:data:`REVISION`, reported as
+    ``revised_after_data``).
+
+    Control (:func:`tracking_control`): the same PASS condition on the profiles with their
+    shell values permuted across bins (no envelope to track), :data:`N_SHUFFLE` seeded draws;
+    it discriminates when the check fails on ≥ 95% of them. The constants themselves are
+    measurements (R/A): no input makes them "fail"; only the tracking condition can."""
     res = _medium(ctx, discover)
     per = {}
     for k, (e, ro, D) in res.items():
@@ -254,13 +437,15 @@ def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js)
              delta_shape=dsh, plus4=None if eps is None or dsh is None else dsh + 4 * eps,
              plus2=None if eps is None or dsh is None else dsh + 2 * eps)
     finite = all(v is not None and np.isfinite(v) for v in m.values())
-    tracks = all(p["env"]["std"] is not None and p["env"]["std"] < p["env"]["raw_std"] for p in per.values())
+    tracks = all(tracks_envelope(p["env"]) for p in per.values())
+    control = tracking_control(ctx, {k: ro for k, (e, ro, D) in res.items()}, detrender=detrender)
     from theorems.claims import within
     agrees = {k: bool(within(m[k], REFERENCE[k], TOL)) for k in REFERENCE} if finite else None
     measured = {k: (None if v is None else round(float(v), 4)) for k, v in m.items()}
     measured["agrees"] = agrees
     ar = arithmetic_check()
-    return Evidence(passed=bool(finite and tracks), measured=measured,
+    return Evidence(passed=bool(finite and tracks), measured=measured, control=control,
+                    revised_after_data=REVISION,
                     tried=f"{len(per)} medium tasks, {len(alljumps)} in-domain non-gate JS survivor peaks",
                     reference=REFERENCE, tolerance=TOL,
                     agrees=None if agrees is None else all(agrees.values()),
@@ -285,8 +470,10 @@ def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner
     task's finite J entries, ``n_perm`` seeded draws; p = (1 + #{rate* ≥ rate})/(1 + n_perm).
 
     Verdict (issue #14; DESIGN.md "Verdicts"): PASS when p ≤ :data:`ALPHA` and every
-    corner peak is displaced ≥ 1 bin from its nearest surviving valley (the permutation
-    baseline is the control). On the default chain (the paper's data) otherwise:
+    corner peak is displaced ≥ 1 bin from its nearest surviving valley. Control
+    (:func:`js_control`): the same test on a J whose outcome is known — planted corner peaks
+    (positive control) when the check does not pass, the same J permuted per task
+    (negative control) when it does. On the default chain (the paper's data) otherwise:
     no surviving peak → INCONCLUSIVE (premise); p > ALPHA → INCONCLUSIVE
     (not_significant): a non-significant association neither shows nor refutes it, and
     the displacement sub-clause presupposes that the corner-window peaks are corner
@@ -303,24 +490,9 @@ def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner
         jc, bars = js(ctx, D, ro)
         surv = js_survivors(jc, bars)
         per[k] = js_peak_table(jc, surv, ro, corners(D, ro))
-    rows = [r for p in per.values() for r in p["rows"]]
-    n = len(rows)
-    hits = sum(r["near_corner"] for r in rows)
-    rate = hits / n if n else None
-    rng = ctx.rng("T3.e.js_channel/permutation")
-    perm = np.zeros(n_perm)
-    for p in per.values():
-        valid = np.asarray(p["valid"])
-        m = len(p["rows"])
-        if m == 0 or valid.size == 0:
-            continue
-        for t in range(n_perm):
-            pos = rng.choice(valid, size=min(m, valid.size), replace=False)
-            perm[t] += sum(_near_corner(int(b), p["corner_bins"]) for b in pos)
-    perm_rate = perm / n if n else perm
-    pval = (1 + int(np.sum(perm_rate >= rate))) / (1 + n_perm) if n else None
-    corner_rows = [r for r in rows if r["near_corner"] and r["valley_dist"] is not None]
-    displaced = sum(r["valley_dist"] >= 1 for r in corner_rows)
+    a = corner_association(ctx, per, n_perm)
+    rows, n, hits, rate, perm_rate, pval = a["rows"], a["n"], a["hits"], a["rate"], a["perm_rate"], a["pval"]
+    corner_rows, displaced = a["corner_rows"], a["displaced"]
     precedes = sum(bool(r["precedes"]) for r in corner_rows)
     t5 = per.get("medium/5", {})
     measured = {"corner rate": None if rate is None else round(rate, 3),
@@ -330,20 +502,14 @@ def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner
                 "corner peaks with the valley at smaller r (JS peak precedes valley on the way in)": f"{precedes}/{len(corner_rows)}",
                 "task 5 peaks → survivors": f"{t5.get('n_peaks')} → {t5.get('n_survivors')}",
                 "survivors touching a trivial zone (reported, not excluded)": f"{sum(r['in_zone'] for r in rows)}/{n}"}
-    significant = bool(n and pval is not None and pval <= ALPHA)
-    passed = bool(significant and corner_rows and displaced == len(corner_rows))
-    # power: the fewest corner hits (of n) whose p would reach ALPHA under this baseline
-    need = next((k for k in range(n + 1) if (1 + int(np.sum(perm_rate >= k / n))) / (1 + n_perm) <= ALPHA),
-                None) if n else None
+    significant, passed, need = a["significant"], a["passed"], a["need"]
     measured["corner hits / hits needed for p ≤ %.2f" % ALPHA] = f"{hits} / {need if need is not None else '>n'} (of {n})"
     ref = dict(reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
                agrees=(t5.get("n_peaks") == 16 and t5.get("n_survivors") == 5) if t5 else None)
     tried = f"{len(per)} medium tasks, {n} surviving JS peaks, {n_perm} permutations"
-    control = None if not n else {
-        "what": "the same count for randomly placed peaks (per task, the same number of peaks drawn "
-                "without replacement from the finite J entries; the permutation baseline)",
-        "result": f"mean chance rate {measured['permutation mean rate']} vs observed {measured['corner rate']}",
-        "discriminates": significant}
+    # the permutation baseline is the test itself (reported in measured); the control is the
+    # same test on a J whose outcome is known (js_control: positive here unless the check passed)
+    control = js_control(ctx, res, js=js, corners=corners, n_perm=n_perm, passed_here=passed)
     default = discover is discover_gates and js is default_js and corners is corner_bins
     if passed or not default:
         return Evidence(passed=passed, measured=measured, tried=tried, control=control,
@@ -367,7 +533,7 @@ def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner
                      "distance (bins)": r["valley_dist"], "corner bins": per[k]["corner_bins"],
                      "rechecked": bool(rechecked)})
     if not n:
-        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per},
+        return Evidence(passed=False, measured=measured, tried=tried, details={"per_task": per}, control=control,
                         inconclusive={"category": "premise",
                                       "reason": "J has no surviving peak on any medium task"}, **ref)
     if not significant:

@@ -262,31 +262,147 @@ def write_t6_interface(ctx):
                                         "table": arrays_sha256({k: v for k, v in table.items() if k != "rules"})})
 
 
-def _live_interface(ctx, world, impl) -> tuple[dict, dict, str]:
-    """(table, summary, registry comparison text) for the live world (or an injected one)."""
+def _live_interface(ctx, world, impl) -> tuple[dict, dict, str, dict]:
+    """(table, summary, registry comparison text, world) for the live world (or an injected one)."""
     if world is None:
         stride = STRIDE["quick" if ctx.quick else "all"]
         world = pointmaze_world(ctx, stride)
         table = _table(ctx, world, stride, **impl)
         summ = summarize(table)
         if ctx.quick:
-            return table, summ, "not compared (--quick uses a subset of the steps)"
+            return table, summ, "not compared (--quick uses a subset of the steps)", world
         frozen = read_registry("t6_interface", registry_dir=ctx.registry_dir)
         live = {k: v for k, v in summ.items()}
         live["world"] = world["meta"]
         diff = compare(frozen.values, live, frozen.tolerances)
-        return table, summ, ("matches the frozen registry" if diff.ok else "DIFFERS: " + diff.summary())
+        return table, summ, ("matches the frozen registry" if diff.ok else "DIFFERS: " + diff.summary()), world
     table = interface_table(world, RULE_CFG, TABLE_SEED, **impl)
-    return table, summarize(table), "not compared (injected world)"
+    return table, summarize(table), "not compared (injected world)", world
+
+
+# --------------------------------------------------------------------------- controls
+#: planning steps the controls of T6.rules.ordering and T6.velocity_block run on: a seeded
+#: subsample (ctx.rng) of the check's valid steps, so a control costs seconds, not minutes
+CONTROL_STEPS = 16
+ORDERING_RULES = ("loose", "synth", "retarget", "off")     # the rules lem:rules orders
+
+
+def control_steps(ctx, tag: str, world: dict, table: dict, n: int = CONTROL_STEPS) -> dict:
+    """A sub-world of ``world``: the same frame pool, ``n`` of the table's valid planning
+    steps drawn without replacement by ``ctx.rng(tag)`` (sorted, so deterministic)."""
+    valid = np.flatnonzero(np.asarray(table["valid"], bool))
+    idx = np.sort(ctx.rng(tag).choice(valid, size=min(n, valid.size), replace=False)) if valid.size else valid
+    return dict(pool_states=world["pool_states"], pool_lengths=world["pool_lengths"],
+                s=np.asarray(world["s"], float)[idx].reshape(-1, 4),
+                node_xy=np.asarray(world["node_xy"], float)[idx].reshape(-1, 2), steps=idx)
+
+
+def rule_against_path(pool, s, node_xy, u, cfg):
+    """A wrong 'loose' rule (the control of T6.rules.ordering): frames of P(n, r) aligned
+    *against* the path direction (the sign of u flipped), i.e. frames of another task's
+    traversal of the node. lem:rules (i) is false for it: W1 to μ_path is about twice the
+    speed, not the smallest of the rules."""
+    return RULES["loose"](pool, s, node_xy, -np.asarray(u, float), cfg)
+
+
+def ordering_control(ctx, world: dict, table: dict, *, rules=RULES, mu=mu_path, w1=wasserstein1,
+                     wrong_rule=rule_against_path, n: int = CONTROL_STEPS) -> dict:
+    """The ordering check (:func:`interface_table` → :func:`summarize` →
+    :func:`ordering_relations`, the same thresholds) on :func:`control_steps` with the loose
+    rule replaced by ``wrong_rule`` (the other rules, μ_path and W1 as the check uses them).
+    ``discriminates``: the check reports the ordering broken there."""
+    sub = control_steps(ctx, "T6.rules.ordering/control", world, table, n)
+    ctl_rules = {r: (wrong_rule if r == "loose" else rules[r]) for r in ORDERING_RULES}
+    t = interface_table(sub, RULE_CFG, TABLE_SEED, rules=ctl_rules, mu=mu, w1=w1)
+    summ = summarize(t)
+    what = (f"negative control: the same ordering check (same μ_path, W1, slack {ORDER_SLACK}) on {len(sub['s'])} "
+            f"of the check's planning steps (seeded subsample) with the loose rule replaced by "
+            f"{getattr(wrong_rule, '__name__', repr(wrong_rule))}"
+            + (" (frames at the node aligned against the path direction: u → −u)" if wrong_rule is rule_against_path
+               else "") + "; W1(loose) < W1(synth) must break there")
+    if summ["steps"] == 0:
+        return dict(what=what, result={"valid steps": 0}, discriminates=False)
+    means = {r: v["w1_mean"] for r, v in summ["rules"].items()}
+    rel = ordering_relations(means)
+    return dict(what=what, result={"mean W1 per rule": {r: round(m, 4) for r, m in means.items()},
+                                   "relations": rel, "valid steps": summ["steps"],
+                                   "check says": "ordering holds" if all(rel.values()) else "ordering broken"},
+                discriminates=not all(rel.values()))
+
+
+def velocity_share(sq, velocity_dims) -> float:
+    """Share of the pooled coupling mean square Σ γ‖Δ‖² (per dimension, ``sq``) carried by
+    ``velocity_dims`` (0 when the total is 0)."""
+    sq = np.asarray(sq, float)
+    tot = float(sq.sum())
+    return float(sq[list(velocity_dims)].sum() / tot) if tot > 0 else 0.0
+
+
+def velocity_control(ctx, world: dict, table: dict, *, coupling=optimal_coupling, velocity_dims=VEL_DIMS,
+                     mu=mu_path, n: int = CONTROL_STEPS) -> dict:
+    """The share test (optimal coupling, pooled per-dimension squares, share of
+    ``velocity_dims`` > ½) on frames whose velocities match μ_path's exactly: at each of
+    :func:`control_steps`, ν = the (subsampled) μ_path atoms translated in xy by a vector of
+    length r (the selection radius, the scale of the loose rule's xy offsets; seeded
+    direction), velocities untouched. For a translate, W1(ν, μ) = |δ| and every optimal
+    coupling moves mass only along δ (equality in the triangle inequality), so the
+    velocity block carries exactly none of the mean square: the statement is false there
+    by construction. ``discriminates``: the test reports no velocity dominance."""
+    sub = control_steps(ctx, "T6.velocity_block/control", world, table, n)
+    rng = ctx.rng("T6.velocity_block/control-translation")
+    pool = FramePool(sub["pool_states"], sub["pool_lengths"])
+    sq = np.zeros(4)
+    used = 0
+    for s, nxy in zip(sub["s"], sub["node_xy"]):
+        m = mu(pool, s, nxy, path_direction(s[:2], nxy), RULE_CFG)
+        if len(m) < RULE_CFG.min_frames:
+            continue
+        if len(m) > RULE_CFG.max_atoms:
+            m = m[np.sort(rng.choice(len(m), RULE_CFG.max_atoms, replace=False))]
+        ang = rng.uniform(0.0, 2 * np.pi)
+        d = np.zeros(4)
+        d[list(XY_DIMS)] = RULE_CFG.radius * np.array([np.cos(ang), np.sin(ang)])
+        v = m + d
+        sq += coupling_square_by_dim(v, m, coupling(v, m))
+        used += 1
+    share = velocity_share(sq, velocity_dims)
+    says_dominant = bool(used and share > 0.5)
+    return dict(what=(f"negative control: the same share test (optimal coupling, share of the velocity block > ½) "
+                      f"on {used} of the check's planning steps (seeded subsample) with ν = μ_path's own atoms "
+                      f"translated in xy by the selection radius r = {RULE_CFG.radius} (velocities matched "
+                      "exactly): every optimal coupling moves mass along the translation only, so the velocity "
+                      "block carries none of the mean square and 'velocity dominates' is false by construction"),
+                result={"velocity share": round(share, 6), "steps": used,
+                        "check says": "velocity dominates" if says_dominant else "no velocity dominance"},
+                discriminates=bool(used) and not says_dominant)
+
+
+def _scaled_table(ctx, world: dict, scale: np.ndarray, coupling) -> dict:
+    """The loose rule's table under the velocity-rescaled metric (the units robustness of
+    T6.velocity_block), through the data cache for the default coupling on live data."""
+    def make():
+        return interface_table(world, RULE_CFG, TABLE_SEED, rules={"loose": RULES["loose"]},
+                               w1=lambda a, b: wasserstein1(a * scale, b * scale),
+                               coupling=lambda a, b: coupling(a * scale, b * scale))
+    if coupling is not optimal_coupling or "data_sha" not in world:
+        return make()
+    key = dict(data=world["data_sha"], meta=world["meta"], cfg=RULE_CFG.as_dict(), seed=TABLE_SEED,
+               scale=[float(x).hex() for x in scale], impl=_impl_name(coupling), rules=["loose"])
+    return dict(ctx.cached("t6_velocity_scaled_table", key, make).arrays)
 
 
 @claim("T6.rules.ordering", kind="E", paper="lem:rules (i)-(iv), def:mpath, def:nu",
        statement="W1(loose) < W1(synth) ≲ W1(retarget) < W1(off) on live data",
        code=("topogates.frames.RULES", "topogates.frames.mu_path", "topogates.transport.wasserstein1"),
        registry="t6_interface", depends=("T6.bound",))
-def rules_ordering(ctx, *, world=None, rules=RULES, mu=mu_path, w1=wasserstein1):
+def rules_ordering(ctx, *, world=None, rules=RULES, mu=mu_path, w1=wasserstein1, control_rule=rule_against_path):
+    """Mean W1(ν_rule, μ_path) over the live planning steps in the order of lem:rules
+    (:func:`ordering_relations`), the table matching the frozen ``t6_interface`` in mode
+    "all". Control (:func:`ordering_control`): the same check with ``control_rule`` (default:
+    the loose frames aligned against the path) in the loose rule's place, on a seeded
+    subsample of the steps; it must report the ordering broken."""
     impl = dict(rules=rules, mu=mu, w1=w1)
-    table, summ, frozen_txt = _live_interface(ctx, world, impl)
+    table, summ, frozen_txt, w = _live_interface(ctx, world, impl)
     if summ["steps"] == 0:
         return Evidence(passed=False, measured="no valid planning step (μ_path never had ≥ min_frames atoms)",
                         tried=f"{summ['skipped']} steps")
@@ -297,8 +413,9 @@ def rules_ordering(ctx, *, world=None, rules=RULES, mu=mu_path, w1=wasserstein1)
            for a, b in (("loose", "synth"), ("synth", "retarget"), ("retarget", "off"))
            if a in means and b in means}
     ok = all(rel.values()) and not frozen_txt.startswith("DIFFERS")
+    control = ordering_control(ctx, w, table, rules=rules, mu=mu, w1=w1, wrong_rule=control_rule)
     return Evidence(
-        passed=bool(ok),
+        passed=bool(ok), control=control,
         measured={"mean W1 per rule": {r: round(m, 4) for r, m in means.items()}, "relations": rel,
                   "frozen registry": frozen_txt},
         tried=f"{summ['steps']} live planning steps ({summ['skipped']} skipped: asm:cover), {len(means)} rules",
@@ -319,53 +436,53 @@ PAPER_VEL_TOL = {"atol": printed_tolerance("98.1")["atol"] / 100, "rtol": 0.0}
        registry="t6_interface", reference=PAPER_VEL_SHARE, tolerance=PAPER_VEL_TOL,
        tolerance_reason="98.1% printed to one decimal: half a unit in the last digit; the paper's states are 29-D AntMaze, ours 4-D PointMaze",
        depends=("T6.rules.ordering",))
-def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=VEL_DIMS):
+def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=VEL_DIMS,
+                   control_frames=None):
     """Share of Σ γ*‖Δ‖² carried by the velocity block under the loose rule's optimal W1
     coupling γ* (the paper's W̄1 is 'the loose case of lem:rules (i)'), pooled over steps.
 
     Passes when (a) the coupling attains W1 on every step (|Σγ C − W1| ≤ 1e-7·(1+W1))
     and (b) the velocity block carries the majority (> ½) of the mean square — the
     'qvel dominance' the paper's remark rests on. The paper's 98.1% is compared, not
-    required (29-D AntMaze vs 4-D PointMaze)."""
-    table, summ, frozen_txt = _live_interface(ctx, world, dict(coupling=coupling))
+    required (29-D AntMaze vs 4-D PointMaze).
+
+    Control (:func:`velocity_control`): the same share test on frames whose velocities
+    match μ_path's exactly (μ_path's atoms translated in xy by the selection radius), where
+    the velocity block carries none of the mean square; it must report no dominance.
+    ``control_frames`` overrides the control (tests: a control that cannot discriminate).
+
+    Units robustness (issue #14, fixed before running, kept beside the control): in raw
+    units the xy offsets of the loose rule's frames are bounded by the selection radius
+    while speeds are ~3.4, so a raw majority could follow from the units. The same share,
+    same frames, with the velocity block rescaled to the xy scale (c = RMS xy spread / RMS
+    velocity spread of the frame pool, optimal couplings recomputed under the rescaled
+    metric) must stay > ½; otherwise INCONCLUSIVE (cannot_discriminate)."""
+    table, summ, frozen_txt, w = _live_interface(ctx, world, dict(coupling=coupling))
     if summ["steps"] == 0:
         return Evidence(passed=False, measured="no valid planning step", tried=f"{summ['skipped']} steps")
     names = [str(x) for x in table["rules"]]
     v = np.asarray(table["valid"], bool)
-    shares = {}
-    for j, r in enumerate(names):
-        sq = table["sq"][v, j].sum(0)
-        shares[r] = float(sq[list(velocity_dims)].sum() / sq.sum()) if sq.sum() > 0 else 0.0
+    shares = {r: velocity_share(table["sq"][v, j].sum(0), velocity_dims) for j, r in enumerate(names)}
     gap_ok = bool(np.all(table["cost_gap"][v] <= 1e-7 * (1 + np.abs(table["w1"][v]))))
     share = shares["loose"]
     ok = gap_ok and share > 0.5 and not frozen_txt.startswith("DIFFERS")
-    # Control (issue #14): in raw units the xy offsets of the loose rule's frames are bounded
-    # by the selection radius while speeds are ~3.4, so "velocity carries the majority" is
-    # implied by the units. The same share computation, same frames, with the velocity block
-    # rescaled to the xy scale (c = RMS xy spread / RMS velocity spread of the frame pool,
-    # optimal couplings recomputed under the rescaled metric). Fixed before running: the raw
-    # majority counts as evidence only if it survives there (scaled share > ½); otherwise
-    # the raw check cannot tell a velocity mismatch from a unit choice.
-    w = world if world is not None else pointmaze_world(ctx, STRIDE["quick" if ctx.quick else "all"])
+    control = (control_frames or velocity_control)(ctx, w, table, coupling=coupling, velocity_dims=velocity_dims)
+    ctl_share = control["result"].get("velocity share") if isinstance(control.get("result"), dict) else None
+    # units robustness (docstring)
     ps = np.asarray(w["pool_states"], float)
     vd, xd = list(velocity_dims), [d for d in range(ps.shape[1]) if d not in velocity_dims]
     rms = lambda a: float(np.sqrt(((a - a.mean(0)) ** 2).sum(1).mean()))
     c = rms(ps[:, xd]) / rms(ps[:, vd]) if rms(ps[:, vd]) > 0 else 1.0
     scale = np.ones(ps.shape[1])
     scale[vd] = c
-    sc_table = interface_table(w, RULE_CFG, TABLE_SEED, rules={"loose": RULES["loose"]},
-                               w1=lambda a, b: wasserstein1(a * scale, b * scale),
-                               coupling=lambda a, b: coupling(a * scale, b * scale))
+    sc_table = _scaled_table(ctx, w, scale, coupling)
     sv = np.asarray(sc_table["valid"], bool)
-    sq_sc = sc_table["sq"][sv, 0].sum(0) * scale ** 2
-    scaled_share = float(sq_sc[vd].sum() / sq_sc.sum()) if sq_sc.sum() > 0 else 0.0
+    scaled_share = velocity_share(sc_table["sq"][sv, 0].sum(0) * scale ** 2, velocity_dims)
     survives = bool(scaled_share > 0.5)
-    control = {"what": f"the same share computation (loose rule, same frames) with the velocity block "
-                       f"rescaled to the xy scale (×{c:.4g}: pool RMS spreads equalised), couplings "
-                       f"recomputed; in raw units the majority is implied by the scales",
-               "result": {"velocity share (rescaled)": round(scaled_share, 4), "scale": c,
-                          "steps": int(sv.sum())},
-               "discriminates": survives}
+    units = {"what": f"the same share (loose rule, same frames) with the velocity block rescaled to the xy scale "
+                     f"(×{c:.4g}: pool RMS spreads equalised), couplings recomputed",
+             "velocity share (rescaled)": round(scaled_share, 4), "scale": c, "steps": int(sv.sum()),
+             "survives (> ½)": survives}
     inconclusive = None
     if ok and not survives:
         inconclusive = {"category": "cannot_discriminate",
@@ -376,14 +493,16 @@ def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=
     return Evidence(
         passed=bool(ok), control=control, inconclusive=inconclusive,
         measured={"velocity share (loose)": round(share, 4), "xy share (loose)": round(1 - share, 4),
-                  "velocity share, velocities on the xy scale (control)": round(scaled_share, 4),
+                  "velocity share, velocities on the xy scale (units robustness)": round(scaled_share, 4),
+                  "velocity share, velocities matched and xy translated (control)": ctl_share,
                   "coupling attains W1": gap_ok, "frozen registry": frozen_txt},
         reference=PAPER_VEL_SHARE, tolerance=PAPER_VEL_TOL, agrees=bool(within(share, PAPER_VEL_SHARE, PAPER_VEL_TOL)),
         tried=f"{summ['steps']} live planning steps, loose-rule optimal couplings",
         explanation=("Velocities (simulator units, mean speed ≈ 3.4 per cell unit of position) dominate the "
                      "4-D interface distance as in the paper; in 4-D the xy share is 1 − velocity share "
                      "(the paper's 29-D states have further blocks)."),
-        details={"velocity_share_per_rule": shares, "max_cost_gap": float(np.nanmax(table["cost_gap"][v]))})
+        details={"velocity_share_per_rule": shares, "max_cost_gap": float(np.nanmax(table["cost_gap"][v])),
+                 "units_robustness": units})
 
 
 # =========================================================================== T6.rules.success

@@ -56,10 +56,18 @@ run); else INCONCLUSIVE when some row is premise-not-met, vacuous or inconclusiv
 ``premise`` if any row's premise is not met, else ``vacuous`` if any row is vacuous, else the
 first passed-through category — with every such row named in the reason; else PASS (every
 row certified).
+
+Control (:func:`table_control`, two-sided, on in-memory copies of the inputs): the same
+table builder and verdict rule on an input where every premise is met and every
+dependency PASSes (:func:`certified_input`: on our data ε_T2 := ℓ/4 on the position tasks
+and the INCONCLUSIVE dependencies read as PASS) must PASS, and from there each value of
+:data:`MOVES` moved across its bound must REFUTE exactly the rows resting on it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import math
 from typing import Any, Callable
 
@@ -326,6 +334,187 @@ def _stored_values(ctx):
     return None, out
 
 
+def judge(rows: list[dict]) -> tuple[str, list, list]:
+    """The verdict rule of the module docstring on built rows: ("REFUTED" | "INCONCLUSIVE" |
+    "PASS", violated rows, open rows)."""
+    bad = [r for r in rows if r["status"] == VIOLATED]
+    open_rows = [r for r in rows if r["status"] not in (CERTIFIED, VIOLATED)]
+    return ("REFUTED" if bad else "INCONCLUSIVE" if open_rows else "PASS"), bad, open_rows
+
+
+REGISTRIES = ("pointmaze_success", "anchoring", "t6_interface", "t3_gates")
+
+
+def _as_pass(result):
+    """A dependency's Result as if its claim had PASSed, its measured values kept."""
+    if result.verdict is Verdict.PASS:
+        return result
+    ev = dataclasses.replace(result.evidence, passed=True, refuted=False, counterexample=None,
+                             inconclusive=None)
+    return dataclasses.replace(result, verdict=Verdict.PASS, evidence=ev, error=None)
+
+
+def certified_input(regs: dict, results: dict) -> list[str]:
+    """Edit ``regs`` (registry values) and ``results`` (dependency Results) in place so that
+    every row's premise is met and every measurement certifies its bound — the input on
+    which the app:regime table holds by construction. Returns the edits made (on our data:
+    ε_T2 of the position tasks, which makes eq:t5 non-vacuous, and the INCONCLUSIVE
+    dependencies)."""
+    from theorems.t5_cascade import netprog_upper
+    edits = []
+    pm = regs["pointmaze_success"]
+    for k, c in pm["carriers"].items():
+        if k.startswith("position/") and (c["wall_crossing_edges"] or c["components"] != 1 or not c["reaches_goal"]):
+            c.update(wall_crossing_edges=0, components=1, reaches_goal=True)
+            edits.append(f"pointmaze_success.carriers.{k}: audit repaired")
+    n_eps = 0
+    for k, a in regs["anchoring"]["advance"].items():
+        if netprog_upper(a["ell"], a["eps_t2"]) <= 0:
+            a["eps_t2"] = a["ell"] / 4          # ℓ − 2ε_T2 = ℓ/2 > 0: eq:t5 says something
+            n_eps += 1
+    if n_eps:
+        edits.append(f"anchoring.advance.*.eps_t2 := ℓ/4 on {n_eps} tasks (π̄ ≤ ℓ − 2ε_T2 = ℓ/2 > 0)")
+    for k, d in pm["decomposition"].items():
+        if k.startswith("position/") and (not d["premise"] or d["sr"] < d["bound"]):
+            d.update(premise=True, sr=max(d["sr"], d["bound"]))
+            edits.append(f"pointmaze_success.decomposition.{k}: progress proxy / SR ≥ bound")
+    for k, t in regs["t3_gates"]["tasks"].items():
+        if not float(t["gap"]) > 0:
+            t["gap"] = 0.1
+            edits.append(f"t3_gates.tasks.{k}.gap := 0.1")
+    for k, e in pm["episodes"].items():
+        if k.startswith("position/") and any(x <= 0 for x in e["net_rate"]):
+            e["net_rate"] = [abs(x) or 1e-3 for x in e["net_rate"]]
+            edits.append(f"pointmaze_success.episodes.{k}.net_rate := |net_rate|")
+    for cid, r in list(results.items()):
+        if r.verdict is not Verdict.PASS:
+            results[cid] = _as_pass(r)
+            edits.append(f"{cid}: {r.verdict.value} → PASS (measured values kept)")
+    ch = results.get("T3.c.cheeger")
+    m = ch.evidence.measured if ch is not None else None
+    if isinstance(m, dict) and isinstance(m.get("ratio"), (int, float)) and m["ratio"] > 1:
+        results["T3.c.cheeger"] = dataclasses.replace(
+            ch, evidence=dataclasses.replace(ch.evidence, measured={**m, "ratio": 1.0 / m["ratio"]}))
+        edits.append("T3.c.cheeger: ratio := 1/ratio")
+    return edits
+
+
+def _first_position(d: dict) -> str:
+    return sorted(k for k in d if k.startswith("position/"))[0]
+
+
+def _cow(regs: dict, *path: str) -> tuple[dict, dict]:
+    """(a copy of ``regs`` whose dicts along ``path`` are shallow copies, the innermost one):
+    a move edits that one without touching the input it was handed."""
+    new = dict(regs)
+    cur = new
+    for k in path:
+        cur[k] = dict(cur[k])
+        cur = cur[k]
+    return new, cur
+
+
+def _move_wall_crossing(regs, results):
+    k = _first_position(regs["pointmaze_success"]["carriers"])
+    regs, c = _cow(regs, "pointmaze_success", "carriers", k)
+    c["wall_crossing_edges"] = 1
+    return regs, results
+
+
+def _move_gap(regs, results):
+    regs, t = _cow(regs, "t3_gates", "tasks", sorted(regs["t3_gates"]["tasks"])[0])
+    t["gap"] = 0.0
+    return regs, results
+
+
+def _move_cheeger(regs, results):
+    ch = results["T3.c.cheeger"]
+    m = ch.evidence.measured
+    return regs, {**results, "T3.c.cheeger": dataclasses.replace(ch, evidence=dataclasses.replace(
+        ch.evidence, measured={**m, "ratio": 1.0 / m["ratio"] if m["ratio"] > 0 else 2.0}))}
+
+
+def _move_sr(regs, results):
+    regs, row = _cow(regs, "pointmaze_success", "decomposition",
+                     _first_position(regs["pointmaze_success"]["decomposition"]))
+    row["sr"] = row["bound"] - 0.01
+    return regs, results
+
+
+def _move_net_rate(regs, results):
+    regs, eps = _cow(regs, "pointmaze_success", "episodes")
+    for k, e in eps.items():
+        if k.startswith("position/"):
+            eps[k] = {**e, "net_rate": [-x for x in e["net_rate"]]}
+    return regs, results
+
+
+def _move_t4(regs, results):
+    r = results["T4.b.recovery"]
+    return regs, {**results, "T4.b.recovery": dataclasses.replace(
+        r, verdict=Verdict.REFUTED, evidence=dataclasses.replace(r.evidence, passed=False, refuted=True,
+                                                                 counterexample={"control": "moved"}))}
+
+
+#: (what is moved across its bound, the function moving it, the rows that must be violated)
+MOVES = (
+    ("one position carrier's wall-crossing edge count 0 → 1", _move_wall_crossing,
+     {"T2 filter budget", "Filter non-vacuity"}),
+    ("T4.b.recovery's verdict → REFUTED", _move_t4, {"T4 spectral window"}),
+    ("one task's registered gap → 0", _move_gap, {"T3 separation"}),
+    ("the Cheeger ratio LHS/RHS → its reciprocal (> 1)", _move_cheeger, {"T3 Cheeger witness"}),
+    ("one tested task's SR → bound − 0.01", _move_sr, {"T5 success factors"}),
+    ("every position episode's net rate → its negative", _move_net_rate, {"Net progress sign"}),
+)
+
+
+def table_control(ctx, *, table: Callable = None, evidence_of: Callable | None = None,
+                  read: Callable | None = None) -> dict:
+    """Two-sided control of X.operating_point: the same table builder and verdict rule
+    (:func:`judge`) on in-memory copies of its inputs (``read(name)``: registry values,
+    default ``ctx.read_registry``). Positive: :func:`certified_input` (every premise met,
+    every dependency PASS, measured values kept) must give PASS. Negative: from there, each
+    of :data:`MOVES` moves one value across its bound and must give REFUTED with exactly the
+    rows resting on it. ``discriminates``: all of these hold."""
+    import json
+    evidence_of = evidence_of or result_of
+    table = table or operating_point_table
+    read = read or (lambda name: ctx.read_registry(name).values)
+    try:
+        accepts_read = "read" in inspect.signature(table).parameters
+    except (TypeError, ValueError):
+        accepts_read = False
+    build = table if accepts_read else operating_point_table
+    base_regs = {n: json.loads(json.dumps(read(n))) for n in REGISTRIES}     # JSON values: an exact copy
+    base_res = {cid: evidence_of(cid, ctx) for cid in DEPENDS}
+    edits = certified_input(base_regs, base_res)
+
+    def run(move=None):
+        regs, res = (base_regs, base_res) if move is None else move(base_regs, base_res)
+        try:
+            rows = build(ctx, evidence_of=lambda cid, _ctx: res[cid], read=regs.__getitem__)
+        except TableError as exc:
+            return "FAIL", [], f"table not built: {exc}"
+        if tuple(r["bound"] for r in rows) != ROW_NAMES:
+            return "FAIL", [], "not the paper's rows"
+        v, bad, open_rows = judge(rows)
+        return v, sorted(r["bound"] for r in bad), sorted(f"{r['bound']} ({r['status']})" for r in open_rows)
+    pos_v, _, pos_open = run()
+    moved = {}
+    ok = pos_v == "PASS"
+    for what, move, rows in MOVES:
+        v, bad, _ = run(move)
+        moved[what] = f"{v}: {bad}" if v == "REFUTED" else v
+        ok &= v == "REFUTED" and set(bad) == rows
+    return dict(what=("two-sided control on in-memory copies of the table's inputs: positive — every premise met "
+                      "and every dependency PASS (edits listed), where the table holds by construction, must PASS; "
+                      "negative — from there one value moved across its bound at a time must REFUTE exactly the "
+                      "rows resting on it"),
+                result={"positive": pos_v if not pos_open else f"{pos_v}: open {pos_open}", "edits": edits,
+                        "moved across the bound": moved},
+                discriminates=bool(ok))
+
+
 @claim("X.operating_point", kind="R", paper="app:regime",
        statement="the app:regime table, one row per bound, with the project's own values: each bound's operating-point value and its certification by our measurements",
        code=("theorems.x_operating_point.operating_point_table",),
@@ -333,26 +522,39 @@ def _stored_values(ctx):
        reference={k: " | ".join(v) for k, v in PAPER_ROWS.items()},
        tolerance="not compared as numbers (different operating point: module docstring)")
 def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_of=None):
+    reads: dict = {}
+
+    def read(name):      # one read of each registry for the table and its control
+        if name not in reads:
+            reads[name] = ctx.read_registry(name).values
+        return reads[name]
+
+    def control_():
+        try:
+            return table_control(ctx, table=table, evidence_of=evidence_of, read=read)
+        except (TableError, KeyError, TypeError, ValueError) as exc:
+            return dict(what="two-sided control on in-memory copies of the table's inputs (table_control)",
+                        result=f"not run: {type(exc).__name__}: {exc}", discriminates=False)
     try:
-        rows = table(ctx, evidence_of=evidence_of)
+        rows = table(ctx, evidence_of=evidence_of, **({"read": read} if table is operating_point_table else {}))
     except TableError as exc:
-        return Evidence(passed=False, measured=None, tried="building the app:regime table",
+        return Evidence(passed=False, measured=None, tried="building the app:regime table", control=control_(),
                         explanation=f"a row cannot be built: {exc}")
     names = [r["bound"] for r in rows]
     if tuple(names) != ROW_NAMES:
-        return Evidence(passed=False, measured={"rows": names}, tried=f"{len(rows)} rows",
+        return Evidence(passed=False, measured={"rows": names}, tried=f"{len(rows)} rows", control=control_(),
                         explanation=f"the table must have the paper's rows {list(ROW_NAMES)} in order")
+    control = control_()
     fail, stored = _stored_values(ctx)
     if fail is not None:
-        return fail
-    bad = [r for r in rows if r["status"] == VIOLATED]
-    open_rows = [r for r in rows if r["status"] not in (CERTIFIED, VIOLATED)]
+        return dataclasses.replace(fail, control=control)
+    _, bad, open_rows = judge(rows)
     measured = {r["bound"]: r["status"] for r in rows}
     measured["stored values"] = stored
     tried = f"{len(rows)} rows from pointmaze_success, anchoring, t6_interface, t3_gates and {len(DEPENDS)} claims"
     details = {"rows": rows}
     if bad:
-        return Evidence(passed=False, refuted=True, measured=measured, tried=tried,
+        return Evidence(passed=False, refuted=True, measured=measured, tried=tried, control=control,
                         counterexample=[{k: r[k] for k in ("bound", "value", "certification", "note")}
                                         for r in bad],
                         explanation="at our operating point, in their own regime, these bounds are not "
@@ -367,7 +569,7 @@ def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_
         cat = ("premise" if PREMISE in sts else "vacuous" if VACUOUS in sts
                else sts[0][len("inconclusive ("):-1])
         cat = cat if cat in INCONCLUSIVE_CATEGORIES else "cannot_discriminate"
-        return Evidence(passed=False, measured=measured, tried=tried, details=details,
+        return Evidence(passed=False, measured=measured, tried=tried, details=details, control=control,
                         inconclusive=dict(category=cat, reason=(
                             "no row is violated in its own regime, but "
                             + "; ".join(f"{r['bound']} is {r['status']}"
@@ -375,6 +577,6 @@ def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_
                             + f"; certified: {[r['bound'] for r in rows if r['status'] == CERTIFIED]}")),
                         explanation="a row whose premise is not met, or whose bound is vacuous, at our "
                                     "operating point is not a refutation of the paper's table")
-    return Evidence(passed=True, measured=measured, tried=tried,
+    return Evidence(passed=True, measured=measured, tried=tried, control=control,
                     explanation="every app:regime bound is certified by a measurement at our operating point",
                     details=details)
