@@ -292,6 +292,18 @@ def test_second_moment_refuted_with_interval_outside_the_rate(ctx):
     assert ctl["result"]["outcome"] == "pass"
 
 
+def test_second_moment_overlapping_interval_is_inconclusive_not_fail(ctx, monkeypatch):
+    """A slope outside −1 ± 0.5 whose interval overlaps the range is not significant:
+    INCONCLUSIVE (not_significant), neither FAIL nor REFUTED (DESIGN.md, "Verdicts")."""
+    real = t4._rate_outcome
+    monkeypatch.setattr(t4, "_rate_outcome", lambda slope, ci: "inconclusive" if ci is not None else real(slope, ci))
+    r = _run("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base)
+    assert r.verdict is Verdict.INCONCLUSIVE, (r.verdict, r.evidence.measured)
+    assert r.evidence.inconclusive["category"] == "not_significant"
+    assert "overlaps the range" in r.evidence.inconclusive["reason"]
+    assert r.evidence.control is not None
+
+
 def _field_bank():
     trajs = t4.trajectories(t4.CarrierSpec("two_rooms", 60, 10**9, 5))
     S = np.concatenate(trajs)

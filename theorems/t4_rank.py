@@ -1689,7 +1689,7 @@ def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
     sat = _saturation(res)
     details["saturation"] = sat
     details["rule"] = ("bound at every design point (else FAIL); PASS iff slope in SLOPE_RANGE; REFUTED iff "
-                       "the slope's 95% replicate-bootstrap interval lies outside SLOPE_RANGE; else FAIL")
+                       "the slope's 95% replicate-bootstrap interval lies outside SLOPE_RANGE; else INCONCLUSIVE (not significant)")
     measured = {**{k: summ[k] for k in ("d*_0", "r_NN (median over rollout samples)",
                                         "slope log MSE ~ log P_eff (rollout)",
                                         "slope log MSE ~ log P (rollout)", "bound slack min (bound/MSE)")},
@@ -1728,6 +1728,10 @@ def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
                         details=details, control=control)
     return Evidence(passed=False, measured=measured, tried=tried, counterexample=cex, details=details,
                     control=control,
+                    inconclusive={"category": "not_significant", "reason": (
+                        f"the slope on P_eff ({slope:.3f}) is outside −1 ± 0.5 but its 95% interval "
+                        f"[{ci[0]:.3f}, {ci[1]:.3f}] overlaps the range: neither a pass nor a significant "
+                        f"violation on this design")},
                     explanation="the slope on P_eff is outside −1 ± 0.5 but its 95% interval overlaps the "
                                 "range: inconclusive on this design, not a refutation")
 
