@@ -295,3 +295,47 @@ def test_edited_registry_value_fails(ctx, live, tmp_path):
     assert r.verdict is Verdict.FAIL
     assert "$.values.tasks.medium/1.routes.0.segments[0].noise_C: frozen 9.0" in \
         f"{r.evidence.measured!r} {r.evidence.explanation}"
+
+
+def _sliced_separation(carrier, lo, hi, in_cls, eps):
+    """Oracle for ``shell_separation``'s reach counts: the class subgraph taken by slicing
+    the adjacency (the implementation before the cached edge lists)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    P = carrier.n_nodes
+    goal = np.zeros(P, bool)
+    goal[carrier.goal_nodes] = True
+    in_cls = np.asarray(in_cls, bool) | goal
+    A, r, width = carrier.graph.tocsr(), carrier.radial, hi - lo
+    outer = in_cls & (r >= hi + eps * width)
+    shell = in_cls & (r >= lo) & (r < hi) & ~goal
+
+    def reach(keep):
+        idx = np.flatnonzero(keep)
+        _, lab = connected_components(A[idx][:, idx], directed=False)
+        gl = np.zeros(lab.max() + 1, bool)
+        gl[lab[goal[idx]]] = True
+        return int(np.sum(outer[idx] & gl[lab]))
+    coo = sp.triu(A, 1).tocoo()
+    both = in_cls[coo.row] & in_cls[coo.col]
+    return dict(reach_before=reach(in_cls), reach_after=reach(in_cls & ~shell), class_edges=int(both.sum()),
+                edges_longer_than_width=int(np.sum(both & (coo.data > width))), outer=int(outer.sum()))
+
+
+def test_shell_separation_equals_the_sliced_oracle(fork):
+    """The cached edge lists and the memoised class components give exactly the counts
+    of the sliced-subgraph computation, shell after shell (same class mask reused, as the
+    T3.b null loop does, then a new one), and the cache survives scipy's in-place habits."""
+    car = fork[0]
+    rng = np.random.default_rng(11)
+    r = car.radial[np.isfinite(car.radial)]
+    for p_cls in (1.0, 0.6, 0.6):
+        cls = rng.random(car.n_nodes) < p_cls
+        for _ in range(5):
+            lo = float(rng.uniform(0.0, 0.9 * r.max()))
+            hi = lo + float(rng.uniform(0.05, 0.3 * r.max()))
+            eps = float(rng.choice([0.0, 0.5]))
+            got = shell_separation(car, lo, hi, cls, eps=eps)
+            want = _sliced_separation(car, lo, hi, cls, eps)
+            assert {k: got[k] for k in want} == want, (lo, hi, p_cls, eps)
+            assert got["separated"] == (want["reach_after"] == 0 and want["reach_before"] > 0)

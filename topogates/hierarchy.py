@@ -69,6 +69,7 @@ The discovery code never sees a maze map: route classes come in as labels (``rou
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -247,6 +248,57 @@ def bootstrap_stability(carrier, readout, gates, *, reps: int = BOOT_REPS, frac:
     return list(_remember(key, hits.tolist()))
 
 
+#: upper-triangle edge lists of carrier graphs, keyed by the graph object's id and
+#: checked by a weak reference (a sparse matrix is unhashable); the per-shell checks of
+#: T3.b and T3.hierarchy call :func:`shell_separation` hundreds of times on one carrier
+_EDGE_LISTS: dict = {}
+
+
+def _edge_lists(graph) -> dict:
+    hit = _EDGE_LISTS.get(id(graph))
+    if hit is not None and hit[0]() is graph:
+        return hit[1]
+    coo = sp.triu(graph.tocsr(), 1).tocoo()
+    up = sp.csr_matrix((np.ones(coo.nnz, np.int8), (coo.row, coo.col)), shape=graph.shape)
+    up.sort_indices()
+    entry = dict(u=coo.row, v=coo.col, w=coo.data, indptr=up.indptr.copy(), indices=up.indices.copy(),
+                 rows=np.repeat(np.arange(graph.shape[0]), np.diff(up.indptr)), memo=None)
+    for k in ("u", "v", "w", "indptr", "indices", "rows"):
+        entry[k].setflags(write=False)
+    for k in [k for k, (ref, _) in _EDGE_LISTS.items() if ref() is None]:
+        del _EDGE_LISTS[k]
+    _EDGE_LISTS[id(graph)] = (weakref.ref(graph), entry)
+    return entry
+
+
+def _upper_edges(graph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u, v, w) of ``sp.triu(graph, 1)`` (canonical CSR order), computed once per graph."""
+    e = _edge_lists(graph)
+    return e["u"], e["v"], e["w"]
+
+
+def _components(graph, keep: np.ndarray, *, memo: bool = False) -> np.ndarray:
+    """Connected-component labels of the subgraph of ``graph`` induced on ``keep``, on all
+    P nodes (a node outside ``keep`` is an isolated singleton): on ``keep`` the same
+    components as slicing the adjacency to ``keep`` (tested), without the slicing.
+    ``memo``: reuse the labels of the last ``keep`` asked for with ``memo`` on this graph
+    (the class subgraph is the same for every shell of a route class)."""
+    e = _edge_lists(graph)
+    if memo and e["memo"] is not None and np.array_equal(e["memo"][0], keep):
+        return e["memo"][1]
+    live = keep[e["rows"]] & keep[e["indices"]]
+    n = graph.shape[0]
+    indptr = np.zeros(n + 1, dtype=e["indptr"].dtype)
+    np.cumsum(np.bincount(e["rows"][live], minlength=n), out=indptr[1:])
+    # new arrays only: the cached edge lists are never handed to scipy (it may sort or
+    # compact a matrix's index arrays in place)
+    sub = sp.csr_matrix((np.ones(int(live.sum()), np.int8), e["indices"][live], indptr), shape=graph.shape)
+    _, lab = connected_components(sub, directed=False)
+    if memo:
+        e["memo"] = (keep.copy(), lab)
+    return lab
+
+
 def shell_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None, *,
                      eps: float = 0.0) -> dict:
     """Clause (b) of ``thm:t3-app`` on a carrier graph for one shell [ρ_lo, ρ_hi).
@@ -266,22 +318,19 @@ def shell_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None, *
         raise ValueError(f"in_cls: expected a ({P},) mask, got shape {in_cls.shape}")
     if not radius_lo < radius_hi:
         raise ValueError("radius_lo, radius_hi: need radius_lo < radius_hi")
-    A = carrier.graph.tocsr()
+    u, v, w = _upper_edges(carrier.graph)
     r = carrier.radial
     width = radius_hi - radius_lo
     outer = in_cls & (r >= radius_hi + eps * width)
     shell = in_cls & (r >= radius_lo) & (r < radius_hi) & ~goal
 
-    def reach(keep):
-        idx = np.flatnonzero(keep)
-        _, lab = connected_components(A[idx][:, idx], directed=False)
+    def reach(lab, keep):
         gl = np.zeros(lab.max() + 1, bool)
-        gl[lab[goal[idx]]] = True
-        return int(np.sum(outer[idx] & gl[lab]))
-    before = reach(in_cls)
-    after = reach(in_cls & ~shell)
-    coo = sp.triu(A, 1).tocoo()
-    u, v, w = coo.row, coo.col, coo.data
+        gl[lab[goal]] = True
+        return int(np.sum(outer & keep & gl[lab]))
+    before = reach(_components(carrier.graph, in_cls, memo=True), in_cls)
+    keep = in_cls & ~shell
+    after = reach(_components(carrier.graph, keep), keep)
     both = in_cls[u] & in_cls[v]
     jump = both & (((r[u] >= radius_hi) & (r[v] < radius_lo)) | ((r[v] >= radius_hi) & (r[u] < radius_lo)))
     longer = both & (w > width)
@@ -317,8 +366,7 @@ def band_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None) ->
     if not radius_lo < radius_hi:
         raise ValueError("radius_lo, radius_hi: need radius_lo < radius_hi")
     r = carrier.radial
-    coo = sp.triu(carrier.graph.tocsr(), 1).tocoo()
-    u, v, w = coo.row, coo.col, coo.data
+    u, v, w = _upper_edges(carrier.graph)
     lo_end, hi_end = np.minimum(r[u], r[v]), np.maximum(r[u], r[v])
     cross = cls[u] & cls[v] & (lo_end < radius_lo) & (hi_end >= radius_lo)
     span = float(np.max(hi_end[cross] - lo_end[cross])) if cross.any() else 0.0
