@@ -16,8 +16,13 @@ A second section (:func:`main_ogbench`) measures OGBench's own PointMaze (the ``
 backend, topogates.envs.ogbench_env) against raw mj_step of its model in the same run;
 it is skipped when ogbench is not installed.
 
-Run:  python benchmarks/bench_env.py            (both sections)
+A third section (:func:`main_diffdrive`) measures the differential-drive robot
+(topogates.envs.diffdrive, our own MJCF in the OGBench mazes) against raw mj_step of its
+model in the same run.
+
+Run:  python benchmarks/bench_env.py            (all sections)
       python -c 'import bench_env; bench_env.main_ogbench()'   (from benchmarks/, ogbench only)
+      python -c 'import bench_env; bench_env.main_diffdrive()' (from benchmarks/, diffdrive only)
 """
 from __future__ import annotations
 
@@ -162,7 +167,81 @@ def main_ogbench(n: int = 20000):
     return 0 if ok else 1
 
 
+# ----------------------------------------------------------------------------- diffdrive backend
+def main_diffdrive(n: int = 2000):
+    """The differential-drive robot (topogates.envs.diffdrive) against raw
+    ``mujoco.mj_step`` of the same model, in one run.
+
+    One control step is ``mj_step(nstep=N_SUBSTEPS)`` (20 MuJoCo steps of 0.005 s = 0.1 s)
+    plus the observation read, so the raw rate is also given per control step
+    (``raw/20``). ``n`` counts control steps. Rates:
+      raw      mujoco.mj_step(model, data) on the diffdrive-medium model, robot driving
+               (one Python call per MuJoCo step; and mj_step(nstep=20), one call per control step)
+      env      DiffDriveMaze.step (ctrl clip + mj_step(nstep=20) + obs from MjData)
+      oracle   the noisy-oracle control loop (subgoal table + noise + unicycle + env step)
+      pool     oracle data generation with both cores (spawn pool), including start-up
+    Target: env >= 50% of raw/20 and of mj_step(nstep=20) (the 20 sub-steps, not the Python
+    around them, dominate). The env and raw loops drive random wheel commands (wall contacts
+    included); the oracle loop drives the maze's corridors, mostly contact-free.
+    """
+    import mujoco
+    from topogates.envs import diffdrive as dd
+    env = dd.make_env("medium")
+    m, d = env.model, env.data
+    env.goal = np.array([1e3, 1e3])              # never "arrives"
+    rng = np.random.default_rng(0)
+    wheels = rng.uniform(-8.0, 8.0, size=(n, 2))
+
+    def raw(k):                                  # k MuJoCo steps, the wheels held per control step
+        for i in range(k // dd.N_SUBSTEPS):
+            d.ctrl[:] = wheels[i % n]
+            for _ in range(dd.N_SUBSTEPS):
+                mujoco.mj_step(m, d)
+
+    def envstep(k):
+        env.set_pose((0.0, 0.0), 0.0)
+        for i in range(k):
+            env.step(wheels[i % n])
+
+    def raw_batched(k):                          # k control steps of mj_step(nstep=20)
+        for i in range(k):
+            d.ctrl[:] = wheels[i % n]
+            mujoco.mj_step(m, d, nstep=dd.N_SUBSTEPS)
+
+    env.set_pose((0.0, 0.0), 0.0)
+    raw(1000)
+    env.set_pose((0.0, 0.0), 0.0)
+    r_raw = rate(raw, n * dd.N_SUBSTEPS)
+    env.set_pose((0.0, 0.0), 0.0)
+    r_batched = rate(raw_batched, n)
+    r_env = rate(envstep, n)
+
+    cfg = dd.DiffDriveOracleConfig(maze="medium", task=1, n_success=1)
+    t = time.perf_counter()
+    steps = sum(len(dd.oracle_episode(env, cfg, i)["states"]) - 1 for i in range(10))
+    r_oracle = steps / (time.perf_counter() - t)
+
+    t = time.perf_counter()
+    big = dd.generate(dd.DiffDriveOracleConfig(maze="medium", task=1, n_success=80, batch=20), workers=2)
+    r_pool = int(big["env_steps"][0]) / (time.perf_counter() - t)
+
+    per_ctrl = r_raw / dd.N_SUBSTEPS
+    print(f"[diffdrive, medium, timestep {dd.TIMESTEP}, {dd.N_SUBSTEPS} sub-steps per control step]")
+    print(f"raw mujoco.mj_step (same model):       {r_raw:12,.0f} steps/s  (raw/{dd.N_SUBSTEPS} = {per_ctrl:,.0f} control steps/s)")
+    print(f"raw mj_step(nstep={dd.N_SUBSTEPS}) (same model):   {r_batched:12,.0f} control steps/s  ({r_batched / per_ctrl:5.2f}x raw/{dd.N_SUBSTEPS}: no Python per sub-step)")
+    print(f"DiffDriveMaze.step:                    {r_env:12,.0f} steps/s  ({r_env / per_ctrl:6.1%} of raw/{dd.N_SUBSTEPS}; "
+          f"{r_env / r_batched:6.1%} of nstep={dd.N_SUBSTEPS}; target >= 50% of both)")
+    print(f"oracle control loop (1 core):          {r_oracle:12,.0f} steps/s  ({r_oracle / r_env:6.1%} of env)")
+    print(f"oracle data, 2-core spawn pool:        {r_pool:12,.0f} steps/s  ({r_pool / r_oracle:5.2f}x the 1-core loop, incl. start-up)")
+    print(f"oracle success fraction (medium t1):   {dd.success_fraction(big):12.3f}  "
+          f"({int(big['attempts'][0] - big['failures'][0])}/{int(big['attempts'][0])} episodes)")
+    ok = r_env / per_ctrl >= 0.5 and r_env / r_batched >= 0.5
+    print("diffdrive targets met" if ok else "DIFFDRIVE TARGET MISSED")
+    return 0 if ok else 1
+
+
 if __name__ == "__main__":
     rc = main()
     rc = main_ogbench() or rc
+    rc = main_diffdrive() or rc
     raise SystemExit(rc)
