@@ -189,9 +189,12 @@ def test_velocity_block_fails_on_swapped_blocks(ctx, corridor):
 
 
 # ---------------------------------------------------------------- T6.rules.success (frozen registries)
+import os  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-REGISTRIES = Path(__file__).resolve().parents[1] / "registries"
+# T6_REGISTRIES: run the frozen-registry tests against another registry dir (e.g. a t6_success
+# written by the writer into a temporary dir before the committed one is regenerated)
+REGISTRIES = Path(os.environ.get("T6_REGISTRIES") or Path(__file__).resolve().parents[1] / "registries")
 
 
 @pytest.fixture
@@ -208,8 +211,15 @@ def test_success_on_frozen_is_judged_with_a_control(frozen_ctx):
     assert ctl is not None and isinstance(ctl["discriminates"], bool)
     if r.verdict is Verdict.PASS:
         assert ctl["discriminates"]
+    # the verdict is the pre-registered rule on the stored harder-condition table
+    from theorems.t6_wasserstein import SUCCESS_RULES, interface_means, judge_ordering
+    import json
+    hv = json.loads((REGISTRIES / "t6_success.json").read_text())["values"]["harder"]
+    j = judge_ordering(interface_means(frozen_ctx), {q: hv["rules"][q]["sr_by_executor"] for q in SUCCESS_RULES})
+    want = {"pass": Verdict.PASS, "refuted": Verdict.REFUTED}.get(j["outcome"], Verdict.INCONCLUSIVE)
+    assert r.verdict is want and ctl == j["control"]
     if r.verdict is Verdict.INCONCLUSIVE:
-        assert r.evidence.inconclusive["category"] == "cannot_discriminate" and not ctl["discriminates"]
+        assert r.evidence.inconclusive["category"] == j["outcome"] and not ctl["discriminates"]
 
 
 def test_holm_and_the_paired_test():
@@ -405,3 +415,138 @@ def test_velocity_control_flips_with_a_non_optimal_coupling(ctx, corridor):
         return velocity_control(ctx, w, table, coupling=product_coupling, velocity_dims=velocity_dims, n=8)
     r = run_claim(CLAIMS["T6.velocity_block"], ctx, world=corridor, control_frames=weak_control)
     assert r.evidence.control["discriminates"] is False and r.verdict is Verdict.INCONCLUSIVE
+
+
+# ---------------------------------------------------------------- T6.rules.success: the harder condition
+# (issue #14 item 6). The rule that picks it is pure map computation; the verdict rule is
+# judged on synthetic outcome tables (no rollouts).
+W1_RANKED = {"loose": 0.27, "synth": 0.31, "retarget": 1.80, "off": 3.50}   # t6_interface's ranks
+
+
+def test_bfs_path_stats_against_networkx_and_by_hand():
+    import networkx as nx
+    from theorems.t6_wasserstein import bfs_path_stats
+    from topogates.envs.pointmaze import MAZES, TASKS
+    m = np.asarray(MAZES["medium"])
+    G = nx.grid_2d_graph(*m.shape)
+    G.remove_nodes_from([tuple(c) for c in np.argwhere(m == 1)])
+    for s, g in TASKS["medium"]:
+        st = bfs_path_stats(m, s, g)
+        assert st["length"] == nx.shortest_path_length(G, s, g)
+        assert st["n_shortest"] == sum(1 for _ in nx.all_shortest_paths(G, s, g))
+        turns = [sum(1 for a, b, c in zip(p, p[1:], p[2:])
+                     if (b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1]))
+                 for p in nx.all_shortest_paths(G, s, g)]
+        assert st["turns"] == min(turns)
+    # an L-shaped corridor: length 4, one path, one turn; a blocked goal: no path
+    L = np.ones((5, 5), int)
+    L[1, 1:4] = 0
+    L[1:4, 3] = 0
+    assert bfs_path_stats(L, (1, 1), (3, 3)) == dict(length=4, n_shortest=1, turns=1)
+    L[2, 3] = 1
+    assert bfs_path_stats(L, (1, 1), (3, 3))["length"] is None
+
+
+def test_harder_task_rule_picks_task_4_from_the_map():
+    from theorems.t6_wasserstein import HARD_TASK, harder_task
+    sel = harder_task()
+    lengths = {k: v["length"] for k, v in sel["per_task"].items()}
+    assert lengths == {"1": 10, "2": 10, "3": 6, "4": 10, "5": 8}          # BFS steps on medium
+    assert {k: sel["per_task"][k]["turns"] for k in ("1", "2", "4")} == {"1": 5, "2": 5, "4": 6}
+    assert sel["task"] == HARD_TASK == 4 and sel["excluded"] == [1]         # ties → most turns
+    assert harder_task(exclude=(1, 4))["task"] == 2                         # then the lowest index
+    assert harder_task(exclude=(1, 2, 4))["task"] == 5
+
+
+def _table(**sr):
+    return {r: [float(x) for x in v] for r, v in sr.items()}
+
+
+PAPER_LIKE = _table(loose=[92, 88, 90, 86, 94], synth=[78, 74, 80, 76, 72],
+                    retarget=[66, 70, 64, 68, 62], off=[60, 64, 58, 62, 66])
+SATURATED = _table(loose=[100, 100, 98, 100, 100], synth=[100, 98, 100, 100, 100],
+                   retarget=[100, 100, 100, 98, 100], off=[98, 100, 100, 100, 100])
+FLAT = _table(loose=[60, 70, 80, 90, 75], synth=[70, 80, 90, 75, 60],
+              retarget=[80, 90, 75, 60, 70], off=[90, 75, 60, 70, 80])
+
+
+def test_verdict_rule_on_synthetic_tables():
+    from theorems.t6_wasserstein import judge_ordering
+    cases = {"saturated": (SATURATED, "cannot_discriminate"), "paper": (PAPER_LIKE, "pass"),
+             "reverse": ({r: PAPER_LIKE[o] for r, o in zip(PAPER_LIKE, reversed(list(PAPER_LIKE)))}, "refuted"),
+             "flat": (FLAT, "not_significant")}
+    for name, (tab, want) in cases.items():
+        j = judge_ordering(W1_RANKED, tab)
+        assert j["outcome"] == want, (name, j)
+        ctl = j["control"]
+        assert set(ctl) == {"what", "result", "discriminates"} and isinstance(ctl["discriminates"], bool)
+        assert ctl["discriminates"] is (name == "paper")
+    # saturation is decided before the tests: a table ≥ 98 % everywhere with a significant
+    # reverse difference is still cannot_discriminate, one rule at 97.9 % is not saturated
+    sat_rev = _table(loose=[98, 98, 98, 98, 98], synth=[99, 99, 99.5, 99, 99], retarget=[100] * 5, off=[100] * 5)
+    assert judge_ordering(W1_RANKED, sat_rev)["reverse"]
+    assert judge_ordering(W1_RANKED, sat_rev)["outcome"] == "cannot_discriminate"
+    just_below = {**SATURATED, "off": [97.9] * 5}
+    assert judge_ordering(W1_RANKED, just_below)["saturated"] is False
+
+
+def _with_harder(tab_pct, episodes=50):
+    """An edit putting a synthetic harder-condition table (SR % per executor) into t6_success,
+    as per-episode outcomes with the derived numbers consistent (rederive_success passes)."""
+    from theorems.t6_wasserstein import HARD_TASK, executor_ci, harder_task
+
+    def edit(v):
+        sel = harder_task()
+        rules = {}
+        for r, srs in tab_pct.items():
+            succ = [[1] * int(round(x * episodes / 100)) + [0] * (episodes - int(round(x * episodes / 100)))
+                    for x in srs]
+            sr = [100.0 * float(np.mean(x)) for x in succ]
+            rules[r] = dict(sr_by_executor=sr, sr_mean=float(np.mean(sr)), ci95=executor_ci(sr), success=succ,
+                            mean_steps=500.0, fallbacks=0)
+        v["harder"] = dict(task=HARD_TASK, episodes=episodes, rules=rules,
+                           selection=dict(rule=sel["rule"], excluded=sel["excluded"], per_task=sel["per_task"]))
+    return edit
+
+
+@pytest.mark.parametrize("name,table,verdict,category", [
+    ("saturated", SATURATED, Verdict.INCONCLUSIVE, "cannot_discriminate"),
+    ("paper", PAPER_LIKE, Verdict.PASS, None),
+    ("reverse", {r: PAPER_LIKE[o] for r, o in zip(PAPER_LIKE, reversed(list(PAPER_LIKE)))}, Verdict.REFUTED, None),
+    ("flat", FLAT, Verdict.INCONCLUSIVE, "not_significant"),
+])
+def test_success_claim_judges_the_harder_condition(frozen_ctx, tmp_path, name, table, verdict, category):
+    from theorems.rederive import edited_registry_copy
+    reg = edited_registry_copy(REGISTRIES, tmp_path / "reg", "t6_success", _with_harder(table))
+    ctx = Context(seed=0, mode="quick", registry_dir=reg, cache_dir=tmp_path, quiet=True)
+    r = run_claim(CLAIMS["T6.rules.success"], ctx)
+    assert r.verdict is verdict, (name, r.verdict, r.evidence.measured)
+    ctl = r.evidence.control
+    assert ctl is not None and ctl["discriminates"] is (name == "paper")
+    if category:
+        assert r.evidence.inconclusive["category"] == category
+    assert any(k.startswith("task 1") for k in r.evidence.measured)            # task 1 still reported
+    # a sign error in the cost (reversed W1 ranks) does not certify the paper-like table
+    if name == "paper":
+        assert run_claim(CLAIMS["T6.rules.success"], ctx, interface=reversed_interface).verdict is Verdict.REFUTED
+
+
+def test_success_fails_on_an_edited_harder_rate_or_task(frozen_ctx, tmp_path):
+    from theorems.rederive import edited_registry_copy
+
+    def bump(v):
+        _with_harder(PAPER_LIKE)(v)
+        v["harder"]["rules"]["off"]["sr_mean"] += 1
+    reg = edited_registry_copy(REGISTRIES, tmp_path / "a", "t6_success", bump)
+    r = run_claim(CLAIMS["T6.rules.success"], Context(seed=0, mode="quick", registry_dir=reg, cache_dir=tmp_path,
+                                                      quiet=True))
+    assert r.verdict is Verdict.FAIL and "$.values.harder.rules.off.sr_mean" in str(r.evidence.measured)
+    assert r.evidence.control is not None
+
+    def other_task(v):
+        _with_harder(PAPER_LIKE)(v)
+        v["harder"]["task"] = 2
+    reg = edited_registry_copy(REGISTRIES, tmp_path / "b", "t6_success", other_task)
+    r = run_claim(CLAIMS["T6.rules.success"], Context(seed=0, mode="quick", registry_dir=reg, cache_dir=tmp_path,
+                                                      quiet=True))
+    assert r.verdict is Verdict.FAIL and "$.values.harder.task" in str(r.evidence.measured)

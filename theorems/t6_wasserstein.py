@@ -8,9 +8,11 @@ Claims here:
 * ``T6.rules.ordering`` and ``T6.velocity_block`` (E): the frame-selection rules of
   ``lem:rules`` on live PointMaze planning steps (``topogates.frames``).
 * ``T6.rules.success`` (E): success per rule with learned GCBC executors
-  (``topogates.executor``), 5 executors (training seeds) × 50 α-paired episodes on medium
-  task 1 (frozen in ``t6_success``), monotone in W1 (cor:rollout): paired t-tests over
-  executors, Holm-corrected, with a reversed-W1 control.
+  (``topogates.executor``), 5 executors (training seeds) × α-paired episodes on medium
+  task 1 (reported; it nearly saturates) and on a harder task of the same maze chosen from
+  the map by a rule fixed before its rollouts (:data:`HARD_RULE`; judged), frozen in
+  ``t6_success``, monotone in W1 (cor:rollout): paired t-tests over executors,
+  Holm-corrected, with a reversed-W1 control.
 
 Data: the live planning states are T5's LIVE rollouts of the planner's PD executor on
 (medium, task 1, position carrier); the frame pool and the executor's training set are
@@ -521,6 +523,15 @@ HOLM_ALPHA = 0.05                                           # family-wise level 
 PAPER_SUCCESS = {"loose": 90.0, "synth": 77.0, "retarget": 67.0, "off": 62.0}
 PAPER_SUCCESS_TOL = printed_tolerance("90")
 N_BOOT = 5000
+#: the harder condition (issue #14 item 6, fixed in code before any of its rollouts): task 1
+#: nearly saturates (93.6 / 92.8 / 100 / 97.2 %), so the ordering is judged on a second task
+#: of the same maze (the executors were trained on the maze's D⁺, so none is retrained),
+#: chosen from the maze map alone by :func:`harder_task`.
+HARD_RULE = ("the medium task other than task 1 whose start→goal BFS path over free cells "
+             "(4-connected) is longest; ties: the most turns on its fewest-turn shortest path; "
+             "then the lowest task index (computed from the maze map, independent of any outcome)")
+HARD_EPISODES = 50                                          # episodes per (executor, rule) on the harder task
+SATURATION_SR = 98.0                                        # every rule ≥ 98 % there → cannot discriminate
 
 
 def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool, seed: int = 0) -> dict:
@@ -557,27 +568,83 @@ def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: boo
                 sha=cd.sha256)
 
 
-def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES, executor_seed: int = 0) -> dict:
+def bfs_path_stats(maze_map, start, goal) -> dict:
+    """Shortest start→goal path over free cells (4-connected) of a 0/1 map (1 = wall):
+    its length in cell steps, the number of shortest paths, and the fewest turns (direction
+    changes) over the shortest paths. Pure map computation (no rollout, no outcome)."""
+    from collections import deque
+    m = np.asarray(maze_map)
+    H, W = m.shape
+    moves = ((1, 0), (-1, 0), (0, 1), (0, -1))
+
+    def dist(src):
+        d, q = {tuple(src): 0}, deque([tuple(src)])
+        while q:
+            c = q.popleft()
+            for di, dj in moves:
+                n = (c[0] + di, c[1] + dj)
+                if 0 <= n[0] < H and 0 <= n[1] < W and m[n] == 0 and n not in d:
+                    d[n] = d[c] + 1
+                    q.append(n)
+        return d
+    s, g = tuple(int(x) for x in start), tuple(int(x) for x in goal)
+    ds, dg = dist(s), dist(g)
+    if g not in ds:
+        return dict(length=None, n_shortest=0, turns=None)
+    L = ds[g]
+    on = sorted((c for c in ds if c in dg and ds[c] + dg[c] == L), key=lambda c: ds[c])
+    count, turns = {s: 1}, {(s, mv): 0 for mv in moves}     # turns[(cell, last move)]
+    for c in on[1:]:
+        count[c] = 0
+        for mv in moves:
+            p = (c[0] - mv[0], c[1] - mv[1])
+            if p in count and ds[p] == ds[c] - 1:
+                count[c] += count[p]
+                best = min(turns[(p, m0)] + (0 if (m0 == mv or p == s) else 1)
+                           for m0 in moves if (p, m0) in turns)
+                turns[(c, mv)] = min(turns.get((c, mv), best), best)
+    return dict(length=int(L), n_shortest=int(count[g]),
+                turns=int(min(v for (c, _), v in turns.items() if c == g)) if L else 0)
+
+
+def harder_task(maze: str = MAZE, exclude=(TASK,)) -> dict:
+    """The harder condition by :data:`HARD_RULE`: among the maze's tasks not in ``exclude``,
+    the longest BFS path; ties by the most turns, then the lowest index. Returns the task
+    and every candidate's path statistics (recorded in the registry)."""
+    from topogates.envs.pointmaze import MAZES, TASKS
+    per = {k: bfs_path_stats(MAZES[maze], *TASKS[maze][k - 1]) for k in range(1, len(TASKS[maze]) + 1)}
+    cand = [k for k in per if k not in exclude and per[k]["length"] is not None]
+    task = min(cand, key=lambda k: (-per[k]["length"], -per[k]["turns"], k))
+    return dict(task=int(task), rule=HARD_RULE, maze=maze, excluded=[int(k) for k in exclude],
+                per_task={str(k): v for k, v in per.items()})
+
+
+HARD_TASK = harder_task()["task"]          # fixed from the map at import (before any rollout)
+
+
+def run_rule_episodes(ctx, seeds, episodes: int, rules=SUCCESS_RULES, executor_seed: int = 0,
+                      task: int = TASK) -> dict:
     """α-paired rollouts (episode e of seed group g has the same reset in every rule) of
-    the GCBC executor under each rule on (medium, task 1). Returns per-rule outcome arrays."""
+    the GCBC executor under each rule on (medium, ``task``; task 1 unless the harder
+    condition). Returns per-rule outcome arrays."""
     from theorems import t5_cascade as t5
     from topogates.envs.pointmaze import episode_seed, task_cells
     world = pointmaze_world(ctx, STRIDE["all"])
     dplus, dsha = t5.load_dplus(ctx, t5.LIVE, allow_compute=not ctx.quick)
     ex = gcbc_executor(ctx, dplus, dsha, allow_compute=not ctx.quick, seed=executor_seed)
-    run = t5.load_run(ctx, t5.LIVE, allow_compute=not ctx.quick, tasks=(TASK,))
-    pl = run.planners[(MAZE, TASK, COND)]
-    start, goal = task_cells(MAZE, TASK)
+    run = t5.load_run(ctx, t5.LIVE, allow_compute=not ctx.quick, tasks=(task,))
+    pl = run.planners[(MAZE, task, COND)]
+    start, goal = task_cells(MAZE, task)
     horizon = t5.LIVE.steps(MAZE)
     jobs, owner = [], []
     for r in rules:
         for g in seeds:
-            sd = [episode_seed("t6_rules", g, MAZE, TASK, e) for e in range(episodes)]
+            sd = [episode_seed("t6_rules", g, MAZE, task, e) for e in range(episodes)]
             jobs.append((ex["state"], pl.arrays(), pl.config.as_dict(), world["pool_states"],
                          world["pool_lengths"], r, RULE_CFG.as_dict(), MAZE, start, goal, sd, horizon))
             owner.append((r, g))
     from topogates.envs.pointmaze import run_jobs
-    ctx.log(f"GCBC rule rollouts (executor {executor_seed}): {len(jobs)} jobs × {episodes} episodes")
+    ctx.log(f"GCBC rule rollouts (executor {executor_seed}, task {task}): {len(jobs)} jobs × {episodes} episodes")
     res = run_jobs(rule_rollout_batch, jobs)
     out = {r: dict(success=[], steps=[], fallbacks=0) for r in rules}
     for (r, g), eps in zip(owner, res):
@@ -598,9 +665,8 @@ def executor_ci(sr_by_executor) -> list:
     return [float(max(lo, 0.0)), float(min(hi, 100.0))]
 
 
-@registry_writer("t6_success", description="T6.rules.success: success per frame-selection rule of 5 GCBC executors (training seeds) on PointMaze medium task 1")
-def write_t6_success(ctx):
-    per_ex = {s: run_rule_episodes(ctx, SUCCESS_SEEDS, SUCCESS_EPISODES, executor_seed=s) for s in EXECUTOR_SEEDS}
+def _condition_rules(per_ex: dict) -> dict:
+    """Per rule: per-executor SR (%), mean, 95% t-CI, outcomes, mean steps, fallbacks."""
     rules = {}
     for r in SUCCESS_RULES:
         succ = [per_ex[s]["rules"][r]["success"][0] for s in EXECUTOR_SEEDS]
@@ -608,13 +674,33 @@ def write_t6_success(ctx):
         rules[r] = dict(sr_by_executor=sr, sr_mean=float(np.mean(sr)), ci95=executor_ci(sr), success=succ,
                         mean_steps=float(np.mean([per_ex[s]["rules"][r]["steps"] for s in EXECUTOR_SEEDS])),
                         fallbacks=int(sum(per_ex[s]["rules"][r]["fallbacks"] for s in EXECUTOR_SEEDS)))
+    return rules
+
+
+@registry_writer("t6_success", description="T6.rules.success: success per frame-selection rule of 5 GCBC executors (training seeds) on PointMaze medium task 1 and on the harder task (HARD_RULE)")
+def write_t6_success(ctx):
+    import time
+    t0 = time.perf_counter()
+    per_ex = {s: run_rule_episodes(ctx, SUCCESS_SEEDS, SUCCESS_EPISODES, executor_seed=s) for s in EXECUTOR_SEEDS}
+    t1 = time.perf_counter()
+    sel = harder_task()
+    per_hard = {s: run_rule_episodes(ctx, SUCCESS_SEEDS, HARD_EPISODES, executor_seed=s, task=sel["task"])
+                for s in EXECUTOR_SEEDS}
+    t2 = time.perf_counter()
+    ctx.log(f"t6_success: task {TASK} rollouts {t1 - t0:.1f}s, harder task {sel['task']} rollouts {t2 - t1:.1f}s")
+    rules = _condition_rules(per_ex)
     execs = {str(s): dict(train_loss=per_ex[s]["executor"]["train_loss"], heldout_loss=per_ex[s]["executor"]["heldout_loss"])
              for s in EXECUTOR_SEEDS}
+    harder = dict(task=sel["task"], selection=dict(rule=sel["rule"], excluded=sel["excluded"], per_task=sel["per_task"]),
+                  episodes=HARD_EPISODES, rules=_condition_rules(per_hard))
     vals = dict(rules=rules, executors=execs, executor_seeds=list(EXECUTOR_SEEDS), maze=MAZE, task=TASK,
-                seed_group=SUCCESS_SEEDS[0], episodes=SUCCESS_EPISODES)
+                seed_group=SUCCESS_SEEDS[0], episodes=SUCCESS_EPISODES, harder=harder)
     return RegistryPayload(values=vals, config=dict(gcbc=GCBC_CFG.as_dict(), rule_cfg=RULE_CFG.as_dict(),
                                                     rules=list(SUCCESS_RULES), maze=MAZE, task=TASK,
                                                     executor_seeds=list(EXECUTOR_SEEDS), episodes=SUCCESS_EPISODES,
+                                                    harder=dict(rule=HARD_RULE, task=sel["task"],
+                                                                episodes=HARD_EPISODES,
+                                                                saturation_sr=SATURATION_SR),
                                                     test=dict(kind="paired t (one-sided) over executors, Holm",
                                                               alpha=HOLM_ALPHA)),
                            seeds=dict(eval_seed_group=SUCCESS_SEEDS[0], gcbc_seeds=list(EXECUTOR_SEEDS)),
@@ -622,6 +708,8 @@ def write_t6_success(ctx):
                                         "rollouts": per_ex[EXECUTOR_SEEDS[0]]["data_sha"]["rollouts"]},
                            tolerances={"rules.*.sr_by_executor[*]": {"atol": 0.0, "rtol": 0.0},
                                        "rules.*.*": {"atol": 1e-9, "rtol": 1e-9},
+                                       "harder.rules.*.sr_by_executor[*]": {"atol": 0.0, "rtol": 0.0},
+                                       "harder.rules.*.*": {"atol": 1e-9, "rtol": 1e-9},
                                        "executors.*.*": {"atol": 1e-9, "rtol": 1e-6}})
 
 
@@ -668,6 +756,46 @@ def monotone_violations(w1: dict, sr_by_executor: dict, rng=None, *, alpha: floa
             for (a, b, d), p, r in zip(pairs, ps, rej) if r]
 
 
+def judge_ordering(w1: dict, sr_by_executor: dict, *, monotone=monotone_violations,
+                   saturation: float = SATURATION_SR) -> dict:
+    """The pre-registered verdict rule of T6.rules.success on one condition's table
+    (per rule, SR % per executor). Fixed before the harder condition was run:
+
+    1. every rule's mean SR ≥ ``saturation`` (98 %) → ``cannot_discriminate``;
+    2. otherwise the paired one-sided t-tests over executors, Holm at HOLM_ALPHA:
+       ``reverse`` = :func:`monotone_violations` under the true W1 ranks (SR significantly
+       *higher* at the higher W1: the reverse of the paper's ordering); ``paper`` = the same
+       test with the W1 ranks reversed (the control: SR significantly *lower* at the higher
+       W1, the paper's ordering). A rejected ``reverse`` pair → ``refuted`` (the statement's
+       own regime: an unsaturated table); else a rejected ``paper`` pair → ``pass``; else
+       ``not_significant``.
+
+    The control is ``{what, result, discriminates}`` with ``discriminates`` = the reversed-W1
+    test rejects a pair (the check could have failed), on every outcome."""
+    sr = {r: [float(x) for x in v] for r, v in sr_by_executor.items()}
+    means = {r: float(np.mean(v)) for r, v in sr.items()}
+    saturated = all(m >= saturation for m in means.values())
+    reverse = monotone(w1, sr)
+    ranks = sorted(w1, key=lambda r: w1[r])
+    reversed_w1 = {r: w1[ranks[len(ranks) - 1 - i]] for i, r in enumerate(ranks)}
+    paper = monotone({r: reversed_w1[r] for r in sr}, sr)
+    control = dict(what="the same paired Holm test with the W1 ranks of the rules reversed (the ordering the "
+                        "statement forbids): it rejects a pair when SR falls significantly as W1 grows",
+                   result={"rejected pairs": len(paper),
+                           "pairs": [f"SR({v['higher W1']}) > SR({v['lower W1']})" for v in paper]},
+                   discriminates=bool(paper))
+    if saturated:
+        outcome = "cannot_discriminate"
+    elif reverse:
+        outcome = "refuted"
+    elif paper:
+        outcome = "pass"
+    else:
+        outcome = "not_significant"
+    return dict(outcome=outcome, saturated=saturated, means=means, reverse=reverse, paper=paper,
+                control=control, saturation=saturation)
+
+
 @claim("T6.rules.success", kind="E", paper="cor:rollout, lem:rules (ordering vs the ablation 90 > 77 ≳ 67 > 62)",
        statement="success rate decreases as interface W1 grows (paper 90 > 77 ≳ 67 > 62) with a learned goal-conditioned executor",
        code=("topogates.executor.train_gcbc", "topogates.executor.rule_rollout", "topogates.frames.RULES"),
@@ -676,94 +804,146 @@ def monotone_violations(w1: dict, sr_by_executor: dict, rng=None, *, alpha: floa
        depends=("T6.rules.ordering", "T6.bound"))
 def rules_success(ctx, *, interface=interface_means, monotone=monotone_violations, runner=run_rule_episodes):
     """Frozen table: 5 GCBC executors (training seeds :data:`EXECUTOR_SEEDS`) × 4 rules ×
-    50 α-paired episodes (the same resets under every rule and executor). SR per rule and
-    executor; the monotone check of SR against the frozen W1 per rule (cor:rollout) is a
-    paired one-sided t-test over executors for every pair, Holm-corrected
-    (:func:`monotone_violations`). Verdict rule (fixed before the table was run):
+    α-paired episodes (the same resets under every rule and executor) on two conditions of
+    PointMaze medium, both stored and reported:
 
-    * a rejected pair (SR significantly higher at the higher W1) → REFUTED, the pair and its
-      per-executor SRs pinned (re-derived from the stored outcomes every run);
-    * no rejected pair: the control runs the same test with the W1 ranks reversed (the
-      ordering the statement forbids); if it rejects a pair, the test could have failed →
-      PASS, otherwise → INCONCLUSIVE (cannot discriminate: success saturates or executors
-      spread too much for either ordering to be significant);
-    * the paper's strict ordering 90 > 77 ≳ 67 > 62 is reported, and its numbers compared.
+    * task 1, 50 episodes (the original condition; it nearly saturates: 93.6 / 92.8 / 100 /
+      97.2 % at a6d3df8, so it cannot test the ordering — reported, not judged);
+    * the **harder condition**, stated up front (issue #14 item 6) and fixed in code before
+      any of its rollouts: :data:`HARD_RULE` — the medium task other than task 1 with the
+      longest start→goal BFS path over free cells, ties by the most turns on the
+      fewest-turn shortest path, then the lowest index (:func:`harder_task`, pure map
+      computation; the candidates' statistics are stored). On medium this is task 4 (length
+      10, tied with tasks 1 and 2; 6 turns against 5), :data:`HARD_EPISODES` episodes. The
+      executors are trained on the maze's D⁺ (every medium task), so none is retrained.
 
-    ``--all``: executor 0, episodes 0–9 of every rule rerun live: identical to the frozen
-    ones under the same numerics, consistent by Fisher's test under others
+    W1 per rule is the frozen t6_interface mean (task 1's live planning steps; the rules'
+    W1 ranks are what the test uses).
+
+    Pre-registered verdict rule (written before the harder condition was run;
+    :func:`judge_ordering`): the ordering is judged on the harder condition.
+
+    * every rule's mean SR ≥ 98 % there (saturated) → INCONCLUSIVE (cannot_discriminate);
+    * otherwise the paired one-sided t-tests over executors, Holm-corrected
+      (:func:`monotone_violations`): the reverse ordering significant (SR higher at a higher
+      W1) → REFUTED, the pair and its per-executor SRs pinned (re-derived from the stored
+      outcomes every run); else the paper's ordering significant (the reversed-W1 control
+      rejects a pair) → PASS; else INCONCLUSIVE (not_significant);
+    * the control (the reversed-W1 test on the harder table) is in the evidence on every
+      return path with ``discriminates`` set; task 1's tests are reported beside it;
+    * the paper's strict ordering 90 > 77 ≳ 67 > 62 is reported, and its numbers compared
+      (on the harder condition).
+
+    ``--all``: executor 0, episodes 0–9 of every rule on task 1 rerun live: identical to the
+    frozen ones under the same numerics, consistent by Fisher's test under others
     (:func:`compare_live_outcomes`)."""
     frozen = read_registry("t6_success", registry_dir=ctx.registry_dir)
     fv = frozen.values
-    if "sr_by_executor" not in next(iter(fv["rules"].values())):
-        return Evidence(passed=False, measured="registry predates the executor-seed table; regenerate it "
-                        "(python verify.py --regenerate t6_success)", tried="nothing")
+    if "sr_by_executor" not in next(iter(fv["rules"].values())) or "harder" not in fv:
+        return Evidence(passed=False, measured="registry predates the executor-seed table or the harder "
+                        "condition; regenerate it (python verify.py --regenerate t6_success)", tried="nothing")
     problems = rederive_success(fv)          # the stored numbers the verdict rests on
-    sr = {r: fv["rules"][r]["sr_by_executor"] for r in SUCCESS_RULES}
-    means = {r: fv["rules"][r]["sr_mean"] for r in SUCCESS_RULES}
+    hv = fv["harder"]
+    sel = harder_task()
+    if int(hv["task"]) != sel["task"]:
+        problems.append(f"$.values.harder.task: stored {hv['task']}, the rule fixed in code picks {sel['task']} "
+                        f"({HARD_RULE})")
     w1 = interface(ctx)
-    viol = monotone(w1, sr)
-    ranks = sorted(w1, key=lambda r: w1[r])
-    reversed_w1 = {r: w1[ranks[len(ranks) - 1 - i]] for i, r in enumerate(ranks)}
-    ctl_viol = monotone(reversed_w1, sr)
-    control = dict(what="the same paired test with the W1 ranks of the rules reversed (the ordering the "
-                        "statement forbids)", result={"rejected pairs": len(ctl_viol)},
-                   discriminates=bool(ctl_viol))
+    sr1 = {r: fv["rules"][r]["sr_by_executor"] for r in SUCCESS_RULES}
+    srh = {r: hv["rules"][r]["sr_by_executor"] for r in SUCCESS_RULES}
+    j1 = judge_ordering(w1, sr1, monotone=monotone)       # reported only
+    jh = judge_ordering(w1, srh, monotone=monotone)       # the verdict
+    control = jh["control"]
     live_txt, live_cmp = "not rerun (--quick)", None
     if not ctx.quick:
         live = runner(ctx, (0,), LIVE_EPISODES)
         live_cmp = compare_live_outcomes(fv, frozen.provenance, live)
         problems += live_cmp["problems"]
         live_txt = live_cmp["summary"]
+    means = jh["means"]
     paper_order = {"loose > synth": means["loose"] > means["synth"],
                    "synth ≳ retarget": means["synth"] >= means["retarget"],
                    "retarget > off": means["retarget"] > means["off"]}
     n_ex = len(fv["executor_seeds"])
-    tried = (f"{n_ex} GCBC executors (training seeds) × {fv['episodes']} α-paired episodes × {len(SUCCESS_RULES)} "
-             f"rules (frozen)" + ("" if ctx.quick else f"; live: executor 0 × {LIVE_EPISODES} episodes × "
-                                                       f"{len(SUCCESS_RULES)} rules"))
+    tried = (f"{n_ex} GCBC executors (training seeds) × {len(SUCCESS_RULES)} rules × α-paired episodes on medium "
+             f"task {fv['task']} ({fv['episodes']} episodes, reported) and the harder task {hv['task']} "
+             f"({hv['episodes']} episodes, judged) (frozen)"
+             + ("" if ctx.quick else f"; live: executor 0 × {LIVE_EPISODES} episodes × {len(SUCCESS_RULES)} "
+                                     f"rules on task {fv['task']}"))
     if problems:
         return Evidence(passed=False, measured={"problems": problems, "live": live_txt}, tried=tried,
-                        details={"live_comparison": live_cmp})
-    measured = {"SR % (mean over executors [95% t-CI])": {r: f"{means[r]:.1f} [{fv['rules'][r]['ci95'][0]:.1f}, "
-                                                          f"{fv['rules'][r]['ci95'][1]:.1f}]" for r in SUCCESS_RULES},
-                "SR % per executor": {r: [round(x, 1) for x in sr[r]] for r in SUCCESS_RULES},
+                        control=control, details={"live_comparison": live_cmp})
+
+    def table(cv, j):
+        return {"SR % (mean over executors [95% t-CI])": {r: f"{cv['rules'][r]['sr_mean']:.1f} "
+                                                          f"[{cv['rules'][r]['ci95'][0]:.1f}, "
+                                                          f"{cv['rules'][r]['ci95'][1]:.1f}]" for r in SUCCESS_RULES},
+                "SR % per executor": {r: [round(x, 1) for x in cv["rules"][r]["sr_by_executor"]]
+                                      for r in SUCCESS_RULES},
+                "saturated (every rule ≥ 98 %)": j["saturated"],
+                "reverse ordering (SR rises with W1, Holm)": j["reverse"] or "no significant pair",
+                "paper's ordering (reversed-W1 test, Holm)": j["paper"] or "no significant pair",
+                "outcome of the verdict rule": j["outcome"]}
+    measured = {f"harder condition: task {hv['task']} (judged)": table(hv, jh),
+                f"task {fv['task']} (reported)": table(fv, j1),
+                "harder-task rule": HARD_RULE,
                 "W1 per rule": {r: round(w1[r], 4) for r in SUCCESS_RULES},
-                "monotone (cor:rollout, Holm)": "no significant violation" if not viol else viol,
-                "paper's strict ordering": paper_order, "live": live_txt}
+                "paper's strict ordering (harder condition)": paper_order, "live": live_txt}
     common = dict(measured=measured, tried=tried, reference=PAPER_SUCCESS, tolerance=PAPER_SUCCESS_TOL,
                   agrees=bool(within(means, PAPER_SUCCESS, PAPER_SUCCESS_TOL)), control=control,
-                  details={"per_rule": {r: {k: v for k, v in fv["rules"][r].items() if k != "success"}
-                                        for r in fv["rules"]},
-                           "violations": viol, "control_violations": ctl_viol, "executors": fv["executors"],
-                           "live_comparison": live_cmp})
-    if viol:
-        return Evidence(passed=False, refuted=True, counterexample=viol[0],
-                        explanation=("Over 5 independently trained executors, success is significantly higher "
-                                     f"under '{viol[0]['higher W1']}' than under '{viol[0]['lower W1']}' although its "
-                                     "interface W1 is larger (paired t-test over executors, Holm-corrected): SR does "
-                                     "not decrease as W1 grows for this executor class."), **common)
-    if not control["discriminates"]:
+                  details={"harder": {"task": hv["task"], "selection": hv["selection"], "episodes": hv["episodes"],
+                                      "per_rule": {r: {k: v for k, v in hv["rules"][r].items() if k != "success"}
+                                                   for r in hv["rules"]},
+                                      "judgement": {k: v for k, v in jh.items() if k != "control"}},
+                           "task1": {"per_rule": {r: {k: v for k, v in fv["rules"][r].items() if k != "success"}
+                                                  for r in fv["rules"]},
+                                     "judgement": {k: v for k, v in j1.items() if k != "control"},
+                                     "control": j1["control"]},
+                           "violations": jh["reverse"], "control_violations": jh["paper"],
+                           "executors": fv["executors"], "live_comparison": live_cmp})
+    where = f"on the harder condition (medium task {hv['task']}, {HARD_RULE.split(';')[0]})"
+    if jh["outcome"] == "cannot_discriminate":
         return Evidence(passed=True, inconclusive=dict(
             category="cannot_discriminate",
-            reason=("no pair violates the W1 ordering, but neither does any pair when the W1 ranks are reversed: "
-                    "success saturates or the executors spread too much (per-executor SR above) for the paired test "
-                    "to tell one ordering from the other")), **common)
-    return Evidence(passed=True, explanation=("No pair shows SR rising significantly with W1, while the reversed "
-                                              "ordering is rejected: the test could have failed."), **common)
+            reason=(f"every rule scores ≥ {SATURATION_SR:g} % {where} (means "
+                    + ", ".join(f"{r} {means[r]:.1f}" for r in SUCCESS_RULES)
+                    + "): success saturates, so the ordering cannot be tested")), **common)
+    if jh["outcome"] == "refuted":
+        v = jh["reverse"][0]
+        return Evidence(passed=False, refuted=True, counterexample=v,
+                        explanation=(f"{where}, over {n_ex} independently trained executors, success is "
+                                     f"significantly higher under '{v['higher W1']}' than under '{v['lower W1']}' "
+                                     "although its interface W1 is larger (paired one-sided t-test over executors, "
+                                     "Holm-corrected), in an unsaturated table: SR does not decrease as W1 grows "
+                                     "for this executor class."), **common)
+    if jh["outcome"] == "not_significant":
+        return Evidence(passed=True, inconclusive=dict(
+            category="not_significant",
+            reason=(f"{where} success does not saturate, but no pair is significant in either direction "
+                    "(paired one-sided t-tests over executors, Holm): neither the paper's ordering nor its "
+                    "reverse is shown")), **common)
+    return Evidence(passed=True, explanation=(f"{where}: the paper's ordering is significant for "
+                                              f"{len(jh['paper'])} pair(s) (paired t over executors, Holm) and no "
+                                              "pair shows SR rising significantly with W1."), **common)
 
 
 def rederive_success(fv: dict) -> list:
-    """sr_by_executor, sr_mean and ci95 of every rule re-derived from the stored per-episode
-    outcomes (the numbers the verdict rests on); one message per mismatch, naming its path."""
+    """sr_by_executor, sr_mean and ci95 of every rule of both conditions re-derived from the
+    stored per-episode outcomes (the numbers the verdict rests on); one message per
+    mismatch, naming its path."""
     out = []
-    for r in SUCCESS_RULES:
-        v = fv["rules"][r]
-        sr_ = [100.0 * float(np.mean(x)) for x in v["success"]]
-        fresh = dict(sr_by_executor=sr_, sr_mean=float(np.mean(sr_)), ci95=executor_ci(sr_))
-        for k, val in fresh.items():
-            if not np.allclose(np.asarray(v[k], float), np.asarray(val, float), rtol=1e-9, atol=1e-9):
-                out.append(f"$.values.rules.{r}.{k}: stored {v[k]!r}, re-derived from the stored "
-                           f"episode outcomes {val!r}")
+    conds = [("$.values.rules", fv["rules"])]
+    if "harder" in fv:
+        conds.append(("$.values.harder.rules", fv["harder"]["rules"]))
+    for base, rules in conds:
+        for r in SUCCESS_RULES:
+            v = rules[r]
+            sr_ = [100.0 * float(np.mean(x)) for x in v["success"]]
+            fresh = dict(sr_by_executor=sr_, sr_mean=float(np.mean(sr_)), ci95=executor_ci(sr_))
+            for k, val in fresh.items():
+                if not np.allclose(np.asarray(v[k], float), np.asarray(val, float), rtol=1e-9, atol=1e-9):
+                    out.append(f"{base}.{r}.{k}: stored {v[k]!r}, re-derived from the stored "
+                               f"episode outcomes {val!r}")
     return out
 
 
