@@ -13,7 +13,12 @@ Determinism and seeds: every run is ``@seed(s)`` with ``s`` derived from
 ``database=None``; so the same ``ctx.seed`` replays exactly the same examples and
 another ``--seed`` draws different ones. (``derandomize=True`` alone would seed from
 a digest of the wrapper's source, the same for every property and every ``--seed``;
-an explicit ``@seed`` takes precedence over it.)
+an explicit ``@seed`` takes precedence over it.) ``report_multiple_bugs=False``: with
+hypothesis's default, after a first failure it keeps generating for further distinct
+failures until a *wall-clock* limit (10 s since the first bug) and replays every
+distinct failure; the t3_elbow pin once came out different in a heavily loaded parallel
+test run. With one bug the search stops at its first failure and shrinks that one, a
+function of the seed alone; hypothesis's wall-clock branch is never taken.
 
 Example count: ``ctx.max_examples`` (CLI override) > ``max_examples`` argument
 (the claim's own budget) > the ``ctx.profile`` profile > the active profile
@@ -160,7 +165,7 @@ def run_property(strategy, prop: Callable[[Any], Any], *, ctx, max_examples: int
         parent=profile, max_examples=n_max, derandomize=True, database=None, deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                HealthCheck.filter_too_much],
-        print_blob=False, verbosity=Verbosity.normal,
+        print_blob=False, verbosity=Verbosity.normal, report_multiple_bugs=False,
         phases=(Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink),
     )(test)
     test = seed(hseed)(test)
