@@ -8,6 +8,7 @@
     python verify.py --check               registry schemas + manifest, nothing recomputed
     python verify.py --regenerate [NAME ...]   rewrite registries from generated data
     python verify.py --all --json out.json --report report/ --seed 3 -j 2
+    python verify.py --all --junit junit.xml   JUnit XML for CI, one testcase per claim
 
 Verdicts: PASS, FAIL, REFUTED (a pinned counterexample), INCONCLUSIVE (the check ran
 but neither certifies nor refutes here; a reason category and a reason), SKIP, TODO.
@@ -16,15 +17,18 @@ Exit status: 0 nothing FAILed (REFUTED, INCONCLUSIVE, SKIP, TODO and paper 'diff
 not fail), 1 something FAILed, 2 the harness could not run -- bad registry, missing
 dependency (named, with its pip command), an --only pattern that matches no claim,
 contradictory flags (--all with --quick or --only; --check with --regenerate; --list
-with a run, --check or --regenerate; --regenerate with --quick; --json / --report
-without anything that writes them), an output path that cannot be written or lies in
-the registries -- with a one-line message naming the file, the field or the flag.
+with a run, --check or --regenerate; --regenerate with --quick; --json / --report /
+--junit without anything that writes them), an output path that cannot be written or
+lies in the registries -- with a one-line message naming the file, the field or the flag.
 
-Output paths (--json FILE, --report DIR) are checked before any claim runs: never
-inside the registry directory (--registry-dir, and the repo's registries/), a file
-for --json and a directory for --report, writable; outside the working directory only
-the directory that holds the output is created unless --mkdir. --json is written
-atomically (a failed write leaves the previous file).
+Output paths (--json FILE, --report DIR, --junit FILE) are checked before any claim
+runs: never inside the registry directory (--registry-dir, and the repo's registries/),
+a file for --json / --junit and a directory for --report, writable; outside the working
+directory only the directory that holds the output is created unless --mkdir. --json
+and --junit are written atomically (a failed write leaves the previous file).
+--junit (audits/junit.py): FAIL -> <failure>, SKIP / TODO / INCONCLUSIVE -> <skipped>
+with the reason, REFUTED -> a passed testcase whose <system-out> says REFUTED (a finding
+about the paper, exit 0).
 
 Thin CLI: argument handling and printing only; orchestration is in audits/runner.py,
 claims in theorems/, registry I/O in theorems/store.py.
@@ -61,8 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="machine-readable results to FILE (with --list: JSON to stdout)")
     out.add_argument("--report", metavar="DIR", help="report: DIR/report.html (self-contained), "
                                                        "DIR/report.md + figures/, DIR/results.json")
+    out.add_argument("--junit", metavar="FILE", default=None,
+                     help="JUnit XML to FILE, one testcase per claim (needs a run)")
     out.add_argument("--mkdir", action="store_true",
-                     help="create missing parent directories of --json FILE / --report DIR "
+                     help="create missing parent directories of --json FILE / --report DIR / "
+                          "--junit FILE "
                           "outside the working directory (without it only the output's own "
                           "directory is created there; inside the working directory always)")
     run = p.add_argument_group("how")
@@ -104,7 +111,8 @@ def _flag_problem(args: argparse.Namespace) -> str | None:
         return "--check validates only; it cannot be combined with --regenerate"
     if args.list:
         for flag, given in (("--all", args.all), ("--quick", args.quick), ("--check", args.check),
-                            ("--regenerate", regen), ("--report", args.report is not None)):
+                            ("--regenerate", regen), ("--report", args.report is not None),
+                            ("--junit", args.junit is not None)):
             if given:
                 return f"--list only lists the claims; it cannot be combined with {flag}"
     if regen and args.quick:
@@ -113,6 +121,8 @@ def _flag_problem(args: argparse.Namespace) -> str | None:
     if not _run_requested(args) and not args.list:
         if args.report is not None:
             return "--report needs a run (--all, --quick or --only)"
+        if args.junit is not None:
+            return "--junit needs a run (--all, --quick or --only)"
         if args.json is not None and (args.check or regen):
             return "--json needs a run (--all, --quick or --only) or --list"
     return None
@@ -130,11 +140,17 @@ def _validate_outputs(args: argparse.Namespace, registry_dir: Path) -> str | Non
         outputs.append(("--json", args.json, False))
     if args.report is not None:
         outputs.append(("--report", args.report, True))
+    if args.junit is not None:
+        outputs.append(("--junit", args.junit, False))
     for flag, path, is_dir in outputs:
         problem = runner.output_problem(flag, path, is_dir=is_dir, protected=protected,
                                         mkdir=args.mkdir)
         if problem:
             return problem
+    resolved = [Path(os.path.abspath(p)).resolve() for p in (args.junit, args.json)
+                if p not in (None, "-")]
+    if len(resolved) == 2 and resolved[0] == resolved[1]:
+        return f"--junit {args.junit}: is the same file as --json (give two file names)"
     return None
 
 
@@ -335,6 +351,13 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
             except OSError as exc:
                 _err(f"--json {args.json}: cannot write: {exc}")
                 return 2
+    if args.junit is not None:
+        from audits.junit import write_junit
+        try:
+            print(f"junit: {write_junit(Path(args.junit), results, meta)}", file=sys.stderr)
+        except OSError as exc:
+            _err(f"--junit {args.junit}: cannot write: {exc}")
+            return 2
     if args.report:
         try:
             page = runner.write_report(Path(args.report), results, meta, ctx=ctx,
