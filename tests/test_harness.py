@@ -902,3 +902,26 @@ def test_revised_after_data_is_first_class(ctx):
     assert a.verdict is Verdict.PASS and a.to_json()["revised_after_data"] == rev
     assert b.evidence.revised_after_data == [rev]          # lifted from details
     assert c.verdict is Verdict.FAIL and "revised_after_data" in c.error
+
+
+def test_run_property_ignores_constants_of_imported_modules(ctx, monkeypatch):
+    """hypothesis mixes literal constants of the imported local modules into its draws,
+    so a search depended on what else was imported (the t3_elbow pin differed in an xdist
+    worker). run_property switches that off: a module constant that hypothesis would
+    otherwise draw (simulated by its own hook) is never produced; without the switch it is."""
+    import contextlib
+    from hypothesis.internal.conjecture import providers as P
+    from hypothesis.internal.constants_ast import Constants
+    from theorems import properties as props
+    magic = 0.7071067811865476
+    monkeypatch.setattr(P, "_get_local_constants", lambda: Constants(floats={magic}))
+    P.CONSTANTS_CACHE.cache.clear()
+
+    def run():
+        return run_property(st.floats(0.0, 1.0), lambda x: x != magic, ctx=ctx, max_examples=400)
+    assert run().passed                                     # the module constant is not drawn
+    monkeypatch.setattr(props, "without_local_constants", contextlib.nullcontext)
+    P.CONSTANTS_CACHE.cache.clear()
+    out = run()
+    assert not out.passed and out.counterexample == magic   # hypothesis's default draws it
+    P.CONSTANTS_CACHE.cache.clear()

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -107,6 +108,33 @@ def _normalise(ret: Any) -> tuple[bool, dict]:
     raise TypeError(f"property returned {type(ret).__name__}; expected (ok, info), bool or None")
 
 
+
+@contextmanager
+def without_local_constants():
+    """Run hypothesis without the constants it mines from the *imported* local modules.
+
+    hypothesis (6.1xx) draws about 5% of primitive values from literal constants found in
+    the source of every non-site-packages module in ``sys.modules``
+    (``hypothesis.internal.conjecture.providers._get_local_constants``). What a property
+    search generates therefore depended on which of our modules happened to be imported:
+    the pinned t3_elbow counterexample came out different in a pytest-xdist worker
+    (fewer modules loaded) than under ``verify.py`` (all claims loaded). Our own code,
+    because hypothesis has no setting for this: the module-level function is replaced by
+    an empty constant set for the duration of the search and the provider's constant
+    cache is cleared on entry and exit (hypothesis is pinned exactly, 6.173.3; if its
+    internals move, this raises instead of silently searching differently)."""
+    from hypothesis.internal.conjecture import providers as P
+    from hypothesis.internal.constants_ast import Constants
+    orig = P._get_local_constants
+    empty = Constants()
+    P._get_local_constants = lambda: empty
+    P.CONSTANTS_CACHE.cache.clear()
+    try:
+        yield
+    finally:
+        P._get_local_constants = orig
+        P.CONSTANTS_CACHE.cache.clear()
+
 def run_property(strategy, prop: Callable[[Any], Any], *, ctx, max_examples: int | None = None,
                  examples: Sequence[Any] = (), tag: str | None = None) -> PropertyOutcome:
     """Run ``prop`` over ``strategy`` with hypothesis; never raises for a false property.
@@ -173,7 +201,7 @@ def run_property(strategy, prop: Callable[[Any], Any], *, ctx, max_examples: int
     report: list[str] = []
     common = dict(n_pinned=len(examples), max_examples=n_max, seed=hseed)
     try:
-        with with_reporter(lambda s: report.append(str(s))):
+        with with_reporter(lambda s: report.append(str(s))), without_local_constants():
             test()
     except Unsatisfiable as exc:
         return PropertyOutcome(False, calls["n"], None,
