@@ -543,18 +543,15 @@ class RunReport:
 
 
 def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval for k successes in n trials (closed form)."""
-    from scipy.stats import norm
+    """Wilson score interval for k successes in n trials
+    (``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")``)."""
+    from scipy.stats import binomtest
     if n <= 0:
         raise ValueError("n: need at least one trial")
     if not 0 <= k <= n:
         raise ValueError(f"k: must lie in [0, n={n}], got {k}")
-    z = float(norm.ppf(0.5 + level / 2))
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
+    ci = binomtest(k, n).proportion_ci(confidence_level=level, method="wilson")
+    return max(0.0, float(ci.low)), min(1.0, float(ci.high))
 
 
 #: threads per worker (BLAS / OpenMP / torch / cKDTree), set by run_mutants from --jobs so
