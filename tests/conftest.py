@@ -129,3 +129,14 @@ def pointmaze_ctx(tmp_path_factory):
     c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
     t3g._data(c)
     return c
+
+
+#: test files with the longest cold-cache runs (they train ψθ / GCBC and run live claims):
+#: collected first, so under pytest-xdist's whole-file scheduling they start at once on
+#: separate workers instead of ending the run as a tail on one of them
+LONG_POLES = ("test_numerics.py", "test_t3_seed.py", "test_t3_hierarchy.py", "test_t3_gates.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(LONG_POLES)}
+    items.sort(key=lambda it: rank.get(it.path.name, len(LONG_POLES)))   # stable: order kept within files
