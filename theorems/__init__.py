@@ -42,6 +42,8 @@ THEOREM_MODULES: tuple[str, ...] = (
     "theorems.t3_seed",
     "theorems.x_operating_point",
     "theorems.t3_hierarchy",
+    "theorems.t3_mechinv",
+    "theorems.x_transfer",
 )
 
 _state: dict[str, Any] = {"loaded": None, "loading": False}
