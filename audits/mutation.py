@@ -38,8 +38,12 @@ Killers that FAIL in the baseline, or take longer than ``--max-claim-seconds``, 
 used (and listed).
 
 Kill rate = (killed + timeout) / (killed + timeout + survived), with a Wilson score 95 %
-interval in closed form, ``z = scipy.stats.norm.ppf(0.975)``:
-``(p + z²/2n ± z √(p(1−p)/n + z²/4n²)) / (1 + z²/n)``.
+interval (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``).
+
+The CI gate (``--quick``) uses fewer killers: the derived claims and each fault's named
+``tests`` only, not every test file importing the module (those re-run most of the suite
+in the baseline: about 5 minutes). Fewer killers can only lower the kill rate, so the
+gate stays conservative; the full catalogue keeps the derived tests.
 """
 from __future__ import annotations
 
@@ -167,7 +171,7 @@ CATALOGUE: tuple[Mutant, ...] = (
       "gmax = int(np.argmin(v))", "essential bar dies at the curve minimum (sea-level convention broken)"),
     M("P04", "topogates/persistence.py", "return np.asarray(lifetimes, dtype=np.float64) >= self.tau",
       "return np.asarray(lifetimes, dtype=np.float64) > self.tau",
-      "Knee.survivors: exclusive pers > τ instead of inclusive ≥"),
+      "Knee.survivors: exclusive pers > τ instead of inclusive ≥", tests=("tests/test_persistence.py",)),
     M("P05", "topogates/persistence.py", 'side, t = "below", i_star + 1', 'side, t = "below", i_star',
       "kneedle τ at the lower edge of the gap (largest sub-threshold) instead of the upper"),
     M("P06", "topogates/persistence.py", "i_star = int(np.flatnonzero(ad >= ad.max() - KNEE_ATOL)[0])",
@@ -203,7 +207,8 @@ CATALOGUE: tuple[Mutant, ...] = (
     # ---------------------------------------------------------------- gates.py
     M("G01", "topogates/gates.py", "survivors = [b for b in candidates if b.persistence >= tau]",
       "survivors = [b for b in candidates if b.persistence > tau]",
-      "exclusive survival pers > τ instead of inclusive (the elbow-tied survivor is lost)"),
+      "exclusive survival pers > τ instead of inclusive (the elbow-tied survivor is lost)",
+      tests=("tests/test_gates.py",)),
     M("G02", "topogates/gates.py", "goal_bins = set(measured[:zones.goal_bins].tolist())",
       "goal_bins = set(measured[:zones.goal_bins + 1].tolist())",
       "goal trivial zone one shell too wide"),
@@ -372,8 +377,11 @@ def dependents(module: str, root: Path = REPO_ROOT) -> set[str]:
     return out
 
 
-def killers_for(m: Mutant, registry, root: Path = REPO_ROOT) -> tuple[list[str], list[str]]:
-    """(claim IDs, test files) that exercise the mutated module (see module docstring)."""
+def killers_for(m: Mutant, registry, root: Path = REPO_ROOT, *,
+                derive_tests: bool = True) -> tuple[list[str], list[str]]:
+    """(claim IDs, test files) that exercise the mutated module (see module docstring).
+    ``derive_tests=False`` (the ``--quick`` CI gate): the derived claims and only the
+    fault's own ``tests``, not every test file that imports the module."""
     if not m.derive:
         return list(m.claims), list(m.tests)
     module = _module_of(root / m.file, root)
@@ -397,7 +405,7 @@ def killers_for(m: Mutant, registry, root: Path = REPO_ROOT) -> tuple[list[str],
         if (code_mods | theorem_imports[mod]) & deps:
             claims.append(c.id)
     tests = []
-    for f in sorted((root / "tests").glob("test_*.py")):
+    for f in sorted((root / "tests").glob("test_*.py")) if derive_tests else ():
         if f.name == "test_audits.py":
             continue            # runs mutations itself
         if _imports(f, mods, init_names) & (deps | {"topogates"}):
@@ -641,9 +649,9 @@ def _classify(m: Mutant, res: dict | None, timed_out: bool, base: dict, err: str
 def run_mutants(mutants: Sequence[Mutant] = CATALOGUE, *, jobs: int = 2, timeout: float | None = None,
                 max_claim_seconds: float = 30.0, max_test_seconds: float = 30.0, root: Path = REPO_ROOT,
                 registry=None, equivalent: Mapping[str, str] = EQUIVALENT,
-                log: Callable[[str], None] | None = None) -> RunReport:
+                log: Callable[[str], None] | None = None, derive_tests: bool = True) -> RunReport:
     """Run every fault of ``mutants`` (see the module docstring). ``timeout`` None: twice
-    the baseline time of the killers plus 60 s."""
+    the baseline time of the killers plus 60 s. ``derive_tests``: see :func:`killers_for`."""
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     t_start = time.perf_counter()
     _THREADS["n"] = max(1, (os.cpu_count() or 1) // max(1, jobs))
@@ -660,7 +668,7 @@ def run_mutants(mutants: Sequence[Mutant] = CATALOGUE, *, jobs: int = 2, timeout
                                          note=f"pattern occurs {counts[m.id]} times in {m.file}")
             continue
         live.append(m)
-        plan[m.id] = killers_for(m, registry, root)
+        plan[m.id] = killers_for(m, registry, root, derive_tests=derive_tests)
     all_claims = sorted({c for cs, _ in plan.values() for c in cs})
     all_tests = sorted({t for _, ts in plan.values() for t in ts})
     # ---- baseline: the unmutated copy, every killer (split over the workers)
@@ -807,6 +815,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, help="per-fault timeout in s (default: 2 × baseline + 60)")
     p.add_argument("--max-claim-seconds", type=float, default=30.0,
                    help="do not use claims slower than this in the baseline")
+    p.add_argument("--claims-and-named-tests", action="store_true",
+                   help="killers: the derived claims and each fault's named tests only (implied by --quick)")
     p.add_argument("--gate", type=float, help="exit 1 when the kill rate is below this (e.g. 0.9)")
     p.add_argument("--json", type=Path, help="write the report as JSON")
     p.add_argument("--md", type=Path, help="write the report as Markdown (default: stdout)")
@@ -831,7 +841,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         mutants = [m for m in CATALOGUE if m.id in args.only]
     try:
         rep = run_mutants(mutants, jobs=args.jobs, timeout=args.timeout,
-                          max_claim_seconds=args.max_claim_seconds)
+                          max_claim_seconds=args.max_claim_seconds,
+                          derive_tests=not (args.quick or args.claims_and_named_tests))
     except RuntimeError as exc:
         print(f"mutation: {exc}", file=sys.stderr)
         return 2

@@ -316,7 +316,9 @@ def test_every_anchor_is_in_the_paper_and_holds_its_inputs():
 
 def test_input_check_catches_an_input_missing_from_the_anchor():
     import dataclasses
-    text = pa.paper_source() or ""
+    if pa.paper_source() is None:
+        pytest.skip("paper source (../shared/paper) not present")
+    text = pa.paper_source()
     it = next(i for i in pa.ITEMS if i.name == "transfer.delta.overall_vs_direct")
     assert pa.unanchored_inputs(it, text) == []                       # 96.1, 85.3 in the anchor
     wrong = dataclasses.replace(it, args=("96.1", "58.8"))           # 58.8 is not in that sentence
@@ -439,3 +441,15 @@ def test_allow_listed_fault_timeout_is_not_a_kill(status, expected):
     assert ("remove it from EQUIVALENT" in out.note) == (status == "killed")
     other = mu.apply_allow_list(mu.MutantResult("Y", "f.py", "d", "timeout"), {"X": "reason"})
     assert other.status == "timeout"                     # not allow-listed: a timeout counts
+
+
+def test_quick_gate_killers_are_the_derived_claims_and_the_named_tests_only():
+    """--quick (the CI gate) does not re-run every test file importing the module: the
+    derived claims stay, the tests are the fault's named ones (fewer killers: conservative)."""
+    reg = theorems.load_claims()
+    p04 = next(m for m in mu.CATALOGUE if m.id == "P04")
+    claims_all, tests_all = mu.killers_for(p04, reg)
+    claims_q, tests_q = mu.killers_for(p04, reg, derive_tests=False)
+    assert claims_q == claims_all and claims_q
+    assert tests_q == ["tests/test_persistence.py"] and len(tests_all) > len(tests_q)
+    assert all(any(m.id == q for m in mu.CATALOGUE) for q in mu.QUICK)

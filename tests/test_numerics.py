@@ -1,7 +1,8 @@
 """topogates.numerics: the pinned kernel environment, and the two-configuration test of
 issue #13: the torch-dependent claims give the same verdicts under ATen's portable kernels
-(``ATEN_CPU_CAPABILITY=default``, MKL_CBWR=COMPATIBLE: the pinned default) and under the
-host's best kernels (``TOPOGATES_NUMERICS=host``), in one session."""
+(``ATEN_CPU_CAPABILITY=default``, MKL_CBWR=COMPATIBLE: the pinned default, as recorded in
+the committed verdict snapshot) and under the host's best kernels (``TOPOGATES_NUMERICS=host``,
+run here)."""
 from __future__ import annotations
 
 import json
@@ -93,17 +94,33 @@ def _verdicts(proc, out: Path, log) -> dict:
             "errors": {r["id"]: r["measured"] for r in doc["results"] if r["verdict"] == "FAIL"}}
 
 
+def _snapshot(prefixes) -> dict:
+    """The committed verdict snapshot (audits/verdicts.json: ``verify.py --all`` under the
+    pinned kernels) restricted to the claims under ``prefixes``."""
+    doc = json.loads((ROOT / "audits" / "verdicts.json").read_text(encoding="utf-8"))
+    rows = [c for c in doc["claims"] if any(c["id"] == p or c["id"].startswith(p + ".") for p in prefixes)]
+    return {"verdicts": {c["id"]: c["verdict"] for c in rows},
+            "inconclusive": {c["id"]: c.get("inconclusive") for c in rows}}
+
+
 @pytest.mark.slow
 def test_torch_claims_give_the_same_verdicts_under_two_kernel_configurations(pointmaze_ctx, tmp_path):
     """The two configurations differ in every pinned variable (CPU capability DEFAULT vs the
     host's best, MKL_CBWR COMPATIBLE vs unset), so their trained weights differ; the verdicts,
-    which compare what the claims are about, must not. Both runs share the D⁺/carrier cache
-    (numerics-independent data); checkpoints are keyed by the numerics and trained per run.
-    The two runs are single-threaded and run side by side (2 cores)."""
-    runs = {m: _start(tmp_path, pointmaze_ctx.cache_dir, m) for m in ("pinned", "host")}
-    pinned, host = (_verdicts(*runs[m]) for m in ("pinned", "host"))
-    assert pinned["numerics"]["env"]["ATEN_CPU_CAPABILITY"] == "default"
+    which compare what the claims are about, must not.
+
+    The pinned configuration's verdicts are the committed snapshot (audits/verdicts.json,
+    written by ``verify.py --all`` under the pinned kernels, on the machine that last
+    updated it); this test trains every torch claim once, under the *host's* kernels on
+    this machine, and compares. So it is a two-configuration test and, on a machine other
+    than the snapshot's, a two-machine one too; it costs one training run instead of two
+    (the pinned run of the same claims was a duplicate of the snapshot's)."""
+    proc, out, log = _start(tmp_path, pointmaze_ctx.cache_dir, "host")
+    host = _verdicts(proc, out, log)
+    pinned = _snapshot(TORCH_CLAIMS)
     assert host["numerics"]["env"]["ATEN_CPU_CAPABILITY"] is None
-    assert not pinned["errors"] and not host["errors"], (pinned["errors"], host["errors"])
-    assert pinned["verdicts"] == host["verdicts"]
-    assert pinned["inconclusive"] == host["inconclusive"]
+    assert host["numerics"]["mode"] == "host"
+    assert not host["errors"], host["errors"]
+    assert set(host["verdicts"]) == set(pinned["verdicts"]), "the snapshot and this run cover different claims"
+    assert host["verdicts"] == pinned["verdicts"]
+    assert {k: v for k, v in host["inconclusive"].items()} == pinned["inconclusive"]
