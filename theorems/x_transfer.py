@@ -426,8 +426,9 @@ def _with_method_as_ph(table: dict, method: str) -> dict:
 
 # =========================================================================== the claim
 def _rollouts(ctx, doc, data) -> dict:
-    """Every (target, method) episode list, cached on (frozen registry sha, protocol, targets'
-    D⁺ / MJCF / package versions through the data hashes)."""
+    """Every (target, method) episode list, cached on (the frozen keypoints' content hash —
+    not the file's, whose provenance changes with every regeneration —, the protocol, the
+    D⁺ hashes the registry records)."""
     values = doc.values
     src = {}
     for maze in MAZES:
@@ -444,7 +445,8 @@ def _rollouts(ctx, doc, data) -> dict:
                               for task in TASKS}
                     jobs.append((target, maze, m, reading, chains, {task: src[(maze, task)] for task in TASKS}))
                     keys.append((reading, target, maze, m))
-    cfg = dict(registry=doc.sha256, protocol=PROTOCOL, targets=list(TARGETS), methods=list(METHODS),
+    from theorems.store import config_hash
+    cfg = dict(keypoints=config_hash(values), protocol=PROTOCOL, targets=list(TARGETS), methods=list(METHODS),
                data={k: v for k, v in doc.provenance.get("data_sha256", {}).items()}, impl=2)
 
     def compute():
