@@ -31,7 +31,7 @@ from topogates.gates import discover_gates
 
 __all__ = ["match_stats", "coincide", "lb_xy", "pairwise", "chain_isolation", "spectrum_drift",
            "random_sets", "live_rule", "node_spacing", "shell_crossings", "spatial_passage", "truncate",
-           "PAPER_CHAIN_ISOLATION", "CONTROL_DRAWS", "DISCRIMINATES_AT", "TRUNCATE_AT"]
+           "PAPER_CHAIN_ISOLATION", "PAPER_ANCHORS", "CONTROL_DRAWS", "DISCRIMINATES_AT", "TRUNCATE_AT"]
 
 RADIUS = UNITS.gate_radius          # 1.5 OGBench units in the common frame
 PAIRS = tuple((a, b) for i, a in enumerate(EMBODIMENTS) for b in EMBODIMENTS[i + 1:])
@@ -40,6 +40,8 @@ DISCRIMINATES_AT = 0.5              # a control discriminates when ≤ half of i
 TRUNCATE_AT = 0.5                   # necessity control: each trajectory cut to its first half
 #: chain_isolation.json (app:transfer, "PH-ant row attribution"): ant → point, task 2
 PAPER_CHAIN_ISOLATION = {"recall_mean": 1.12, "prec_mean": 0.97}
+#: where the paper prints them (a test checks the anchor's line holds every number)
+PAPER_ANCHORS = {"recall_mean": r"\mathtt{recall\_mean}\approx 1.12", "prec_mean": r"\mathtt{prec\_mean}\approx 0.97"}
 
 
 # =========================================================================== (b) matching

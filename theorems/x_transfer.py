@@ -53,26 +53,20 @@ endpoint) and overall, per target, Holm-corrected over the four tests.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.spatial import cKDTree
 
 from theorems.claims import Evidence, claim
-from theorems.embodiments import EMBODIMENTS, LABELS, SOURCE, load_embodied, readouts
-from theorems.store import RegistryPayload, cached_arrays, read_registry, registry_writer
-from topogates.envs.pointmaze import UNITS, MazeGeometry, episode_seed, run_jobs, task_cells
-from topogates.gates import discover_gates
+from theorems.embodiments import LABELS, SOURCE, load_embodied
+from theorems.store import cached_arrays, read_registry
+from theorems.transfer_gates import (MAZES, METHODS, RADIUS, TARGETS, TASKS, coarse_graph, frozen_values,
+                                     keypoints, write_transfer_gates)
+from topogates.envs.pointmaze import MazeGeometry, episode_seed, run_jobs, task_cells
 
 __all__ = ["METHODS", "TARGETS", "PROTOCOL", "READINGS", "keypoints", "coarse_graph", "ProgressPointer",
            "from_common", "to_common", "deploy_episode", "holm", "transfer_stats", "transfer_rule",
-           "PAPER_TRANSFER", "write_transfer_gates"]
+           "PAPER_TRANSFER", "PAPER_ANCHORS", "write_transfer_gates"]
 
-RADIUS = UNITS.gate_radius
-MAZES = ("medium", "large")
-TASKS = (2, 3, 4, 5)                    # tab:transfer's t2–t5
-TARGETS = tuple(e for e in EMBODIMENTS if e != SOURCE)
-METHODS = ("PH-pt", "direct", "random", "kmeans", "fps", "betweenness", "spectral", "PH-target")
 COVERAGE = ("random", "kmeans", "fps", "betweenness", "spectral")
 SEEDS = (0, 1, 2, 3, 4)
 EPISODES = 4                            # per seed and (maze, task): the verdict's reading
@@ -81,105 +75,17 @@ EPISODES = 4                            # per seed and (maze, task): the verdict
 #: (reported beside it: also passed once the agent's source r is below the keypoint's)
 READINGS = {"reach": EPISODES, "radial": 1}
 HORIZON = 1000
-COARSE_NODES = 600
-KEYPOINT_SEED = 0
 PROTOCOL = dict(seeds=list(SEEDS), episodes=dict(READINGS), tasks=list(TASKS), mazes=list(MAZES), horizon=HORIZON)
 ALPHA = 0.05
 CEILING = 0.98                          # direct ≥ this on t4: no margin can exist (premise of the comparison)
 #: tab:transfer (Humanoid, BFS interface, 5 seeds × 50 episodes)
 PAPER_TRANSFER = {"PH-pt overall": 96.1, "direct overall": 85.3, "t4 margin": 36.0,
                   "betweenness overall": 49.5, "random overall": 39.2, "kmeans overall": 6.2, "fps overall": 0.1}
-
-
-# =========================================================================== keypoints
-def _snap(carrier, xy: np.ndarray) -> np.ndarray:
-    xy = np.asarray(xy, float).reshape(-1, 2)
-    if not len(xy):
-        return xy
-    return carrier.xy[cKDTree(carrier.xy).query(xy, k=1)[1]]
-
-
-def _suppress(order: np.ndarray, xy: np.ndarray, k: int, radius: float) -> list:
-    """The first k indices of ``order`` none of which lies within ``radius`` of an earlier pick."""
-    out = []
-    for i in order:
-        if all(np.hypot(*(xy[i] - xy[j])) > radius for j in out):
-            out.append(int(i))
-            if len(out) == k:
-                break
-    return out
-
-
-def _fps(xy: np.ndarray, k: int, first: int) -> np.ndarray:
-    idx = [int(first)]
-    d = np.hypot(*(xy - xy[first]).T)
-    while len(idx) < k:
-        i = int(np.argmax(d))
-        idx.append(i)
-        d = np.minimum(d, np.hypot(*(xy - xy[i]).T))
-    return np.asarray(idx, np.int64)
-
-
-def coarse_graph(carrier, m: int = COARSE_NODES):
-    """(representative node ids (m,), networkx Graph on 0..m-1 with weights = xy distance):
-    farthest-point representatives of the carrier nodes, adjacent when some carrier edge
-    joins their Voronoi cells (map-free: the carrier's own connectivity decides)."""
-    import networkx as nx
-    m = min(m, carrier.n_nodes)
-    reps = _fps(carrier.xy, m, int(np.argmax(carrier.radial)))
-    owner = cKDTree(carrier.xy[reps]).query(carrier.xy, k=1)[1]
-    u, v, _ = carrier.edges()
-    a, b = owner[u], owner[v]
-    keep = a != b
-    pairs = np.unique(np.sort(np.column_stack([a[keep], b[keep]]), axis=1), axis=0)
-    G = nx.Graph()
-    G.add_nodes_from(range(m))
-    for i, j in pairs.tolist():
-        G.add_edge(i, j, weight=float(np.hypot(*(carrier.xy[reps[i]] - carrier.xy[reps[j]]))))
-    return reps, G
-
-
-def keypoints(method: str, carrier, k: int, *, gates_xy=None, seed: int = KEYPOINT_SEED) -> np.ndarray:
-    """(k', 2) keypoints of ``method`` on ``carrier`` (k' = k, fewer only if the carrier has
-    fewer distinct candidates), snapped to carrier nodes. ``gates_xy``: the PH set (for
-    ``PH-pt`` / ``PH-target``)."""
-    rng = np.random.default_rng(episode_seed("transfer.keypoints", method, seed))
-    if method in ("PH-pt", "PH-target"):
-        return _snap(carrier, gates_xy)
-    if method == "direct" or k == 0:
-        return np.zeros((0, 2))
-    xy = carrier.xy
-    if method == "random":
-        return xy[rng.choice(carrier.n_nodes, size=min(k, carrier.n_nodes), replace=False)]
-    if method == "kmeans":
-        from scipy.cluster.vq import kmeans2
-        cent, _ = kmeans2(xy, k, minit="++", seed=rng)
-        return _snap(carrier, cent)
-    if method == "fps":
-        return xy[_fps(xy, k + 1, int(np.argmax(carrier.radial)))[1:]]   # the start-most node is the seed, not a pick
-    if method in ("betweenness", "spectral"):
-        import networkx as nx
-        reps, G = coarse_graph(carrier)
-        rxy = xy[reps]
-        if method == "betweenness":
-            bc = nx.betweenness_centrality(G, k=min(200, G.number_of_nodes()), seed=int(rng.integers(2 ** 31)),
-                                           weight="weight")
-            score = np.array([bc[i] for i in range(len(reps))])
-            pick = _suppress(np.argsort(-score, kind="stable"), rxy, k, RADIUS)
-            return rxy[pick]
-        L = nx.normalized_laplacian_matrix(G, nodelist=range(len(reps)), weight=None).toarray()
-        _, vec = np.linalg.eigh(L)
-        pick = []
-        for i in range(1, min(len(reps), k + 1 + 3 * k)):
-            if len(pick) == k:
-                break
-            v = vec[:, i] * np.sign(vec[np.argmax(np.abs(vec[:, i])), i])   # sign fixed: deterministic
-            for c in np.argsort(np.abs(v), kind="stable"):
-                if all(np.hypot(*(rxy[c] - rxy[j])) > RADIUS for j in pick):
-                    pick.append(int(c))
-                    break
-        return rxy[pick]
-    raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+#: where the paper prints them: a line of the paper source holding the anchor holds the number (tested)
+PAPER_ANCHORS = {"PH-pt overall": r"\textbf{PH-pt (ours, hierarchy)}", "direct overall": "direct (BFS map, no gates) & 95.6",
+                 "t4 margin": r"$+36.0$ over direct", "betweenness overall": r"betweenness$^{\dagger}$ & 17.2",
+                 "random overall": r"random$^{\dagger}$ & 8.8", "kmeans overall": r"kmeans$^{\dagger}$ & 17.6",
+                 "fps overall": r"fps$^{\dagger}$ & 0.4"}
 
 
 # =========================================================================== frames
@@ -310,47 +216,6 @@ def _job(args) -> list:
         return out
     finally:
         env.close()
-
-
-# =========================================================================== registry
-def _source_and_targets(ctx):
-    data = load_embodied(ctx, mazes=MAZES, tasks=TASKS)
-    return data, readouts(ctx, data)
-
-
-def frozen_values(ctx) -> tuple[dict, dict]:
-    """(values of ``transfer_gates``, data hashes): every method's keypoints per task."""
-    data, ros = _source_and_targets(ctx)
-    tasks, sha = {}, {}
-    for maze in MAZES:
-        for task in TASKS:
-            src = data[(SOURCE, maze, task)]
-            car = src["carrier"]
-            ph = [list(g.xy) for g in ros[(SOURCE, maze, task)].load_bearing]
-            k = len(ph)
-            entry = {"k": k}
-            for m in METHODS:
-                if m == "PH-target":
-                    for t in TARGETS:
-                        own = [list(g.xy) for g in ros[(t, maze, task)].load_bearing]
-                        entry[f"PH-target:{t}"] = keypoints("PH-target", car, len(own), gates_xy=own).tolist()
-                    continue
-                entry[m] = keypoints(m, car, k, gates_xy=ph).tolist()
-            tasks[f"{maze}/{task}"] = entry
-            for e in EMBODIMENTS:
-                sha[f"{e}/{maze}/{task}"] = data[(e, maze, task)]["sha"]
-    return {"tasks": tasks, "methods": list(METHODS), "targets": list(TARGETS), "source": SOURCE}, sha
-
-
-@registry_writer("transfer_gates", description="keypoint sets frozen on the source embodiment (PH gates and the reference methods) for X.transfer.frozen")
-def write_transfer_gates(ctx):
-    values, sha = frozen_values(ctx)
-    return RegistryPayload(values=values,
-                           config=dict(source=SOURCE, targets=list(TARGETS), mazes=list(MAZES), tasks=list(TASKS),
-                                       methods=list(METHODS), coarse_nodes=COARSE_NODES, keypoint_seed=KEYPOINT_SEED,
-                                       snap="nearest source-carrier node", discover="topogates.gates.discover_gates(defaults)"),
-                           seeds=[KEYPOINT_SEED], data_sha256=sha,
-                           tolerances={"*": {"atol": 1e-9, "rtol": 0.0}})
 
 
 # =========================================================================== statistics
