@@ -14,6 +14,8 @@ Two claims:
 * ``T3.mechinv.necessity`` — (a), every successful trajectory of every mechanism crosses
   every certified gate shell of every mechanism's gate set.
 
+``--quick`` runs both on the medium tasks only, from cached data (:data:`QUICK_MAZES`).
+
 Both statements hold "with probability ≥ 1 − O(n_ρ^{-c})" (the lemma's header) with
 neither the constant nor c stated: a finite-size disagreement is not a refutation (DESIGN,
 REFUTED for w.h.p. statements), so a miss is INCONCLUSIVE with the disagreements pinned.
@@ -30,7 +32,7 @@ from topogates.envs.pointmaze import UNITS, episode_seed
 from topogates.gates import discover_gates
 
 __all__ = ["match_stats", "coincide", "lb_xy", "pairwise", "chain_isolation", "spectrum_drift",
-           "random_sets", "live_rule", "node_spacing", "shell_crossings", "spatial_passage", "truncate",
+           "random_sets", "live_rule", "node_spacing", "QUICK_MAZES", "shell_crossings", "spatial_passage", "truncate",
            "PAPER_CHAIN_ISOLATION", "PAPER_ANCHORS", "CONTROL_DRAWS", "DISCRIMINATES_AT", "TRUNCATE_AT"]
 
 RADIUS = UNITS.gate_radius          # 1.5 OGBench units in the common frame
@@ -168,6 +170,13 @@ def random_sets(data: dict, ros: dict, sets: dict, rng: np.random.Generator) -> 
     return out
 
 
+QUICK_MAZES = ("medium",)     # --quick: the medium tasks only (cached data; both claims say so)
+
+
+def _data(ctx) -> dict:
+    return load_embodied(ctx, mazes=QUICK_MAZES if ctx.mode == "quick" else MAZES)
+
+
 def _sets(ros: dict) -> dict:
     return {k: lb_xy(ro) for k, ro in ros.items()}
 
@@ -194,7 +203,7 @@ def mechinv_live(ctx, *, discover=discover_gates, data=None, rule=live_rule):
     against the source (pooled, and on task 2 of each maze), the persistence-spectrum
     drift (the lemma allows it) and each backend's oracle success fraction."""
     from scipy import stats
-    data = load_embodied(ctx) if data is None else data
+    data = _data(ctx) if data is None else data
     ros = readouts(ctx, data, discover=discover)
     sets = _sets(ros)
     per = pairwise(sets)
@@ -244,7 +253,7 @@ def mechinv_live(ctx, *, discover=discover_gates, data=None, rule=live_rule):
     n_lb = {e: sum(len(v) for (ee, _, _), v in sets.items() if ee == e) for e in EMBODIMENTS}
     btest = stats.binomtest(res["n_coincide"], res["n"], min(max(rand_rate, 1e-9), 1 - 1e-9), alternative="greater")
     measured = {"coinciding (pair, task)": f"{res['n_coincide']}/{res['n']}",
-                "load-bearing gates per embodiment (10 tasks)": n_lb,
+                f"load-bearing gates per embodiment ({len({(m, t) for (_, m, t) in data})} tasks)": n_lb,
                 "random keypoint sets: coincidence rate / all-tasks pass": f"{rand_rate:.3f} / {passing:.2f}",
                 "above chance (one-sided binomial p)": float(btest.pvalue),
                 "chain_isolation vs the source (pooled prec_mean / recall_mean / coverage)":
@@ -262,7 +271,8 @@ def mechinv_live(ctx, *, discover=discover_gates, data=None, rule=live_rule):
                "sets": {"/".join(map(str, k)): v.round(4).tolist() for k, v in sorted(sets.items())},
                "negative_control": negative, "positive_control": positive,
                "disagreements": res["disagreements"]}
-    tried = (f"{len(EMBODIMENTS)} embodiments × {len(MAZES)} mazes × {len(TASKS)} tasks, {len(PAIRS)} pairs, "
+    n_mazes = len({m for (_, m, _) in data})
+    tried = (f"{len(EMBODIMENTS)} embodiments × {n_mazes} mazes × {len(TASKS)} tasks, {len(PAIRS)} pairs, "
              f"gate radius {RADIUS} (1.5 OGBench units), {CONTROL_DRAWS} control draws")
     common = dict(measured=measured, tried=tried, reference=PAPER_CHAIN_ISOLATION, agrees=bool(agrees),
                   details=details)
@@ -422,7 +432,7 @@ def mechinv_necessity(ctx, *, discover=discover_gates, data=None, crossings=shel
     Our reading beside it: the path passes within the gate radius of the gate's location
     (:func:`spatial_passage`: a must-pass *place*, not only a level set), against random
     same-size node sets of A's carrier."""
-    data = load_embodied(ctx) if data is None else data
+    data = _data(ctx) if data is None else data
     ros = readouts(ctx, data, discover=discover)
     cells = sorted({(m, t) for (_, m, t) in data})
     per, ctl, spatial, rnd = {}, {}, {}, {}

@@ -380,7 +380,7 @@ def transfer_frozen(ctx, *, rollouts=None, rule=transfer_rule):
     from scipy import stats
     doc = read_registry("transfer_gates", registry_dir=ctx.registry_dir)
     if rollouts is None:
-        drift = _frozen_check(ctx, doc)
+        drift = _frozen_check(ctx, doc) if ctx.mode != "quick" else None    # quick: read as frozen
         tables = _rollouts(ctx, doc, load_embodied(ctx, mazes=MAZES, tasks=TASKS))
     else:                       # injected episode tables (tests): no live data
         drift, tables = [], rollouts
@@ -415,7 +415,9 @@ def transfer_frozen(ctx, *, rollouts=None, rule=transfer_rule):
     for r, o in other.items():
         measured[f"other pointer reading ({r}): overall % per method"] = {
             t: {m: o["summary"][t][m]["overall"]["mean"] for m in METHODS} for t in TARGETS}
-    measured["frozen keypoints re-derived"] = "match" if not drift else f"drift: {drift[:6]}"
+    from theorems.rederive import quick_note
+    measured["frozen keypoints re-derived"] = (quick_note("the keypoints") if drift is None else
+                                               "match" if not drift else f"drift: {drift[:6]}")
     details = {"summary": summ, "tests": st["tests"], "protocol": PROTOCOL, "embodiments": LABELS,
                "other_readings": other,
                "negative_control": negative, "k_per_task": {k: v["k"] for k, v in doc.values["tasks"].items()}}
