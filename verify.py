@@ -30,8 +30,10 @@ and --junit are written atomically (a failed write leaves the previous file).
 with the reason, REFUTED -> a passed testcase whose <system-out> says REFUTED (a finding
 about the paper, exit 0).
 
-Thin CLI: argument handling and printing only; orchestration is in audits/runner.py,
-claims in theorems/, registry I/O in theorems/store.py.
+Thin CLI: :func:`main` parses and dispatches to one short function per action (list,
+check, regenerate, run, outputs); every refusal is a :class:`HarnessError`, which main
+maps to exit 2. Orchestration is in audits/runner.py, claims in theorems/, registry I/O
+in theorems/store.py.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ import sys
 import traceback
 from pathlib import Path
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "HarnessError"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -154,219 +156,253 @@ def _validate_outputs(args: argparse.Namespace, registry_dir: Path) -> str | Non
     return None
 
 
+class HarnessError(Exception):
+    """The harness cannot run as asked: one line naming the file, field or flag; exit 2.
+
+    Every refusal of the CLI is raised as this (the store's RegistryError and
+    UnknownWriterError, the runner's PatternError, a numerics or dependency problem are
+    translated where they occur), and :func:`main` is the one place that maps it to exit 2.
+    ``lines`` holds further messages printed before it (e.g. one per missing dependency)."""
+
+    def __init__(self, message: str, *, lines: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.lines = tuple(lines)
+
+
 def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
-    """Entry point. ``registry`` (a ClaimRegistry) and ``declared`` (DeclaredClaim list)
-    are injectable for tests; by default theorems.CLAIMS and CLAIMS.md / the inventory."""
+    """Entry point: parse, dispatch to one action, print. ``registry`` (a ClaimRegistry)
+    and ``declared`` (DeclaredClaim list) are injectable for tests; by default
+    theorems.CLAIMS and CLAIMS.md / the inventory."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    _tolerant_streams()
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help -> 0, usage error -> 2
+        return int(exc.code or 0)
+    try:
+        return _dispatch(parser, args, argv, registry, declared)
+    except HarnessError as exc:
+        for line in exc.lines:
+            _err(line)
+        if str(exc):
+            _err(str(exc))
+        return 2
+
+
+def _tolerant_streams() -> None:
     for stream in (sys.stdout, sys.stderr):
         if hasattr(stream, "reconfigure"):
             try:
                 stream.reconfigure(errors="backslashreplace")
             except (ValueError, OSError):
                 pass
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: --help -> 0, usage error -> 2
-        return int(exc.code or 0)
+
+
+def _dispatch(parser, args, argv, registry, declared) -> int:
     problem = _flag_problem(args)
     if problem:
-        _err(problem)
-        return 2
-    try:  # pin the kernel environment before anything can import torch (topogates.numerics)
-        from topogates.numerics import configure
-        configure()
-    except ValueError as exc:  # NumericsError: e.g. an unknown TOPOGATES_NUMERICS value
-        _err(str(exc))
-        return 2
-
-    try:
-        from audits import runner
-        from theorems.claims import Context, declared_claims
-        from theorems import store
-    except ImportError as exc:
-        _err(f"missing dependency: {_import_failure(exc)} (install the project's dependencies: "
-             f"pip install -e .)")
-        return 2
+        raise HarnessError(problem)
+    _pin_numerics()
+    runner, store = _harness_modules()
     real_claims = registry is None  # README agreement is checked only for the real claims
-    if registry is None:
-        try:
-            import theorems
-            registry = theorems.load_claims()
-        except Exception as exc:  # noqa: BLE001 - a theorem module that fails to import
-            dep = isinstance(exc, ModuleNotFoundError) and \
-                (exc.name or "").split(".")[0] in runner.DEPENDENCIES
-            _err(runner.missing_dependency_line(exc.name, _import_failure(exc)) if dep else
-                 f"cannot import the theorem modules: {_import_failure(exc)}")
-            return 2
-    if declared is None:
-        try:
-            declared = declared_claims()
-        except (OSError, ValueError) as exc:
-            _err(f"cannot read the claim inventory: {exc}")
-            return 2
+    registry = _load_registry(runner) if registry is None else registry
+    declared = _declared() if declared is None else declared
     problems = registry.problems([d.id for d in declared])
     if problems:
-        for p in problems:
-            _err(p)
-        return 2
-
+        raise HarnessError("", lines=tuple(problems))
     run_requested = _run_requested(args)
     if not (args.list or args.check or args.regenerate is not None or run_requested):
         parser.print_usage(sys.stderr)
-        _err("nothing to do: give --all, --quick, --only, --list, --check or --regenerate")
-        return 2
-
+        raise HarnessError("nothing to do: give --all, --quick, --only, --list, --check or --regenerate")
     if args.list:
-        try:
-            rows = runner.plan(registry, declared, args.only or None)
-        except runner.PatternError as exc:
-            _err(str(exc))
-            return 2
-        if args.json is not None:
-            text = json.dumps(runner.list_rows(rows), indent=1, ensure_ascii=False) + "\n"
-            if args.json == "-":
-                sys.stdout.write(text)
-            else:
-                problem = _validate_outputs(args, args.registry_dir or store.DEFAULT_REGISTRY_DIR)
-                if problem:
-                    _err(problem)
-                    return 2
-                try:
-                    runner.write_text_atomic(Path(args.json), text)
-                except OSError as exc:
-                    _err(f"--json {args.json}: cannot write: {exc}")
-                    return 2
-        else:
-            print(runner.render_list(rows))
-        return 0
-
-    mode = "regenerate" if args.regenerate is not None and not run_requested else \
-        ("quick" if args.quick else "all")
-    profile = args.profile or os.environ.get("HYPOTHESIS_PROFILE") or \
-        ("dev" if args.quick else "ci")
-    try:
-        from theorems.properties import PROFILES  # registers dev / ci / thorough
-        from hypothesis import settings
-        settings.get_profile(profile)
-    except ImportError as exc:
-        PROFILES = None  # noqa: N806 - properties will SKIP/err per claim
-        if args.profile:
-            _err(f"--profile needs hypothesis: {exc}")
-            return 2
-    except Exception:  # noqa: BLE001 - hypothesis InvalidArgument
-        _err(f"--profile {profile!r}: unknown hypothesis profile (known: dev, ci, thorough)")
-        return 2
-    if args.jobs < 1 or args.seed < 0 or (args.max_examples is not None and args.max_examples < 1):
-        _err("-j, --seed and --max-examples must be positive (--seed may be 0)")
-        return 2
-    ctx_kw = {}
-    if args.registry_dir:
-        ctx_kw["registry_dir"] = args.registry_dir
-    if args.cache_dir:
-        ctx_kw["cache_dir"] = args.cache_dir
-    ctx = Context(seed=args.seed, mode=mode, profile=profile, max_examples=args.max_examples,
-                  quiet=args.quiet, **ctx_kw)
-
-    # everything that can refuse the run is checked before anything runs or is written
-    problem = _validate_outputs(args, ctx.registry_dir)
-    if problem:
-        _err(problem)
-        return 2
-    rows = None
-    if run_requested:
-        try:
-            rows = runner.plan(registry, declared, args.only or None)
-        except runner.PatternError as exc:
-            _err(str(exc))
-            return 2
+        return _do_list(args, runner, store, registry, declared)
+    ctx, profile = _context(args, run_requested)
+    _refuse_outputs(args, ctx.registry_dir)     # everything that can refuse the run is checked first
+    rows = _plan(runner, registry, declared, args) if run_requested else None
     needed = runner.RUN_DEPENDENCIES if (run_requested or args.regenerate is not None) else \
         runner.CHECK_DEPENDENCIES
     missing = runner.dependency_problems(needed)
     if missing:
-        for line in missing:
-            _err(line)
-        return 2
-
+        raise HarnessError("", lines=tuple(missing))
     if args.check:
-        rep = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
-        for e in rep.errors:
-            print(f"ERROR {e}", file=sys.stderr)
-        for w in rep.warnings:
-            print(f"warning: {w}", file=sys.stderr)
-        print(f"registry check: {len(rep.registries)} registries, {len(rep.errors)} errors, "
-              f"{len(rep.warnings)} warnings")
-        if rep.errors or not run_requested:
-            return 2 if rep.errors else 0
-
+        code = _do_check(store, ctx, registry)
+        if code or not run_requested:
+            return code
     if args.regenerate is not None:
-        try:
-            written = store.regenerate(args.regenerate or None, ctx, registry=registry)
-        except (store.UnknownWriterError, store.RegistryError) as exc:
-            _err(f"--regenerate: {exc.args[0] if isinstance(exc, KeyError) else exc}")
-            return 2
-        except Exception as exc:  # noqa: BLE001 - a writer crashed: a bug
-            traceback.print_exc()
-            _err(f"--regenerate: writer failed: {type(exc).__name__}: {exc}")
-            return 1
-        for name, path, digest in written:
-            print(f"wrote {path} sha256 {digest}")
-        if not written:
-            print("no registry writers registered; nothing regenerated")
-        if not run_requested:
-            return 0
+        code = _do_regenerate(args, store, ctx, registry)
+        if code or not run_requested:
+            return code
+    return _do_run(args, argv, runner, store, ctx, profile, registry, declared, rows, real_claims)
 
+
+def _pin_numerics() -> None:
+    try:  # pin the kernel environment before anything can import torch (topogates.numerics)
+        from topogates.numerics import configure
+        configure()
+    except ValueError as exc:  # NumericsError: e.g. an unknown TOPOGATES_NUMERICS value
+        raise HarnessError(str(exc)) from exc
+
+
+def _harness_modules():
+    try:
+        from audits import runner
+        from theorems import store
+        import theorems.claims  # noqa: F401 - the claim machinery must import
+    except ImportError as exc:
+        raise HarnessError(f"missing dependency: {_import_failure(exc)} (install the project's "
+                           f"dependencies: pip install -e .)") from exc
+    return runner, store
+
+
+def _load_registry(runner):
+    try:
+        import theorems
+        return theorems.load_claims()
+    except Exception as exc:  # noqa: BLE001 - a theorem module that fails to import
+        dep = isinstance(exc, ModuleNotFoundError) and \
+            (exc.name or "").split(".")[0] in runner.DEPENDENCIES
+        raise HarnessError(runner.missing_dependency_line(exc.name, _import_failure(exc)) if dep else
+                           f"cannot import the theorem modules: {_import_failure(exc)}") from exc
+
+
+def _declared():
+    from theorems.claims import declared_claims
+    try:
+        return declared_claims()
+    except (OSError, ValueError) as exc:
+        raise HarnessError(f"cannot read the claim inventory: {exc}") from exc
+
+
+def _plan(runner, registry, declared, args):
+    try:
+        return runner.plan(registry, declared, args.only or None)
+    except runner.PatternError as exc:
+        raise HarnessError(str(exc)) from exc
+
+
+def _refuse_outputs(args, registry_dir) -> None:
+    problem = _validate_outputs(args, registry_dir)
+    if problem:
+        raise HarnessError(problem)
+
+
+def _do_list(args, runner, store, registry, declared) -> int:
+    rows = _plan(runner, registry, declared, args)
+    if args.json is None:
+        print(runner.render_list(rows))
+        return 0
+    text = json.dumps(runner.list_rows(rows), indent=1, ensure_ascii=False) + "\n"
+    if args.json == "-":
+        sys.stdout.write(text)
+        return 0
+    _refuse_outputs(args, args.registry_dir or store.DEFAULT_REGISTRY_DIR)
+    try:
+        runner.write_text_atomic(Path(args.json), text)
+    except OSError as exc:
+        raise HarnessError(f"--json {args.json}: cannot write: {exc}") from exc
+    return 0
+
+
+def _context(args, run_requested: bool):
+    from theorems.claims import Context
+    mode = "regenerate" if args.regenerate is not None and not run_requested else \
+        ("quick" if args.quick else "all")
+    profile = args.profile or os.environ.get("HYPOTHESIS_PROFILE") or ("dev" if args.quick else "ci")
+    try:
+        from theorems.properties import PROFILES  # noqa: F401 - registers dev / ci / thorough
+        from hypothesis import settings
+        settings.get_profile(profile)
+    except ImportError as exc:
+        if args.profile:
+            raise HarnessError(f"--profile needs hypothesis: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - hypothesis InvalidArgument
+        raise HarnessError(f"--profile {profile!r}: unknown hypothesis profile (known: dev, ci, "
+                           f"thorough)") from exc
+    if args.jobs < 1 or args.seed < 0 or (args.max_examples is not None and args.max_examples < 1):
+        raise HarnessError("-j, --seed and --max-examples must be positive (--seed may be 0)")
+    kw = {k: v for k, v in (("registry_dir", args.registry_dir), ("cache_dir", args.cache_dir)) if v}
+    return Context(seed=args.seed, mode=mode, profile=profile, max_examples=args.max_examples,
+                   quiet=args.quiet, **kw), profile
+
+
+def _do_check(store, ctx, registry) -> int:
+    rep = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
+    for e in rep.errors:
+        print(f"ERROR {e}", file=sys.stderr)
+    for w in rep.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"registry check: {len(rep.registries)} registries, {len(rep.errors)} errors, "
+          f"{len(rep.warnings)} warnings")
+    return 2 if rep.errors else 0
+
+
+def _do_regenerate(args, store, ctx, registry) -> int:
+    try:
+        written = store.regenerate(args.regenerate or None, ctx, registry=registry)
+    except (store.UnknownWriterError, store.RegistryError) as exc:
+        raise HarnessError(f"--regenerate: {exc.args[0] if isinstance(exc, KeyError) else exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - a writer crashed: a bug
+        traceback.print_exc()
+        _err(f"--regenerate: writer failed: {type(exc).__name__}: {exc}")
+        return 1
+    for name, path, digest in written:
+        print(f"wrote {path} sha256 {digest}")
+    if not written:
+        print("no registry writers registered; nothing regenerated")
+    return 0
+
+
+def _do_run(args, argv, runner, store, ctx, profile, registry, declared, rows, real_claims) -> int:
     check = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
     for e in check.errors:
         _err(f"registry: {e}")
     results = runner.run_rows(rows, ctx, registry=registry, jobs=args.jobs)
-    table_out = sys.stderr if args.json == "-" else sys.stdout  # keep stdout pure JSON
-    print(runner.render_table(results), file=table_out)
-    print(file=table_out)
+    out = sys.stderr if args.json == "-" else sys.stdout  # keep stdout pure JSON
+    print(runner.render_table(results), file=out)
+    print(file=out)
     for line in runner.summary_lines(results):
-        print(line, file=table_out)
+        print(line, file=out)
     code = runner.exit_code(results, len(check.errors))
     for r in results:
         if r.harness_error:
-            hint = runner.dependency_hint(r.error)
-            _err(f"{r.id}: harness could not run it: {hint or r.error}")
+            _err(f"{r.id}: harness could not run it: {runner.dependency_hint(r.error) or r.error}")
     from topogates.numerics import numerics_info
     meta = {"command": "python verify.py " + shlex.join(argv), "seed": ctx.seed,
             "mode": ctx.mode, "profile": profile, "jobs": args.jobs, "exit_code": code,
             "numerics": numerics_info(),
-            "registry_check": {"errors": [str(e) for e in check.errors],
-                               "warnings": check.warnings}}
-    if mode == "all" and not args.only and real_claims:  # is README.md's findings block true?
+            "registry_check": {"errors": [str(e) for e in check.errors], "warnings": check.warnings}}
+    if ctx.mode == "all" and not args.only and real_claims:  # is README.md's findings block true?
         from audits.readme import agreement_lines
         for line in agreement_lines(runner.results_json(results, meta)):
-            print(line, file=table_out)
-    if args.json is not None:
-        if args.json == "-":
-            sys.stdout.write(json.dumps(runner.results_json(results, meta), indent=1,
-                                        sort_keys=True, ensure_ascii=False) + "\n")
-        else:
-            try:
-                print(f"results: {runner.write_json(Path(args.json), results, meta)}",
-                      file=sys.stderr)
-            except OSError as exc:
-                _err(f"--json {args.json}: cannot write: {exc}")
-                return 2
+            print(line, file=out)
+    _write_outputs(args, runner, ctx, registry, declared, results, meta)
+    return code
+
+
+def _write_outputs(args, runner, ctx, registry, declared, results, meta) -> None:
+    """--json, --junit, --report (their paths were checked before the run)."""
+    if args.json == "-":
+        sys.stdout.write(json.dumps(runner.results_json(results, meta), indent=1, sort_keys=True,
+                                    ensure_ascii=False) + "\n")
+    elif args.json is not None:
+        try:
+            print(f"results: {runner.write_json(Path(args.json), results, meta)}", file=sys.stderr)
+        except OSError as exc:
+            raise HarnessError(f"--json {args.json}: cannot write: {exc}") from exc
     if args.junit is not None:
         from audits.junit import write_junit
         try:
             print(f"junit: {write_junit(Path(args.junit), results, meta)}", file=sys.stderr)
         except OSError as exc:
-            _err(f"--junit {args.junit}: cannot write: {exc}")
-            return 2
+            raise HarnessError(f"--junit {args.junit}: cannot write: {exc}") from exc
     if args.report:
         try:
-            page = runner.write_report(Path(args.report), results, meta, ctx=ctx,
-                                       registry=registry, declared=declared)
+            page = runner.write_report(Path(args.report), results, meta, ctx=ctx, registry=registry,
+                                       declared=declared)
         except OSError as exc:
-            _err(f"--report {args.report}: cannot write: {exc}")
-            return 2
+            raise HarnessError(f"--report {args.report}: cannot write: {exc}") from exc
         print(f"report: {page} (+ report.md, figures/, results.json)", file=sys.stderr)
-    return code
 
 
 if __name__ == "__main__":

@@ -439,3 +439,20 @@ def test_missing_dependency_real_cli(tmp_path, module, argv, pip):
                           text=True, timeout=300)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert f"pip install {pip}" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_every_refusal_is_one_harness_error_mapped_to_exit_2(monkeypatch, capsys):
+    """issue 18: main parses and dispatches; a HarnessError anywhere below it is exit 2 with
+    its lines, and main itself stays short (the actions are one function each)."""
+    import inspect
+    import verify as V
+
+    def refuse(*a, **k):
+        raise V.HarnessError("the last line", lines=("a first line",))
+    monkeypatch.setattr(V, "_dispatch", refuse)
+    assert V.main(["--check"]) == 2
+    err = capsys.readouterr().err
+    assert err.index("verify: a first line") < err.index("verify: the last line")
+    assert len(inspect.getsource(V.main).splitlines()) <= 25
+    for name in ("_do_list", "_do_check", "_do_regenerate", "_do_run", "_write_outputs", "_dispatch"):
+        assert len(inspect.getsource(getattr(V, name)).splitlines()) <= 45, name
