@@ -9,6 +9,7 @@
     python verify.py --regenerate [NAME ...]   rewrite registries from generated data
     python verify.py --all --json out.json --report report/ --seed 3 -j 2
     python verify.py --all --junit junit.xml   JUnit XML for CI, one testcase per claim
+    python verify.py --regenerate --scheduler local:2   fan out on a dask LocalCluster (or tcp://host:8786)
 
 Verdicts: PASS, FAIL, REFUTED (a pinned counterexample), INCONCLUSIVE (the check ran
 but neither certifies nor refutes here; a reason category and a reason), SKIP, TODO.
@@ -82,6 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-examples", type=int, help="override every property's example count")
     run.add_argument("--registry-dir", type=Path, help="registries directory")
     run.add_argument("--cache-dir", type=Path, help="generated-data cache directory")
+    run.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                     help="where data generation and rollouts fan out (topogates.fanout): 'local' "
+                          "(default, processes here), 'local:N' (a dask LocalCluster of N workers) or a "
+                          "Dask scheduler address (tcp://host:8786); results are identical")
     run.add_argument("-q", "--quiet", action="store_true", help="no per-stage progress lines")
     return p
 
@@ -205,6 +210,7 @@ def _dispatch(parser, args, argv, registry, declared) -> int:
         raise HarnessError(problem)
     _pin_numerics()
     runner, store = _harness_modules()
+    _use_scheduler(args.scheduler)
     real_claims = registry is None  # README agreement is checked only for the real claims
     registry = _load_registry(runner) if registry is None else registry
     declared = _declared() if declared is None else declared
@@ -241,6 +247,16 @@ def _pin_numerics() -> None:
         from topogates.numerics import configure
         configure()
     except ValueError as exc:  # NumericsError: e.g. an unknown TOPOGATES_NUMERICS value
+        raise HarnessError(str(exc)) from exc
+
+
+def _use_scheduler(spec) -> None:
+    if spec is None:
+        return
+    from topogates import fanout
+    try:
+        fanout.use(fanout.executor_from_spec(spec))
+    except (ValueError, OSError) as exc:
         raise HarnessError(str(exc)) from exc
 
 

@@ -541,7 +541,7 @@ def generate_many(cfgs: Sequence[OGBenchOracleConfig], *, workers: int | None = 
                 st["nxt"] = hi
         if not jobs:
             break
-        results = run_jobs(_batch_job, jobs, workers=workers)
+        results = run_jobs(_batch_job, jobs, workers=workers, log=log)
         for k, (_, lo, _), eps in zip(owner, jobs, results):
             cfg, st = cfgs[k], state[k]
             for i, ep in enumerate(eps):

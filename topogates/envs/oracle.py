@@ -169,7 +169,7 @@ def generate_many(cfgs, *, workers: int | None = None, log=None) -> list[dict[st
         if not jobs:
             break
         t1 = time.perf_counter()
-        results = run_jobs(_batch_job, jobs, workers=workers)
+        results = run_jobs(_batch_job, jobs, workers=workers, log=log)
         dt = time.perf_counter() - t1
         total = sum(len(e["states"]) - 1 for eps in results for e in eps) or 1
         for k, (_, lo, _), eps in zip(owner, jobs, results):

@@ -29,8 +29,6 @@ that the XML landed there, and deletes the directory once MuJoCo has loaded the 
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing
 import os
 import shutil
 import tempfile
@@ -464,20 +462,17 @@ def make_env(maze: str | Sequence[Sequence[int]]) -> PointMaze:
 # ----------------------------------------------------------------------------- pool
 def default_workers() -> int:
     """Both cores of the target machine (at most ``os.cpu_count()``)."""
-    return max(1, min(2, os.cpu_count() or 1))
+    from topogates.fanout import default_workers as dw
+    return dw()
 
 
-def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], *, workers: int | None = None) -> list:
-    """``[fn(job) for job in jobs]``, in a spawn-context process pool when ``workers > 1``.
+def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], *, workers: int | None = None,
+             log: Callable[[str], None] | None = None) -> list:
+    """``[fn(job) for job in jobs]`` on the current executor of :mod:`topogates.fanout`
+    (local processes by default, a Dask cluster under ``verify.py --scheduler``).
 
     Results come back in job order and every job carries its own seeds, so the output is
-    independent of the worker count (tested). ``fn`` must be importable (module level).
-    """
-    workers = default_workers() if workers is None else int(workers)
-    if workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers}")
-    if workers == 1 or len(jobs) <= 1:
-        return [fn(j) for j in jobs]
-    ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-        return list(pool.map(fn, jobs))
+    independent of the worker count and of the executor (tested). ``fn`` must be
+    importable (module level). ``log``: progress lines (tasks done / remaining, ETA)."""
+    from topogates.fanout import map_jobs
+    return map_jobs(fn, jobs, workers=workers, log=log)
