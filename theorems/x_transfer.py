@@ -168,26 +168,28 @@ def deploy_episode(env, target: str, maze: str, task: int, chain_xy, src: dict, 
     native = target != "gymrobotics"
     goal_c = to_common(maze, goal) if native else np.asarray(goal, float)
     ptr = ProgressPointer(maze, chain_xy, goal_c, src, reading=reading)
+    act = _controller(target, maze)
     success, t = False, 0
     for t in range(1, horizon + 1):
         p = to_common(maze, obs[:2]) if native else obs[:2]
-        sub = ptr.subgoal(p)
-        if target == "gymrobotics":
-            from topogates.envs.pointmaze import pd_action
-            a = pd_action(obs[:2], obs[2:4], sub)
-        elif target == "diffdrive":
-            from topogates.envs.diffdrive import V_MAX, velocity_command
-            from topogates.envs.ogbench_env import oracle_direction
-            a = velocity_command(obs, V_MAX * oracle_direction(obs[:2], from_common(maze, sub)))
-        elif target == "ogbench":
-            from topogates.envs.ogbench_env import oracle_direction
-            a = oracle_direction(obs[:2], from_common(maze, sub))
-        else:
-            raise ValueError(f"target: unknown embodiment {target!r}")
-        obs, success = env.step(a)
+        obs, success = env.step(act(obs, ptr.subgoal(p)))
         if success:
             break
     return dict(success=bool(success), steps=int(t), pointer=int(ptr.j), chain=len(ptr.chain))
+
+
+def _controller(target: str, maze: str):
+    """(obs, subgoal in the common frame) -> the target's noiseless oracle action."""
+    from topogates.envs.ogbench_env import oracle_direction
+    if target == "gymrobotics":
+        from topogates.envs.pointmaze import pd_action
+        return lambda obs, sub: pd_action(obs[:2], obs[2:4], sub)
+    if target == "diffdrive":
+        from topogates.envs.diffdrive import V_MAX, velocity_command
+        return lambda obs, sub: velocity_command(obs, V_MAX * oracle_direction(obs[:2], from_common(maze, sub)))
+    if target == "ogbench":
+        return lambda obs, sub: oracle_direction(obs[:2], from_common(maze, sub))
+    raise ValueError(f"target: unknown embodiment {target!r}")
 
 
 def _make_env(target: str, maze: str):
@@ -293,7 +295,8 @@ def _with_method_as_ph(table: dict, method: str) -> dict:
 def _rollouts(ctx, doc, data) -> dict:
     """Every (target, method) episode list, cached on (the frozen keypoints' content hash —
     not the file's, whose provenance changes with every regeneration —, the protocol, the
-    D⁺ hashes the registry records)."""
+    D⁺ hashes the registry records, and the source of this module and of the three
+    environment modules, so a change of the interface or an executor re-runs them)."""
     values = doc.values
     src = {}
     for maze in MAZES:
@@ -310,8 +313,12 @@ def _rollouts(ctx, doc, data) -> dict:
                               for task in TASKS}
                     jobs.append((target, maze, m, reading, chains, {task: src[(maze, task)] for task in TASKS}))
                     keys.append((reading, target, maze, m))
-    from theorems.store import config_hash
-    cfg = dict(keypoints=config_hash(values), protocol=PROTOCOL, targets=list(TARGETS), methods=list(METHODS),
+    from theorems.store import config_hash, file_sha256
+    import topogates.envs.diffdrive as dd
+    import topogates.envs.ogbench_env as og
+    import topogates.envs.pointmaze as pm
+    code = {m.__name__: file_sha256(m.__file__) for m in (__import__(__name__, fromlist=["_"]), dd, og, pm)}
+    cfg = dict(keypoints=config_hash(values), protocol=PROTOCOL, code=code, targets=list(TARGETS), methods=list(METHODS),
                data={k: v for k, v in doc.provenance.get("data_sha256", {}).items()}, impl=2)
 
     def compute():
