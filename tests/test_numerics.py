@@ -76,7 +76,9 @@ def _start(tmp: Path, cache: Path, mode: str):
     out = tmp / f"{mode}.json"
     env = {k: v for k, v in os.environ.items() if k not in {*N.PINNED_ENV, *N.THREAD_ENV}}
     env[N.MODE_VAR] = mode
-    cmd = [sys.executable, "verify.py", "-q", "--cache-dir", str(cache), "--json", str(out)]
+    # -j 2: the claims train in two processes (T3.seed_robustness beside T4 and T6), so the run
+    # uses both cores once the other pytest worker is done (it was the suite's single-core tail)
+    cmd = [sys.executable, "verify.py", "-q", "-j", "2", "--cache-dir", str(cache), "--json", str(out)]
     for c in TORCH_CLAIMS:
         cmd += ["--only", c]
     log = open(tmp / f"{mode}.log", "w")
