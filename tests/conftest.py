@@ -140,3 +140,18 @@ LONG_POLES = ("test_numerics.py", "test_t3_seed.py", "test_t3_hierarchy.py", "te
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(LONG_POLES)}
     items.sort(key=lambda it: rank.get(it.path.name, len(LONG_POLES)))   # stable: order kept within files
+
+
+@pytest.fixture(scope="session")
+def strip_carrier():
+    """(carrier, trajectories): 60 noisy trajectories from x = 3 to x = 0 in the strip
+    0 ≤ y ≤ 0.5 (cell units; r grows with x), for the cross-embodiment tests."""
+    import numpy as np
+    from topogates.carrier import build_carrier
+    rng = np.random.default_rng(0)
+    trajs = []
+    for _ in range(60):
+        x = np.linspace(3.0, 0.0, 150) + rng.normal(0, 0.005, 150)
+        y = np.abs(rng.uniform(0, 0.5) + np.cumsum(rng.normal(0, 0.02, 150)))
+        trajs.append(np.column_stack([x, 0.5 - np.abs(0.5 - y % 1.0)]))     # reflected into [0, 0.5]
+    return build_carrier(trajs, k=12, max_nodes=6000, seed=0), trajs

@@ -14,23 +14,15 @@ import pytest
 import theorems.t3_mechinv as M
 from theorems.claims import Context, Verdict, run_claim
 from theorems.embodiments import EMBODIMENTS
-from topogates.carrier import build_carrier
 from topogates.gates import Gate
 
 R = M.RADIUS
 
 
 @pytest.fixture(scope="module")
-def strip():
-    """A carrier on 60 noisy trajectories from x = 3 to x = 0 in the strip 0 ≤ y ≤ 0.5 (cell units)."""
-    rng = np.random.default_rng(0)
-    trajs = []
-    for _ in range(60):
-        x = np.linspace(3.0, 0.0, 150) + rng.normal(0, 0.005, 150)
-        y = np.abs(rng.uniform(0, 0.5) + np.cumsum(rng.normal(0, 0.02, 150)))
-        trajs.append(np.column_stack([x, 0.5 - np.abs(0.5 - y % 1.0)]))     # reflected into [0, 0.5]
-    car = build_carrier(trajs, k=12, max_nodes=6000, seed=0)
-    return car, trajs
+def strip(strip_carrier):
+    """conftest's strip carrier (r grows with x) and its trajectories."""
+    return strip_carrier
 
 
 def _gate_at(car, x0: float) -> Gate:

@@ -7,23 +7,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import theorems.transfer_gates as TG
 import theorems.x_transfer as X
 from theorems.claims import Context, Verdict, run_claim
-from topogates.carrier import build_carrier
 from topogates.envs.pointmaze import MazeGeometry, task_cells
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def carrier():
-    rng = np.random.default_rng(1)
-    trajs = []
-    for _ in range(60):
-        x = np.linspace(3.0, 0.0, 150) + rng.normal(0, 0.005, 150)
-        y = np.abs(rng.uniform(0, 0.5) + np.cumsum(rng.normal(0, 0.02, 150)))
-        trajs.append(np.column_stack([x, 0.5 - np.abs(0.5 - y % 1.0)]))
-    return build_carrier(trajs, k=12, max_nodes=5000, seed=0)
+def carrier(strip_carrier):
+    return strip_carrier[0]
 
 
 def test_frames_round_trip():
@@ -35,21 +29,21 @@ def test_frames_round_trip():
 @pytest.mark.parametrize("method", [m for m in X.METHODS if m not in ("PH-pt", "PH-target", "direct")])
 def test_keypoints_are_k_carrier_nodes_and_deterministic(carrier, method):
     k = 3
-    a = X.keypoints(method, carrier, k)
+    a = TG.keypoints(method, carrier, k)
     assert a.shape == (k, 2)
     d = np.min(np.linalg.norm(carrier.xy[None, :, :] - a[:, None, :], axis=-1), axis=1)
     assert np.all(d < 1e-12)                                     # snapped to nodes
-    assert np.array_equal(a, X.keypoints(method, carrier, k))
+    assert np.array_equal(a, TG.keypoints(method, carrier, k))
     if method in ("betweenness", "spectral"):                    # suppression at the gate radius
         assert min(np.linalg.norm(a[i] - a[j]) for i in range(k) for j in range(i)) > X.RADIUS
 
 
 def test_direct_and_ph_keypoints(carrier):
-    assert X.keypoints("direct", carrier, 4).shape == (0, 2)
+    assert TG.keypoints("direct", carrier, 4).shape == (0, 2)
     g = [[1.0, 0.7], [2.0, 0.1]]
-    assert X.keypoints("PH-pt", carrier, 2, gates_xy=g).shape == (2, 2)
+    assert TG.keypoints("PH-pt", carrier, 2, gates_xy=g).shape == (2, 2)
     with pytest.raises(ValueError, match="method"):
-        X.keypoints("nope", carrier, 2)
+        TG.keypoints("nope", carrier, 2)
 
 
 def _src(carrier):

@@ -31,7 +31,7 @@ from theorems.embodiments import EMBODIMENTS, LABELS, MAZES, SOURCE, TASKS, load
 from topogates.envs.pointmaze import UNITS, episode_seed
 from topogates.gates import discover_gates
 
-__all__ = ["match_stats", "coincide", "lb_xy", "pairwise", "chain_isolation", "spectrum_drift",
+__all__ = ["match_stats", "lb_xy", "pairwise", "chain_isolation", "spectrum_drift",
            "random_sets", "live_rule", "node_spacing", "QUICK_MAZES", "shell_crossings", "spatial_passage", "truncate",
            "PAPER_CHAIN_ISOLATION", "PAPER_ANCHORS", "CONTROL_DRAWS", "DISCRIMINATES_AT", "TRUNCATE_AT"]
 
@@ -81,10 +81,6 @@ def match_stats(P: np.ndarray, Q: np.ndarray, radius: float = RADIUS) -> dict:
                coincide=bool((D.min(axis=1) <= radius).all() and (D.min(axis=0) <= radius).all()),
                counts=[int(c) for c in counts])
     return out
-
-
-def coincide(P, Q, radius: float = RADIUS) -> bool:
-    return bool(match_stats(P, Q, radius)["coincide"])
 
 
 def pairwise(sets: dict, radius: float = RADIUS) -> dict:

@@ -15,7 +15,7 @@ Methods (:data:`METHODS`), every keypoint set on the source's carrier (the commo
 * ``random`` — k carrier nodes uniformly; ``kmeans`` — k-means centroids of the node
   positions (``scipy.cluster.vq.kmeans2``, k-means++); ``fps`` — farthest-point sampling
   from the node farthest from the goal (largest r);
-* ``betweenness`` / ``spectral`` — on a coarsened carrier graph (:func:`coarse_graph`:
+* ``betweenness`` / ``spectral`` — on a coarsened carrier graph (:func:`theorems.transfer_gates.coarse_graph`:
   :data:`COARSE_NODES` farthest-point representatives, adjacent when a carrier edge joins
   their Voronoi cells): the k nodes of largest (sampled) betweenness
   (``networkx.betweenness_centrality``), and the zero crossings of the first k
@@ -53,19 +53,20 @@ endpoint) and overall, per target, Holm-corrected over the four tests.
 """
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from theorems.claims import Evidence, claim
 from theorems.embodiments import LABELS, SOURCE, load_embodied
 from theorems.store import cached_arrays, read_registry
-from theorems.transfer_gates import (MAZES, METHODS, RADIUS, TARGETS, TASKS, coarse_graph, frozen_values,
-                                     keypoints, write_transfer_gates)
+from theorems.transfer_gates import MAZES, METHODS, RADIUS, TARGETS, TASKS, frozen_values
 from topogates.envs.pointmaze import MazeGeometry, episode_seed, run_jobs, task_cells
 
-__all__ = ["METHODS", "TARGETS", "PROTOCOL", "READINGS", "keypoints", "coarse_graph", "ProgressPointer",
+__all__ = ["METHODS", "TARGETS", "PROTOCOL", "READINGS", "ProgressPointer",
            "from_common", "to_common", "deploy_episode", "holm", "transfer_stats", "transfer_rule",
-           "PAPER_TRANSFER", "PAPER_ANCHORS", "write_transfer_gates"]
+           "PAPER_TRANSFER", "PAPER_ANCHORS"]
 
 COVERAGE = ("random", "kmeans", "fps", "betweenness", "spectral")
 SEEDS = (0, 1, 2, 3, 4)
@@ -271,9 +272,9 @@ def transfer_stats(table: dict) -> dict:
     return dict(summary=summary, tests=tests)
 
 
-def transfer_rule(st: dict, method: str = "PH-pt", table=None) -> dict:
-    """The decision of ``X.transfer.frozen`` for ``method`` against direct (``st`` from
-    :func:`transfer_stats` on a table where ``method`` is called "PH-pt"): on every target
+def transfer_rule(st: dict) -> dict:
+    """The decision of ``X.transfer.frozen``, PH-pt against direct (``st`` from
+    :func:`transfer_stats`; the control passes a table with another method as "PH-pt"): on every target
     the t4 margin is positive and Holm-significant (α = 0.05); ``ceiling`` names the
     targets where direct reaches :data:`CEILING` on t4 (no margin can exist there)."""
     ok, ceiling, reverse = [], [], []
@@ -317,7 +318,7 @@ def _rollouts(ctx, doc, data) -> dict:
     import topogates.envs.diffdrive as dd
     import topogates.envs.ogbench_env as og
     import topogates.envs.pointmaze as pm
-    code = {m.__name__: file_sha256(m.__file__) for m in (__import__(__name__, fromlist=["_"]), dd, og, pm)}
+    code = {m.__name__: file_sha256(m.__file__) for m in (sys.modules[__name__], dd, og, pm)}
     cfg = dict(keypoints=config_hash(values), protocol=PROTOCOL, code=code, targets=list(TARGETS), methods=list(METHODS),
                data={k: v for k, v in doc.provenance.get("data_sha256", {}).items()}, impl=2)
 
@@ -367,7 +368,7 @@ def _frozen_check(ctx, doc) -> list:
 
 @claim("X.transfer.frozen", kind="E", paper="tab:transfer, app:transfer, sec:exp-transfer",
        statement="a gate set frozen from the source embodiment (OGBench point) and deployed without retraining on the gymnasium-robotics ball and the differential drive, through one BFS progress-pointer interface, beats direct (BFS map, no gates) on the multi-route task t4 (paired t over 5 seeds, Holm); beside it random, k-means, fps, betweenness, spectral keypoints and gates re-discovered on the target (paper: PH-pt 96.1 vs direct 85.3 overall, t4 +36.0, p = 1.4×10⁻⁵)",
-       code=("theorems.x_transfer.keypoints", "theorems.x_transfer.ProgressPointer",
+       code=("theorems.transfer_gates.keypoints", "theorems.x_transfer.ProgressPointer",
              "theorems.x_transfer.deploy_episode", "theorems.x_transfer.transfer_stats",
              "theorems.x_transfer.transfer_rule"),
        registry="transfer_gates", reference=PAPER_TRANSFER,
