@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from synthetic import synthetic_trajectories  # noqa: E402
 
 from topogates import build_carrier  # noqa: E402
-from topogates.embedding import (EmbeddingConfig, activity_spectrum, jacobians,  # noqa: E402
-                                 m_eff_estimates, train_embedding)
+from topogates.embedding import EmbeddingConfig, jacobians, train_embedding  # noqa: E402
+from topogates.spectral import activity_spectrum, m_eff_estimates  # noqa: E402
 
 TARGET_S = 60.0
 

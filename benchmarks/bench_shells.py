@@ -4,7 +4,7 @@ Builds a seeded synthetic carrier of 25,000 nodes whose rectified coordinates li
 4 dimensions: the radial coordinate ``r`` runs along the first axis and the 3-D cross
 section is a rotating box of half-width ``w(r)`` with two Gaussian necks.  The 64-shell
 MVEE profile (~390 points per shell) is computed with the fast path of
-:func:`topogates.shells.mvee_fit` (whitening + [convex-hull reduction, automatic only
+:func:`topogates.ellipsoid.mvee_fit` (whitening + [convex-hull reduction, automatic only
 for large shells] + Kumar-Yildirim start + Wolfe-Atwood/Todd-Yildirim away steps with
 Sherman-Morrison updates + Newton polish); variants with the hull reduction forced and
 with the Newton polish disabled are timed too; three shells are also solved by the plain Khachiyan reference
@@ -26,17 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-
-def _load_shells():
-    try:
-        from topogates import shells
-    except Exception:  # the package __init__ may import sibling modules still in progress
-        import importlib.util
-        path = Path(__file__).resolve().parents[1] / "topogates" / "shells.py"
-        spec = importlib.util.spec_from_file_location("topogates_shells_bench", path)
-        shells = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(shells)
-    return shells
+from topogates import ellipsoid as E, jschannel as JS, shells as S  # noqa: E402
 
 
 def synthetic_carrier(n: int = 25_000, seed: int = 0):
@@ -62,7 +52,6 @@ def main(argv=None) -> int:
     ap.add_argument("--plain-shells", type=int, default=3)
     ap.add_argument("--tol", type=float, default=1e-6)
     args = ap.parse_args(argv)
-    S = _load_shells()
 
     radial, space = synthetic_carrier(args.n, args.seed)
     edges = S.shell_edges(radial, args.bins)
@@ -73,7 +62,7 @@ def main(argv=None) -> int:
           f"points/shell mean {sizes.mean():.1f} (min {sizes.min()}, max {sizes.max()})")
 
     # warm-up (imports, BLAS threads)
-    S.mvee_fit(groups[0], args.tol)
+    E.mvee_fit(groups[0], args.tol)
 
     t0 = time.perf_counter()
     prof = S.shell_profile(radial, space, edges, measure="mvee", tol=args.tol)
@@ -82,7 +71,7 @@ def main(argv=None) -> int:
     fits, times = [], []
     for g in groups:
         t = time.perf_counter()
-        fits.append(S.mvee_fit(g, args.tol))
+        fits.append(E.mvee_fit(g, args.tol))
         times.append(time.perf_counter() - t)
     times = np.array(times)
     its = np.array([f.iterations for f in fits])
@@ -99,7 +88,7 @@ def main(argv=None) -> int:
                       ("without Newton polish", dict(polish=False)),
                       ("without Newton polish, forced hull", dict(polish=False, hull=True))]:
         t = time.perf_counter()
-        nf = [S.mvee_fit(g, args.tol, **kw) for g in groups]
+        nf = [E.mvee_fit(g, args.tol, **kw) for g in groups]
         t_v = time.perf_counter() - t
         dv = max(abs(np.expm1(a.log_volume - b.log_volume)) for a, b in zip(nf, fits))
         print(f"  {label}: total {t_v * 1e3:.1f} ms, candidates/shell mean "
@@ -115,7 +104,7 @@ def main(argv=None) -> int:
     ld, _ = S.detrend(prof, 4.0)
     t_det = time.perf_counter() - t
     t = time.perf_counter()
-    js, _ = S.js_channel(radial, space, edges, with_bars=False)
+    js, _ = JS.js_channel(radial, space, edges, with_bars=False)
     t_js = time.perf_counter() - t
     print(f"  detrend: {t_det * 1e3:.2f} ms (deepest detrended valley at bin {np.nanargmin(ld)}, "
           f"log depth {np.nanmin(ld):.2f}); JS channel (63 adjacent pairs): {t_js * 1e3:.1f} ms")
@@ -124,7 +113,7 @@ def main(argv=None) -> int:
     rel, tp_list, tf_list, itp = [], [], [], []
     for b in pick:
         t = time.perf_counter()
-        _, _, lv, it = S._khachiyan_plain(groups[b], args.tol)
+        _, _, lv, it = E._khachiyan_plain(groups[b], args.tol)
         tp = time.perf_counter() - t
         rel.append(abs(np.expm1(fits[b].log_volume - lv)))
         tp_list.append(tp)

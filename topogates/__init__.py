@@ -24,9 +24,9 @@ _configure_numerics()
 from topogates.metric import rectitude, transport_weights, d_eta
 from topogates.carrier import Carrier, FilterStats, build_carrier, radial_coordinate
 from topogates.persistence import Bar, sublevel_persistence, prominence, kneedle_elbow
-from topogates.shells import (
-    shell_edges, shell_measure, shell_profile, detrend, mvee, mvee_volume, js_channel,
-)
+from topogates.ellipsoid import mvee, mvee_volume
+from topogates.shells import shell_edges, shell_measure, shell_profile, detrend
+from topogates.jschannel import js_channel
 from topogates.gates import Gate, GateReadout, TrivialZones, discover_gates
 from topogates.hierarchy import discover_hierarchy
 

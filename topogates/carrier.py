@@ -32,8 +32,6 @@ where squared distances overflow (``tests/test_input_validation.py``).
 """
 from __future__ import annotations
 
-import math
-import numbers
 import os
 import time
 from collections.abc import Sequence
@@ -45,6 +43,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from topogates.checks import MAX_EXTENT, check_bool, check_coords, check_extent, check_index_array, check_int, check_real, check_real_dtype, is_int
 from topogates.metric import as_trajectories, rectitude, transport_weights
 
 __all__ = ["Carrier", "FilterStats", "build_carrier", "radial_coordinate", "XY_PROBES",
@@ -231,8 +230,8 @@ def knn_candidates(coords: np.ndarray, k: int, *, tree: cKDTree | None = None):
     or with a bounding-box diagonal above :data:`MAX_EXTENT` (squared distances would
     overflow); ``k`` not an integer in [1, P).
     """
-    coords = _check_coords("coords", coords)
-    _check_int("k", k, 1)
+    coords = check_coords("coords", coords)
+    check_int("k", k, 1)
     if k >= coords.shape[0]:
         raise ValueError(f"k: must be smaller than the number of points ({coords.shape[0]}), got k={k}")
     if tree is None:
@@ -460,16 +459,16 @@ def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, lengt
     ``knn_dist`` not (P, > k); ``k`` not an integer in [1, P); ``ratio`` not a positive
     finite real number (a bool or a string is refused); ``length`` not of a's length.
     """
-    coords = _check_coords("coords", coords)
+    coords = check_coords("coords", coords)
     P = coords.shape[0]
-    xy_coords = _check_coords("xy_coords", xy_coords)
+    xy_coords = check_coords("xy_coords", xy_coords)
     if xy_coords.shape[0] != P:
         raise ValueError(f"xy_coords: {xy_coords.shape[0]} rows, coords has {P}")
-    _check_int("k", k, 1)
+    check_int("k", k, 1)
     if k >= P:
         raise ValueError(f"k: must be smaller than the number of points ({P}), got k={k}")
-    _check_real("ratio", ratio, positive=True)
-    a, b = _check_index_array("a", a, P), _check_index_array("b", b, P)
+    check_real("ratio", ratio, positive=True)
+    a, b = check_index_array("a", a, P), check_index_array("b", b, P)
     if a.shape != b.shape:
         raise ValueError(f"a, b: shapes {a.shape} and {b.shape} differ")
     if np.ndim(knn_dist) != 2 or np.shape(knn_dist)[0] != P or np.shape(knn_dist)[1] <= k:
@@ -507,68 +506,13 @@ def dual_filter(coords, xy_coords, a, b, knn_dist, *, k, ratio, tree=None, lengt
 # Precise errors at the boundary: every check names the argument. They are O(P·D) at
 # most, once per call, and never alter a valid input (no cast, no copy).
 
-#: largest bounding-box diagonal accepted for coordinates that enter a distance
-#: computation (the states of :func:`build_carrier`, the coordinates of
-#: :func:`knn_candidates` and :func:`dual_filter`, the nodes of the planner): half of
-#: √(float64 max), ≈ 6.7e153. cKDTree and the filter work with squared distances, and
-#: every squared distance between two points of a box of diagonal L (samples or filter
-#: probes) is ≤ L²; L ≤ √max / 2 keeps each ≤ max / 4, finite with room for rounding (and
-#: the rectitude sums of ``def:eta``, ≤ #states · L, finite too). Beyond it squared
-#: distances overflow to inf; once kNN distances do, cKDTree answers "no neighbour"
-#: (index P) and the kNN fails with an IndexError (found with coordinates × 1e155).
-MAX_EXTENT = float(np.sqrt(np.finfo(np.float64).max)) / 2
-
-
-def _is_int(value) -> bool:
-    """A Python or numpy integer, not a bool (bool is an int subclass in Python)."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_int(name, value, lo, hi=None):
-    if not _is_int(value):
-        raise ValueError(f"{name}: expected an integer, got {value!r}")
-    if value < lo or (hi is not None and value > hi):
-        rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-        raise ValueError(f"{name}: must be {rng}, got {value}")
-
-
-def _check_real(name, value, *, positive=False, nonnegative=False):
-    """A finite real scalar: int, float or numpy real; not a bool, not a string."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name}: expected a real number, got {value!r}")
-    try:
-        finite = math.isfinite(value)
-    except OverflowError:                  # an int beyond the float range
-        finite = False
-    if not finite:
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    if positive and not value > 0:
-        raise ValueError(f"{name}: must be a positive number, got {value!r}")
-    if nonnegative and not value >= 0:
-        raise ValueError(f"{name}: must be >= 0, got {value!r}")
-
-
-def _check_bool(name, value):
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name}: expected True or False, got {value!r}")
-
-
-def _check_real_dtype(name, dtype):
-    """Refuse every dtype but (unsigned) integers and floats: complex (numpy would drop the
-    imaginary part with only a ComplexWarning), bool, strings (numpy parses "1.5"), object."""
-    if dtype.kind not in "iuf":
-        what = {"c": "a complex", "b": "a boolean", "U": "a string", "S": "a bytes",
-                "O": "an object"}.get(dtype.kind, "a non-numeric")
-        raise ValueError(f"{name}: expected real numbers, got {what} dtype ({dtype})")
-
-
 def _real_trajectories(trajectories, name="trajectories"):
-    """:func:`_check_real_dtype` on each trajectory before ``as_trajectories`` casts it to
+    """:func:`~topogates.checks.check_real_dtype` on each trajectory before ``as_trajectories`` casts it to
     float64. Returns ``trajectories`` (an iterator is materialised as a list)."""
     if trajectories is None:
         return trajectories
     if isinstance(trajectories, np.ndarray):
-        _check_real_dtype(name, trajectories.dtype)
+        check_real_dtype(name, trajectories.dtype)
         return trajectories
     if not hasattr(trajectories, "__len__"):
         trajectories = list(trajectories)
@@ -580,56 +524,8 @@ def _real_trajectories(trajectories, name="trajectories"):
                 dtype = np.asarray(tr).dtype
             except (TypeError, ValueError):     # ragged: as_trajectories reports it
                 continue
-        _check_real_dtype(f"{name}[{i}]", dtype)
+        check_real_dtype(f"{name}[{i}]", dtype)
     return trajectories
-
-
-def _check_extent(name, x):
-    """Refuse coordinates whose bounding-box diagonal exceeds :data:`MAX_EXTENT`
-    (``x``: a finite (n, d) array)."""
-    if x.size == 0:
-        return
-    with np.errstate(over="ignore", invalid="ignore"):
-        # fast sufficient test (flat reductions are ~7x faster than per-column ones):
-        # every column's span is ≤ max(x) − min(x), so the diagonal ≤ √d · that
-        if np.sqrt(x.shape[1]) * (float(np.max(x)) - float(np.min(x))) <= MAX_EXTENT:
-            return
-        span = np.max(x, axis=0).astype(np.float64) - np.min(x, axis=0)
-        m = float(np.max(span))
-        # scaled 2-norm: squaring a large span would overflow before the comparison
-        diag = m * float(np.sqrt(np.sum((span / m) ** 2))) if 0.0 < m < np.inf else m
-    if not diag <= MAX_EXTENT:
-        raise ValueError(f"{name}: coordinates too large: their bounding-box diagonal is "
-                         f"{diag:.3g}, above {MAX_EXTENT:.3g} = √(float64 max)/2, where squared "
-                         "distances overflow; rescale the data")
-
-
-def _check_coords(name, x):
-    """A finite, real (n, d) array within :data:`MAX_EXTENT`; returned as ``np.asarray(x)``
-    (the same object for an ndarray: no cast)."""
-    x = np.asarray(x)
-    _check_real_dtype(name, x.dtype)
-    if x.ndim != 2 or x.shape[0] == 0 or x.shape[1] == 0:
-        raise ValueError(f"{name}: expected a non-empty 2-D (n, d) array, got shape {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{name}: contains NaN or inf")
-    _check_extent(name, x)
-    return x
-
-
-def _check_index_array(name, x, n, *, lo=0, ndim=1):
-    """An integer array with every entry in [lo, n); returned as ``np.asarray(x)``.
-    An empty array of any real dtype is accepted (``[]`` is float64 in numpy)."""
-    x = np.asarray(x)
-    if x.size == 0 and x.dtype.kind in "iuf":
-        return x
-    if x.dtype.kind not in "iu":
-        raise ValueError(f"{name}: expected integer indices, got dtype {x.dtype}")
-    if x.ndim != ndim:
-        raise ValueError(f"{name}: expected a {ndim}-D array, got shape {x.shape}")
-    if x.min() < lo or x.max() >= n:
-        raise ValueError(f"{name}: indices must lie in [{lo}, {n}), got {x.min()}..{x.max()}")
-    return x
 
 
 def build_carrier(trajectories: Sequence[np.ndarray], *, xy_dims=(0, 1), k: int = 12,
@@ -680,22 +576,22 @@ def build_carrier(trajectories: Sequence[np.ndarray], *, xy_dims=(0, 1), k: int 
     if isinstance(xy_dims, (str, bytes)) or not np.iterable(xy_dims):
         raise ValueError(f"xy_dims: expected two dimension indices, got {xy_dims!r}")
     xy_dims = tuple(xy_dims)
-    if not all(_is_int(d) for d in xy_dims):
+    if not all(is_int(d) for d in xy_dims):
         raise ValueError(f"xy_dims: expected integer dimension indices (not bool or float), "
                          f"got {xy_dims!r}")
     xy_dims = tuple(int(d) for d in xy_dims)
     if len(xy_dims) != 2 or xy_dims[0] == xy_dims[1] or min(xy_dims) < 0 or max(xy_dims) >= D:
         raise ValueError(f"xy_dims: need two distinct indices in [0, {D}), got {xy_dims!r}")
-    _check_int("k", k, 1)
-    _check_int("max_nodes", max_nodes, 2)
-    _check_int("seed", seed, 0)
-    _check_real("sigma", sigma)             # its range (0, 1] is checked by transport_weights
-    _check_real("ratio", ratio, positive=True)
-    _check_bool("allow_disconnected", allow_disconnected)
-    _check_bool("verbose", verbose)
+    check_int("k", k, 1)
+    check_int("max_nodes", max_nodes, 2)
+    check_int("seed", seed, 0)
+    check_real("sigma", sigma)             # its range (0, 1] is checked by transport_weights
+    check_real("ratio", ratio, positive=True)
+    check_bool("allow_disconnected", allow_disconnected)
+    check_bool("verbose", verbose)
 
     states = np.concatenate(trajs, axis=0)
-    _check_extent("trajectories", states)   # before η: its sums must not overflow either
+    check_extent("trajectories", states)   # before η: its sums must not overflow either
     eta = rectitude(trajs)
     weights = transport_weights(eta, sigma)
     if not np.any(weights[list(xy_dims)] > 0):

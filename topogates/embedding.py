@@ -1,18 +1,25 @@
-r"""The rectification embedding ψθ: ℝ^D → ℝ^m, its training, and its Jacobian activity
-spectrum (torch, CPU).
+r"""The rectification embedding ψθ: ℝ^D → ℝ^m, its training and its Jacobians (torch, CPU).
 
 Paper: ``def:embedding`` (eq. ``eq:loss-app``), ``lem:latent``, ``cor:compat``,
-``def:jac`` (eq. ``eq:gpsi``), ``lem:jac-bound``, ``thm:t4``, ``open:t4``,
-``app:impl`` ("MVEE on rank-deficient shells": shells are measured in the m_eff
-effective subspace, never in the 16-dimensional ambient embedding space).
-This module is imported explicitly (``topogates/__init__`` does not import torch).
+``def:jac`` (J_ψ = Dψθ(s)), ``lem:jac-bound``, ``app:impl`` ("MVEE on rank-deficient
+shells": shells are measured in the m_eff effective subspace, never in the
+16-dimensional ambient embedding space).
+This module is imported explicitly (``topogates/__init__`` does not import torch). The
+spectrum of the Jacobians (Ĝ_ψ, m̂_eff and the λ₊ estimators of ``def:jac`` /
+``thm:t4``) is :mod:`topogates.spectral` (numpy only).
+
+Definition (``def:embedding``). ψθ minimises
+
+    L(θ) = E_i[(‖ψ(x_i)‖ − r(x_i))²] + λ E_{(i,j)∈E}[(‖ψ(x_i) − ψ(x_j)‖ − w_ij)²],
+
+r the carrier's radial coordinate, E its filtered edges with d_η weights w_ij, λ = 1.
 
 Pipeline::
 
-    emb   = train_embedding(carrier, EmbeddingConfig(), cache_dir=..., key=None)
+    emb   = train_embedding(carrier, EmbeddingConfig(), cache=..., key=None)
     J     = jacobians(emb.model, carrier.states)              # (P, m, D), float64
-    spec  = activity_spectrum(J)                              # Ĝ = (1/P) Σ J_i J_iᵀ, eigenpairs
-    est   = m_eff_estimates(spec.eigenvalues, n_samples=P, ...)   # every λ₊ estimator
+    spec  = spectral.activity_spectrum(J)                     # Ĝ = (1/P) Σ J_i J_iᵀ, eigenpairs
+    est   = spectral.m_eff_estimates(spec.eigenvalues, n_samples=P, ...)   # every λ₊ estimator
     Z     = effective_space(emb.model, carrier)               # (P, m̂_eff) for discover_gates
 
 The map (array layout of one forward pass, P states of dimension D)::
@@ -50,16 +57,15 @@ Choices made here (the paper is silent on them):
   ``torch.use_deterministic_algorithms(True)`` and ``torch.set_num_threads(num_threads)``
   (default 1), both restored afterwards. Bitwise equality is promised on one machine
   and thread count; across CPUs float32 BLAS kernels can differ in the last bits.
-* **Cache.** With ``cache_dir``, the trained weights are stored as
-  ``<cache_dir>/embedding/<key>.pt`` (``torch.save`` of the state_dict and the training
-  report); the default key is a sha256 of the carrier's content (:func:`carrier_hash`),
-  the config and the torch version. A file whose recorded key or carrier hash does not
-  match is retrained, never trusted.
-* **λ₊ estimators.** See :func:`m_eff_estimates`: the paper names the Marchenko–Pastur
-  edge but not its noise variance or aspect ratio, and m̂_eff depends on both; every
-  estimator is reported, none is privileged by this module except as the documented
-  default of :func:`effective_space` (``"bulk"``, chosen before any measurement as the
-  standard MP-based rank estimator).
+* **Checkpoints.** With a ``cache`` (:class:`CheckpointCache`: ``get(key)`` / ``put(key,
+  bytes)``), the trained weights are stored under ``key`` as the bytes of a ``torch.save``
+  of the state_dict and the training report; the default key is a sha256 of the
+  carrier's content (:func:`carrier_hash`), the config, the torch version and the
+  numerics. An entry whose recorded key or carrier hash does not match, or that cannot
+  be read, is retrained, never trusted. Where the bytes live is the cache's business:
+  the harness passes ``theorems.store.checkpoint_cache(cache_dir)``
+  (``<cache_dir>/embedding/<key>.pt``, atomic writes, the store's one cache
+  implementation); this package never writes files itself.
 """
 from __future__ import annotations
 
@@ -70,34 +76,24 @@ import hashlib
 import io
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 import torch
+
+from topogates.spectral import ESTIMATORS, activity_spectrum, m_eff_estimates
 
 __all__ = [
     # objective (def:embedding, lem:latent, cor:compat)
     "potential", "radial_loss", "isometry_loss", "rectification_loss",
     # the map and its training
-    "EmbeddingConfig", "RectificationMLP", "TrainReport", "TrainedEmbedding",
+    "EmbeddingConfig", "RectificationMLP", "TrainReport", "TrainedEmbedding", "CheckpointCache",
     "build_mlp", "train_embedding", "carrier_hash", "embed",
-    # Jacobian activity spectrum (def:jac) and T4
-    "jacobians", "ActivitySpectrum", "activity_spectrum", "gram_matrix", "span_dimension",
-    "numerical_rank", "pointwise_ranks", "input_shares", "jacobian_bound", "sorted_eigenvalues",
-    "mp_edge", "lambda_plus_isotropic", "lambda_plus_bulk", "lambda_plus_gap",
-    "noise_floor", "m_eff_estimates", "ESTIMATORS", "effective_space",
+    # Jacobians (def:jac), their bound (lem:jac-bound), the effective subspace (app:impl)
+    "jacobians", "jacobian_bound", "effective_space",
 ]
-
-#: λ₊ estimators reported by :func:`m_eff_estimates` (in this order)
-ESTIMATORS = ("isotropic", "bulk", "gap", "noise_floor")
-
-#: eigenvalues ≤ ZERO_RTOL · λ₁ are numerically zero (float64 Gram of float64 Jacobians)
-ZERO_RTOL = 1e-10
 
 
 # =========================================================================== objective
@@ -346,29 +342,36 @@ def _split(carrier, config: EmbeddingConfig):
     return ~val, val, int(n_val)
 
 
-def _save_checkpoint(path: Path, model: RectificationMLP, meta: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+class CheckpointCache(Protocol):
+    """Where trained weights are kept: opaque bytes under a plain key (a file stem).
+
+    ``get`` returns ``None`` on a miss; ``put`` stores the bytes (atomically, so a
+    reader never sees half an entry). The one implementation is
+    ``theorems.store.checkpoint_cache`` (this package never imports the harness); a test
+    can pass a dict-backed stand-in."""
+
+    def get(self, key: str) -> bytes | None: ...
+
+    def put(self, key: str, data: bytes) -> object: ...
+
+
+def _encode_checkpoint(model: RectificationMLP, meta: dict) -> bytes:
     buf = io.BytesIO()
     torch.save({"state_dict": model.state_dict(), "meta_json": json.dumps(meta, sort_keys=True)}, buf)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    return buf.getvalue()
 
 
-def _load_checkpoint(path: Path, key: str, chash: str, D: int, config: EmbeddingConfig,
+def _load_checkpoint(cache: CheckpointCache, key: str, chash: str, D: int, config: EmbeddingConfig,
                      log: Callable | None):
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
+        data = cache.get(key)
+        if data is None:
+            return None
+        blob = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
         meta = json.loads(blob["meta_json"])
         if meta.get("key") != key or meta.get("carrier_hash") != chash:
             if log:
-                log(f"embedding cache {path.name}: key/carrier mismatch, retraining")
+                log(f"embedding checkpoint {key}: key/carrier mismatch, retraining")
             return None
         model = build_mlp(D, config)
         model.load_state_dict(blob["state_dict"])
@@ -376,12 +379,12 @@ def _load_checkpoint(path: Path, key: str, chash: str, D: int, config: Embedding
         return TrainedEmbedding(model.eval(), TrainReport(**meta))
     except Exception as exc:  # noqa: BLE001 - a broken cache entry is retrained
         if log:
-            log(f"embedding cache {path.name}: unreadable ({type(exc).__name__}: {exc}), retraining")
+            log(f"embedding checkpoint {key}: unreadable ({type(exc).__name__}: {exc}), retraining")
         return None
 
 
 def train_embedding(carrier, config: EmbeddingConfig = EmbeddingConfig(), *,
-                    cache_dir: Path | str | None = None, key: str | None = None,
+                    cache: CheckpointCache | None = None, key: str | None = None,
                     log: Callable[[str], None] | None = None) -> TrainedEmbedding:
     r"""Train ψθ on a carrier with eq. ``eq:loss-app`` (``def:embedding``):
 
@@ -394,9 +397,9 @@ def train_embedding(carrier, config: EmbeddingConfig = EmbeddingConfig(), *,
     ----------
     carrier : :class:`topogates.carrier.Carrier`, connected (finite radial everywhere).
     config : :class:`EmbeddingConfig`.
-    cache_dir, key : with ``cache_dir``, load ``<cache_dir>/embedding/<key>.pt`` if it
-        holds this key and carrier hash, else train and store it. ``key`` defaults to a
-        hash of :func:`carrier_hash`, the config and the torch version.
+    cache, key : with a ``cache`` (:class:`CheckpointCache`), load the entry ``key`` if it
+        holds this key and carrier hash, else train and ``put`` it. ``key`` defaults to a
+        hash of :func:`carrier_hash`, the config, the torch version and the numerics.
     log : optional progress callback (one line per stage).
 
     Returns a :class:`TrainedEmbedding` (model in eval mode, float32, plus its report).
@@ -413,9 +416,8 @@ def train_embedding(carrier, config: EmbeddingConfig = EmbeddingConfig(), *,
     key = _default_key(chash, config) if key is None else str(key)
     if not key or any(c in key for c in "/\\") or key.startswith("."):
         raise ValueError(f"key: must be a plain file stem, got {key!r}")
-    path = Path(cache_dir) / "embedding" / f"{key}.pt" if cache_dir is not None else None
-    if path is not None and path.is_file():
-        hit = _load_checkpoint(path, key, chash, D, config, log)
+    if cache is not None:
+        hit = _load_checkpoint(cache, key, chash, D, config, log)
         if hit is not None:
             return hit
 
@@ -509,8 +511,8 @@ def train_embedding(carrier, config: EmbeddingConfig = EmbeddingConfig(), *,
     if log:
         log(f"trained ψθ on P={P} D={D}: {step} steps ({seconds:.1f}s), best val "
             f"{best[0]:.4g} at step {best[1]}")
-    if path is not None:
-        _save_checkpoint(path, model, report.to_json())
+    if cache is not None:
+        cache.put(key, _encode_checkpoint(model, report.to_json()))
     return TrainedEmbedding(model, report)
 
 
@@ -545,96 +547,6 @@ def jacobians(model: torch.nn.Module, states: np.ndarray, *, chunk: int = 2048,
     return np.concatenate(out, axis=0)
 
 
-def gram_matrix(J: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    r"""Ĝ = Σ_i w_i J_i J_iᵀ / Σ_i w_i (uniform weights: the sample mean of ``eq:gpsi``)."""
-    J = np.asarray(J, dtype=np.float64)
-    if J.ndim != 3:
-        raise ValueError(f"J: expected a (P, m, D) array, got shape {J.shape}")
-    if weights is None:
-        return np.einsum("pad,pbd->ab", J, J, optimize=True) / J.shape[0]
-    w = np.asarray(weights, dtype=np.float64)
-    return np.einsum("p,pad,pbd->ab", w, J, J, optimize=True) / w.sum()
-
-
-@dataclass(frozen=True, eq=False)
-class ActivitySpectrum:
-    r"""Ĝ_ψ = (1/P) Σ_i J_i J_iᵀ (``def:jac``) and its eigen-decomposition.
-
-    G            (m, m)  the sample activity matrix
-    eigenvalues  (m,)    λ̂_1 ≥ … ≥ λ̂_m (eigvalsh; values ≤ ZERO_RTOL·λ̂_1 reported as
-                         computed, treated as zero by the estimators)
-    eigenvectors (m, m)  column i belongs to λ̂_i
-    P, m, D              sample size, output and input dimension
-    """
-    G: np.ndarray
-    eigenvalues: np.ndarray
-    eigenvectors: np.ndarray
-    P: int
-    m: int
-    D: int
-
-
-def activity_spectrum(J: np.ndarray) -> ActivitySpectrum:
-    """Ĝ and its eigenpairs, eigenvalues in descending order (``eq:gpsi``)."""
-    G = gram_matrix(J)
-    G = 0.5 * (G + G.T)
-    lam, vec = np.linalg.eigh(G)
-    order = np.argsort(lam)[::-1]
-    return ActivitySpectrum(G=G, eigenvalues=lam[order], eigenvectors=vec[:, order],
-                            P=int(J.shape[0]), m=int(J.shape[1]), D=int(J.shape[2]))
-
-
-def numerical_rank(eigenvalues: np.ndarray, rtol: float = ZERO_RTOL) -> int:
-    """#{λ_i > rtol · λ_max} (0 for an all-zero spectrum): rank of a PSD matrix."""
-    lam = np.asarray(eigenvalues, dtype=np.float64)
-    top = float(lam.max(initial=0.0))
-    return 0 if top <= 0 else int(np.sum(lam > rtol * top))
-
-
-def span_dimension(J: np.ndarray, rtol: float = math.sqrt(ZERO_RTOL)) -> int:
-    r"""d_ψ = dim span ⋃_i Im J_ψ(x_i) (``thm:t4`` (a)), computed directly: the columns of
-    every J(x_i) are stacked into one m × (P·D) matrix A = [J_1 | … | J_P] and its rank is
-    read off a column-pivoted QR (LAPACK geqp3): #{|R_kk| > rtol·|R_00|}.
-
-    ``rtol`` is on the singular-value scale: Ĝ = A Aᵀ / P, so σ_k(A)²/σ_1(A)² =
-    λ_k(Ĝ)/λ_1(Ĝ) and rtol = √ZERO_RTOL matches :func:`numerical_rank`'s default. This
-    is an independent computation (QR of the stacked Jacobians, not an eigen-solve of Ĝ).
-    """
-    from scipy.linalg import qr
-    J = np.asarray(J, dtype=np.float64)
-    if J.ndim != 3:
-        raise ValueError(f"J: expected a (P, m, D) array, got shape {J.shape}")
-    A = np.transpose(J, (1, 0, 2)).reshape(J.shape[1], -1)   # (m, P·D): every column of every J_i
-    if not np.any(A):
-        return 0
-    _, R, _ = qr(A, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
-    return int(np.sum(d > rtol * d[0]))
-
-
-def pointwise_ranks(J: np.ndarray, rtol: float = math.sqrt(ZERO_RTOL)) -> np.ndarray:
-    """rank J_ψ(x_i) for each i (singular values > rtol · the largest one at that x)."""
-    s = np.linalg.svd(np.asarray(J, dtype=np.float64), compute_uv=False)
-    top = s[:, :1]
-    return np.sum(s > rtol * np.where(top > 0, top, np.inf), axis=1)
-
-
-def input_shares(J: np.ndarray, spectrum: ActivitySpectrum, k: int | None = None) -> np.ndarray:
-    r"""Which input dimensions each eigenvector of Ĝ draws on: a (k, D) array
-
-    .. math:: \text{share}_{i,d} = \frac{E[(J(x)^\top u_i)_d^2]}{λ_i},\qquad
-              \sum_d \text{share}_{i,d} = \frac{u_i^\top Ĝ u_i}{λ_i} = 1,
-
-    u_i the i-th eigenvector (rows of zero eigenvalues are 0)."""
-    k = spectrum.m if k is None else int(k)
-    U = spectrum.eigenvectors[:, :k]                               # (m, k)
-    proj = np.einsum("pad,ak->pkd", np.asarray(J, dtype=np.float64), U, optimize=True)
-    e = np.mean(proj ** 2, axis=0)                                 # (k, D)
-    lam = spectrum.eigenvalues[:k]
-    tot = e.sum(axis=1)
-    return np.where(lam[:, None] > 0, e / np.where(tot > 0, tot, 1.0)[:, None], 0.0)
-
-
 def jacobian_bound(model_or_weights) -> float:
     r"""M = ∏_ℓ ‖W_ℓ‖_op (``lem:jac-bound``, eq. ``eq:jac-bound``) over a list of weight
     matrices, or over [A, W_1, …, W_L] of a :class:`RectificationMLP` (A the fixed input
@@ -646,146 +558,7 @@ def jacobian_bound(model_or_weights) -> float:
     return float(np.prod([np.linalg.norm(np.asarray(W, dtype=np.float64), 2) for W in Ws]))
 
 
-def sorted_eigenvalues(A: np.ndarray) -> np.ndarray:
-    """Eigenvalues of the symmetric part of A, descending (LAPACK syevd via eigvalsh)."""
-    A = np.asarray(A, dtype=np.float64)
-    if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise ValueError(f"A: expected a square matrix, got shape {A.shape}")
-    return np.linalg.eigvalsh(0.5 * (A + A.T))[::-1]
-
-
-# =========================================================================== λ₊ estimators
-def mp_edge(sigma2: float, gamma: float) -> float:
-    r"""Marchenko–Pastur upper edge σ²(1 + √γ)² (``open:t4`` (iii))."""
-    if sigma2 < 0 or gamma < 0:
-        raise ValueError(f"mp_edge: sigma2 and gamma must be >= 0, got {sigma2}, {gamma}")
-    return float(sigma2 * (1.0 + math.sqrt(gamma)) ** 2)
-
-
-def _clean(eigenvalues) -> np.ndarray:
-    lam = np.sort(np.asarray(eigenvalues, dtype=np.float64))[::-1]
-    if lam.ndim != 1 or lam.size == 0 or not np.all(np.isfinite(lam)):
-        raise ValueError("eigenvalues: expected a non-empty finite 1-D array")
-    top = max(float(lam[0]), 0.0)
-    return np.where(lam > ZERO_RTOL * top, lam, 0.0)
-
-
-def _check_n(n_samples) -> float:
-    if not (isinstance(n_samples, (int, float, np.integer, np.floating)) and n_samples > 0):
-        raise ValueError(f"n_samples: must be a positive number, got {n_samples!r}")
-    return float(n_samples)
-
-
-def lambda_plus_isotropic(eigenvalues, n_samples) -> dict:
-    r"""Isotropic null: σ² = tr Ĝ / m, γ = m / N, λ₊ = σ²(1 + √γ)²; m̂ = #{λ̂_i > λ₊}."""
-    lam = _clean(eigenvalues)
-    m, N = lam.size, _check_n(n_samples)
-    s2, g = float(lam.sum() / m), m / N
-    lp = mp_edge(s2, g)
-    return dict(lambda_plus=lp, m_eff=int(np.sum(lam > lp)), sigma2=s2, gamma=g,
-                rule="σ² = tr Ĝ / m, γ = m/N")
-
-
-def lambda_plus_bulk(eigenvalues, n_samples, max_iter: int = 100) -> dict:
-    r"""Bulk re-estimation: start at k = 0; σ²_k = mean(λ̂_{k+1..m}), γ_k = (m − k)/N,
-    λ₊ = σ²_k(1 + √γ_k)², k ← #{λ̂ > λ₊} (capped at m − 1) until k repeats. A bulk of
-    exact zeros gives σ² = 0, so every non-zero eigenvalue counts (m̂ = numerical rank)."""
-    lam = _clean(eigenvalues)
-    m, N = lam.size, _check_n(n_samples)
-    k, seen = 0, []
-    for _ in range(max_iter):
-        s2 = float(lam[k:].mean())
-        g = (m - k) / N
-        lp = mp_edge(s2, g)
-        k_new = min(int(np.sum(lam > lp)), m - 1)
-        seen.append(k)
-        if k_new == k or k_new in seen:
-            k = k_new
-            break
-        k = k_new
-    s2 = float(lam[k:].mean())
-    g = (m - k) / N
-    lp = mp_edge(s2, g)
-    return dict(lambda_plus=lp, m_eff=int(np.sum(lam > lp)), sigma2=s2, gamma=g, iterations=len(seen),
-                rule="σ² = mean of the eigenvalues below the edge, γ = (m − m̂)/N, iterated")
-
-
-def lambda_plus_gap(eigenvalues) -> dict:
-    r"""Largest gap: m̂ = argmax_{1 ≤ i < r} log(λ̂_i / λ̂_{i+1}) over the r non-zero
-    eigenvalues (the rank gap to exact zeros is not counted: that is d_ψ, reported
-    separately); λ₊ = √(λ̂_m̂ λ̂_{m̂+1}) (geometric midpoint). r ≤ 1 gives m̂ = r."""
-    lam = _clean(eigenvalues)
-    pos = lam[lam > 0]
-    r = pos.size
-    if r <= 1:
-        return dict(lambda_plus=0.0, m_eff=int(r), ratio=None, rule="largest log-gap among non-zero eigenvalues")
-    ratios = pos[:-1] / pos[1:]
-    i = int(np.argmax(ratios))
-    return dict(lambda_plus=float(math.sqrt(pos[i] * pos[i + 1])), m_eff=i + 1,
-                ratio=float(ratios[i]), rule="largest log-gap among non-zero eigenvalues")
-
-
-def noise_floor(J: np.ndarray, groups: np.ndarray, *, n_boot: int = 200, quantile: float = 0.95,
-                seed: int = 0) -> dict:
-    r"""Sampling-noise floor ε̂ of ``thm:t4`` (b) from resampling spread.
-
-    Block bootstrap over ``groups`` (trajectories: the dependence unit of ``asm:mix``):
-    each replicate draws the groups with replacement (multinomial counts c_t) and forms
-    Ĝ* = Σ_t c_t S_t / Σ_t c_t n_t from the per-group sums S_t = Σ_{i∈t} J_iJ_iᵀ; ε̂ =
-    the ``quantile`` of ‖Ĝ* − Ĝ‖_op. By Weyl (``thm:t4`` (b)) noise eigenvalues sit below
-    ε̂ and signal eigenvalues above λ_min⁺ − ε̂; λ₊ = ε̂.
-    """
-    J = np.asarray(J, dtype=np.float64)
-    groups = np.asarray(groups)
-    if groups.shape != (J.shape[0],):
-        raise ValueError(f"groups: expected shape ({J.shape[0]},), got {groups.shape}")
-    if not (0 < quantile < 1) or n_boot < 2:
-        raise ValueError("noise_floor: quantile must lie in (0, 1) and n_boot >= 2")
-    _, gid = np.unique(groups, return_inverse=True)
-    T = int(gid.max()) + 1
-    if T < 2:
-        raise ValueError("groups: need at least 2 groups to resample")
-    XX = np.einsum("pad,pbd->pab", J, J, optimize=True)            # (P, m, m)
-    S = np.zeros((T,) + XX.shape[1:])
-    np.add.at(S, gid, XX)
-    n = np.bincount(gid, minlength=T).astype(np.float64)
-    G = S.sum(0) / n.sum()
-    rng = np.random.default_rng(seed)
-    c = rng.multinomial(T, np.full(T, 1.0 / T), size=n_boot).astype(np.float64)   # (B, T)
-    Gb = np.einsum("bt,tij->bij", c, S) / (c @ n)[:, None, None]
-    eps = np.linalg.norm(Gb - G[None], ord=2, axis=(1, 2))
-    return dict(lambda_plus=float(np.quantile(eps, quantile)), eps_median=float(np.median(eps)),
-                n_boot=int(n_boot), n_groups=T, quantile=float(quantile),
-                rule=f"{quantile:.0%} quantile of ‖Ĝ*−Ĝ‖_op, trajectory-block bootstrap")
-
-
-def m_eff_estimates(eigenvalues, *, n_samples, J: np.ndarray | None = None,
-                    groups: np.ndarray | None = None, n_boot: int = 200, seed: int = 0) -> dict:
-    r"""m̂_eff = #{λ̂_i > λ₊} (``def:jac``) under every λ₊ estimator of :data:`ESTIMATORS`.
-
-    * ``isotropic`` — MP edge with the isotropic null σ² = tr Ĝ/m and aspect ratio
-      γ = m/N (N = ``n_samples``; pass P for the nominal ratio, P_eff for the
-      dependence-corrected one of ``asm:mix``);
-    * ``bulk`` — MP edge with σ² re-estimated from the bulk below the edge (iterated);
-    * ``gap`` — the largest ratio gap of the non-zero spectrum;
-    * ``noise_floor`` — the sampling-noise floor ε̂ (needs ``J`` and ``groups``).
-
-    Also returned: ``numerical_rank`` (#{λ̂ > ZERO_RTOL·λ̂_1}, the eigenvalue reading of
-    d_ψ). The estimators can disagree by a lot; none is chosen here.
-    """
-    out = {"isotropic": lambda_plus_isotropic(eigenvalues, n_samples),
-           "bulk": lambda_plus_bulk(eigenvalues, n_samples),
-           "gap": lambda_plus_gap(eigenvalues)}
-    if J is not None and groups is not None:
-        nf = noise_floor(J, groups, n_boot=n_boot, seed=seed)
-        lam = _clean(eigenvalues)
-        nf["m_eff"] = int(np.sum(lam > nf["lambda_plus"]))
-        out["noise_floor"] = nf
-    out["numerical_rank"] = numerical_rank(eigenvalues)
-    return out
-
-
-# =========================================================================== shells
+# =========================================================================== the effective subspace (where shells are measured)
 def effective_space(model: RectificationMLP, carrier, *, estimator: str = "bulk",
                     m_eff: int | None = None, J: np.ndarray | None = None) -> np.ndarray:
     r"""Shell coordinates in the effective subspace (``app:impl``): ψθ(x_i) projected on

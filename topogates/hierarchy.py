@@ -84,7 +84,7 @@ from topogates.shells import detrend, shell_profile
 
 __all__ = ["Segment", "RouteHierarchy", "Hierarchy", "discover_hierarchy", "state_radial",
            "segment_pieces", "noise_level", "shell_separation", "band_separation", "certificate", "counts",
-           "NULL_REPS", "MAX_DEPTH", "BOOT_REPS", "BOOT_FRAC", "bootstrap_stability"]
+           "NULL_REPS", "MAX_DEPTH", "BOOT_REPS", "BOOT_FRAC", "bootstrap_stability", "gate_segments"]
 
 NULL_REPS = 19      # permutation nulls per segment: exceeding all 19 maxima = level 1/20
 MAX_DEPTH = 4       # hard guard on the gate level (the paper observed ≤ 2)
@@ -195,7 +195,7 @@ def noise_level(carrier, readout, *, reps: int = NULL_REPS, seed=0, discover_kw=
     ratios = []
     for _ in range(reps):
         rr = rng.permutation(carrier.radial)
-        prof = shell_profile(rr, X, edges, measure=cfg["measure"], min_pts=cfg["min_pts"])
+        prof = shell_profile(rr, X, edges, measure=cfg["measure"], min_pts=cfg["min_pts"], memo=False)
         det, _ = detrend(prof, cfg["sigma_bins"])
         curve = det if cfg["domain"] == "log" else np.exp(det)
         q = [b.persistence / scale[b.birth_index] for b in sublevel_persistence(curve)
@@ -233,7 +233,7 @@ def bootstrap_stability(carrier, readout, gates, *, reps: int = BOOT_REPS, frac:
     for _ in range(reps):
         keep = np.isin(carrier.traj_id, rng.choice(tids, size=m, replace=False))
         prof = shell_profile(carrier.radial[keep], X[keep], readout.edges, measure=cfg["measure"],
-                             min_pts=cfg["min_pts"])
+                             min_pts=cfg["min_pts"], memo=False)
         if not np.any(np.isfinite(prof)):
             continue
         det, _ = detrend(prof, cfg["sigma_bins"])
@@ -572,7 +572,7 @@ def discover_hierarchy(carrier, trajectories, *, route_of=None, max_depth: int =
             seg.termination, seg.reason = "guard", f"{len(sub)} counted sub-neck(s) at the max_depth={max_depth} guard"
             return
         seg.termination = "split"
-        seg.children = _segments(sub, level + 1, path)
+        seg.children = gate_segments(sub, level + 1, path)
         sub_radials = state_radial(car, seg.trajectories)
         for k, ch in enumerate(seg.children):
             read_segment(ch, seg.trajectories, sub_radials, level + 1, path + (k,))
@@ -585,7 +585,7 @@ def discover_hierarchy(carrier, trajectories, *, route_of=None, max_depth: int =
             continue
         chain = [g for g in ro.gates if np.sum(node_cls[g.nodes] == c) >= min_class]
         chain.sort(key=lambda g: g.radius_lo)
-        segs = _segments(chain, 1, (int(c),))
+        segs = gate_segments(chain, 1, (int(c),))
         trajs_c = [trajectories[i] for i in members]
         rad_c = [radials[i] for i in members]
         for k, s in enumerate(segs):
@@ -600,7 +600,7 @@ def discover_hierarchy(carrier, trajectories, *, route_of=None, max_depth: int =
     return Hierarchy(readout=ro, routes=routes, skipped_routes=skipped, config=config)
 
 
-def _segments(gates, level, path) -> list:
+def gate_segments(gates, level, path) -> list:
     """Segments between consecutive gates (ordered by r), goal side first."""
     bounds = [("goal", 0.0, None)] + [(g, g.radius_lo, g.radius_hi) for g in gates] + [("start", None, np.inf)]
     out = []

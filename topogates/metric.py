@@ -5,28 +5,17 @@ Paper: ``def:eta`` (eq. ``eq:eta-app``), ``def:deta`` (eq. ``eq:deta-app``),
 """
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Sequence
 
 import numpy as np
+
+from topogates.checks import check_real, check_real_dtype
 
 __all__ = ["rectitude", "transport_weights", "d_eta", "as_trajectories"]
 
 #: ε guard of eq. (eq:eta-app): a dimension whose total variation is below this
 #: is a zero-variation ("frozen") dimension and gets η_d = 0.
 ETA_EPS = 1e-12
-
-
-def _check_real_dtype(name, dtype):
-    """Refuse every dtype but (unsigned) integers and floats: complex (numpy would drop the
-    imaginary part with only a ComplexWarning), bool, strings (numpy parses "1.5"), object.
-    (The same check as ``topogates.carrier._check_real_dtype``; carrier imports this module,
-    so it is not imported from there.)"""
-    if dtype.kind not in "iuf":
-        what = {"c": "a complex", "b": "a boolean", "U": "a string", "S": "a bytes",
-                "O": "an object"}.get(dtype.kind, "a non-numeric")
-        raise ValueError(f"{name}: expected real numbers, got {what} dtype ({dtype})")
 
 
 def _real_array(name, x) -> np.ndarray:
@@ -38,20 +27,8 @@ def _real_array(name, x) -> np.ndarray:
         a = np.asarray(x)
     except (TypeError, ValueError) as e:       # ragged nested lists
         raise ValueError(f"{name}: not a rectangular array of real numbers ({e})") from None
-    _check_real_dtype(name, a.dtype)
+    check_real_dtype(name, a.dtype)
     return a.astype(np.float64, copy=False)
-
-
-def _check_real(name, value):
-    """A finite real scalar: int, float or numpy real; not a bool, not a string."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name}: expected a real number, got {value!r}")
-    try:
-        finite = math.isfinite(value)
-    except OverflowError:                      # an int beyond the float range
-        finite = False
-    if not finite:
-        raise ValueError(f"{name}: must be finite, got {value!r}")
 
 
 def as_trajectories(trajectories, *, name: str = "trajectories") -> list[np.ndarray]:
@@ -77,7 +54,7 @@ def as_trajectories(trajectories, *, name: str = "trajectories") -> list[np.ndar
                              "wrap it in a list")
         if not (trajectories.dtype.kind == "O" and trajectories.ndim == 1):
             # (a 1-D object array may hold ragged trajectories: each is checked below)
-            _check_real_dtype(name, trajectories.dtype)
+            check_real_dtype(name, trajectories.dtype)
     out: list[np.ndarray] = []
     dim = None
     for i, tr in enumerate(trajectories):
@@ -150,7 +127,7 @@ def transport_weights(eta: np.ndarray, sigma: float = 0.5) -> np.ndarray:
     real array (complex, bool, str, object dtypes refused) with entries in [0, 1]. A frozen
     dimension (η_d = 0) keeps weight 0.
     """
-    _check_real("sigma", sigma)
+    check_real("sigma", sigma)
     if not (0.0 < float(sigma) <= 1.0):
         raise ValueError(f"sigma: must lie in (0, 1], got {sigma!r}")
     eta = _real_array("eta", eta)

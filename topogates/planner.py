@@ -37,8 +37,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from topogates.carrier import (_check_coords, _check_index_array, _check_int, _check_real,
-                               _check_real_dtype, _is_int)
+from topogates.checks import (check_coords, check_index_array, check_int, check_real,
+                              check_real_dtype, is_int)
 from topogates.envs.pointmaze import PD_GAINS, UNITS, pd_action
 
 __all__ = ["PlannerConfig", "Planner", "lookahead_waypoints", "rollout", "increments",
@@ -66,16 +66,16 @@ class PlannerConfig:
 
     def __post_init__(self):
         # each field named; bool, str and float-for-int refused (never truncated)
-        _check_real("lookahead", self.lookahead, positive=True)
-        _check_int("stall_window", self.stall_window, 1)
-        _check_real("stall_displacement", self.stall_displacement, positive=True)
+        check_real("lookahead", self.lookahead, positive=True)
+        check_int("stall_window", self.stall_window, 1)
+        check_real("stall_displacement", self.stall_displacement, positive=True)
         gains = self.gains
         if isinstance(gains, (str, bytes)) or not np.iterable(gains) or len(tuple(gains)) != 2:
             raise ValueError(f"gains: expected the two PD gains (kp, kd), got {gains!r}")
-        _check_real("gains[0] (kp)", tuple(gains)[0], positive=True)
-        _check_real("gains[1] (kd)", tuple(gains)[1], nonnegative=True)
+        check_real("gains[0] (kp)", tuple(gains)[0], positive=True)
+        check_real("gains[1] (kd)", tuple(gains)[1], nonnegative=True)
         sd = self.state_dims
-        if isinstance(sd, (str, bytes)) or not np.iterable(sd) or not all(_is_int(d) for d in sd):
+        if isinstance(sd, (str, bytes)) or not np.iterable(sd) or not all(is_int(d) for d in sd):
             raise ValueError(f"state_dims: expected integer dimension indices (not bool or float), "
                              f"got {sd!r}")
         dims = tuple(int(d) for d in sd)
@@ -105,17 +105,17 @@ def lookahead_waypoints(radial: np.ndarray, parent: np.ndarray, goal_nodes: np.n
     refused, +inf allowed), ``parent`` not integer node ids in [−1, P) of radial's shape,
     ``goal_nodes`` not integer node ids in [0, P), ``ell`` not a positive finite real.
     """
-    _check_real_dtype("radial", np.asarray(radial).dtype)
+    check_real_dtype("radial", np.asarray(radial).dtype)
     r = np.asarray(radial, float)
     if r.ndim != 1 or np.isnan(r).any():
         raise ValueError(f"radial: expected a 1-D array without NaN, got shape {r.shape}")
     P = r.size
     if np.shape(parent) != (P,):
         raise ValueError(f"parent: shape {np.shape(parent)} != radial shape {(P,)}")
-    par = np.asarray(_check_index_array("parent", parent, P, lo=-1), np.int64)
-    _check_real("ell", ell, positive=True)
+    par = np.asarray(check_index_array("parent", parent, P, lo=-1), np.int64)
+    check_real("ell", ell, positive=True)
     goal = np.zeros(P, bool)
-    goal[np.asarray(_check_index_array("goal_nodes", goal_nodes, P), np.int64)] = True
+    goal[np.asarray(check_index_array("goal_nodes", goal_nodes, P), np.int64)] = True
     out = np.full(P, -1, np.int64)
     cur = par.copy()
     active = (~goal) & np.isfinite(r) & (cur >= 0)
@@ -144,7 +144,7 @@ class Planner:
 
     Construction checks the arrays (ValueError naming the field, never an ``assert``, so
     the checks hold under ``python -O``): ``coords`` a finite real (P, D) array within
-    :data:`topogates.carrier.MAX_EXTENT`, ``weights`` (D,) finite >= 0, ``xy`` (P, 2)
+    :data:`topogates.checks.MAX_EXTENT`, ``weights`` (D,) finite >= 0, ``xy`` (P, 2)
     finite, ``radial`` (P,) without NaN, ``waypoint_table`` (P,) integer node ids or −1,
     D = len(config.state_dims)."""
 
@@ -159,13 +159,13 @@ class Planner:
         # ValueError, not assert: the checks must survive ``python -O``
         if not isinstance(self.config, PlannerConfig):
             raise ValueError(f"Planner.config: expected a PlannerConfig, got {type(self.config).__name__}")
-        coords = _check_coords("Planner.coords", self.coords)
+        coords = check_coords("Planner.coords", self.coords)
         P, D = coords.shape
         for n in ("weights", "xy", "radial", "waypoint_table"):
             v = getattr(self, n)
             if not isinstance(v, np.ndarray):
                 raise ValueError(f"Planner.{n}: expected a numpy array, got {type(v).__name__}")
-            _check_real_dtype(f"Planner.{n}", v.dtype)
+            check_real_dtype(f"Planner.{n}", v.dtype)
         for n, shape in (("xy", (P, 2)), ("radial", (P,)), ("waypoint_table", (P,))):
             if getattr(self, n).shape != shape:
                 raise ValueError(f"Planner.{n}: shape {getattr(self, n).shape} != {shape} (P={P})")
@@ -179,7 +179,7 @@ class Planner:
             raise ValueError("Planner.xy: contains NaN or inf")
         if np.isnan(self.radial).any():
             raise ValueError("Planner.radial: contains NaN")
-        _check_index_array("Planner.waypoint_table", self.waypoint_table, P, lo=-1)
+        check_index_array("Planner.waypoint_table", self.waypoint_table, P, lo=-1)
         object.__setattr__(self, "_tree", cKDTree(self.coords))
         object.__setattr__(self, "_dims", np.asarray(self.config.state_dims, np.int64))
 
@@ -207,7 +207,7 @@ class Planner:
         too few columns, NaN/inf, or a state too far from every node (the distance
         overflows)."""
         obs = np.asarray(observations)
-        _check_real_dtype("observations", obs.dtype)
+        check_real_dtype("observations", obs.dtype)
         s = np.atleast_2d(obs.astype(float, copy=False))
         if s.ndim != 2 or s.shape[1] <= self._dims.max():
             raise ValueError(f"observations: expected (N, > {int(self._dims.max())}) states, "
@@ -225,7 +225,7 @@ class Planner:
         """(target xy, q, w) at an observation; w = −1 means terminal docking (target = goal).
         ValueError naming ``observation`` as in :meth:`anchor` (NaN/inf: cKDTree's error)."""
         obs = np.asarray(observation)
-        _check_real_dtype("observation", obs.dtype)
+        check_real_dtype("observation", obs.dtype)
         s = obs.astype(float, copy=False)[self._dims]
         q = int(self._tree.query(s * self.weights, k=1)[1])
         if q >= self.coords.shape[0]:                 # cKDTree: "no neighbour" (inf distance)
@@ -238,8 +238,8 @@ class Planner:
 def rollout(env, planner: Planner, start_cell, goal_cell, seed: int, horizon: int) -> dict:
     """One episode of the pure planner (layout in the module docstring). ``seed`` and
     ``horizon``: integers >= 0 (ValueError naming them; a float is refused, not truncated)."""
-    _check_int("seed", seed, 0)
-    _check_int("horizon", horizon, 0)
+    check_int("seed", seed, 0)
+    check_int("horizon", horizon, 0)
     obs, goal = env.reset(start_cell, goal_cell, seed=seed)
     states, anchors, wps, targets = [obs], [], [], []
     success = False

@@ -92,7 +92,7 @@ from typing import Sequence
 
 import numpy as np
 
-from topogates.envs.pointmaze import (_TEMPDIR_LOCK, MAZES, MazeGeometry, Units, episode_seed,
+from topogates.envs.pointmaze import (MAZES, TEMPDIR_LOCK, MazeGeometry, Units, episode_seed,
                                       run_jobs)
 
 __all__ = ["BACKEND", "OGBENCH_VERSION", "ENV_IDS", "DATA_HORIZONS", "ACTION_SCALE", "UNITS",
@@ -267,7 +267,7 @@ class OGBenchPointMaze:
         kw = {} if max_episode_steps is None else dict(max_episode_steps=int(max_episode_steps))
         private = tempfile.mkdtemp(prefix="topogates-ogbench-", dir=tmp_root)
         try:
-            with _TEMPDIR_LOCK:   # tempfile.tempdir is process-global
+            with TEMPDIR_LOCK:   # tempfile.tempdir is process-global
                 saved = tempfile.tempdir
                 tempfile.tempdir = private
                 try:

@@ -42,7 +42,7 @@ from topogates.envs.walled import WalledDomain
 
 __all__ = ["MAZES", "TASKS", "HORIZONS", "Units", "UNITS", "PD_GAINS", "MazeGeometry",
            "PointMaze", "make_env", "pd_action", "task_cells", "run_jobs", "default_workers",
-           "episode_seed"]
+           "episode_seed", "TEMPDIR_LOCK"]
 
 # ----------------------------------------------------------------------------- layouts
 _MEDIUM = [[1, 1, 1, 1, 1, 1, 1, 1], [1, 0, 0, 1, 1, 0, 0, 1], [1, 0, 0, 1, 0, 0, 0, 1],
@@ -375,7 +375,9 @@ def episode_seed(*key: Any) -> int:
 
 
 # ----------------------------------------------------------------------------- env
-_TEMPDIR_LOCK = threading.Lock()
+#: guards the process-global ``tempfile.tempdir`` while an environment writes its model
+#: file (shared with topogates.envs.ogbench_env)
+TEMPDIR_LOCK = threading.Lock()
 
 
 
@@ -408,7 +410,7 @@ class PointMaze:
         self.geometry = MazeGeometry.of(maze)
         private = tempfile.mkdtemp(prefix="topogates-pointmaze-", dir=tmp_root)
         try:
-            with _TEMPDIR_LOCK:   # tempfile.tempdir is process-global
+            with TEMPDIR_LOCK:   # tempfile.tempdir is process-global
                 saved = tempfile.tempdir
                 tempfile.tempdir = private
                 try:
