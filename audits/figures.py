@@ -16,14 +16,14 @@ Data (nothing is recomputed that a registry freezes):
 figure                data
 ====================  ==========================================================================
 shell_profile         cached D⁺ + carrier of PointMaze medium task 1 (``.cache/pointmaze_dplus``,
-                      ``pointmaze_carrier``, via :func:`theorems.t5_cascade.load_dplus` /
+                      ``pointmaze_carrier``, via :func:`theorems.pointmaze_data.load_dplus` /
                       ``build_carriers``) → :func:`topogates.gates.discover_gates` (0.1 s);
                       survivors cross-checked with ``registries/t3_gates.json``
 persistence_spectrum  ``registries/t3_gates.json`` (all 15 tasks)
 maze_gates            ``registries/t3_gates.json`` (gates, must-pass cells, route classes) +
                       cached D⁺ trajectories (omitted, with a note, when the cache is absent)
 h1_barcode            the synthetic walled-domain coverage of ``T3.h1.maze``
-                      (:func:`theorems.t3_h1._maze_data`, quick size, seed 0) → ``h1_barcode``
+                      (:func:`theorems.t3_h1.maze_data`, quick size, seed 0) → ``h1_barcode``
 jacobian_spectrum     ``registries/jacobian_spectrum.json`` (base rows)
 delta_closure         ``registries/delta_closure.json``
 t6_w1_success         ``registries/t6_interface.json`` + ``registries/t6_success.json``
@@ -128,7 +128,7 @@ def _fig(w: float, h: float, layout: str | None = "constrained") -> Figure:
 def _pointmaze_task(ctx, maze: str, task: int):
     """D⁺ trajectories and the position carrier of one task, from the data cache only."""
     from theorems.claims import SkipClaim
-    from theorems.t5_cascade import Experiment, build_carriers, load_dplus
+    from theorems.pointmaze_data import Experiment, build_carriers, load_dplus
     from theorems.t3_gates import GATE_EXP
     exp = Experiment(mazes=(maze,), tasks=(task,), seeds=GATE_EXP.seeds, episodes=GATE_EXP.episodes,
                      conditions=("position",), n_success=GATE_EXP.n_success,
@@ -316,7 +316,7 @@ def h1_barcode(ctx):
     from theorems import t3_h1
     from topogates.homology import h1_barcode as barcode
     qctx = Context(seed=0, mode="quick", quiet=True, registry_dir=ctx.registry_dir, cache_dir=ctx.cache_dir)
-    trajs = t3_h1._maze_data(qctx)
+    trajs = t3_h1.maze_data(qctx)
     runs = [("full", np.arange(len(trajs)))] + [
         (f"70% seed {s}", np.random.default_rng(s).choice(len(trajs), int(round(t3_h1.SUBSAMPLE * len(trajs))),
                                                           replace=False)) for s in t3_h1.SUB_SEEDS]
@@ -363,7 +363,7 @@ def h1_barcode(ctx):
            f"Left: the coverage, the obstacle, and the death cell of the longest bar. Right: the finite H1 "
            f"bars of the full coverage and of the three 70 % trajectory subsamples the claim checks "
            f"(longest in red).")
-    return fig, cap, ("theorems.t3_h1._maze_data (synthetic, seed 0)",), []
+    return fig, cap, ("theorems.t3_h1.maze_data (synthetic, seed 0)",), []
 
 
 def jacobian_spectrum(ctx):

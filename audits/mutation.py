@@ -180,7 +180,7 @@ CATALOGUE: tuple[Mutant, ...] = (
       "prominence: ties on the left no longer count as deeper (tie-break differs from the elder rule)"),
     M("P08", "topogates/persistence.py", "            parent[x] = parent[parent[x]]       # path halving\n", "",
       "union-find without path halving"),
-    # ---------------------------------------------------------------- shells.py
+    # ---------------------------------------------------------------- shells.py, ellipsoid.py
     M("S01", "topogates/shells.py", 'idx = np.searchsorted(e, r, side="right") - 1',
       'idx = np.searchsorted(e, r, side="left") - 1', "shell binning off by one on bin edges"),
     M("S02", "topogates/shells.py", "detr[mask] = f[mask] - trend[mask]", "detr[mask] = trend[mask] - f[mask]",
@@ -198,10 +198,10 @@ CATALOGUE: tuple[Mutant, ...] = (
     M("S06", "topogates/shells.py", "return math.log(p.shape[0]) if log else float(p.shape[0])",
       "return math.log(p.shape[0] + 1) if log else float(p.shape[0] + 1)",
       "cardinality measure n + 1 instead of n"),
-    M("S07", "topogates/shells.py", "    logvol = _log_unit_ball_volume(d) + 0.5 * logdet_shape\n",
+    M("S07", "topogates/ellipsoid.py", "    logvol = _log_unit_ball_volume(d) + 0.5 * logdet_shape\n",
       "    logvol = _log_unit_ball_volume(d) + logdet_shape\n",
       "MVEE log-volume uses log det instead of ½ log det"),
-    M("S08", "topogates/shells.py", "    Sz = k * ((dz.T * u) @ dz)  # shape matrix in whitened coordinates (k x k)\n",
+    M("S08", "topogates/ellipsoid.py", "    Sz = k * ((dz.T * u) @ dz)  # shape matrix in whitened coordinates (k x k)\n",
       "    Sz = (k + 1) * ((dz.T * u) @ dz)  # shape matrix in whitened coordinates (k x k)\n",
       "MVEE shape matrix scaled by k + 1 instead of k"),
     # ---------------------------------------------------------------- gates.py
@@ -551,15 +551,10 @@ class RunReport:
 
 
 def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval for k successes in n trials
-    (``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")``)."""
-    from scipy.stats import binomtest
-    if n <= 0:
-        raise ValueError("n: need at least one trial")
-    if not 0 <= k <= n:
-        raise ValueError(f"k: must lie in [0, n={n}], got {k}")
-    ci = binomtest(k, n).proportion_ci(confidence_level=level, method="wilson")
-    return max(0.0, float(ci.low)), min(1.0, float(ci.high))
+    """Wilson score interval for k successes in n trials (:func:`theorems.stats.wilson_ci`,
+    ``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")``)."""
+    from theorems.stats import wilson_ci
+    return wilson_ci(k, n, level)
 
 
 #: threads per worker (BLAS / OpenMP / torch / cKDTree), set by run_mutants from --jobs so
@@ -792,8 +787,8 @@ def save_summary(rep: RunReport, *, command: str, selection: str, gate: float | 
     selection, gate) to ``path`` (default :data:`SUMMARY_PATH`) atomically (temp file +
     rename); returns the path."""
     import datetime
-    from theorems.store import _git_state
-    commit, dirty = _git_state()
+    from theorems.store import git_state
+    commit, dirty = git_state()
     doc = dict(rep.to_json(), run={
         "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_commit": commit, "git_dirty": dirty, "command": command, "selection": selection,

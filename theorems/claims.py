@@ -36,6 +36,7 @@ their ``.claim`` / ``.registry_writer`` methods so the global registry is never 
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import fnmatch
@@ -69,6 +70,7 @@ INVENTORY = Path(__file__).resolve().parent / "claims_inventory.txt"
 
 _ID_RE = re.compile(r"^[A-Z][A-Za-z0-9]*(\.[A-Za-z0-9_]+)+$")
 _KIND_RE = re.compile(r"^[PERA](/[PERA])*$")
+_LABEL_RE = re.compile(r"^[a-z]+:[A-Za-z0-9_.:-]+$")
 KINDS = {"P": "property-based", "E": "empirical", "R": "registry", "A": "paper arithmetic"}
 
 
@@ -261,8 +263,14 @@ class Claim:
     reference: Any               # the paper's printed number, or None
     tolerance: Any               # tolerance declared in advance for `reference`
     tolerance_reason: str        # why that tolerance (printed digits, seed spread, ...)
-    depends: tuple[str, ...]     # claim IDs the paper's proof uses
+    depends: tuple[str, ...]     # claim IDs whose results this check consumes or the proof uses
     func: Callable[..., Evidence] = dataclasses.field(compare=False, repr=False)
+    # the dependency graph (audits.theorem_map), one source: the paper result this claim
+    # encodes and the results its statement and its proof use (LaTeX labels, as the
+    # \uses{} of a Lean blueprint: statement-uses and proof-uses kept apart)
+    node: str | None = None      # e.g. "thm:t2"; None: a group of its own ("group:A")
+    uses: tuple[str, ...] = ()   # labels the statement uses (definitions, e.g. "def:eta")
+    proof_uses: tuple[str, ...] = ()  # labels the paper's proof uses (Appendix B)
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -351,8 +359,12 @@ class ClaimRegistry:
     def claim(self, id: str, *, kind: str, paper: str, statement: str,
               code: Sequence[str] = (), registry: str | None = None, reference: Any = None,
               tolerance: Any = None, tolerance_reason: str = "",
-              depends: Sequence[str] = ()) -> Callable[[Callable], Callable]:
-        """Decorator registering ``func(ctx, **overrides) -> Evidence`` as claim ``id``."""
+              depends: Sequence[str] = (), node: str | None = None, uses: Sequence[str] = (),
+              proof_uses: Sequence[str] = ()) -> Callable[[Callable], Callable]:
+        """Decorator registering ``func(ctx, **overrides) -> Evidence`` as claim ``id``.
+
+        ``node`` / ``uses`` / ``proof_uses``: the claim's place in the paper's dependency
+        graph (LaTeX labels; see :mod:`audits.theorem_map`)."""
         if not isinstance(id, str) or not _ID_RE.match(id):
             raise ClaimDeclarationError(f"claim ID {id!r} is not of the form T1.b.lipschitz")
         if not isinstance(kind, str) or not _KIND_RE.match(kind):
@@ -369,6 +381,14 @@ class ClaimRegistry:
         for dep in depends:
             if not isinstance(dep, str) or not _ID_RE.match(dep):
                 raise ClaimDeclarationError(f"{id}: depends entry {dep!r} is not a claim ID")
+        if node is not None and (not isinstance(node, str) or not _LABEL_RE.match(node)):
+            raise ClaimDeclarationError(f"{id}: node {node!r} is not a LaTeX label like 'thm:t2'")
+        for field_name, labels in (("uses", uses), ("proof_uses", proof_uses)):
+            if isinstance(labels, str):
+                raise ClaimDeclarationError(f"{id}: {field_name} is a sequence of labels, not a string")
+            for lab in labels:
+                if not isinstance(lab, str) or not _LABEL_RE.match(lab):
+                    raise ClaimDeclarationError(f"{id}: {field_name} entry {lab!r} is not a LaTeX label")
         if registry is not None and not re.match(r"^[a-z0-9][a-z0-9_\-]*$", str(registry)):
             raise ClaimDeclarationError(f"{id}: registry {registry!r} must be a file stem")
         if reference is not None and tolerance is None:
@@ -380,7 +400,8 @@ class ClaimRegistry:
             self.add(Claim(id=id, kind=kind, paper=paper, statement=statement,
                            code=tuple(code), registry=registry, reference=reference,
                            tolerance=tolerance, tolerance_reason=tolerance_reason,
-                           depends=tuple(depends), func=func))
+                           depends=tuple(depends), func=func, node=node, uses=tuple(uses),
+                           proof_uses=tuple(proof_uses)))
             func.claim_id = id  # type: ignore[attr-defined]
             return func
 
@@ -388,8 +409,8 @@ class ClaimRegistry:
 
     def registry_writer(self, name: str, **kw: Any) -> Callable[[Callable], Callable]:
         """See :func:`theorems.store.registry_writer`; registers into this registry."""
-        from theorems.store import _make_writer_decorator
-        return _make_writer_decorator(self, name, **kw)
+        from theorems.store import make_writer_decorator
+        return make_writer_decorator(self, name, **kw)
 
     # -- selection and validation
     def select(self, patterns: Iterable[str], ids: Iterable[str] | None = None) -> list[str]:
@@ -427,11 +448,13 @@ REGISTRY = ClaimRegistry(source="theorems:CLAIMS")
 
 def claim(id: str, *, kind: str, paper: str, statement: str, code: Sequence[str] = (),
           registry: str | None = None, reference: Any = None, tolerance: Any = None,
-          tolerance_reason: str = "", depends: Sequence[str] = ()) -> Callable:
+          tolerance_reason: str = "", depends: Sequence[str] = (), node: str | None = None,
+          uses: Sequence[str] = (), proof_uses: Sequence[str] = ()) -> Callable:
     """Register a check into the global registry (``theorems.CLAIMS``)."""
     return REGISTRY.claim(id, kind=kind, paper=paper, statement=statement, code=code,
                           registry=registry, reference=reference, tolerance=tolerance,
-                          tolerance_reason=tolerance_reason, depends=depends)
+                          tolerance_reason=tolerance_reason, depends=depends, node=node,
+                          uses=uses, proof_uses=proof_uses)
 
 
 # --------------------------------------------------------------------------- context
@@ -585,6 +608,25 @@ def _is_harness_exception(exc: BaseException) -> bool:
     return isinstance(exc, (RegistryError, ModuleNotFoundError))
 
 
+#: callables notified with every Result that :func:`run_claim` returns (see observe_runs)
+_OBSERVERS: list[Callable[["Result"], None]] = []
+
+
+@contextlib.contextmanager
+def observe_runs() -> Iterator[list["Result"]]:
+    """Collect every Result that :func:`run_claim` returns inside the block.
+
+    The pytest plugin (:mod:`audits.pytest_claims`) checks a test's
+    ``@pytest.mark.claim(..., expect=...)`` against these: a marker is a fact about what
+    the test ran, not a declaration."""
+    seen: list[Result] = []
+    _OBSERVERS.append(seen.append)
+    try:
+        yield seen
+    finally:
+        _OBSERVERS.remove(seen.append)
+
+
 def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
               registry: ClaimRegistry | None = None, **overrides: Any) -> Result:
     """Run one claim's check and derive its verdict; never raises for a failing check.
@@ -594,6 +636,14 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
     FAIL with a traceback summary in ``evidence.details``; RegistryError and
     ModuleNotFoundError additionally set ``harness_error`` (verify exits 2).
     """
+    res = _run_claim(claim_or_id, ctx, registry=registry, **overrides)
+    for notify in list(_OBSERVERS):
+        notify(res)
+    return res
+
+
+def _run_claim(claim_or_id: Claim | str, ctx: Context | None, *,
+               registry: ClaimRegistry | None, **overrides: Any) -> Result:
     if isinstance(claim_or_id, Claim):
         c = claim_or_id
     else:

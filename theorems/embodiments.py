@@ -7,7 +7,7 @@ Embodiments (:data:`EMBODIMENTS`), all on the OGBench medium / large layouts and
   paper's environment and the *source* embodiment (:data:`SOURCE`);
 * ``"gymrobotics"`` — gymnasium-robotics' force-driven ball with inertia
   (:mod:`topogates.envs.pointmaze`; its D⁺ is the one every other live claim uses,
-  :func:`theorems.t5_cascade.load_dplus`);
+  :func:`theorems.pointmaze_data.load_dplus`);
 * ``"diffdrive"`` — the non-holonomic differential-drive robot (:mod:`topogates.envs.diffdrive`).
 
 Each D⁺ is 200 successful trajectories per task (:data:`N_SUCCESS`, the size of the
@@ -34,14 +34,14 @@ from __future__ import annotations
 import numpy as np
 
 from theorems.claims import SkipClaim
+from theorems.pointmaze_data import Experiment, build_carriers, load_dplus, probe
 from theorems.store import cached_arrays, config_hash
-from theorems.t5_cascade import Experiment, build_carriers, load_dplus
 from topogates.envs.oracle import split_trajectories
 from topogates.envs.pointmaze import MazeGeometry, task_cells
 from topogates.gates import discover_gates
 
 __all__ = ["EMBODIMENTS", "SOURCE", "MAZES", "TASKS", "N_SUCCESS", "LABELS", "EmbodiedTask",
-           "load_embodied", "readouts", "backend_config", "probe"]
+           "load_embodied", "readouts", "backend_config", "probe"]   # probe: theorems.pointmaze_data's
 
 EMBODIMENTS = ("ogbench", "gymrobotics", "diffdrive")
 SOURCE = "ogbench"
@@ -50,7 +50,7 @@ LABELS = {"ogbench": "OGBench point (the paper's environment, source)",
           "diffdrive": "differential drive (non-holonomic)"}
 MAZES = ("medium", "large")
 TASKS = (1, 2, 3, 4, 5)
-N_SUCCESS = 200          # = theorems.t5_cascade.Experiment.n_success
+N_SUCCESS = 200          # = theorems.pointmaze_data.Experiment.n_success
 DATA_SEED = 0
 _FRAME = "pointmaze"     # the gymnasium-robotics frame (MazeGeometry)
 
@@ -72,20 +72,6 @@ def _generator(embodiment: str):
         return ogbench_env.generate_many
     from topogates.envs import diffdrive
     return diffdrive.generate_many
-
-
-class _Miss(Exception):
-    pass
-
-
-def probe(ctx, name, cfg):
-    """The cached arrays of ``name`` / ``cfg`` (CachedData), or None; never computes."""
-    def miss():
-        raise _Miss
-    try:
-        return cached_arrays(name, cfg, miss, cache_dir=ctx.cache_dir, log=None)
-    except _Miss:
-        return None
 
 
 def _native_dplus(ctx, embodiment: str, cells, allow_compute: bool) -> dict:

@@ -24,7 +24,7 @@ a FAIL.
 Two computations per item
 -------------------------
 Each operation has a *primary* implementation (numpy / scipy / the project's own code,
-e.g. ``theorems.t2_filter.clopper_pearson_upper``), injectable as a keyword override of
+e.g. ``theorems.stats.cp_upper``), injectable as a keyword override of
 the claim, and an independent *oracle*: exact rational arithmetic on the printed
 decimals (:class:`fractions.Fraction`), a closed form (Clopper–Pearson at a zero count
 ``1 − α^{1/n}``; the Student-t CDF for 4 degrees of freedom), 50-digit
@@ -59,7 +59,7 @@ from theorems.claims import REPO_ROOT, SHARED_CLAIMS_MD, Evidence, claim, printe
 
 __all__ = ["Item", "ItemResult", "ITEMS", "GROUPS", "ORACLES", "PRIMARY", "evaluate",
            "audit", "render_markdown", "paper_source", "main", "grimmer_sd", "t4_cdf",
-           "clopper_pearson_two_sided"]
+           "clopper_pearson_two_sided", "format_value"]
 
 
 # =========================================================================== items
@@ -633,8 +633,8 @@ def clopper_pearson_two_sided(x: int, n: int, level: float = 0.95) -> float:
 
 
 def _cp_primary(x, n, level):
-    from theorems.t2_filter import clopper_pearson_upper
-    return clopper_pearson_upper(int(x), int(n), float(level))
+    from theorems.stats import cp_upper
+    return cp_upper(int(x), int(n), float(level))
 
 
 def _filter_budget_primary(P, k):
@@ -1141,7 +1141,7 @@ def _evidence(group: str, results: Sequence[ItemResult]) -> Evidence:
                         details=details, reference=ref, tolerance=tol, agrees=not differs)
     expl = ("every printed number agrees with its recomputation" if not differs else
             f"{len(differs)} printed numbers differ from their recomputation (findings, not failures): "
-            + "; ".join(f"{r.item.name}: printed {r.item.stated}, recomputed {_fmt(r.recomputed)}"
+            + "; ".join(f"{r.item.name}: printed {r.item.stated}, recomputed {format_value(r.recomputed)}"
                         for r in results if r.agrees is False))
     return Evidence(passed=True, measured=measured,
                     tried=f"{len(results)} printed numbers recomputed twice (primary and oracle)",
@@ -1189,7 +1189,7 @@ def _proof_constants(ctx, *, sqrt=math.sqrt, exp=math.exp, log=math.log):
 
 tables = _register("tables", _CODE, _tables)
 delta_closure = _register("delta_closure", _CODE, _delta_closure)
-clopper_pearson = _register("clopper_pearson", _CODE + ("theorems.t2_filter.clopper_pearson_upper",),
+clopper_pearson = _register("clopper_pearson", _CODE + ("theorems.stats.cp_upper",),
                             _clopper_pearson)
 filter_budget_claim = _register("filter_budget", _CODE + ("theorems.t2_filter.filter_budget",), _filter_budget)
 t3_constants = _register("t3_constants", _CODE, _t3_constants)
@@ -1199,11 +1199,12 @@ proof_constants = _register("proof_constants", _CODE, _proof_constants)
 
 # =========================================================================== report
 
-def _fmt(x) -> str:
+def format_value(x) -> str:
+    """A number as the audit prints it (``.6g`` in [1e-3, 1e5), else ``.4g``; a range joined by –)."""
     if x is None:
         return "—"
     if isinstance(x, (list, tuple)):
-        return "–".join(_fmt(v) for v in x)
+        return "–".join(format_value(v) for v in x)
     if isinstance(x, float):
         if x == 0 or (1e-3 <= abs(x) < 1e5):
             return f"{x:.6g}"
@@ -1236,8 +1237,8 @@ def render_markdown(results: Sequence[ItemResult]) -> str:
         for r in diff:
             out.append("| " + " | ".join(_md(x) for x in (
                 f"`{r.item.name}`", r.item.where, r.line or "—",
-                f"{r.item.relation} {r.item.stated if r.item.stated is not None else _fmt(r.stated_value)}",
-                _fmt(r.recomputed), _fmt(r.tolerance.get("total")), _note(r))) + " |")
+                f"{r.item.relation} {r.item.stated if r.item.stated is not None else format_value(r.stated_value)}",
+                format_value(r.recomputed), format_value(r.tolerance.get("total")), _note(r))) + " |")
         out.append("")
     for g, desc in GROUPS.items():
         rs = [r for r in results if r.item.group == g]
@@ -1250,8 +1251,8 @@ def render_markdown(results: Sequence[ItemResult]) -> str:
             v = "error: " + r.error if r.error else ("agrees" if r.agrees else "**differs**")
             out.append("| " + " | ".join(_md(x) for x in (
                 f"`{r.item.name}`", r.item.where, r.line or "—", ", ".join(r.item.args), r.item.formula,
-                f"{r.item.relation} {r.item.stated if r.item.stated is not None else _fmt(r.stated_value)}",
-                _fmt(r.recomputed), _fmt(r.tolerance.get("total")), v)) + " |")
+                f"{r.item.relation} {r.item.stated if r.item.stated is not None else format_value(r.stated_value)}",
+                format_value(r.recomputed), format_value(r.tolerance.get("total")), v)) + " |")
         out.append("")
     return "\n".join(out).rstrip() + "\n"
 

@@ -131,8 +131,8 @@ def with_float_tol(tolerances: Mapping | None) -> dict:
 
 def as_registry_json(values: Any, path) -> Any:
     """``values`` converted as a writer's are before they are stored (numpy → JSON types)."""
-    from theorems.store import _to_registry_json
-    return _to_registry_json(values, path, "$.values")
+    from theorems.store import to_registry_json
+    return to_registry_json(values, path, "$.values")
 
 
 _FULL: dict = {}

@@ -121,6 +121,8 @@ __all__ = [
     "schema_template", "recompute_and_compare", "writer_code_sha256", "module_dependencies",
     "stale_registries", "StaleRegistry", "numerics_provenance",
     "LOCK_NAME", "PENDING_DIR", "CODE_ROOT", "CODE_PACKAGES", "CODE_EXCLUDED",
+    "to_registry_json", "git_state", "make_writer_decorator",
+    "BlobCache", "checkpoint_cache",
 ]
 
 DEFAULT_REGISTRY_DIR = REPO_ROOT / "registries"
@@ -207,10 +209,10 @@ def arrays_sha256(arrays: Mapping[str, Any]) -> str:
 
 
 def config_hash(config: Any) -> str:
-    return bytes_sha256(canonical_dumps(_to_registry_json(config, Path("<config>"))).encode())
+    return bytes_sha256(canonical_dumps(to_registry_json(config, Path("<config>"))).encode())
 
 
-def _to_registry_json(x: Any, file: Path, path: str = "$") -> Any:
+def to_registry_json(x: Any, file: Path, path: str = "$") -> Any:
     """Strict JSON conversion for registry content (errors carry the JSON path)."""
     if x is None or isinstance(x, (bool, str)):
         return x
@@ -225,7 +227,7 @@ def _to_registry_json(x: Any, file: Path, path: str = "$") -> Any:
                                             f"store null or a string)")
         return f
     if isinstance(x, np.ndarray):
-        return _to_registry_json(x.tolist(), file, path)
+        return to_registry_json(x.tolist(), file, path)
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         x = {f.name: getattr(x, f.name) for f in dataclasses.fields(x)}
     if isinstance(x, Mapping):
@@ -233,10 +235,10 @@ def _to_registry_json(x: Any, file: Path, path: str = "$") -> Any:
         for k, v in x.items():
             if not isinstance(k, str):
                 raise RegistryError(file, path, f"key {k!r} is not a string")
-            out[k] = _to_registry_json(v, file, f"{path}.{k}")
+            out[k] = to_registry_json(v, file, f"{path}.{k}")
         return out
     if isinstance(x, (list, tuple)):
-        return [_to_registry_json(v, file, f"{path}[{i}]") for i, v in enumerate(x)]
+        return [to_registry_json(v, file, f"{path}[{i}]") for i, v in enumerate(x)]
     raise RegistryError(file, path, f"value of type {type(x).__name__} is not JSON")
 
 
@@ -252,7 +254,7 @@ def _git(*args: str) -> str | None:
     return out.stdout if out.returncode == 0 else None
 
 
-def _git_state() -> tuple[str | None, bool | None]:
+def git_state() -> tuple[str | None, bool | None]:
     head = _git("rev-parse", "--verify", "-q", "HEAD")
     commit = head.strip() if head and head.strip() else None
     status = _git("status", "--porcelain", "--untracked-files=all", "--", ".",
@@ -299,7 +301,7 @@ def make_provenance(config: Mapping[str, Any] | None = None, seeds: Any = (),
     the numerics in force (:func:`numerics_provenance`), plus the experiment's config,
     seeds and data hash, and (from ``regenerate``) the writer's ``code_sha256``
     (:func:`writer_code_sha256`). No timestamp."""
-    commit, dirty = _git_state()
+    commit, dirty = git_state()
     out = {
         "git_commit": commit, "git_dirty": dirty,
         "python": f"{platform.python_implementation()} {platform.python_version()}",
@@ -744,7 +746,7 @@ def write_registry(name: str, values: Mapping[str, Any], provenance: Mapping[str
         auto = make_provenance()
         for k in _AUTO_PROVENANCE:
             prov.setdefault(k, auto[k])
-    doc = _to_registry_json({"name": name, "schema_version": schema_version,
+    doc = to_registry_json({"name": name, "schema_version": schema_version,
                              "provenance": prov, "values": dict(values),
                              "tolerances": dict(tolerances or {})}, path)
     errors = validate_document(doc, name, registry_dir=registry_dir, path=path)
@@ -1046,7 +1048,7 @@ class RegistryWriter:
     description: str = ""
 
 
-def _make_writer_decorator(reg: ClaimRegistry, name: str, *, description: str = ""):
+def make_writer_decorator(reg: ClaimRegistry, name: str, *, description: str = ""):
     if not re.match(r"^[a-z0-9][a-z0-9_\-]*$", str(name)):
         raise ClaimDeclarationError(f"registry name {name!r} must be a lower-case file stem")
 
@@ -1067,7 +1069,7 @@ def _make_writer_decorator(reg: ClaimRegistry, name: str, *, description: str = 
 def registry_writer(name: str, *, description: str = "") -> Callable[[Callable], Callable]:
     """Register ``func(ctx) -> RegistryPayload`` as the writer of registry ``name``
     (global registry; ``ClaimRegistry.registry_writer`` for an isolated one)."""
-    return _make_writer_decorator(REGISTRY, name, description=description)
+    return make_writer_decorator(REGISTRY, name, description=description)
 
 
 def _writers(registry: ClaimRegistry | None) -> dict[str, RegistryWriter]:
@@ -1134,9 +1136,9 @@ def check_against_registry(name: str, ctx, *,
     tolerances. The usual body of an R claim."""
     frozen = read_registry(name, registry_dir=ctx.registry_dir)
     fresh = recompute(name, ctx, registry=registry)
-    fresh_values = _to_registry_json(dict(fresh.values), frozen.path, "$.values")
-    fresh_config = _to_registry_json(dict(fresh.config), frozen.path, "$.provenance.config")
-    fresh_data = _to_registry_json(fresh.data_sha256, frozen.path, "$.provenance.data_sha256")
+    fresh_values = to_registry_json(dict(fresh.values), frozen.path, "$.values")
+    fresh_config = to_registry_json(dict(fresh.config), frozen.path, "$.provenance.config")
+    fresh_data = to_registry_json(fresh.data_sha256, frozen.path, "$.provenance.data_sha256")
     diff = compare(frozen.values, fresh_values, frozen.tolerances, root="$.values")
     frozen_data = frozen.provenance.get("data_sha256")
     data_ok = None if frozen_data is None or fresh_data is None else frozen_data == fresh_data
@@ -1387,5 +1389,39 @@ def cached_arrays(name: str, config: Mapping[str, Any], compute: Callable[[], Ma
     np.savez(buf, **arrays)
     _atomic_write(npz, buf.getvalue())
     _atomic_write(side, canonical_dumps({"name": name, "config_hash": key, "sha256": digest,
-                                         "config": _to_registry_json(config, side)}).encode())
+                                         "config": to_registry_json(config, side)}).encode())
     return CachedData(arrays, digest, npz, key, False)
+
+
+@dataclass(frozen=True)
+class BlobCache:
+    """Opaque byte blobs under a caller's key, ``<root>/<key><suffix>``: the store's second
+    entry point, beside :func:`cached_arrays`, for data the store cannot key by a config
+    hash itself (a ψθ checkpoint is keyed by its carrier's content, computed by
+    ``topogates.embedding``). Implements ``topogates.embedding.CheckpointCache``:
+    ``get`` returns ``None`` when the entry is absent; ``put`` writes atomically (temp
+    file + fsync + ``os.replace``, :func:`_atomic_write`). Validation of the bytes is the
+    reader's (``train_embedding`` retrains on a key/carrier mismatch)."""
+
+    root: Path
+    suffix: str = ""
+
+    def path(self, key: str) -> Path:
+        if not key or any(c in key for c in "/\\") or key.startswith("."):
+            raise ValueError(f"key: must be a plain file stem, got {key!r}")
+        return Path(self.root) / f"{key}{self.suffix}"
+
+    def get(self, key: str) -> bytes | None:
+        p = self.path(key)
+        return p.read_bytes() if p.is_file() else None
+
+    def put(self, key: str, data: bytes) -> Path:
+        p = self.path(key)
+        _atomic_write(p, bytes(data))
+        return p
+
+
+def checkpoint_cache(cache_dir: Path | str) -> BlobCache:
+    """The ψθ checkpoints of ``topogates.embedding.train_embedding``:
+    ``<cache_dir>/embedding/<key>.pt`` (the layout the checkpoints have always had)."""
+    return BlobCache(Path(cache_dir) / "embedding", ".pt")

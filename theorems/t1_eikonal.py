@@ -19,6 +19,9 @@ from theorems.strategies import carrier_specs, points_and_weights, trajectory_se
 from topogates.carrier import build_carrier, radial_coordinate
 from topogates.metric import d_eta, rectitude, transport_weights
 
+__all__ = ["eta_range", "deta_metric", "deta_bilipschitz", "t1a_metric", "t1b_lipschitz",
+           "t1c_characteristic", "cor_unique_min", "latent_eikonal", "cor_compat"]
+
 RTOL = 1e-9   # float slack for identities that hold exactly in real arithmetic
 
 
@@ -48,7 +51,8 @@ def carrier_graph(trajs, k):
 # ------------------------------------------------------------------ η and d_η
 @claim("T1.eta.range", kind="P", paper="def:eta (eq:eta-app)",
        statement="rectitude η_d ∈ [0,1] for any trajectory set; η̃ = η^σ with σ = 1/2",
-       code=("topogates.metric.rectitude", "topogates.metric.transport_weights"))
+       code=("topogates.metric.rectitude", "topogates.metric.transport_weights"),
+       node="def:eta")
 def eta_range(ctx, *, rectitude=rectitude, transport_weights=transport_weights):
     def prop(trajs):
         eta = rectitude(trajs)
@@ -61,7 +65,8 @@ def eta_range(ctx, *, rectitude=rectitude, transport_weights=transport_weights):
 
 @claim("T1.deta.metric", kind="P", paper="lem:deta (i)",
        statement="d_η is a metric when all η̃_d > 0; a semi-metric with frozen dims, metric on the quotient",
-       code=("topogates.metric.d_eta",))
+       code=("topogates.metric.d_eta",),
+       node="lem:deta", uses=("def:eta",))
 def deta_metric(ctx, *, d_eta=d_eta):
     def prop(arg):
         (x, y, z), w = arg[0], arg[1]
@@ -95,7 +100,8 @@ def deta_metric(ctx, *, d_eta=d_eta):
 
 @claim("T1.deta.bilipschitz", kind="P", paper="lem:deta (ii) (eq:equiv)",
        statement="η̃_min‖x−y‖ ≤ d_η(x,y) ≤ η̃_max‖x−y‖",
-       code=("topogates.metric.d_eta",))
+       code=("topogates.metric.d_eta",),
+       node="lem:deta", uses=("def:eta",))
 def deta_bilipschitz(ctx, *, d_eta=d_eta):
     def prop(arg):
         (x, y, _), w = arg[0], arg[1]
@@ -118,7 +124,8 @@ def _all_pairs(graph):
 
 @claim("T1.a.metric", kind="P", paper="thm:t1-app (a)",
        statement="d_G is an extended metric (∞ across components), a metric when connected",
-       code=("topogates.carrier.build_carrier",))
+       code=("topogates.carrier.build_carrier",),
+       node="thm:t1-app", proof_uses=("lem:deta",))
 def t1a_metric(ctx, *, build_graph=carrier_graph):
     def prop(spec):
         cfg, trajs = spec
@@ -146,7 +153,8 @@ def t1a_metric(ctx, *, build_graph=carrier_graph):
 
 @claim("T1.b.lipschitz", kind="P", paper="thm:t1-app (b) (eq:lip, eq:edge)",
        statement="|r(u)−r(v)| ≤ d_G(u,v) for all u,v; edge form |r(u)−r(v)| ≤ w_uv",
-       code=("topogates.carrier.radial_coordinate",))
+       code=("topogates.carrier.radial_coordinate",),
+       node="thm:t1-app", proof_uses=("lem:deta",))
 def t1b_lipschitz(ctx, *, radial=radial_coordinate):
     def prop(spec):
         c, r, _, _ = _radial_on_carrier(spec, radial)
@@ -168,7 +176,8 @@ def t1b_lipschitz(ctx, *, radial=radial_coordinate):
 
 @claim("T1.c.characteristic", kind="P", paper="thm:t1-app (c) (eq:char)",
        statement="u on a shortest path v→V_g ⇒ r(v) = r(u) + d_G(v,u); r strictly decreases along parents",
-       code=("topogates.carrier.radial_coordinate",))
+       code=("topogates.carrier.radial_coordinate",),
+       node="thm:t1-app", proof_uses=("lem:deta",))
 def t1c_characteristic(ctx, *, radial=radial_coordinate):
     def prop(spec):
         c, r, parent, goal = _radial_on_carrier(spec, radial)
@@ -196,7 +205,8 @@ def t1c_characteristic(ctx, *, radial=radial_coordinate):
 
 @claim("T1.cor.unique_min", kind="P", paper="cor:unique-min",
        statement="r ≥ 0 and r(u) = 0 ⇔ u ∈ V_g",
-       code=("topogates.carrier.radial_coordinate",))
+       code=("topogates.carrier.radial_coordinate",),
+       node="cor:unique-min", proof_uses=("thm:t1-app",))
 def cor_unique_min(ctx, *, radial=radial_coordinate):
     def prop(spec):
         _, r, _, goal = _radial_on_carrier(spec, radial)
@@ -215,7 +225,8 @@ def _torch_norm(z):
 
 @claim("T1.lem.latent_eikonal", kind="P", paper="lem:latent (eq:gradr)",
        statement="‖∇_z ‖z‖‖ = 1 on ℝ^m∖{0} (autograd)",
-       code=("topogates.embedding.potential",))
+       code=("topogates.embedding.potential",),
+       node="lem:latent")
 def latent_eikonal(ctx, *, potential=None):
     ctx.require("torch")
     import torch
@@ -238,7 +249,8 @@ def latent_eikonal(ctx, *, potential=None):
 
 @claim("T1.cor.compat", kind="P", paper="cor:compat",
        statement="radial and isometry loss vanish together on an isometric embedding whose nodes lie on spheres of their radial labels",
-       code=("topogates.embedding.rectification_loss",))
+       code=("topogates.embedding.rectification_loss",),
+       node="cor:compat")
 def cor_compat(ctx, *, loss=None):
     """Isometric instances by construction: nodes on rays from the goal at the origin of
     ℝ^m, path edges along each ray (so r = ‖x‖ exactly and w = chord length), embedded

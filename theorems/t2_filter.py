@@ -26,9 +26,16 @@ from scipy.spatial import cKDTree
 from theorems.claims import Evidence, claim, within
 from theorems.oracles import brute_force_filter
 from theorems.properties import run_property
+from theorems.stats import cp_lower, cp_upper
 from theorems.store import RegistryPayload, arrays_sha256, read_registry, registry_writer
 from topogates.carrier import XY_PROBES, build_carrier, dual_filter, knn_candidates, radial_coordinate
 from topogates.envs.walled import two_rooms, vertical_walls, visibility_geodesic
+
+__all__ = ["locality", "fidelity", "write_t2_filter", "soundness", "soundness_depth", "consistency",
+           "label", "write_t2_operating_point", "operating_point", "audit_case", "locality_control",
+           "fidelity_control", "filter_budget_rows", "nonvacuous_k", "probe_refutes",
+           "confirm_soundness_counterexample", "keep_all_filter", "soundness_control",
+           "depth_control", "consistency_control", "filter_budget", "K"]
 
 K, RATIO = 12, 2.5          # the paper's operating point (def:graph)
 BOX = (8.0, 4.0)            # width, height of the synthetic domains
@@ -206,7 +213,8 @@ def locality_control(ctx, cases, knn=knn_candidates, keep: float | None = None) 
 
 @claim("T2.filter.locality", kind="E", paper="lem:filter (i)",
        statement="all candidate kNN edges have length ≤ δ_P (synthetic walled domains, growing P)",
-       code=("topogates.carrier.knn_candidates",))
+       code=("topogates.carrier.knn_candidates",),
+       node="lem:filter")
 def locality(ctx, *, knn=knn_candidates):
     Ps = (250, 500, 1000, 2000) if ctx.quick else (250, 500, 1000, 2000, 4000, 8000)
     cases = _sweep_cases(ctx, Ps)
@@ -263,7 +271,8 @@ def fidelity_control(ctx, filter_fn=dual_filter) -> dict:
 
 @claim("T2.filter.fidelity", kind="P/E", paper="lem:filter (ii) (eq:ratio)",
        statement="every candidate edge whose chord lies in free space is kept; its probe ratio R_k(z)/d_end ≤ 2+o(1) < 2.5",
-       code=("topogates.carrier.dual_filter",))
+       code=("topogates.carrier.dual_filter",),
+       node="lem:filter")
 def fidelity(ctx, *, filter_fn=dual_filter):
     seen = {"free": 0, "max_ratio": 0.0}
 
@@ -346,7 +355,7 @@ def nonvacuous_probe(ctx, spec=NONVACUOUS_PROBE, filter_fn=dual_filter) -> list[
             crossings += int(A["short_crossing"].sum())
             viol += bool((A["short_crossing"] & A["keep"]).any())
         n = spec["seeds"]
-        lower = float(stats.beta.ppf(0.05, viol, n - viol + 1)) if viol > 0 else 0.0
+        lower = cp_lower(viol, n, 0.95)
         rows.append(dict(P=P, k=k, budget=round(budget, 4), violating_instances=viol, instances=n,
                          short_crossings=crossings, cp95_lower=round(lower, 4),
                          significant=bool(lower > budget)))
@@ -529,7 +538,8 @@ def _no_control(why: str) -> dict:
 
 @claim("T2.filter.soundness", kind="P/E", paper="lem:filter (iii)",
        statement="every candidate edge whose chord crosses a wall slab (length ≤ 2 w_min) is deleted by the xy three-probe test",
-       code=("topogates.carrier.dual_filter",), registry="t2_filter")
+       code=("topogates.carrier.dual_filter",), registry="t2_filter",
+       node="lem:filter")
 def soundness(ctx, *, filter_fn=dual_filter):
     from theorems.rederive import mismatch_evidence, stamp
     doc = read_registry("t2_filter", registry_dir=ctx.registry_dir)
@@ -770,7 +780,8 @@ def depth_control(ctx, pin: dict | None, *, positive: bool, filter_fn=dual_filte
 
 @claim("T2.filter.soundness.depth", kind="P/E", paper="lem:filter (iii) proof (eq:depth)",
        statement="on every complete short crossing the deepest probe has h(p*) ≥ w_min/8 and R_k(p*) ≥ h(p*) ('data do not enter the walls')",
-       code=("topogates.carrier.dual_filter",), registry="t2_filter", depends=("T2.filter.soundness",))
+       code=("topogates.carrier.dual_filter",), registry="t2_filter", depends=("T2.filter.soundness",),
+       node="lem:filter")
 def soundness_depth(ctx, *, filter_fn=dual_filter, probes=XY_PROBES):
     """The proof's deterministic step, encoded as the proof states it. The geometric half
     (eq:depth) must hold on every crossing we see — if it ever fails, that is a FAIL
@@ -936,22 +947,21 @@ def _consistency_evidence(ctx, key, graph_fn):
 @claim("T2.consistency", kind="E", paper="thm:t2 (eq:t2)",
        statement="(1−ε) d_M ≤ d_G ≤ (1+ε) d_M with ε shrinking as P grows (true geodesics from exact free-space geometry)",
        code=("topogates.carrier.knn_candidates", "topogates.carrier.dual_filter"),
-       depends=("T2.filter.locality", "T2.filter.fidelity", "T2.filter.soundness"))
+       depends=("T2.filter.locality", "T2.filter.fidelity", "T2.filter.soundness"),
+       node="thm:t2", proof_uses=("lem:deta", "lem:filter"))
 def consistency(ctx, *, graph_fn=None):
     return _consistency_evidence(ctx, "eps", graph_fn)
 
 
 @claim("T2.label", kind="E", paper="cor:label (eq:t2-label)",
        statement="|r_P(u) − d_M(u,G)| ≤ ε d_M(u,G) + o(1)",
-       code=("topogates.carrier.radial_coordinate",), depends=("T2.consistency",))
+       code=("topogates.carrier.radial_coordinate",), depends=("T2.consistency",),
+       node="cor:label", proof_uses=("thm:t2",))
 def label(ctx, *, graph_fn=None):
     return _consistency_evidence(ctx, "eps_label", graph_fn)
 
 
 # ------------------------------------------------------------------ operating point
-def clopper_pearson_upper(x: int, n: int, level: float = 0.95) -> float:
-    """One-sided Clopper–Pearson upper bound (scipy.stats.beta); 1 − (1−level)^{1/n} at x = 0."""
-    return float(stats.beta.ppf(level, x + 1, n - x)) if x < n else 1.0
 
 
 def filter_budget(P: float, k: int = K) -> dict:
@@ -990,7 +1000,7 @@ def write_t2_operating_point(ctx):
         values[name] = dict(P=c.n_nodes, candidates=fs.candidates, deleted=fs.deleted,
                             deleted_midpoint=fs.deleted_midpoint, deleted_xy=fs.deleted_xy,
                             components=int(ncomp), reaches_goal=bool(np.all(np.isfinite(c.radial))),
-                            cp95=clopper_pearson_upper(fs.deleted, fs.candidates),
+                            cp95=cp_upper(fs.deleted, fs.candidates),
                             **filter_budget(c.n_nodes))
         hashes[name] = arrays_sha256({"states": c.states})
     return RegistryPayload(values=values, config=dict(k=K, ratio=RATIO, carriers=sorted(values)),
@@ -1020,7 +1030,7 @@ def _perturbed_operating_points(values) -> dict:
     one = copy.deepcopy(values)
     d = one[names[0]]
     d.update(deleted=d["deleted"] + 1, deleted_xy=d["deleted_xy"] + 1,
-             cp95=clopper_pearson_upper(d["deleted"] + 1, d["candidates"]))
+             cp95=cp_upper(d["deleted"] + 1, d["candidates"]))
     cut = copy.deepcopy(values)
     cut[names[-1]].update(components=cut[names[-1]]["components"] + 1, reaches_goal=False)
     return {f"{names[0]}: deleted +1 (cp95 consistent)": one,
@@ -1030,8 +1040,8 @@ def _perturbed_operating_points(values) -> dict:
 def operating_point_control(cmp) -> dict:
     """Negative control of T2.operating_point: the same comparison (same recomputation, same
     frozen tolerances, same connectivity rule) against perturbed copies of the frozen values."""
-    from theorems.store import _to_registry_json
-    fresh = _to_registry_json(dict(cmp.fresh.values), cmp.frozen.path, "$.values")
+    from theorems.store import to_registry_json
+    fresh = to_registry_json(dict(cmp.fresh.values), cmp.frozen.path, "$.values")
     same, _ = _operating_point_accepts(cmp.frozen.values, fresh, cmp.frozen.tolerances, cmp.config_matches)
     result = {"unedited copy accepted": same}
     for what, vals in _perturbed_operating_points(cmp.frozen.values).items():
@@ -1051,10 +1061,11 @@ def operating_point_control(cmp) -> dict:
        statement="deleted-edge count and connectivity on the project's graphs; CP95 bound for a zero count; c_k = k/ln P; budget P^{1−c_k/16}; k needed for non-vacuity",
        code=("topogates.carrier.build_carrier",), registry="t2_operating_point",
        reference=PAPER_T2["printed"], tolerance=operating_point_tol,
-       tolerance_reason="half a unit in the last printed digit")
+       tolerance_reason="half a unit in the last printed digit",
+       node="app:regime", proof_uses=("lem:filter",))
 def operating_point(ctx):
     from theorems.rederive import describe, mismatch_evidence
-    from theorems.store import _to_registry_json, check_against_registry
+    from theorems.store import check_against_registry, to_registry_json
     cmp = check_against_registry("t2_operating_point", ctx)   # the writer re-run (≈ 2 s), every mode
     if not cmp.diff.ok:
         return dataclasses.replace(
@@ -1066,12 +1077,12 @@ def operating_point(ctx):
     ours = {n: {k: v for k, v in d.items() if k in ("P", "candidates", "deleted", "components", "cp95", "c_k", "k_nonvacuous")}
             for n, d in cmp.frozen.values.items()}
     # the paper's arithmetic from its own inputs
-    re = dict(cp95=clopper_pearson_upper(PAPER_T2["deleted"], PAPER_T2["edges"]),
+    re = dict(cp95=cp_upper(PAPER_T2["deleted"], PAPER_T2["edges"]),
               **{k: v for k, v in filter_budget(PAPER_T2["P"], PAPER_T2["k"]).items() if k != "c_k"},
               c_k=filter_budget(PAPER_T2["P"], PAPER_T2["k"])["c_k"])
     per = {k: within(re[k], PAPER_T2["printed"][k], operating_point_tol[k]) for k in PAPER_T2["printed"]}
     passed = _operating_point_accepts(cmp.frozen.values,
-                                      _to_registry_json(dict(cmp.fresh.values), cmp.frozen.path, "$.values"),
+                                      to_registry_json(dict(cmp.fresh.values), cmp.frozen.path, "$.values"),
                                       cmp.frozen.tolerances, cmp.config_matches)[0]
     return Evidence(passed=passed,
                     measured={"ours": ours, "paper arithmetic recomputed": {k: (round(v, 9) if isinstance(v, float) else v) for k, v in re.items()},

@@ -21,6 +21,10 @@ from theorems.store import RegistryPayload, read_registry, registry_writer
 from topogates.persistence import kneedle_elbow, prominence, sublevel_persistence
 from topogates.shells import detrend, shell_edges, shell_profile
 
+__all__ = ["persistence_exact", "detector_prominence", "gate_valley", "write_t3_elbow", "lem_elbow",
+           "lem_elbow_strict", "rem_elbow_conservative", "coord_stab", "cascade", "noise_tail",
+           "NOISE_TAIL_CONTROLS", "noise_tail_control"]
+
 BINS, SIGMA = 64, 4.0           # the paper's 64 bins and ≈4-bin envelope (rem:t3-empirical)
 
 _f = dict(allow_nan=False, allow_infinity=False)
@@ -52,7 +56,8 @@ def _gudhi_h0(values):
 
 @claim("T3.persistence.exact", kind="P", paper="def:persist",
        statement="union-find + elder-rule 1D sublevel persistence equals GUDHI's cubical persistence on the same array (finite bars, to machine precision)",
-       code=("topogates.persistence.sublevel_persistence",))
+       code=("topogates.persistence.sublevel_persistence",),
+       node="def:persist")
 def persistence_exact(ctx, *, persistence=sublevel_persistence):
     def prop(v):
         bars = persistence(v)
@@ -67,7 +72,8 @@ def persistence_exact(ctx, *, persistence=sublevel_persistence):
 
 @claim("T3.detector.prominence", kind="P", paper="app:detector-control",
        statement="H0 persistence of every valley equals its topographic prominence (key-col rule, sea-level convention for the deepest)",
-       code=("topogates.persistence.prominence", "topogates.persistence.sublevel_persistence"))
+       code=("topogates.persistence.prominence", "topogates.persistence.sublevel_persistence"),
+       node="app:detector-control", uses=("def:persist",))
 def detector_prominence(ctx, *, prominence=prominence, persistence=sublevel_persistence):
     """Our prominence is written independently of the union-find; where scipy's
     conventions coincide (strict interior minima with a deeper point on both sides, all
@@ -117,7 +123,8 @@ def waist_profiles(draw):
 
 @claim("T3.lem.gate_valley", kind="P", paper="lem:gate-valley (eq:gate-depth)",
        statement="a (w0,w1)-waist gives a valley of persistence ≥ log(w1/w0) − ε_sep − 2ε_env − L_q δ_gate",
-       code=("topogates.shells.detrend", "topogates.persistence.sublevel_persistence"))
+       code=("topogates.shells.detrend", "topogates.persistence.sublevel_persistence"),
+       node="lem:gate-valley", proof_uses=("lem:noise-tail",))
 def gate_valley(ctx, *, detrend_fn=None, persistence=sublevel_persistence):
     """ε_env, ε_sep are measured as the lemma defines them, with the reference
     detrending (σ = 4 bins) applied to each component of log μ̂ separately (the trend is
@@ -272,7 +279,8 @@ def _pinned_elbow_claim(ctx, key, kind, elbow, explanation):
 
 @claim("T3.lem.elbow", kind="P", paper="lem:elbow",
        statement="bimodal persistence set with gap > 2C√(log n/n) ⇒ kneedle elbow in the gap; survivors = true set; inclusive rule: τ = min survivor",
-       code=("topogates.persistence.kneedle_elbow",), registry="t3_elbow")
+       code=("topogates.persistence.kneedle_elbow",), registry="t3_elbow",
+       node="lem:elbow")
 def lem_elbow(ctx, *, elbow=kneedle_elbow):
     return _pinned_elbow_claim(ctx, "elbow_counterexample", "lem", elbow,
                                "A bimodally separated spectrum need not bend at its gap: evenly spaced "
@@ -284,7 +292,8 @@ def lem_elbow(ctx, *, elbow=kneedle_elbow):
 
 @claim("T3.lem.elbow.strict", kind="P", paper="lem:elbow (proof, corrected condition)",
        statement="if every within-cluster step of the normalised sorted spectrum is flatter than the chord and the jump steeper, the elbow is exactly the smallest long-lived value",
-       code=("topogates.persistence.kneedle_elbow",), depends=("T3.lem.elbow",))
+       code=("topogates.persistence.kneedle_elbow",), depends=("T3.lem.elbow",),
+       node="lem:elbow")
 def lem_elbow_strict(ctx, *, elbow=kneedle_elbow):
     """Corrected statement (provable): with x_i = i/(n−1), y_i normalised, if
     y_{i+1} − y_i < 1/(n−1) inside both clusters and > 1/(n−1) across the jump, then
@@ -307,7 +316,8 @@ def lem_elbow_strict(ctx, *, elbow=kneedle_elbow):
 
 @claim("T3.rem.elbow_conservative", kind="P", paper="rem:elbow-robust (i)",
        statement="when kneedle fails it only drifts into the long-lived cluster (recall loss, never a false positive)",
-       code=("topogates.persistence.kneedle_elbow",), registry="t3_elbow", depends=("T3.lem.elbow",))
+       code=("topogates.persistence.kneedle_elbow",), registry="t3_elbow", depends=("T3.lem.elbow",),
+       node="rem:elbow-robust", proof_uses=("lem:elbow",))
 def rem_elbow_conservative(ctx, *, elbow=kneedle_elbow):
     return _pinned_elbow_claim(ctx, "conservative_counterexample", "rem", elbow,
                                "When the short-lived cluster has an internal jump of its own (a sub-cluster "
@@ -326,7 +336,8 @@ def _bottleneck(b1, b2):
 
 @claim("T3.lem.coord_stab", kind="P", paper="lem:coord-stab",
        statement="bottleneck distance between diagrams ≤ sup-norm difference of the curves; ‖log μ′−log μ‖∞ ≤ τ ⇒ detrended curves within 2τ, persistence moves ≤ 4τ",
-       code=("topogates.shells.detrend", "topogates.persistence.sublevel_persistence"))
+       code=("topogates.shells.detrend", "topogates.persistence.sublevel_persistence"),
+       node="lem:coord-stab", proof_uses=("thm:t2",))
 def coord_stab(ctx, *, detrend_fn=None, persistence=sublevel_persistence):
     """The lemma's chain with the paper's operator, trend = G_σ * log μ̂ as a normalised
     Gaussian convolution (``detrend(boundary='nearest')``: positive weights summing to 1,
@@ -375,7 +386,8 @@ def cascade_profiles(draw):
 
 @claim("T3.rem.cascade", kind="P", paper="rem:cascade",
        statement="two waists closer than the resolution merge into one composite valley (no recall loss); farther apart than ~2–3 bins they are detected separately",
-       code=("topogates.shells.detrend", "topogates.persistence.sublevel_persistence", "topogates.persistence.kneedle_elbow"))
+       code=("topogates.shells.detrend", "topogates.persistence.sublevel_persistence", "topogates.persistence.kneedle_elbow"),
+       node="rem:cascade", proof_uses=("lem:gate-valley",))
 def cascade(ctx, *, detrend_fn=None, persistence=sublevel_persistence, elbow=kneedle_elbow):
     """Recall is read through the whole readout (detrend → persistence → elbow → pers ≥ τ):
     flush waists (spacing ≤ 1 bin): at least one survivor within the composite region;
@@ -466,7 +478,8 @@ def noise_tail_control(ctx, ns, reps, measure="entropy", *, controls=None, check
 
 @claim("T3.lem.noise_tail", kind="E", paper="lem:noise-tail",
        statement="noise-only valleys have persistence ≤ C √(log n/n) w.h.p. (fit C, check the rate)",
-       code=("topogates.shells.shell_profile", "topogates.shells.detrend"))
+       code=("topogates.shells.shell_profile", "topogates.shells.detrend"),
+       node="lem:noise-tail")
 def noise_tail(ctx, *, measure="entropy", shell_scale=None):
     """Gaussian-entropy shells meet the lemma's sub-Gaussian log-fluctuation premise
     (log det of a sample covariance fluctuates as 1/√n); C is fitted on the smaller

@@ -3,7 +3,7 @@
 main-term bound ``eq:sep`` (``rem:t3-constants``: ε_env, Δ_shape, Δ_shape + 4ε_env,
 Δ_shape + 2ε_env).
 
-Data and readout are those of :mod:`theorems.t3_gates` (``_entries``: D⁺ of
+Data and readout are those of :mod:`theorems.t3_gates` (``gate_entries``: D⁺ of
 ``theorems.t5_cascade``, the position carrier, ``discover_gates`` with its defaults);
 only the five medium tasks are used. The maze map enters the check side only (corner
 cells of ``T3.e.js_channel``); the readout and the JS channel never see it.
@@ -16,7 +16,7 @@ Readings (the paper is vague; all fixed before any number was looked at):
   curve, ``GateReadout.bars`` — candidates and excluded alike). The residual is the
   detrended log value ``log μ̂ − G_σ * log μ̂`` (``def:detrend``). Per task: std
   (ddof = 0), q95 of |residual|, sup |residual|; ε_env = the cross-task maximum of each.
-* **Δ_shape**: the JS channel J (``topogates.shells.js_channel``, default space
+* **Δ_shape**: the JS channel J (``topogates.jschannel.js_channel``, default space
   ``carrier.coords``, the readout's shell edges) is filtered by superlevel persistence
   (bars of −J) and the kneedle elbow τ_J over all its bars (``def:jschan``; no zone
   exclusion inside the filtration). Entry b of J sits on the edge between bins b and
@@ -42,10 +42,11 @@ import hashlib
 import numpy as np
 
 from theorems.claims import Evidence, claim
-from theorems.t3_gates import _entries
+from theorems.t3_gates import gate_entries
 from topogates.gates import discover_gates
 from topogates.persistence import kneedle
-from topogates.shells import detrend, js_channel
+from topogates.jschannel import js_channel
+from topogates.shells import detrend
 
 __all__ = ["envelope_residuals", "js_survivors", "shape_jumps", "corner_bins", "js_peak_table",
            "arithmetic_check", "REFERENCE", "tracks_envelope", "tracking_control", "shuffled_profile",
@@ -67,7 +68,7 @@ TOL_REASON = ("50% relative, fixed before the run: the paper measures in its own
 
 # =========================================================================== helpers
 def _medium(ctx, discover=discover_gates):
-    return {k: v for k, v in _entries(ctx, discover).items() if k.startswith("medium/")}
+    return {k: v for k, v in gate_entries(ctx, discover).items() if k.startswith("medium/")}
 
 
 def envelope_residuals(readout, *, near: int = NEAR, detrender=None) -> dict:
@@ -163,10 +164,10 @@ def shape_jumps(readout, peaks: list, *, near: int = NEAR) -> list:
 def corner_bins(D, readout) -> dict:
     """Corner cells of the shortest start→goal cell path and their radial bins (check side)."""
     import networkx as nx
-    from theorems.t3_gates import _cell_graph
+    from theorems.t3_gates import cell_graph
     geom = D["geom"]
     s, g = (tuple(int(v) for v in c) for c in D["cells"])
-    path = nx.shortest_path(_cell_graph(geom), s, g)
+    path = nx.shortest_path(cell_graph(geom), s, g)
     corners = []
     for a, b, c in zip(path[:-2], path[1:-1], path[2:]):
         if (b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1]):
@@ -398,8 +399,9 @@ REVISION = {"what": "PASS condition: 'the residual tracks the envelope' (residua
 @claim("T3.constants", kind="R/A", paper="rem:t3-constants, eq:sep, asm:shell (ii)(iii)",
        statement="ε_env (cross-task max std of log residuals on envelope segments; q95 and sup calibers), Δ_shape (max jump of log q across in-domain non-gate JS peaks) and Δ_shape+4ε_env, Δ_shape+2ε_env measured on PointMaze medium",
        code=("theorems.t3_constants.envelope_residuals", "theorems.t3_constants.shape_jumps",
-             "topogates.shells.js_channel"),
-       reference=REFERENCE, tolerance=TOL, tolerance_reason=TOL_REASON)
+             "topogates.jschannel.js_channel"),
+       reference=REFERENCE, tolerance=TOL, tolerance_reason=TOL_REASON,
+       node="rem:t3-constants", proof_uses=("lem:gate-valley", "lem:false-valley"))
 def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js):
     """Measured constants of ``eq:sep`` (module docstring for the readings). PASS = every
     constant measured and finite, and the residual tracks the envelope (``asm:shell`` (ii)):
@@ -459,10 +461,11 @@ def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js)
 
 @claim("T3.e.js_channel", kind="E", paper="thm:t3-app (e), def:jschan, rem:t3-empirical (ii)",
        statement="surviving JS peaks (superlevel persistence, elbow τ_J) fall within ±2 bins of a corner bin more often than a seeded permutation baseline (one-sided p ≤ 0.05), and corner peaks are displaced ≥ 1 bin from the nearest surviving valley",
-       code=("topogates.shells.js_channel", "theorems.t3_constants.js_survivors",
+       code=("topogates.jschannel.js_channel", "theorems.t3_constants.js_survivors",
              "theorems.t3_constants.corner_bins"),
        reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
-       tolerance_reason="counts; reported alongside, not part of the verdict (the paper's task-5 carrier differs)")
+       tolerance_reason="counts; reported alongside, not part of the verdict (the paper's task-5 carrier differs)",
+       node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
 def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner_bins, n_perm=N_PERM):
     """The literal statement of clause (e) on the medium carriers (module docstring for
     the readings). Pooled over tasks: rate = fraction of surviving peaks near a corner;

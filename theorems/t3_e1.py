@@ -514,7 +514,8 @@ def _explanation(rows: dict, grid: list, st: dict, st_exact: dict, ratios: dict,
              "topogates.envs.grid.e1_readout", "topogates.carrier.radial_coordinate",
              "topogates.persistence.kneedle_elbow", "topogates.gates.elbow_tied"),
        registry="e1_grid", reference=PAPER_RATIOS, tolerance=RATIO_TOL,
-       tolerance_reason="the paper's noise realization and layout details are not reproducible; 25% relative, fixed before the run (applied to neck/τ and to neck/next alike)")
+       tolerance_reason="the paper's noise realization and layout details are not reproducible; 25% relative, fixed before the run (applied to neck/τ and to neck/next alike)",
+       node="lem:mech-inv", proof_uses=("thm:t3-app",))
 def mechinv_e1(ctx, *, radial=radial_coordinate, elbow=None, goal_from=None,
                statement=e1_statement):
     """Primary (literal) reading live, compared with the frozen registry; sensitivity grid
@@ -638,7 +639,8 @@ def swap_control(layout=None, *, executor=executor_swap, waypoints=None) -> dict
        statement="executor swap with the detected neck as sole waypoint: left pre-block 50/50, left post-block 0/50, right post-block 50/50",
        code=("topogates.envs.grid.executor_swap",), registry="e1_grid",
        reference=PAPER_SWAP, tolerance={"atol": 0},
-       tolerance_reason="counts of 50 trials; exact", depends=("T3.mechinv.e1",))
+       tolerance_reason="counts of 50 trials; exact", depends=("T3.mechinv.e1",),
+       node="lem:mech-inv", proof_uses=("thm:t3-app",))
 def mechinv_swap(ctx, *, waypoint=None, executor=executor_swap):
     """The waypoint is the neck detected by the primary readout (M regime) unless
     ``waypoint`` is injected; ``executor`` is injectable too (and used by the control)."""

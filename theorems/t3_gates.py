@@ -3,8 +3,8 @@
 
 Pipeline::
 
-    D⁺ (theorems.t5_cascade.load_dplus, cache "pointmaze_dplus")
-      └─ position carrier (theorems.t5_cascade.build_carriers, cache "pointmaze_carrier")
+    D⁺ (theorems.pointmaze_data.load_dplus, cache "pointmaze_dplus")
+      └─ position carrier (theorems.pointmaze_data.build_carriers, cache "pointmaze_carrier")
            └─ discover_gates(carrier)            ← the readout; never sees the maze map
                 └─ t3_gates.json: bins, persistences, τ, gap, survivors, marginals,
                    excluded trivial zones, gate xy, route classes, per-route chains
@@ -34,7 +34,7 @@ revisions are recorded here so the reader can judge them:
   gate's ``xy`` (``Gate.xy``, the whole shell's median, ``app:impl``) to the cell's square
   is ≤ the gate radius (paper 1.5 OGBench units → ``UNITS.gate_radius``).
 * **Sizes**: the registry covers medium, large and giant (5 tasks each; D⁺ of
-  ``theorems.t5_cascade``: 200 successful oracle trajectories per task, data seed 0);
+  ``theorems.pointmaze_data``: 200 successful oracle trajectories per task, data seed 0);
   clause (c) is evaluated on medium only (one 4·10⁴-node eigen-solve per task).
 """
 from __future__ import annotations
@@ -47,8 +47,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from theorems.claims import Evidence, claim, to_jsonable
+from theorems.pointmaze_data import Experiment, build_carriers, load_dplus
 from theorems.store import RegistryPayload, read_registry, registry_writer
-from theorems.t5_cascade import Experiment, build_carriers, load_dplus
 from topogates.envs.oracle import split_trajectories
 from topogates.envs.pointmaze import UNITS, MazeGeometry, task_cells
 from topogates.gates import DEFAULT_READING, EXACT_READING, MARGINAL_READINGS, TIE_FACTOR, discover_gates
@@ -56,7 +56,8 @@ from topogates.gates import DEFAULT_READING, EXACT_READING, MARGINAL_READINGS, T
 __all__ = ["marginal_sensitivity", "sensitivity_text", "oracle_entry", "covered_cell_control",
            "layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
            "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks",
-           "null_percentile", "null_control"]
+           "null_percentile", "null_control", "cell_graph", "gate_data", "gate_entries", "GATE_EXP",
+           "MIN_CLASS", "DWELL", "NULL_PERCENTILE", "DISCRIMINATES_AT"]
 
 DWELL = 5            # states a trajectory must spend in a loop cell for it to count
 MIN_CLASS = 10       # trajectories of a major route class / nodes of a class in a shell
@@ -70,7 +71,8 @@ DISCRIMINATES_AT = 0.5  # a control discriminates when at most half of the null 
 
 
 # =========================================================================== map side
-def _cell_graph(geom: MazeGeometry):
+def cell_graph(geom: MazeGeometry):
+    """The 4-neighbour graph of the free cells (map side only)."""
     import networkx as nx
     G = nx.Graph()
     free = [tuple(int(v) for v in c) for c in geom.free_cells()]
@@ -87,7 +89,7 @@ def loop_cells(geom: MazeGeometry) -> set:
     """Free cells on a cycle of the 4-neighbour free-cell graph (map side only)."""
     import networkx as nx
     out = set()
-    for comp in nx.biconnected_components(_cell_graph(geom)):
+    for comp in nx.biconnected_components(cell_graph(geom)):
         if len(comp) >= 3:
             out |= set(comp)
     return out
@@ -96,7 +98,7 @@ def loop_cells(geom: MazeGeometry) -> set:
 def must_pass_cells(geom: MazeGeometry, start, goal) -> list:
     """Free cells c ∉ {start, goal} whose removal disconnects start from goal (check side)."""
     import networkx as nx
-    G = _cell_graph(geom)
+    G = cell_graph(geom)
     s, g = tuple(int(v) for v in start), tuple(int(v) for v in goal)
     if s not in G or g not in G:
         raise ValueError("start/goal: must be free cells")
@@ -290,7 +292,7 @@ def route_must_pass(entry: dict, geom: MazeGeometry) -> dict:
             rmp = must_pass_cells(g_r, s, t)
         except ValueError:
             continue
-        if nx.has_path(_cell_graph(g_r), tuple(s), tuple(t)):
+        if nx.has_path(cell_graph(g_r), tuple(s), tuple(t)):
             out[c["id"]] = rmp
     return out
 
@@ -632,7 +634,10 @@ def cheeger_witness(carrier, readout, *, eig=None) -> dict:
     dinv = 1.0 / np.sqrt(deg)
     N = sp.eye(A.shape[0]) - sp.diags(dinv) @ A @ sp.diags(dinv)
     if eig is None:
-        vals, vecs = eigsh(N.tocsc(), k=2, sigma=-1e-3, which="LM", tol=1e-8)
+        # a fixed start vector: ARPACK's default one is random, and the run-to-run
+        # wobble it gave the Fiedler sweep (ratio 0.651 vs 0.646) broke byte-identity
+        v0 = np.random.default_rng(0).standard_normal(N.shape[0])
+        vals, vecs = eigsh(N.tocsc(), k=2, sigma=-1e-3, which="LM", tol=1e-8, v0=v0)
         o = np.argsort(vals)
         lam2, f = float(vals[o[1]]), vecs[:, o[1]] * dinv
     else:
@@ -675,7 +680,9 @@ def cheeger_witness(carrier, readout, *, eig=None) -> dict:
 
 
 # =========================================================================== data
-def _data(ctx, exp=GATE_EXP):
+def gate_data(ctx, exp=GATE_EXP):
+    """{(maze, task): dict(carrier, trajs, states, geom, cells, sha)}: the D⁺ and position
+    carriers of ``exp`` (:mod:`theorems.pointmaze_data`; cached data only in ``--quick``)."""
     allow = ctx.mode != "quick"
     dplus, sha = load_dplus(ctx, exp, allow_compute=allow)
     carriers = build_carriers(dplus, exp, ctx, sha)
@@ -691,14 +698,14 @@ def _data(ctx, exp=GATE_EXP):
 _MEMO: dict = {}
 
 
-def _entries(ctx, discover=discover_gates):
+def gate_entries(ctx, discover=discover_gates):
     """{"maze/task": (entry, readout, data)}. Readouts of the default ``discover_gates``
     are memoised per (cache dir, mode) within a process (deterministic, and the carriers
     are content-addressed); an injected ``discover`` is always re-run."""
     key = (str(ctx.cache_dir), ctx.mode)
     if discover is discover_gates and key in _MEMO:
         return _MEMO[key]
-    data = _data(ctx)
+    data = gate_data(ctx)
     res = {}
     for (maze, task), D in sorted(data.items()):
         s, g = D["cells"]
@@ -711,7 +718,7 @@ def _entries(ctx, discover=discover_gates):
 
 @registry_writer("t3_gates", description="T3 gate registry on PointMaze (position carrier): readout, routes, chains")
 def write_t3_gates(ctx):
-    res = _entries(ctx)
+    res = gate_entries(ctx)
     values = {k: e for k, (e, _, _) in res.items()}
     return RegistryPayload(values=dict(tasks=values, gate_radius=UNITS.gate_radius),
                            config=dict(experiment=GATE_EXP.key(), dwell=DWELL, min_class=MIN_CLASS,
@@ -726,7 +733,7 @@ _REG_MEMO: dict = {}
 
 def registry_diff(ctx):
     """The frozen ``t3_gates`` against the writer's values rebuilt from the live readout
-    (:func:`_entries`, memoised: no second readout), under the registry's tolerances and
+    (:func:`gate_entries`, memoised: no second readout), under the registry's tolerances and
     float round-off (``theorems.rederive.FLOAT_TOL``); memoised per registry file. Every
     stored number (survivors, persistences, τ, gap, zones, routes, chains, must-pass
     cells) is compared, in every mode (quick reads the same cached carriers)."""
@@ -780,7 +787,8 @@ def _missed_neck_valleys(res: dict, per: dict) -> list:
 
 @claim("T3.d.detection", kind="E", paper="thm:t3-app (d), rem:t3-empirical (iv)",
        statement="on the gate registry: every must-pass neck is matched by a gate (recall 1) and every load-bearing survivor is a waist of a route class (route-conditioned precision 1; global must-pass precision reported beside it)",
-       code=("topogates.gates.discover_gates", "theorems.t3_gates.detection"), registry="t3_gates")
+       code=("topogates.gates.discover_gates", "theorems.t3_gates.detection"), registry="t3_gates",
+       node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
 def t3_detection(ctx, *, discover=discover_gates, detect=detection):
     """Clause (d), re-judged for issue #14 (rules fixed before the control was run).
 
@@ -810,7 +818,7 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
     """
     import dataclasses
     from theorems.rederive import mismatch_evidence, stamp
-    res = _entries(ctx, discover)
+    res = gate_entries(ctx, discover)
     rmp = {k: route_must_pass(e, D["geom"]) for k, (e, _, D) in res.items()}
     positive = detection_positive_control(res, detect=detect, route_mp=rmp)
     drift = _live_matches_registry(ctx, res) if discover is discover_gates else []
@@ -924,7 +932,8 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
 
 @claim("T3.b.separation", kind="E", paper="thm:t3-app (b)",
        statement="removing a load-bearing gate shell's nodes of a route class disconnects {r ≥ ρ*+ε} from V_g within that class on the carrier graph",
-       code=("theorems.t3_gates.separation",), registry="t3_gates")
+       code=("theorems.t3_gates.separation",), registry="t3_gates",
+       node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
 def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     """Clause (b), with a control (issue #14). Rule written before it was run on the data.
 
@@ -951,7 +960,7 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     positive control :func:`separation_positive_control` (the same check on jump-free
     carriers, where it holds by construction). The load-bearing gates and (class, gate) pairs
     under the literal marginal reading and tie factors 1.5 and 3 are reported beside it."""
-    res = _entries(ctx, discover)
+    res = gate_entries(ctx, discover)
     rows, null_rows = [], []
     for k, (e, ro, D) in res.items():
         for row in separate(D["carrier"], ro, e, D["geom"]):
@@ -1026,7 +1035,8 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
        code=("theorems.t3_gates.cheeger_witness",), registry="t3_gates",
        reference={"LHS": 0.072, "RHS": 0.081, "ratio": 0.89},
        tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005},
-       tolerance_reason="the paper prints bounds (LHS ≤ 0.072, RHS ≥ 0.081, ratio ≤ 0.89); agreement = our max LHS ≤ 0.072+tol, min RHS ≥ 0.081−tol, max ratio ≤ 0.89+tol")
+       tolerance_reason="the paper prints bounds (LHS ≤ 0.072, RHS ≥ 0.081, ratio ≤ 0.89); agreement = our max LHS ≤ 0.072+tol, min RHS ≥ 0.081−tol, max ratio ≤ 0.89+tol",
+       node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
 def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
     """Clause (c), with a control (issue #14). Rule written before it was run on the data.
 
@@ -1052,7 +1062,7 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
     else INCONCLUSIVE (cannot_discriminate), with the witness control attached. A FAIL
     carries the positive control: the same inequality at the non-gate cuts, where Cheeger's
     inequality makes it hold by construction."""
-    res = _entries(ctx, discover)
+    res = gate_entries(ctx, discover)
     per = {}
     for k, (e, ro, D) in res.items():
         if not k.startswith("medium/") or (ctx.quick and k != "medium/1"):
@@ -1123,7 +1133,8 @@ def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
 
 @claim("X.layout.N", kind="E", paper="app:layout (N)",
        statement="an obstacle in a zero-coverage cell leaves the data, hence the gate set, bit-identical; the discovery API takes no map argument",
-       code=("topogates.gates.discover_gates",))
+       code=("topogates.gates.discover_gates",),
+       node="app:layout")
 def layout_n(ctx, *, discover=discover_gates):
     """app:layout (N). The check: the discovery API takes no map argument, and for each task
     an obstacle in its first zero-coverage cell leaves the data valid and the readout
@@ -1139,7 +1150,7 @@ def layout_n(ctx, *, discover=discover_gates):
     default ``discover_gates`` on the same data, which holds by construction."""
     params = set(inspect.signature(discover).parameters)
     leaks = sorted(params & {"maze", "geom", "maze_map", "geometry", "layout", "walls"})
-    data = _data(ctx)
+    data = gate_data(ctx)
     rows, ros = [], {}
     for (maze, task), D in sorted(data.items()):
         if ctx.quick and maze != "medium":
@@ -1254,18 +1265,18 @@ def _near(xy, cells, geom, radius) -> bool:
 def _blocked_carrier(ctx, D, key, deleted: np.ndarray, builder=None):
     """The position carrier rebuilt from D⁺ minus the ``deleted`` trajectories (cached)."""
     from theorems.store import cached_arrays
-    from theorems.t5_cascade import CARRIER_KW, _carrier_arrays, _carrier_from_arrays
+    from theorems.pointmaze_data import CARRIER_KW, carrier_arrays, carrier_from_arrays
     from topogates.carrier import CARRIER_IMPL, build_carrier
     builder = build_carrier if builder is None else builder
     keep = [t[:, :2] for i, t in enumerate(D["trajs"]) if not deleted[i]]
 
     def make():
-        return _carrier_arrays(builder(keep, **CARRIER_KW))
+        return carrier_arrays(builder(keep, **CARRIER_KW))
     if ctx is None:
-        return _carrier_from_arrays(make())
+        return carrier_from_arrays(make())
     cfg = dict(data=D["sha"], dims=[0, 1], carrier=CARRIER_KW, deleted=np.flatnonzero(deleted).tolist(),
                builder=f"{builder.__module__}.{builder.__qualname__}", task=key, impl=CARRIER_IMPL)
-    return _carrier_from_arrays(cached_arrays("pointmaze_carrier", cfg, make, cache_dir=ctx.cache_dir).arrays)
+    return carrier_from_arrays(cached_arrays("pointmaze_carrier", cfg, make, cache_dir=ctx.cache_dir).arrays)
 
 
 def layout_ab(ctx, D, key: str, entry: dict, readout, *, discover=discover_gates,
@@ -1409,7 +1420,8 @@ def _ab_rule_on(res: dict, rows: dict, keyed: list, afters: list) -> dict:
 @claim("X.layout.AB", kind="E", paper="app:layout (AB)",
        statement="blocking a corridor (deleting the trajectories through it) removes that corridor's gates while the other route's skeleton persists, at the paper's own fractions (2/4 within the gate radius 1.5, 3/4 within 2.5)",
        code=("topogates.gates.discover_gates", "theorems.t3_gates.layout_ab"), registry="t3_gates",
-       reference=AB_PAPER, tolerance=AB_TOL, tolerance_reason=AB_TOL_REASON)
+       reference=AB_PAPER, tolerance=AB_TOL, tolerance_reason=AB_TOL_REASON,
+       node="app:layout")
 def layout_ab_claim(ctx, *, discover=discover_gates, perturb=layout_ab):
     """app:layout (AB), re-judged for issue #14. The paper operationalises "the other
     persists" itself: two calibers reported separately, "bit-identical within the gate radius
@@ -1423,7 +1435,7 @@ def layout_ab_claim(ctx, *, discover=discover_gates, perturb=layout_ab):
     control was run; revised after the first run (recorded in ``revised_after_data``). A
     verdict other than PASS carries the positive control (:func:`_planted_afters`: the blocked
     readout the statement describes, on which the same rule holds by construction)."""
-    res = _entries(ctx)
+    res = gate_entries(ctx)
     if ctx.quick:
         res = {k: v for k, v in res.items() if k.startswith("medium/")}
     rows = {}

@@ -35,7 +35,7 @@ from topogates.homology import (count_switches, cumulative_winding, geometric_lo
                                 route_signature, winding_lock, winding_number)
 
 __all__ = ["MAZE", "ROUTES", "annulus_points", "maze_trajectories", "route_references",
-           "dither_paths"]
+           "dither_paths", "maze_data"]
 
 DOMINANCE = 2.0          # top lifetime >= 2 × second (H1Barcode.dominant; paper t4: 2.236/0.944)
 SUBSAMPLE, SUB_SEEDS = 0.7, (1, 2, 3)
@@ -152,7 +152,8 @@ def annulus_control(ctx, *, barcode=h1_barcode, check=None) -> dict:
 
 @claim("T3.h1.annulus", kind="P/E", paper="app:h1 (synthetic annulus sanity check)",
        statement="cubical H1 (GUDHI) on a synthetic annulus coverage: one dominant finite bar, born at 0, lifetime ≈ inner radius",
-       code=("topogates.homology.h1_barcode", "topogates.homology.cubical_h1"))
+       code=("topogates.homology.h1_barcode", "topogates.homology.cubical_h1"),
+       node="app:h1")
 def annulus(ctx, *, barcode=h1_barcode):
     seen = {"n": 0, "min dominance": math.inf, "rescaled": 0}
 
@@ -194,7 +195,7 @@ def _on_obstacle(p) -> bool:
 _MAZE_CACHE: dict = {}
 
 
-def _maze_data(ctx):
+def maze_data(ctx):
     """The maze coverage (80 trajectories quick, 160 otherwise), memoised per (seed, n)."""
     n = 80 if ctx.quick else 160
     key = (ctx.seed, n)
@@ -252,9 +253,10 @@ def maze_control(trajs, *, barcode=h1_barcode, check=None) -> dict:
 
 @claim("T3.h1.maze", kind="E", paper="app:h1 (full-data result, subsampling stability)",
        statement="coverage of a domain whose routes fork around a central obstacle: a dominant finite H1 bar located on the obstacle, retained under 70% trajectory subsampling (seeds 1–3)",
-       code=("topogates.homology.h1_barcode",))
+       code=("topogates.homology.h1_barcode",),
+       node="app:h1")
 def maze(ctx, *, barcode=h1_barcode):
-    trajs = _maze_data(ctx)
+    trajs = maze_data(ctx)
     passed, runs, retained = _maze_check(trajs, barcode)
     control = maze_control(trajs, barcode=barcode)
     full = runs["full"]
@@ -408,12 +410,13 @@ def winding_control(dith, gen_paths, hole, a, refs, cls_of, *, lock=winding_lock
        statement="the winding-number signature is an integer that changes only on circumnavigation; the half-turn-hysteresis winding lock makes zero route switches on fork-dithering paths where the nearest-waypoint lock switches",
        code=("topogates.homology.winding_number", "topogates.homology.cumulative_winding",
              "topogates.homology.winding_lock", "topogates.homology.geometric_lock"),
-       depends=("T3.h1.maze",))
+       depends=("T3.h1.maze",),
+       node="app:h1")
 def winding(ctx, *, winding_fn=winding_number, cumulative=cumulative_winding, lock=winding_lock):
     out = run_property(closed_paths(), lambda c: _winding_prop(c, winding_fn), ctx=ctx,
                        tag="T3.h1.winding")
     # route lock on synthetic paths; hole and routes from the coverage only
-    trajs = _maze_data(ctx)
+    trajs = maze_data(ctx)
     B = h1_barcode(np.vstack(trajs))
     hole = B.locations[0]
     classes, sig, refs, a = route_references(trajs, hole, winding=winding_fn)

@@ -3,7 +3,7 @@
 
 Pipeline::
 
-    D⁺ + position carrier (theorems.t3_gates._data) ── route classes (t3_gates.route_classes, map side)
+    D⁺ + position carrier (theorems.t3_gates.gate_data) ── route classes (t3_gates.route_classes, map side)
       └─ topogates.hierarchy.discover_hierarchy(carrier, D⁺, route_of=labels)
            └─ verify_hierarchy: every number re-derived independently of the hierarchy object
                 └─ t3_hierarchy.json: depth per task and route, each segment's readout and
@@ -55,13 +55,13 @@ from __future__ import annotations
 import numpy as np
 
 from theorems.claims import Evidence, claim, to_jsonable
+from theorems.pointmaze_data import CARRIER_KW
 from theorems.store import RegistryPayload, read_registry, registry_writer
 from theorems.t3_gates import DISCRIMINATES_AT, NULL_PERCENTILE, null_control
-from theorems.t5_cascade import CARRIER_KW
 from topogates.carrier import build_carrier, radial_coordinate
 from topogates.gates import MARGINAL_READINGS, TIE_FACTOR, discover_gates
-from topogates.hierarchy import (BOOT_REPS, NULL_REPS, _segments, band_separation, bootstrap_stability, certificate,
-                                 counts, discover_hierarchy, noise_level, segment_pieces,
+from topogates.hierarchy import (BOOT_REPS, NULL_REPS, band_separation, bootstrap_stability, certificate,
+                                 counts, discover_hierarchy, gate_segments, noise_level, segment_pieces,
                                  shell_separation, state_radial)
 
 __all__ = ["verify_hierarchy", "hierarchy_entry", "task_hierarchy", "band_rows", "marginal_readings",
@@ -132,7 +132,7 @@ def verify_hierarchy(H, carrier, trajectories, labels, *, discover=discover_gate
             continue
         trajs_c = [trajectories[i] for i in members]
         rad_c = [radials[i] for i in members]
-        expect = _segments(chain, 1, (int(c),))
+        expect = gate_segments(chain, 1, (int(c),))
         if len(expect) != len(rh.segments):
             problems.append(f"route {c}: {len(rh.segments)} level-1 segments, expected {len(expect)}")
             continue
@@ -221,7 +221,7 @@ def _verify_segment(seg, ex, parent_trajs, parent_radials, index_map, level, pro
         if seg.children:
             problems.append(f"{where}: has children although terminated ({want})")
         return
-    expect = _segments(sub, level + 1, seg.path)
+    expect = gate_segments(sub, level + 1, seg.path)
     if len(expect) != len(seg.children):
         problems.append(f"{where}: {len(seg.children)} children, expected {len(expect)}")
         return
@@ -275,7 +275,7 @@ _MEMO: dict = {}
 
 def _run(ctx, tasks, hierarchy, discover, max_depth):
     import theorems.t3_gates as t3g
-    data = t3g._data(ctx)
+    data = t3g.gate_data(ctx)
     default = hierarchy is discover_hierarchy and discover is discover_gates
     out = {}
     for key in tasks:
@@ -429,7 +429,8 @@ NO_CHEAP_POSITIVE = {"what": "no cheap positive control for the re-derivation it
              "theorems.t3_hierarchy.verify_hierarchy"),
        registry="t3_hierarchy", reference={"max depth": 2}, tolerance={"max depth": 0},
        tolerance_reason="the paper prints an observed bound (depth ≤ 2); agreement = every route's depth ≤ 2",
-       depends=("T3.b.separation",))
+       depends=("T3.b.separation",),
+       node="sec:method-recursion", proof_uses=("thm:t3-app",))
 def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, tasks=None,
                  max_depth=MAX_DEPTH):
     if max_depth < 1:

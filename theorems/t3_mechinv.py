@@ -28,12 +28,13 @@ from scipy.spatial import cKDTree
 
 from theorems.claims import Evidence, claim
 from theorems.embodiments import EMBODIMENTS, LABELS, MAZES, SOURCE, TASKS, load_embodied, readouts
+from theorems.stats import bootstrap_ci, proportion_ci
 from topogates.envs.pointmaze import UNITS, episode_seed
 from topogates.gates import discover_gates
 
 __all__ = ["match_stats", "lb_xy", "pairwise", "chain_isolation", "spectrum_drift",
            "random_sets", "live_rule", "node_spacing", "QUICK_MAZES", "shell_crossings", "spatial_passage", "truncate",
-           "PAPER_CHAIN_ISOLATION", "PAPER_ANCHORS", "CONTROL_DRAWS", "DISCRIMINATES_AT", "TRUNCATE_AT"]
+           "PAPER_CHAIN_ISOLATION", "CONTROL_DRAWS", "DISCRIMINATES_AT", "TRUNCATE_AT"]
 
 RADIUS = UNITS.gate_radius          # 1.5 OGBench units in the common frame
 PAIRS = tuple((a, b) for i, a in enumerate(EMBODIMENTS) for b in EMBODIMENTS[i + 1:])
@@ -43,7 +44,6 @@ TRUNCATE_AT = 0.5                   # necessity control: each trajectory cut to 
 #: chain_isolation.json (app:transfer, "PH-ant row attribution"): ant → point, task 2
 PAPER_CHAIN_ISOLATION = {"recall_mean": 1.12, "prec_mean": 0.97}
 #: where the paper prints them (a test checks the anchor's line holds every number)
-PAPER_ANCHORS = {"recall_mean": r"\mathtt{recall\_mean}\approx 1.12", "prec_mean": r"\mathtt{prec\_mean}\approx 0.97"}
 
 
 # =========================================================================== (b) matching
@@ -113,17 +113,15 @@ def chain_isolation(sets: dict, other: str, radius: float = RADIUS, tasks=None) 
 
 def _ci(ci_stats: dict) -> dict:
     """95 % intervals of the pooled statistics: Clopper–Pearson for prec (matched of
-    other's gates), a percentile bootstrap (2000 resamples, seeded) for recall_mean."""
-    from scipy import stats
+    other's gates), a percentile bootstrap (2000 resamples, seeded) for recall_mean
+    (:mod:`theorems.stats`; the bootstrap with scipy's engine, as the stored intervals were)."""
     out = {}
     if ci_stats["n_other"]:
-        ci = stats.binomtest(ci_stats["matched_other"], ci_stats["n_other"]).proportion_ci(0.95, "exact")
-        out["prec_mean"] = [float(ci.low), float(ci.high)]
+        out["prec_mean"] = list(proportion_ci(ci_stats["matched_other"], ci_stats["n_other"], 0.95, "exact"))
     c = np.asarray(ci_stats["counts"], float)
     if c.size >= 2 and np.ptp(c) > 0:
-        bs = stats.bootstrap((c,), np.mean, n_resamples=2000, confidence_level=0.95, method="percentile",
-                             rng=np.random.default_rng(episode_seed("mechinv", "recall_ci")))
-        out["recall_mean"] = [float(bs.confidence_interval.low), float(bs.confidence_interval.high)]
+        out["recall_mean"] = list(bootstrap_ci(c, np.mean, np.random.default_rng(episode_seed("mechinv", "recall_ci")),
+                                               n_resamples=2000, level=0.95, engine="scipy"))
     elif c.size:
         out["recall_mean"] = [float(c.mean())] * 2
     return out
@@ -182,7 +180,8 @@ def _sets(ros: dict) -> dict:
        code=("theorems.embodiments.load_embodied", "topogates.gates.discover_gates",
              "theorems.t3_mechinv.match_stats", "theorems.t3_mechinv.live_rule"),
        reference=PAPER_CHAIN_ISOLATION, tolerance="the paper's value inside our 95 % interval (prec: Clopper–Pearson; recall_mean: percentile bootstrap), pooled over tasks",
-       tolerance_reason="one task of another embodiment pair in the paper; a sampling interval of ours, fixed before the run")
+       tolerance_reason="one task of another embodiment pair in the paper; a sampling interval of ours, fixed before the run",
+       node="lem:mech-inv", proof_uses=("thm:t3-app",))
 def mechinv_live(ctx, *, discover=discover_gates, data=None, rule=live_rule):
     """Rule (written before the run): a (pair, task) *coincides* when every load-bearing
     gate of one embodiment lies within the gate radius (1.5 OGBench units) of one of the
@@ -407,7 +406,8 @@ def truncate(trajs: list, frac: float = TRUNCATE_AT) -> list:
        statement="every successful trajectory of every embodiment (OGBench point, gymnasium-robotics ball, differential drive) crosses every certified (load-bearing) gate shell of every embodiment's gate set, on the continuous path with r by the carrier's anchor rule; medium and large, tasks 1–5",
        code=("theorems.embodiments.load_embodied", "topogates.gates.discover_gates",
              "theorems.t3_mechinv.shell_crossings", "theorems.t3_mechinv.spatial_passage"),
-       depends=("T3.mechinv.live",))
+       depends=("T3.mechinv.live",),
+       node="lem:mech-inv", proof_uses=("thm:t3-app",))
 def mechinv_necessity(ctx, *, discover=discover_gates, data=None, crossings=shell_crossings):
     """Rule (written before the run): for every gate-set embodiment A, trajectory
     embodiment B (A = B included) and task, every D⁺ trajectory of B (successful by

@@ -7,7 +7,7 @@ both retrains (median xy deviation 0.17/0.27) and the task-5 core gates re-local
 
 Pipeline (everything reused, nothing copied)::
 
-    D⁺, position carrier  (theorems.t5_cascade.load_dplus / build_carriers, as t3_gates)
+    D⁺, position carrier  (theorems.pointmaze_data.load_dplus / build_carriers, as t3_gates)
       └─ ψθ = train_embedding(carrier, EmbeddingConfig(seed=s))     s ∈ SEEDS, cached
            └─ Z_s = effective_space(ψθ, carrier)                     (P, m̂_eff), "bulk"
                 └─ discover_gates(carrier, space=Z_s)               gates per seed
@@ -85,8 +85,9 @@ import numpy as np
 from scipy import stats
 
 from theorems.claims import Evidence, claim, within
-from theorems.store import RegistryPayload, read_registry, registry_writer
-from theorems.t5_cascade import Experiment, build_carriers, load_dplus
+from theorems.pointmaze_data import Experiment, build_carriers, load_dplus
+from theorems.stats import proportion_ci
+from theorems.store import RegistryPayload, checkpoint_cache, read_registry, registry_writer
 from topogates.envs.pointmaze import UNITS
 from topogates.gates import DEFAULT_READING, MARGINAL_READINGS, TIE_FACTOR, discover_gates, elbow_tied
 from topogates.numerics import key_from_info, numerics_key
@@ -184,7 +185,7 @@ def seed_readout(ctx, carrier, seed: int, *, discover=discover_gates) -> dict:
     """ψθ (seed) on ``carrier`` → effective space → gates (JSON-able) + training metadata."""
     from topogates import embedding as E
     t0 = time.perf_counter()
-    emb = E.train_embedding(carrier, _config(seed), cache_dir=ctx.cache_dir, log=ctx.log)
+    emb = E.train_embedding(carrier, _config(seed), cache=checkpoint_cache(ctx.cache_dir), log=ctx.log)
     t_train = time.perf_counter() - t0
     Z = E.effective_space(emb.model, carrier)
     ro = discover(carrier, space=Z)
@@ -254,10 +255,10 @@ def decide(X: int, K: int, *, p0: float = P0, alpha: float = ALPHA) -> dict:
         return dict(decision="no retrains", p_above=None, p_below=None, ci95=None)
     up = stats.binomtest(X, K, p0, alternative="greater").pvalue
     lo = stats.binomtest(X, K, p0, alternative="less").pvalue
-    ci = stats.binomtest(X, K).proportion_ci(confidence_level=0.95, method="exact")
+    ci = proportion_ci(X, K, 0.95, "exact")
     decision = "above" if up < alpha else ("below" if lo < alpha else "not significant")
     return dict(decision=decision, p_above=float(up), p_below=float(lo),
-                ci95=[float(ci.low), float(ci.high)], p0=p0, alpha=alpha)
+                ci95=list(ci), p0=p0, alpha=alpha)
 
 
 def null_control(summ: dict, sites: dict, *, radius: float = RADIUS, matcher=nearest_deviation,
@@ -422,7 +423,8 @@ _NO_RUN = {"what": "no control: the frozen registry could not be read, so nothin
              "topogates.gates.discover_gates", "theorems.t3_seed.relocalization",
              "theorems.t3_seed.decide", "theorems.t3_seed.null_control"),
        registry="t3_seed_robustness", reference=REFERENCE, tolerance=REF_TOL,
-       tolerance_reason="our field is not the paper's: agreement in magnitude only (±0.25 OGBench units)")
+       tolerance_reason="our field is not the paper's: agreement in magnitude only (±0.25 OGBench units)",
+       node="rem:t3-constants", proof_uses=("lem:gate-valley", "lem:false-valley"))
 def t3_seed_robustness(ctx, *, discover=discover_gates, matcher=nearest_deviation,
                        retrain_task: dict | None = None):
     """``retrain_task`` maps a task to the task whose retrains it is compared against

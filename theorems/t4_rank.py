@@ -59,9 +59,20 @@ from hypothesis import strategies as st
 
 from theorems.claims import Evidence, SkipClaim, claim
 from theorems.properties import run_property
-from theorems.store import RegistryPayload, arrays_sha256, read_registry, registry_writer
+from theorems.store import RegistryPayload, arrays_sha256, checkpoint_cache, read_registry, registry_writer
+from topogates import spectral
 from topogates.carrier import build_carrier
 from topogates.envs.walled import two_rooms
+
+__all__ = ["jac_bound", "t4a_rank", "t4b_weyl", "recovery", "second_moment",
+           "second_moment_corrected", "write_jacobian_spectrum", "POINTMAZE_N", "CarrierSpec",
+           "trajectories", "make_carrier", "train", "fit_quality", "analyse", "build_rank_case",
+           "Sweep", "RECOVERY_ALPHA", "recovery_judgement", "RECOVERY_NO_NEGATIVE_CONTROL",
+           "rank_d_map", "recovery_control", "MomentDesign", "s_bar", "de_replicates",
+           "trajectory_stats", "cluster_prediction", "slope_bootstrap", "SLOPE_RANGE",
+           "FIELD_TRAJ_EFFECT", "field_control", "second_moment_control", "log_mean_se", "DE_REPS",
+           "halved_pair_term", "doubled_pair_term", "independent_frames", "design_effect_measured",
+           "design_effect_check", "cluster_bank_control", "corrected_control"]
 
 #: The D = 4 source of the live T4 checks: "pointmaze" = D⁺ of PointMaze-medium task 1
 #: (topogates.envs.oracle, MuJoCo; see POINTMAZE_*). "two_rooms" = the synthetic stand-in the
@@ -171,7 +182,7 @@ def make_carrier(spec: CarrierSpec, ctx=None):
 
 def train(ctx, carrier, config):
     """ψθ on ``carrier`` (checkpoint cached under ctx.cache_dir, keyed by content)."""
-    return _emb().train_embedding(carrier, config, cache_dir=ctx.cache_dir, log=ctx.log)
+    return _emb().train_embedding(carrier, config, cache=checkpoint_cache(ctx.cache_dir), log=ctx.log)
 
 
 def fit_quality(carrier, emb) -> dict:
@@ -216,13 +227,13 @@ def analyse(model, carrier, *, boot_seed: int = 0, n_boot: int = N_BOOT, k_share
     """Everything T4 reports about one trained ψθ on one carrier (JSON-able)."""
     E = _emb()
     J = E.jacobians(model, carrier.states)
-    spec = E.activity_spectrum(J)
-    est = E.m_eff_estimates(spec.eigenvalues, n_samples=spec.P, J=J, groups=carrier.traj_id,
+    spec = spectral.activity_spectrum(J)
+    est = spectral.m_eff_estimates(spec.eigenvalues, n_samples=spec.P, J=J, groups=carrier.traj_id,
                             n_boot=n_boot, seed=boot_seed)
-    d_psi = E.span_dimension(J)
+    d_psi = spectral.span_dimension(J)
     lam = spec.eigenvalues
     k = min(k_shares, spec.m)
-    shares = E.input_shares(J, spec, k)
+    shares = spectral.input_shares(J, spec, k)
     groups = {f"u{i + 1}": {g: round(float(shares[i, idx].sum()), 6) for g, idx in _dim_groups(spec.D).items()}
               for i in range(k)}
     eps = est["noise_floor"]["lambda_plus"]
@@ -231,10 +242,10 @@ def analyse(model, carrier, *, boot_seed: int = 0, n_boot: int = N_BOOT, k_share
     return dict(
         P=spec.P, m=spec.m, D=spec.D, eigenvalues=[float(x) for x in lam],
         estimators={e: {kk: (round(v, 12) if isinstance(v, float) else v) for kk, v in est[e].items()}
-                    for e in E.ESTIMATORS},
-        m_eff={e: int(est[e]["m_eff"]) for e in E.ESTIMATORS},
+                    for e in spectral.ESTIMATORS},
+        m_eff={e: int(est[e]["m_eff"]) for e in spectral.ESTIMATORS},
         numerical_rank=int(est["numerical_rank"]), d_psi=int(d_psi),
-        max_pointwise_rank=int(E.pointwise_ranks(J).max()),
+        max_pointwise_rank=int(spectral.pointwise_ranks(J).max()),
         window={"eps_hat": eps, "lambda_min_plus": lam_min, "nonempty": bool(eps < lam_min - eps)},
         M=E.jacobian_bound(model), max_op_J=float(opJ.max()),
         shares=[[round(float(v), 6) for v in row] for row in shares], group_shares=groups)
@@ -341,7 +352,8 @@ def _trained_or_none(ctx, base_fn):
 
 @claim("T4.lem.jac_bound", kind="P", paper="lem:jac-bound (eq:jac-bound)",
        statement="‖J_ψ(x)‖_op ≤ ∏ ‖W_ℓ‖_op for ReLU-family MLPs (and ‖J_iJ_iᵀ − Ĝ‖_F ≤ 2√m M²)",
-       code=("topogates.embedding.jacobians", "topogates.embedding.jacobian_bound"))
+       code=("topogates.embedding.jacobians", "topogates.embedding.jacobian_bound"),
+       node="lem:jac-bound")
 def jac_bound(ctx, *, jacobian_fn=None, bound_fn=None, activations=ACTIVATIONS,
               include_trained: bool = True, base_fn=None):
     """Random MLPs (depth 1–4, widths 1–16, weight scales 0.1–3, with/without biases,
@@ -453,14 +465,14 @@ def build_rank_case(case):
 
 
 def _rank_G(G):
-    E = _emb()
-    return E.numerical_rank(E.sorted_eigenvalues(G))
+    return spectral.numerical_rank(spectral.sorted_eigenvalues(G))
 
 
 @claim("T4.a.rank", kind="P", paper="thm:t4 (a) (eq:t4-rank)",
        statement="rank G_ψ = d_ψ exactly (dimension of the span of the Jacobian images), noise eigenvalues exactly zero",
-       code=("topogates.embedding.span_dimension", "topogates.embedding.numerical_rank",
-             "topogates.embedding.activity_spectrum"))
+       code=("topogates.spectral.span_dimension", "topogates.spectral.numerical_rank",
+             "topogates.spectral.activity_spectrum"),
+             node="thm:t4", proof_uses=("thm:t4-second", "lem:jac-bound"))
 def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
              include_trained: bool = True, base_fn=None):
     """d_ψ by pivoted QR of the stacked J(x_i) (span_dim) vs rank Ĝ by its eigenvalues
@@ -469,7 +481,7 @@ def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
     tolerance are numerically ambiguous and counted, not judged."""
     ctx.require("torch")
     E = _emb()
-    span_dim = span_dim or E.span_dimension
+    span_dim = span_dim or spectral.span_dimension
     rank_fn = rank_fn or _rank_G
     seen = {k: 0 for k in RANK_KINDS}
     seen.update(ambiguous=0, rotating=0)
@@ -484,9 +496,9 @@ def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
             seen["ambiguous"] += 1
             return True, {}
         d = int(span_dim(J))
-        G = E.gram_matrix(J)
+        G = spectral.gram_matrix(J)
         rk = int(rank_fn(G))
-        pw = int(E.pointwise_ranks(J).max())
+        pw = int(spectral.pointwise_ranks(J).max())
         seen[case["kind"]] += 1
         seen["rotating"] += int(d > pw)
         ok = d == rk and (known is None or d == known)
@@ -505,10 +517,10 @@ def t4a_rank(ctx, *, span_dim=None, rank_fn=None, build_case=build_rank_case,
     if base is not None:
         spec, c, emb = base
         J = E.jacobians(emb.model, c.states)
-        sp = E.activity_spectrum(J)
-        d, rk = E.span_dimension(J), E.numerical_rank(sp.eigenvalues)
+        sp = spectral.activity_spectrum(J)
+        d, rk = spectral.span_dimension(J), spectral.numerical_rank(sp.eigenvalues)
         tr = {"carrier": asdict(spec), "m": sp.m, "D": sp.D, "d_psi": int(d), "rank_G": int(rk),
-              "max_x rank J(x)": int(E.pointwise_ranks(J).max()),
+              "max_x rank J(x)": int(spectral.pointwise_ranks(J).max()),
               "lambda_m / lambda_1": float(sp.eigenvalues[-1] / sp.eigenvalues[0]),
               "zero eigenvalues (m − d_ψ)": int(sp.m - d)}
         details["trained"] = tr
@@ -576,17 +588,17 @@ def weyl_pair(case):
     J = E.jacobians(_spec_mlp(Ws, [rng.normal(size=b) for b in dims[1:]], ("relu", 0.0)),
                     rng.normal(size=(n, D)))
     sub = rng.choice(n, size=max(1, n // 2), replace=False)
-    return s * E.gram_matrix(J), s * E.gram_matrix(J[sub])
+    return s * spectral.gram_matrix(J), s * spectral.gram_matrix(J[sub])
 
 
 @claim("T4.b.weyl", kind="P", paper="thm:t4 (b) proof (Weyl)",
        statement="max_i |λ_i(Ĝ)−λ_i(G)| ≤ ‖Ĝ−G‖_F",
-       code=("topogates.embedding.sorted_eigenvalues",))
+       code=("topogates.spectral.sorted_eigenvalues",),
+       node="thm:t4", proof_uses=("thm:t4-second", "lem:jac-bound"))
 def t4b_weyl(ctx, *, eigvals_fn=None):
     """Both spectra sorted descending by the implementation under check; the proof's
     chain max|Δλ| ≤ ‖Ĝ−G‖_op ≤ ‖Ĝ−G‖_F is checked link by link (op norm by SVD)."""
-    E = _emb() if eigvals_fn is None else None
-    eigvals_fn = eigvals_fn or E.sorted_eigenvalues
+    eigvals_fn = eigvals_fn or spectral.sorted_eigenvalues
     worst = {"ratio": 0.0}
 
     def prop(case):
@@ -691,9 +703,8 @@ def run_sweep(ctx, sw: Sweep, *, train_fn=None, analyse_fn=None, timings: bool =
 
 
 def stability(rows) -> dict:
-    E = _emb()
     out = {}
-    for e in E.ESTIMATORS:
+    for e in spectral.ESTIMATORS:
         vals = [r["m_eff"][e] for r in rows]
         out[e] = {"values": vals, "distinct": sorted(set(vals)), "stable": len(set(vals)) == 1}
     return out
@@ -865,8 +876,9 @@ def recovery_control(sweeps, per: dict, carriers: dict, *, analyse_fn=None, seed
 
 @claim("T4.b.recovery", kind="E", paper="thm:t4 (b), def:jac, rem:t4-empirical, open:t4",
        statement="on the trained ψθ, where the spectral window (ε_P, λ_min⁺ − ε_P) is nonempty and λ_+ (Marchenko–Pastur edge) lies in it: m̂_eff = #{λ̂_i > λ_+} = d_ψ, hence stable across sample sizes, seeds and training length",
-       code=("topogates.embedding.train_embedding", "topogates.embedding.m_eff_estimates"),
-       registry="jacobian_spectrum", depends=("T4.a.rank", "T4.b.weyl", "T4.second_moment"))
+       code=("topogates.embedding.train_embedding", "topogates.spectral.m_eff_estimates"),
+       registry="jacobian_spectrum", depends=("T4.a.rank", "T4.b.weyl", "T4.second_moment"),
+       node="thm:t4", proof_uses=("thm:t4-second", "lem:jac-bound"))
 def recovery(ctx, *, sweeps=None, train_fn=None, analyse_fn=None):
     r"""Verdict rule (re-judged after issue #14; the first rule below is kept as a
     reported reading). thm:t4 (b) promises: when the spectral window (ε_P, λ_min⁺ − ε_P)
@@ -1619,8 +1631,9 @@ def _moment_run(ctx, gram_fn, design, base_fn=None, stats_fn=None):
 
 @claim("T4.second_moment", kind="E", paper="thm:t4-second (eq:t4-second), asm:mix (eq:peff, eq:sbar), rem:t4-empirical",
        statement="E‖Ĝ−G‖²_F ≤ 16 m³M⁴/P_eff and scales like 1/P_eff (covariance-decay length d* measured as in rem:t4-empirical)",
-       code=("topogates.embedding.jacobians", "topogates.embedding.gram_matrix"),
-       depends=("T4.lem.jac_bound",))
+       code=("topogates.embedding.jacobians", "topogates.spectral.gram_matrix"),
+       depends=("T4.lem.jac_bound",),
+       node="thm:t4-second", proof_uses=("lem:jac-bound",))
 def second_moment(ctx, *, gram_fn=None, design=None, base_fn=None):
     r"""Verdict rule (what the paper's text states, and where our constants come from).
 
@@ -1946,8 +1959,9 @@ def corrected_control(res, rows, meas, ok: bool, *, gram_fn=None, stats_fn=None)
        statement="E‖Ĝ−G‖²_F = E‖X−G‖²_F·DE/P with the cluster-sampling design effect DE = d + (P−1)[π_w ρ̄_w + "
                  "(1−π_w)ρ_b] ≈ 1 + (m−1)ρ̄_w (m frames per trajectory, ρ̄_w measured on the bank) at every "
                  "rollout design point, DE = 1 on the i.i.d. design: 1/P only at fixed m",
-       code=("topogates.embedding.jacobians", "topogates.embedding.gram_matrix"),
-       depends=("T4.second_moment",))
+       code=("topogates.embedding.jacobians", "topogates.spectral.gram_matrix"),
+       depends=("T4.second_moment",),
+       node="thm:t4-second", proof_uses=("lem:jac-bound",))
 def second_moment_corrected(ctx, *, gram_fn=None, design=None, base_fn=None, stats_fn=None):
     r"""Our restatement of the second-moment rate (not the paper's claim; the paper's
     ``T4.second_moment`` stays REFUTED), from the proof's own identity.

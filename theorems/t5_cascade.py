@@ -3,8 +3,9 @@
 ``rem:t5bench``, ``sec:delta-closure``, ``prop:threestate``, ``rem:delta-closure``,
 ``rem:statlyap``, ``fig:planner-audit``).
 
-Pipeline (the data layer; every array cached once through ``ctx.cached``, keyed by the
-full config)::
+Pipeline (the data layer, :mod:`theorems.pointmaze_data`: every array cached once,
+keyed by the full config; this module holds the claims, their helpers and the writers of
+``pointmaze_success``, ``delta_closure`` and ``anchoring``)::
 
     OracleConfig per (maze, task) ──generate_many──▶ D⁺  (cache "pointmaze_dplus")
     D⁺[:, dims] ──build_carrier (k=12, σ=½, ratio 2.5, ≤4·10⁴ nodes)──▶ carrier
@@ -28,322 +29,48 @@ Experiment sizes: :data:`FULL` (the registries, ``verify.py --regenerate``): 3 m
 tasks × 3 seed groups × 20 episodes per condition. :data:`LIVE` (``verify.py --all``):
 medium, 5 tasks, seed group 0, episodes 0–9 — a subset of FULL, compared with the frozen
 registry's per-episode records for the same episodes. ``--quick`` reads the LIVE cache
-and SKIPs when it is absent (no MuJoCo).
+and SKIPs when it is absent (no MuJoCo). Both are defined in :mod:`theorems.pointmaze_data`
+and read here as this module's globals ``FULL`` / ``LIVE`` (the tests patch them here).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 from scipy import stats
 
-from theorems.claims import Evidence, SkipClaim, claim, printed_tolerance, within
-from theorems.store import (RegistryPayload, arrays_sha256, compare, config_hash,
-                            read_registry, registry_writer)
-from theorems.t2_filter import clopper_pearson_upper
-from topogates.carrier import CARRIER_IMPL, build_carrier
-from topogates.envs.oracle import OracleConfig, generate_many, split_trajectories
-from topogates.envs.pointmaze import (HORIZONS, MAZES, UNITS, MazeGeometry,
-                                      episode_seed, run_jobs, task_cells)
-from topogates.planner import (Planner, PlannerConfig, increments, lookahead_waypoints,
-                               magnitude_prior, nonincrease_rate, rollout_batch,
+from theorems.claims import Evidence, claim, printed_tolerance, within
+from theorems.pointmaze_data import (CARRIER_KW, COND_ORDER, FULL, LIVE, MAZE_ORDER, Experiment, Run,
+                                     build_carriers, live_run, load_dplus, load_run)
+from theorems.store import RegistryPayload, compare, config_hash, read_registry, registry_writer
+from theorems.stats import cp_lower, cp_upper, poisson_ci
+from topogates.envs.pointmaze import UNITS, MazeGeometry
+from topogates.planner import (increments, lookahead_waypoints, magnitude_prior, nonincrease_rate,
                                stall_events, three_state, voronoi_pairs)
 
-CONDITIONS = {"position": (0, 1), "state": (0, 1, 2, 3)}   # observation dims per condition
+__all__ = ["write_pointmaze_success", "t5_success", "t1_descent", "write_delta_closure",
+           "delta_threestate", "delta_closure", "delta_rivals", "delta_per_traj", "delta_wallcross",
+           "write_anchoring", "p_anchor", "net_progress", "lem_advance", "lem_martingale",
+           "PRIMARY", "ALPHA", "TOL", "CLOSURE_BAND", "netprog_upper", "eq_t5_cells",
+           "eq_t5_decision", "eq_t5_positive_control", "descent_test", "lazy_random_walk",
+           "time_reversed", "prior_magnitudes", "closure_control", "PAPER_SHARES",
+           "threestate_content", "sign_symmetrised", "PAPER_BAND", "PREMISE_SHARE", "CURRENT_TOL",
+           "BAND_REVISED", "nn_spacing", "count_test", "voronoi_ridge_pairs", "rivals_control",
+           "PAPER_RIVALS", "per_traj_ratios", "per_traj_control", "BLINDED_ANCHORS",
+           "wallcross_events", "GRID_H", "GRID_RTOL", "ManifoldMetric", "parent_waypoints",
+           "advance_inequality", "anchoring_values", "net_progress_test", "stored_values_check",
+           "azuma_frequency"]
+
 PRIMARY = "position"
-CARRIER_KW = dict(k=12, sigma=0.5, ratio=2.5, max_nodes=40000, seed=0)  # def:graph
 ALPHA = 0.05                 # confidence level of eq:t5 (a choice: the paper's α is generic)
 TOL = UNITS.delta_tol        # 0.05 OGBench units → 0.0125 (sec:delta-closure)
 CLOSURE_BAND = 1.25          # "1.0×-level agreement": |log ratio| ≤ log 1.25 (see T5.delta.closure)
-_MAZE_ORDER = tuple(MAZES)
-_COND_ORDER = tuple(CONDITIONS)
-
-
-# =========================================================================== experiment
-@dataclass(frozen=True)
-class Experiment:
-    """Which rollouts to run; every field but ``workers`` enters the cache keys."""
-
-    mazes: tuple = ("medium", "large", "giant")
-    tasks: tuple = (1, 2, 3, 4, 5)
-    seeds: tuple = (0, 1, 2)            # evaluation seed groups
-    episodes: int = 20                  # episodes per seed group (≥ 50 per task in FULL)
-    conditions: tuple = ("position", "state")
-    n_success: int = 200                # |D⁺| per task
-    data_seed: int = 0                  # D⁺ generation seed
-    horizon: tuple = ()                 # ((maze, steps), ...) overrides of HORIZONS
-    workers: int | None = field(default=None, compare=False)   # process-pool size only
-
-    def __post_init__(self):
-        for m in self.mazes:
-            if m not in MAZES:
-                raise ValueError(f"mazes: unknown maze {m!r}")
-        for t in self.tasks:
-            task_cells(self.mazes[0], t)
-        for c in self.conditions:
-            if c not in CONDITIONS:
-                raise ValueError(f"conditions: unknown condition {c!r}; known {sorted(CONDITIONS)}")
-        if self.episodes < 1 or not self.seeds:
-            raise ValueError("episodes must be >= 1 and seeds non-empty")
-
-    def steps(self, maze: str) -> int:
-        return int(dict(self.horizon).get(maze, HORIZONS[maze]))
-
-    def oracle(self, maze: str, task: int) -> OracleConfig:
-        return OracleConfig(maze=maze, task=task, n_success=self.n_success, seed=self.data_seed,
-                            horizon=self.steps(maze))
-
-    def planner(self, cond: str) -> PlannerConfig:
-        return PlannerConfig(state_dims=CONDITIONS[cond])
-
-    def cells(self):
-        return [(m, t) for m in self.mazes for t in self.tasks]
-
-    def key(self) -> dict:
-        d = dataclasses.asdict(self)
-        d.pop("workers")
-        d["horizon"] = {m: self.steps(m) for m in self.mazes}
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
-
-    def episode_keys(self):
-        """(seed group, episode) in the order every per-episode list is stored."""
-        return [(s, e) for s in self.seeds for e in range(self.episodes)]
-
-
-FULL = Experiment()
-LIVE = Experiment(mazes=("medium",), seeds=(0,), episodes=10)
 
 
 def _tkey(cond: str, maze: str, task: int) -> str:
     return f"{cond}/{maze}/{task}"
-
-
-# =========================================================================== data layer
-class _Miss(Exception):
-    pass
-
-
-def _probe(ctx, name, config):
-    """CachedData if cached, else None (never computes, logs nothing)."""
-    from theorems.store import cached_arrays
-
-    def miss():
-        raise _Miss
-    try:
-        return cached_arrays(name, config, miss, cache_dir=ctx.cache_dir, log=None)
-    except _Miss:
-        return None
-
-
-def _refuse(name, config, ctx):
-    raise SkipClaim(f"--quick reads cached data only and {name} (config {config_hash(config)[:12]}) "
-                    f"is not in {ctx.cache_dir}; run `python verify.py --all` once (no MuJoCo in --quick)")
-
-
-@dataclass
-class Run:
-    """Everything one experiment produced (see the module docstring)."""
-
-    exp: Experiment
-    dplus: dict            # (maze, task) -> D⁺ arrays (topogates.envs.oracle layout)
-    dplus_sha: dict        # "maze/task" -> content hash
-    carriers: dict         # (maze, task, cond) -> Carrier
-    planners: dict         # (maze, task, cond) -> Planner
-    episodes: dict         # (maze, task, cond) -> list of episode dicts (in episode_keys order)
-    rollout_sha: str
-    rollouts_reproduced: bool | None = None   # fresh rollouts == cached ones (None: no cache)
-
-
-def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
-    out, sha, missing = {}, {}, []
-    for maze, task in exp.cells():
-        cfg = exp.oracle(maze, task)
-        hit = _probe(ctx, "pointmaze_dplus", cfg.as_dict())
-        if hit is None:
-            if not allow_compute:
-                _refuse("pointmaze_dplus", cfg.as_dict(), ctx)
-            missing.append(cfg)
-        else:
-            out[(maze, task)], sha[f"{maze}/{task}"] = hit.arrays, hit.sha256
-    if missing:
-        ctx.log(f"generating D⁺ for {len(missing)} task(s) with the OGBench-style oracle")
-        from theorems.store import cached_arrays
-        for cfg, arrays in zip(missing, generate_many(missing, workers=exp.workers, log=ctx.log)):
-            cd = cached_arrays("pointmaze_dplus", cfg.as_dict(), lambda a=arrays: a, cache_dir=ctx.cache_dir)
-            out[(cfg.maze, cfg.task)], sha[f"{cfg.maze}/{cfg.task}"] = cd.arrays, cd.sha256
-    return out, sha
-
-
-_FS_FIELDS = ("candidates", "deleted_midpoint", "deleted_xy", "deleted", "probes_certified",
-              "probes_queried", "merged_duplicates")
-
-
-def _carrier_arrays(c) -> dict:
-    g = c.graph.tocsr()
-    return dict(states=c.states, eta=c.eta, weights=c.weights, g_data=g.data, g_indices=g.indices,
-                g_indptr=g.indptr, goal_nodes=c.goal_nodes, radial=c.radial, parent=c.parent,
-                traj_id=c.traj_id, time_index=c.time_index, knn_radius=c.knn_radius,
-                filter_stats=np.array([getattr(c.filter_stats, f) for f in _FS_FIELDS], dtype=np.int64))
-
-
-def _carrier_from_arrays(a: dict, xy_dims=(0, 1)):
-    import scipy.sparse as sp
-    from topogates.carrier import Carrier, FilterStats
-    P = a["states"].shape[0]
-    g = sp.csr_matrix((a["g_data"], a["g_indices"], a["g_indptr"]), shape=(P, P))
-    fs = FilterStats(**{f: int(v) for f, v in zip(_FS_FIELDS, a["filter_stats"])})
-    return Carrier(states=a["states"], xy=a["states"][:, list(xy_dims)].copy(), eta=a["eta"],
-                   weights=a["weights"], graph=g, goal_nodes=a["goal_nodes"], radial=a["radial"],
-                   parent=a["parent"], traj_id=a["traj_id"], time_index=a["time_index"],
-                   knn_radius=a["knn_radius"], filter_stats=fs, config=dict(CARRIER_KW))
-
-
-def build_carriers(dplus: dict, exp: Experiment, ctx=None, dplus_sha: dict | None = None,
-                   builder=build_carrier) -> dict:
-    """``build_carrier`` on each D⁺ projected to each condition's dims (``def:graph``:
-    k = 12, σ = 1/2, ratio 2.5, ≤ 4·10⁴ nodes). With ``ctx`` the carriers go through the
-    data cache ("pointmaze_carrier", keyed by the D⁺ content hash, dims, parameters and
-    ``topogates.carrier.CARRIER_IMPL``); the build is deterministic, so cached and rebuilt
-    carriers are identical."""
-    out = {}
-    for (maze, task), d in dplus.items():
-        for cond in exp.conditions:
-            dims = list(CONDITIONS[cond])
-
-            def make(d=d, dims=dims):
-                trajs = split_trajectories(d["states"], d["lengths"])
-                return _carrier_arrays(builder([t[:, dims] for t in trajs], **CARRIER_KW))
-            if ctx is None:
-                out[(maze, task, cond)] = _carrier_from_arrays(make())
-                continue
-            from theorems.store import cached_arrays
-            key = dict(data=dplus_sha[f"{maze}/{task}"], dims=dims, carrier=CARRIER_KW,
-                       builder=f"{builder.__module__}.{builder.__qualname__}", impl=CARRIER_IMPL)
-            cd = cached_arrays("pointmaze_carrier", key, make, cache_dir=ctx.cache_dir)
-            out[(maze, task, cond)] = _carrier_from_arrays(cd.arrays)
-    return out
-
-
-def _pack(exp, episodes) -> dict:
-    rows, states, anchors, wps = [], [], [], []
-    for (maze, task, cond), eps in episodes.items():
-        for (s, e), ep in zip(exp.episode_keys(), eps):
-            n = len(ep["states"])
-            rows.append((_MAZE_ORDER.index(maze), task, _COND_ORDER.index(cond), s, e,
-                         int(ep["success"]), n, ep["goal"][0], ep["goal"][1]))
-            states.append(ep["states"])
-            anchors.append(ep["anchor"])
-            wps.append(np.r_[ep["waypoint"], -2])
-    R = np.array(rows, dtype=float).reshape(-1, 9)
-    return dict(ep_int=R[:, :7].astype(np.int64), ep_goal=R[:, 7:9],
-                states=np.concatenate(states), anchor=np.concatenate(anchors).astype(np.int64),
-                waypoint=np.concatenate(wps).astype(np.int64))
-
-
-def _unpack(exp, arrays) -> dict:
-    out: dict = {}
-    off = 0
-    for row, goal in zip(arrays["ep_int"], arrays["ep_goal"]):
-        mi, task, ci, s, e, succ, n = (int(v) for v in row)
-        key = (_MAZE_ORDER[mi], task, _COND_ORDER[ci])
-        out.setdefault(key, []).append(dict(
-            states=arrays["states"][off:off + n], anchor=arrays["anchor"][off:off + n],
-            waypoint=arrays["waypoint"][off:off + n - 1], success=bool(succ), goal=goal,
-            seed=s, episode=e))
-        off += n
-    return out
-
-
-def _rollout_jobs(exp, planners):
-    jobs, owner = [], []
-    for maze, task in exp.cells():
-        start, goal = task_cells(maze, task)
-        for cond in exp.conditions:
-            pl = planners[(maze, task, cond)]
-            for s in exp.seeds:
-                seeds = [episode_seed("eval", s, maze, task, e) for e in range(exp.episodes)]
-                jobs.append((pl.arrays(), pl.config.as_dict(), maze, start, goal, seeds,
-                             exp.steps(maze)))
-                owner.append((maze, task, cond))
-    return jobs, owner
-
-
-def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
-             waypoints=lookahead_waypoints, tasks: tuple | None = None) -> Run:
-    """D⁺ → carriers → planners → rollouts. ``fresh``: run the rollouts now even when
-    cached, and record whether they reproduce the cached ones bit for bit. ``tasks``:
-    keep only these tasks of the (cached) experiment downstream (``--quick``)."""
-    dplus_all, dsha = load_dplus(ctx, exp, allow_compute=allow_compute)
-    dplus = dplus_all if tasks is None else {k: v for k, v in dplus_all.items() if k[1] in tasks}
-
-    def planners_for(cars):
-        return {k: Planner.from_carrier(c, exp.planner(k[2]), waypoints=waypoints)
-                for k, c in cars.items()}
-
-    carriers = build_carriers(dplus, exp, ctx, dsha)
-    planners = planners_for(carriers)
-    rcfg = dict(experiment=exp.key(), data=dsha, carrier=CARRIER_KW,
-                planner={c: exp.planner(c).as_dict() for c in exp.conditions},
-                waypoints=f"{waypoints.__module__}.{waypoints.__qualname__}",
-                units=UNITS.as_dict())
-
-    def compute():
-        # the rollouts are cached for the whole experiment, so a miss runs every task,
-        # also those ``tasks`` leaves out downstream (their planners are built only now)
-        rest = {k: v for k, v in dplus_all.items() if k not in dplus}
-        more = planners_for(build_carriers(rest, exp, ctx, dsha)) if rest else {}
-        jobs, owner = _rollout_jobs(exp, {**planners, **more})
-        import time
-        t0 = time.perf_counter()
-        res = run_jobs(rollout_batch, jobs, workers=exp.workers)
-        eps: dict = {}
-        for key, batch in zip(owner, res):
-            eps.setdefault(key, []).extend(batch)
-        n = sum(len(ep["states"]) - 1 for b in res for ep in b)
-        dt = time.perf_counter() - t0
-        ctx.log(f"rollouts: {sum(len(b) for b in res)} episodes, {n} env steps in {dt:.1f}s "
-                f"= {n / max(dt, 1e-9):,.0f} steps/s (planner + MuJoCo, {len(jobs)} jobs)")
-        return _pack(exp, eps)
-
-    reproduced = None
-    if fresh:
-        if not allow_compute:
-            raise ValueError("fresh rollouts need allow_compute=True")
-        arrays = compute()
-        cached = _probe(ctx, "pointmaze_rollouts", rcfg)
-        if cached is None:
-            from theorems.store import cached_arrays
-            cd = cached_arrays("pointmaze_rollouts", rcfg, lambda: arrays, cache_dir=ctx.cache_dir)
-        else:
-            reproduced = cached.sha256 == arrays_sha256(arrays)
-            cd = cached
-            if not reproduced:
-                ctx.log("fresh rollouts differ from the cached ones (non-determinism?)")
-        arrays_used = arrays
-        sha = arrays_sha256(arrays)
-    else:
-        cd = ctx.cached("pointmaze_rollouts", rcfg,
-                        compute if allow_compute else (lambda: _refuse("pointmaze_rollouts", rcfg, ctx)))
-        arrays_used, sha = cd.arrays, cd.sha256
-    episodes = _unpack(exp, arrays_used)
-    if tasks is not None:
-        exp = dataclasses.replace(exp, tasks=tuple(t for t in exp.tasks if t in tasks))
-        episodes = {k: v for k, v in episodes.items() if k[1] in tasks}
-    return Run(exp=exp, dplus=dplus, dplus_sha=dsha, carriers=carriers, planners=planners,
-               episodes=episodes, rollout_sha=sha, rollouts_reproduced=reproduced)
-
-
-QUICK_TASKS = 2     # --quick: the first two tasks of the cached live set (no MuJoCo)
-
-
-def _live(ctx, experiment, *, fresh=False, **kw) -> Run:
-    exp = experiment or LIVE
-    if ctx.quick:
-        return load_run(ctx, exp, allow_compute=False, tasks=exp.tasks[:QUICK_TASKS], **kw)
-    return load_run(ctx, exp, allow_compute=True, fresh=fresh, **kw)
 
 
 # =========================================================================== per-episode metrics
@@ -438,8 +165,8 @@ def carrier_audit(carrier, geom: MazeGeometry) -> dict:
                 components=int(connected_components(carrier.graph, directed=False)[0]),
                 reaches_goal=bool(np.all(np.isfinite(carrier.radial))),
                 wall_crossing_edges=int(cross.sum()), wall_crossing_tree_edges=int(tcross.sum()),
-                cp95_crossing=clopper_pearson_upper(int(cross.sum()), int(u.size)),
-                cp95_deleted=clopper_pearson_upper(fs.deleted, fs.candidates),
+                cp95_crossing=cp_upper(int(cross.sum()), int(u.size)),
+                cp95_deleted=cp_upper(fs.deleted, fs.candidates),
                 eps_plan=float(tcross.any()),
                 weights=[float(w) for w in carrier.weights])
 
@@ -580,9 +307,9 @@ def _carrier_pool(rows: list[dict]) -> str:
     dele = sum(r["deleted"] for r in rows)
     cross = sum(r["wall_crossing_edges"] for r in rows)
     edges = sum(r["edges"] for r in rows)
-    return (f"{len(rows)} graphs: deleted {dele}/{cand} (CP95 {clopper_pearson_upper(dele, cand):.2g}), "
+    return (f"{len(rows)} graphs: deleted {dele}/{cand} (CP95 {cp_upper(dele, cand):.2g}), "
             f"max components {max(r['components'] for r in rows)}, wall-crossing edges {cross}/{edges} "
-            f"(CP95 {clopper_pearson_upper(cross, edges):.2g})")
+            f"(CP95 {cp_upper(cross, edges):.2g})")
 
 
 # =========================================================================== T5.success
@@ -670,7 +397,8 @@ PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the la
              "topogates.envs.oracle.generate_many"),
        registry="pointmaze_success", reference=PAPER_SR, tolerance=PAPER_SR_TOL,
        tolerance_reason="'100 ± 0' printed as integers: half a unit in the last digit; compared per maze on the position condition (OGBench's observation)",
-       depends=("T5.lem.advance", "T5.lem.martingale", "T5.p_anchor"))
+       depends=("T5.lem.advance", "T5.lem.martingale", "T5.p_anchor"),
+       node="thm:t5", proof_uses=("lem:advance", "lem:martingale", "lem:anchor-cover", "thm:t2", "lem:filter"))
 def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     """Measured success (live rollouts vs the frozen registry; the paper's "100 ± 0" compared
     per maze on the position condition) and eq:t5 with its measurable terms.
@@ -700,7 +428,7 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     if bad:
         return Evidence(passed=False, measured=f"live experiment is not a subset of the frozen one: {bad}",
                         tried="nothing compared")
-    run = _live(ctx, live_exp, fresh=True, waypoints=waypoints)
+    run = live_run(ctx, live_exp, fresh=True, waypoints=waypoints)
     live = success_values(run)
     from theorems.rederive import as_registry_json, compare_at, describe, merge
     cdiff = merge(*(compare_at(frozen.values, (part,), as_registry_json(live[part], frozen.path), REDERIVE_TOL)
@@ -903,7 +631,8 @@ def descent_control(ctx, run: Run, controls=DESCENT_CONTROLS, *, increments=incr
        code=("topogates.planner.increments", "topogates.planner.nonincrease_rate"),
        registry="pointmaze_success", reference=PAPER_DESCENT, tolerance=printed_tolerance("0.951"),
        tolerance_reason="printed digits (95.1%); the paper's rollouts are AntMaze-giant, ours PointMaze",
-       depends=("T1.c.characteristic",))
+       depends=("T1.c.characteristic",),
+       node="rem:statlyap", proof_uses=("thm:t1-app", "lem:advance", "lem:martingale"))
 def t1_descent(ctx, *, experiment=None, increments=increments, controls=DESCENT_CONTROLS):
     """Statement checked: the statistical Lyapunov reading of ``rem:statlyap`` (ii) —
     negative drift: on every successful rollout the mean increment is < 0 and the median
@@ -920,7 +649,7 @@ def t1_descent(ctx, *, experiment=None, increments=increments, controls=DESCENT_
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}",
                         tried="nothing compared")
-    run = _live(ctx, live_exp)
+    run = live_run(ctx, live_exp)
     tables = {_tkey(c, m, t): _episode_table(run, c, m, t, increments=increments)
               for c in run.exp.conditions for m, t in run.exp.cells()}
 
@@ -1124,7 +853,7 @@ def _closure_live(ctx, experiment, **kw):
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return frozen, None, bad
-    run = _live(ctx, live_exp)
+    run = live_run(ctx, live_exp)
     live = closure_values(run, **kw)
     keys = live_exp.episode_keys()
     exp_doc = {k: closure_summary(_select(frozen.values["episodes"][k], keys),
@@ -1313,7 +1042,7 @@ def threestate_content(plateau: int, forward: int, bounce: int, n: int, alpha: f
       symmetric two-sided model gives 1/2; "the skew ... rule[s] out any symmetric
       two-sided model structurally")."""
     plateau, forward, bounce, n = int(plateau), int(forward), int(bounce), int(n)
-    lo = float(stats.beta.ppf(alpha, plateau, n - plateau + 1)) if 0 < plateau <= n else 0.0
+    lo = cp_lower(plateau, n, 1 - alpha) if 0 < plateau <= n else 0.0
     sw = forward + bounce
     p = float(stats.binomtest(forward, sw, 0.5, alternative="greater").pvalue) if sw else 1.0
     atom, asym = bool(lo > 0), bool(p < alpha)
@@ -1408,7 +1137,8 @@ def threestate_control(ctx, run: Run, controls=THREESTATE_CONTROLS, *, increment
        code=("topogates.planner.increments", "topogates.planner.three_state", "topogates.planner.Planner.anchor"),
        registry="delta_closure", reference=PAPER_SHARES,
        tolerance={"atol": printed_tolerance("37.8")["atol"] / 100, "rtol": 0.0},
-       tolerance_reason="printed digits of the shares (%); the paper's rollouts are AntMaze-giant")
+       tolerance_reason="printed digits of the shares (%); the paper's rollouts are AntMaze-giant",
+       node="prop:threestate", proof_uses=("thm:t1-app",))
 def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_check=None,
                      controls=THREESTATE_CONTROLS):
     """Statement: the split is exhaustive and the plateau is an atom — Δ_t = 0 exactly
@@ -1541,8 +1271,7 @@ def count_test(observed: int, predicted: float, *, band: float = PAPER_BAND, alp
     ratio λ/K = δ_pred/δ_emp. ``outside_band``: that whole interval lies outside
     [1/band, band] — the prediction misses by more than the band, significantly."""
     K, lam = int(observed), float(predicted)
-    lo = float(stats.chi2.ppf(alpha / 2, 2 * K) / 2) if K > 0 else 0.0
-    hi = float(stats.chi2.ppf(1 - alpha / 2, 2 * K + 2) / 2)
+    lo, hi = poisson_ci(K, 1 - alpha)
     if lam > 0:
         p = float(min(1.0, 2 * min(stats.poisson.cdf(K, lam), stats.poisson.sf(K - 1, lam))))
     else:
@@ -1708,7 +1437,8 @@ def _gate_on_positive_control(v: dict, control: dict, pin: dict, why: str) -> di
        code=("topogates.planner.voronoi_pairs", "topogates.planner.magnitude_prior", "topogates.planner.increments"),
        registry="delta_closure", reference=PAPER_CLOSURE, tolerance=PAPER_CLOSURE_TOL,
        tolerance_reason="half a unit in the last printed digit; tol 0.05 → 0.0125 (×1/4, OGBench cells)",
-       depends=("T5.delta.threestate",))
+       depends=("T5.delta.threestate",),
+       node="prop:threestate", proof_uses=("thm:t1-app",))
 def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
                   control_magnitudes=prior_magnitudes):
     """Statement: δ_pred agrees with δ_emp at the "1.0×-level" — read, from the paper's own
@@ -1857,7 +1587,8 @@ PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, 
        code=("topogates.planner.voronoi_pairs", "topogates.planner.magnitude_prior"),
        registry="delta_closure", reference=PAPER_RIVALS,
        tolerance={k: printed_tolerance(s) for k, s in dict(gaussian="3.62", skew_mixture="1.37", knn_edge_prior="1.14", three_state="1.06").items()},
-       tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
+       tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",),
+       node="rem:delta-closure", proof_uses=("prop:threestate",))
 def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
                  control_tails=binomial_tails):
     """Statement: |log ratio| of the three-state (Voronoi) prediction is smaller than that
@@ -2009,7 +1740,8 @@ def per_traj_control(ctx, frozen, *, tails=binomial_tails, reps: int = COUNT_CON
        code=("topogates.planner.increments", "topogates.planner.magnitude_prior"),
        registry="delta_closure", reference=PAPER_PER_TRAJ,
        tolerance={k: printed_tolerance(s) for k, s in dict(median="1.09", q25="0.97", q75="1.12").items()},
-       tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",))
+       tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",),
+       node="rem:delta-closure", proof_uses=("prop:threestate",))
 def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
                    control_tails=binomial_tails):
     """Statement: the agreement is not an accident of individual trajectories — the median
@@ -2178,7 +1910,8 @@ def anchor_rule_control(run: Run, count, rules=BLINDED_ANCHORS, *, statement: st
        statement="wall-crossing anchor failures among bounces (paper 0)",
        code=("topogates.envs.pointmaze.MazeGeometry.segment_crosses_wall", "topogates.envs.pointmaze.MazeGeometry.distance_to_wall"),
        registry="delta_closure", reference=0, tolerance={"atol": 0, "rtol": 0},
-       tolerance_reason="a count", depends=("T5.delta.threestate",))
+       tolerance_reason="a count", depends=("T5.delta.threestate",),
+       node="rem:delta-closure", proof_uses=("prop:threestate",))
 def delta_wallcross(ctx, *, experiment=None, crosses=None, control_rules=BLINDED_ANCHORS):
     """Statement: no bounce step's new anchor is a wall-crossing anchor failure
     (``def:anchorfail``, ω = 0.25; paper: 0 of 1469) — the count is 0 on the frozen full
@@ -2500,7 +2233,7 @@ def anchoring_values(run: Run, *, cond: str = PRIMARY, with_advance: bool = True
                 episodes=episodes, advance=advance)
 
 
-def anchor_summary(table: dict, cp=clopper_pearson_upper) -> dict:
+def anchor_summary(table: dict, cp=cp_upper) -> dict:
     n = int(np.sum(table["steps"]))
     f = int(np.sum(table["failures"]))
     near = int(np.sum(table["near_wall"]))
@@ -2527,11 +2260,12 @@ PAPER_ANCHOR = dict(failures=0, steps=48029, near_wall_share=0.239, near_wall=11
 @claim("T5.p_anchor", kind="E/A", paper="def:anchorfail, rem:t5-numeric",
        statement="anchoring-failure count over all planning steps and its Clopper–Pearson 95% bound (paper 0/48029 → 6.2e-5)",
        code=("topogates.envs.pointmaze.MazeGeometry.segment_crosses_wall",
-             "topogates.envs.pointmaze.MazeGeometry.distance_to_wall", "theorems.t2_filter.clopper_pearson_upper"),
+             "topogates.envs.pointmaze.MazeGeometry.distance_to_wall", "theorems.stats.cp_upper"),
        registry="anchoring", reference={"failures": 0, "cp95": 6.2e-5},
        tolerance={"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")},
-       tolerance_reason="a count; the bound to half a unit in its last printed digit")
-def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wall_distance=None,
+       tolerance_reason="a count; the bound to half a unit in its last printed digit",
+       node="rem:t5-numeric")
+def p_anchor(ctx, *, experiment=None, cp=cp_upper, crosses=None, wall_distance=None,
              control_rules=BLINDED_ANCHORS):
     """E: count E_t = {s_t within ω = 0.25 of a wall and q(s_t) across a wall} over every
     planning step, CP95 upper bound. Certificates: the crossing test agrees with the
@@ -2552,7 +2286,7 @@ def p_anchor(ctx, *, experiment=None, cp=clopper_pearson_upper, crosses=None, wa
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
-    run = _live(ctx, live_exp)
+    run = live_run(ctx, live_exp)
     problems, n_checked = [], 0
     for (maze, task, cond), eps in run.episodes.items():
         if cond != PRIMARY:
@@ -2641,7 +2375,7 @@ def net_progress_test(tables: dict, cond: str = PRIMARY) -> dict:
     and on every maze."""
     rows = {k: t for k, t in tables.items() if k.startswith(cond + "/")}
     pick = lambda ks: _median([r for k in ks for r, ok in zip(rows[k]["net_rate"], rows[k]["success"]) if ok])
-    mazes = sorted({k.split("/")[1] for k in rows}, key=lambda m: _MAZE_ORDER.index(m) if m in _MAZE_ORDER else 99)
+    mazes = sorted({k.split("/")[1] for k in rows}, key=lambda m: MAZE_ORDER.index(m) if m in MAZE_ORDER else 99)
     per_maze = {m: pick([k for k in rows if k.split("/")[1] == m]) for m in mazes}
     allm = pick(list(rows))
     return dict(all=allm, per_maze=per_maze,
@@ -2688,7 +2422,8 @@ def net_progress_control(run: Run, potential=start_radial, *, increments=increme
        statement="median net radial progress per control step > 0 on successful rollouts (paper 0.103)",
        code=("topogates.planner.increments",), registry="pointmaze_success",
        reference=PAPER_NET, tolerance=printed_tolerance("0.103"),
-       tolerance_reason="printed digits; ours converted to OGBench progress units (÷ scale = ×4); the paper's 12 rollouts are AntMaze")
+       tolerance_reason="printed digits; ours converted to OGBench progress units (÷ scale = ×4); the paper's 12 rollouts are AntMaze",
+       node="rem:t5-numeric")
 def net_progress(ctx, *, experiment=None, increments=increments, control_potential=start_radial):
     """Statement: the median over successful rollouts of (r(q(s_0)) − r(q(s_T))) / T is > 0
     (frozen full set, every maze, and live; :func:`net_progress_test`); live readings
@@ -2702,7 +2437,7 @@ def net_progress(ctx, *, experiment=None, increments=increments, control_potenti
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
-    run = _live(ctx, live_exp)
+    run = live_run(ctx, live_exp)
     tables = {_tkey(c, m, t): _episode_table(run, c, m, t, increments=increments)
               for c in run.exp.conditions for m, t in run.exp.cells()}
     summ = lambda t, k: {"net_rate_success": task_summary(t, live_exp.seeds, 1)["net_rate_success"]}
@@ -2731,7 +2466,8 @@ def net_progress(ctx, *, experiment=None, increments=increments, control_potenti
 @claim("T5.lem.advance", kind="E", paper="lem:advance (eq:advance), def:planner",
        statement="one-step progress R(s_{t+1}) ≤ R(s_t) − (ℓ − δ_t − κ(s_t) − |r_G−R|(u_t) − |r_G−R|(w_t)) on live rollouts (the proof's local bridging errors; ≤ 2ε_T2)",
        code=("topogates.planner.lookahead_waypoints", "topogates.envs.walled.grid_geodesic"),
-       registry="anchoring", depends=("T1.c.characteristic", "T2.label"))
+       registry="anchoring", depends=("T1.c.characteristic", "T2.label"),
+       node="lem:advance", proof_uses=("thm:t1-app", "cor:label"))
 def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints, control=parent_waypoints):
     """Each term of eq:advance on every non-docking step of the live rollouts (position
     condition): R and d_M are ground truth (:class:`ManifoldMetric`, exact pair geodesics,
@@ -2759,7 +2495,7 @@ def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints, control=
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
-    run = _live(ctx, live_exp, waypoints=waypoints)
+    run = live_run(ctx, live_exp, waypoints=waypoints)
     live = anchoring_values(run)
     fa = frozen.values["advance"]
     la = live["advance"]
@@ -2828,8 +2564,8 @@ REDERIVE_TOL = {"**": {"atol": 1e-12, "rtol": 1e-9}}
 
 def _carrier_audit_fields(stored: dict) -> dict:
     """The carrier-audit fields derived from its stored counts (CP95 bounds, ε_plan)."""
-    return dict(stored, cp95_crossing=clopper_pearson_upper(int(stored["wall_crossing_edges"]), int(stored["edges"])),
-                cp95_deleted=clopper_pearson_upper(int(stored["deleted"]), int(stored["candidates"])),
+    return dict(stored, cp95_crossing=cp_upper(int(stored["wall_crossing_edges"]), int(stored["edges"])),
+                cp95_deleted=cp_upper(int(stored["deleted"]), int(stored["candidates"])),
                 eps_plan=float(int(stored["wall_crossing_tree_edges"]) > 0))
 
 
@@ -2870,7 +2606,7 @@ def rederive_success(doc, data=None) -> tuple[dict, dict | None]:
     for k, table in fv["episodes"].items():
         tasks[k] = task_summary(table, exp.seeds, exp.steps(k.split("/")[1]))
         decomp[k] = decomposition(tasks[k], carriers[k])
-    conds = sorted({k.split("/")[0] for k in tasks}, key=_COND_ORDER.index)
+    conds = sorted({k.split("/")[0] for k in tasks}, key=COND_ORDER.index)
     mazes = {f"{c}/{m}": _pool([tasks[_tkey(c, m, t)] for t in exp.tasks], exp.seeds)
              for c in conds for m in exp.mazes}
     overall = {c: _pool([tasks[_tkey(c, m, t)] for m, t in exp.cells()], exp.seeds) for c in conds}
@@ -3003,12 +2739,13 @@ def azuma_frequency(rng: np.random.Generator, H: int, B: float, alpha: float, fa
     bound = B_decl * math.sqrt(2 * H * math.log(1 / alpha))
     viol = int(np.sum(S > bound))
     return dict(violations=viol, reps=reps, rate=viol / reps,
-                cp_lower=float(stats.beta.ppf(0.001, viol, reps - viol + 1)) if viol else 0.0)
+                cp_lower=cp_lower(viol, reps, 0.999))
 
 
 @claim("T5.lem.martingale", kind="P", paper="lem:martingale (eq:azuma), asm:bounded",
        statement="Azuma–Hoeffding: Σδ_t ≤ Σδ̄ + B√(2H log 1/α) holds with frequency ≥ 1−α on bounded martingale differences",
-       code=("theorems.t5_cascade.azuma_frequency",))
+       code=("theorems.t5_cascade.azuma_frequency",),
+       node="lem:martingale", proof_uses=("thm:t6", "lem:anchor-cover"))
 def lem_martingale(ctx, *, families=("bernoulli_adaptive", "uniform_adaptive", "rademacher")):
     """Property (hypothesis draws H, B, α, the family and a seed): the violation frequency
     over 4000 simulated paths is ≤ α, judged by a one-sided 99.9% Clopper–Pearson lower

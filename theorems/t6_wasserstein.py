@@ -32,10 +32,17 @@ from scipy import stats
 
 from theorems.claims import Evidence, SkipClaim, claim, printed_tolerance, within
 from theorems.properties import run_property
+from theorems.stats import bootstrap_ci, holm_reject
 from theorems.store import RegistryPayload, arrays_sha256, compare, read_registry, registry_writer
 from topogates.executor import GCBCConfig, replay_actions, rule_rollout_batch, train_gcbc
 from topogates.frames import RULES, FramePool, RuleConfig, mu_path, path_direction
 from topogates.transport import coupling_square_by_dim, ground_cost, optimal_coupling, wasserstein1
+
+__all__ = ["t6_bound", "write_t6_interface", "rules_ordering", "velocity_block", "write_t6_success",
+           "rules_success", "lipschitz_delta", "RULE_CFG", "TABLE_SEED", "interface_table",
+           "ordering_control", "velocity_control", "SUCCESS_RULES", "PAPER_SUCCESS",
+           "bfs_path_stats", "harder_task", "HARD_TASK", "executor_ci", "interface_means", "holm",
+           "monotone_violations", "judge_ordering", "rederive_success", "compare_live_outcomes"]
 
 # float slack of eq:t6: both sides are sums of O(n·m) float64 terms of size ≤ scale
 BOUND_RTOL = 1e-9
@@ -89,7 +96,8 @@ _TIGHT = (np.array([[-1.0], [1.0]]), np.array([0.5, 0.5]), np.array([[0.0]]), np
 
 @claim("T6.bound", kind="P", paper="thm:t6 (eq:t6), asm:lip, asm:mu-cons",
        statement="E_ν[δ] ≤ ε_π + L_δ W1(ν, μ) for L-Lipschitz δ and discrete ν, μ with ε_π = E_μ[δ] (exact W1 by optimal transport)",
-       code=("topogates.transport.wasserstein1",))
+       code=("topogates.transport.wasserstein1",),
+       node="thm:t6")
 def t6_bound(ctx, *, w1=wasserstein1, delta_builder=lipschitz_delta):
     """eq:t6 with ε_π := E_μ[δ] (the tightest ε_π asm:mu-cons allows for this μ).
 
@@ -238,12 +246,12 @@ def ordering_relations(means: dict, slack: float = ORDER_SLACK) -> dict:
 
 
 def _paired_bootstrap(table: dict, a: str, b: str, rng, n_boot: int = 2000) -> list:
-    """95% bootstrap CI (over steps) of mean W1(b) − mean W1(a)."""
+    """95% percentile bootstrap CI (over steps) of mean W1(b) − mean W1(a)
+    (:func:`theorems.stats.bootstrap_ci`, our seeded resampling loop)."""
     names = [str(x) for x in table["rules"]]
     v = np.asarray(table["valid"], bool)
     d = table["w1"][v, names.index(b)] - table["w1"][v, names.index(a)]
-    idx = rng.integers(0, len(d), size=(n_boot, len(d)))
-    return [float(q) for q in np.quantile(d[idx].mean(1), [0.025, 0.975])]
+    return list(bootstrap_ci(d, np.mean, rng, n_resamples=n_boot, level=0.95))
 
 
 INTERFACE_TOLERANCES = {"rules.*.*": {"rtol": 1e-6, "atol": 1e-9}, "mu_atoms_median": {"atol": 0.0, "rtol": 0.0},
@@ -396,7 +404,8 @@ def _scaled_table(ctx, world: dict, scale: np.ndarray, coupling) -> dict:
 @claim("T6.rules.ordering", kind="E", paper="lem:rules (i)-(iv), def:mpath, def:nu",
        statement="W1(loose) < W1(synth) ≲ W1(retarget) < W1(off) on live data",
        code=("topogates.frames.RULES", "topogates.frames.mu_path", "topogates.transport.wasserstein1"),
-       registry="t6_interface", depends=("T6.bound",))
+       registry="t6_interface", depends=("T6.bound",),
+       node="lem:rules")
 def rules_ordering(ctx, *, world=None, rules=RULES, mu=mu_path, w1=wasserstein1, control_rule=rule_against_path):
     """Mean W1(ν_rule, μ_path) over the live planning steps in the order of lem:rules
     (:func:`ordering_relations`), the table matching the frozen ``t6_interface`` in mode
@@ -437,7 +446,8 @@ PAPER_VEL_TOL = {"atol": printed_tolerance("98.1")["atol"] / 100, "rtol": 0.0}
        code=("topogates.transport.optimal_coupling", "topogates.transport.coupling_square_by_dim"),
        registry="t6_interface", reference=PAPER_VEL_SHARE, tolerance=PAPER_VEL_TOL,
        tolerance_reason="98.1% printed to one decimal: half a unit in the last digit; the paper's states are 29-D AntMaze, ours 4-D PointMaze",
-       depends=("T6.rules.ordering",))
+       depends=("T6.rules.ordering",),
+       node="lem:rules")
 def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=VEL_DIMS,
                    control_frames=None):
     """Share of Σ γ*‖Δ‖² carried by the velocity block under the loose rule's optimal W1
@@ -720,15 +730,9 @@ def interface_means(ctx) -> dict:
 
 
 def holm(pvalues: list, alpha: float = HOLM_ALPHA) -> list:
-    """Holm's step-down rejections (our own five lines: scipy.stats has Benjamini–Hochberg
-    (false_discovery_control) but no family-wise step-down procedure)."""
-    order = np.argsort(pvalues, kind="stable")
-    reject = [False] * len(pvalues)
-    for rank, i in enumerate(order):
-        if pvalues[i] > alpha / (len(pvalues) - rank):
-            break
-        reject[i] = True
-    return reject
+    """Holm's step-down rejections at ``alpha`` (:func:`theorems.stats.holm_reject`: scipy.stats
+    has Benjamini–Hochberg but no family-wise step-down procedure)."""
+    return holm_reject(pvalues, alpha)
 
 
 def monotone_violations(w1: dict, sr_by_executor: dict, rng=None, *, alpha: float = HOLM_ALPHA) -> list:
@@ -801,7 +805,8 @@ def judge_ordering(w1: dict, sr_by_executor: dict, *, monotone=monotone_violatio
        code=("topogates.executor.train_gcbc", "topogates.executor.rule_rollout", "topogates.frames.RULES"),
        registry="t6_success", reference=PAPER_SUCCESS, tolerance=PAPER_SUCCESS_TOL,
        tolerance_reason="printed as integers: half a unit in the last digit",
-       depends=("T6.rules.ordering", "T6.bound"))
+       depends=("T6.rules.ordering", "T6.bound"),
+       node="cor:rollout", proof_uses=("thm:t6", "lem:rules"))
 def rules_success(ctx, *, interface=interface_means, monotone=monotone_violations, runner=run_rule_episodes):
     """Frozen table: 5 GCBC executors (training seeds :data:`EXECUTOR_SEEDS`) × 4 rules ×
     α-paired episodes (the same resets under every rule and executor) on two conditions of

@@ -74,7 +74,8 @@ from typing import Any, Callable
 import numpy as np
 
 from theorems.claims import INCONCLUSIVE_CATEGORIES, Evidence, Verdict, claim, result_of
-from theorems.t2_filter import K, clopper_pearson_upper, filter_budget
+from theorems.stats import cp_upper
+from theorems.t2_filter import K, filter_budget
 
 __all__ = ["PAPER_ROWS", "ROW_NAMES", "operating_point_table", "x_operating_point"]
 
@@ -173,7 +174,7 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     connected = sum(int(c["components"] == 1 and bool(c["reaches_goal"])) for c in carriers.values())
     crossing = sum(int(c["wall_crossing_edges"]) for c in carriers.values())
     fb = filter_budget(P, K)
-    cp = clopper_pearson_upper(deleted, cand)
+    cp = cp_upper(deleted, cand)
     audit_ok = connected == len(carriers) and crossing == 0
     rows.append(_row("T2 filter budget",
                      {"P": P, "k": K, "c_k": round(fb["c_k"], 4), "budget": round(fb["budget"], 1)},
@@ -270,7 +271,7 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     w1 = float(_get(t6, "rules", "loose", "w1_mean", where="t6_interface"))
     rows.append(_row("T5 success factors",
                      {"eps_plan": eps_plan, "p_anchor": f"{fails}/{steps}",
-                      "p_anchor_cp95": float(f"{clopper_pearson_upper(fails, steps):.3g}"),
+                      "p_anchor_cp95": float(f"{cp_upper(fails, steps):.3g}"),
                       "W1_mean_loose": round(w1, 4)},
                      {"eq:t5": eq_t5_text
                                + (f"; SR ≥ bound tested on {len(t5['checked'])}, violated on "
@@ -520,7 +521,8 @@ def table_control(ctx, *, table: Callable = None, evidence_of: Callable | None =
        code=("theorems.x_operating_point.operating_point_table",),
        depends=DEPENDS,
        reference={k: " | ".join(v) for k, v in PAPER_ROWS.items()},
-       tolerance="not compared as numbers (different operating point: module docstring)")
+       tolerance="not compared as numbers (different operating point: module docstring)",
+       node="app:regime", proof_uses=("lem:filter",))
 def x_operating_point(ctx, *, table: Callable = operating_point_table, evidence_of=None):
     reads: dict = {}
 

@@ -60,13 +60,14 @@ from scipy.spatial import cKDTree
 
 from theorems.claims import Evidence, claim
 from theorems.embodiments import LABELS, SOURCE, load_embodied
+from theorems.stats import holm_adjusted, proportion_ci
 from theorems.store import cached_arrays, read_registry
 from theorems.transfer_gates import MAZES, METHODS, RADIUS, TARGETS, TASKS, frozen_values
 from topogates.envs.pointmaze import MazeGeometry, episode_seed, run_jobs, task_cells
 
 __all__ = ["METHODS", "TARGETS", "PROTOCOL", "READINGS", "ProgressPointer",
            "from_common", "to_common", "deploy_episode", "holm", "transfer_stats", "transfer_rule",
-           "PAPER_TRANSFER", "PAPER_ANCHORS"]
+           "PAPER_TRANSFER"]
 
 COVERAGE = ("random", "kmeans", "fps", "betweenness", "spectral")
 SEEDS = (0, 1, 2, 3, 4)
@@ -82,11 +83,7 @@ CEILING = 0.98                          # direct ≥ this on t4: no margin can e
 #: tab:transfer (Humanoid, BFS interface, 5 seeds × 50 episodes)
 PAPER_TRANSFER = {"PH-pt overall": 96.1, "direct overall": 85.3, "t4 margin": 36.0,
                   "betweenness overall": 49.5, "random overall": 39.2, "kmeans overall": 6.2, "fps overall": 0.1}
-#: where the paper prints them: a line of the paper source holding the anchor holds the number (tested)
-PAPER_ANCHORS = {"PH-pt overall": r"\textbf{PH-pt (ours, hierarchy)}", "direct overall": "direct (BFS map, no gates) & 95.6",
-                 "t4 margin": r"$+36.0$ over direct", "betweenness overall": r"betweenness$^{\dagger}$ & 17.2",
-                 "random overall": r"random$^{\dagger}$ & 8.8", "kmeans overall": r"kmeans$^{\dagger}$ & 17.6",
-                 "fps overall": r"fps$^{\dagger}$ & 0.4"}
+#: where the paper prints them: ``theorems.paper_refs.TABLE`` (anchors tested there)
 
 
 # =========================================================================== frames
@@ -223,14 +220,9 @@ def _job(args) -> list:
 
 # =========================================================================== statistics
 def holm(pvalues: dict) -> dict:
-    """Holm–Bonferroni adjusted p-values (step-down, monotone). Written here: scipy.stats
-    has Benjamini–Hochberg (``false_discovery_control``) but not Holm."""
-    items = sorted(pvalues.items(), key=lambda kv: (kv[1], kv[0]))
-    m, out, run = len(items), {}, 0.0
-    for i, (k, p) in enumerate(items):
-        run = max(run, min(1.0, (m - i) * p))
-        out[k] = run
-    return out
+    """Holm–Bonferroni adjusted p-values (step-down, monotone):
+    :func:`theorems.stats.holm_adjusted` (scipy.stats has no Holm)."""
+    return holm_adjusted(pvalues)
 
 
 def _rates(episodes: list) -> dict:
@@ -374,7 +366,8 @@ def _frozen_check(ctx, doc) -> list:
        registry="transfer_gates", reference=PAPER_TRANSFER,
        tolerance="PH-pt overall: the paper's 96.1 inside our 95 % Clopper–Pearson interval on every target",
        tolerance_reason="another embodiment and executor than the paper's Humanoid; a sampling interval, fixed before the run",
-       depends=("T3.mechinv.live",))
+       depends=("T3.mechinv.live",),
+       node="app:transfer", proof_uses=("lem:mech-inv",))
 def transfer_frozen(ctx, *, rollouts=None, rule=transfer_rule):
     """Rule (written before the run): PASS when, on every target, PH-pt beats direct on t4
     with a positive margin and a Holm-adjusted paired-t p < 0.05 (:func:`transfer_rule`),
@@ -385,7 +378,6 @@ def transfer_frozen(ctx, *, rollouts=None, rule=transfer_rule):
     on t4 with a learned Humanoid executor); otherwise INCONCLUSIVE ``not_significant``
     (including a significant reversal, reported). Stored values: the live keypoints
     must equal the frozen registry (a drift is FAIL)."""
-    from scipy import stats
     doc = read_registry("transfer_gates", registry_dir=ctx.registry_dir)
     if rollouts is None:
         drift = _frozen_check(ctx, doc) if ctx.mode != "quick" else None    # quick: read as frozen
@@ -403,9 +395,9 @@ def transfer_frozen(ctx, *, rollouts=None, rule=transfer_rule):
     for target in TARGETS:
         eps = table[target]["PH-pt"]
         n, k = len(eps), sum(e["success"] for e in eps)
-        c = stats.binomtest(k, n).proportion_ci(0.95, "exact") if n else None
-        ci[target] = None if c is None else [round(100 * c.low, 2), round(100 * c.high, 2)]
-        agrees = agrees and c is not None and c.low * 100 <= PAPER_TRANSFER["PH-pt overall"] <= c.high * 100
+        c = proportion_ci(k, n, 0.95, "exact") if n else None
+        ci[target] = None if c is None else [round(100 * c[0], 2), round(100 * c[1], 2)]
+        agrees = agrees and c is not None and c[0] * 100 <= PAPER_TRANSFER["PH-pt overall"] <= c[1] * 100
     summ = st["summary"]
     measured = {f"{t}: success % overall (PH-pt / direct / PH-target)":
                 f"{summ[t]['PH-pt']['overall']['mean']} / {summ[t]['direct']['overall']['mean']} / "

@@ -1,0 +1,343 @@
+"""The PointMaze data layer: D⁺, carriers and rollouts of the live MuJoCo PointMaze
+experiments, each cached once in the data cache (``theorems.store.cached_arrays``), keyed
+by the full config. T5 (:mod:`theorems.t5_cascade`), the T3 gate claims
+(:mod:`theorems.t3_gates`, :mod:`theorems.t3_seed`, :mod:`theorems.t3_hierarchy`), the
+cross-embodiment layer (:mod:`theorems.embodiments`), T6 and the report's figures read
+their PointMaze data from here; this module holds no claim.
+
+Pipeline::
+
+    OracleConfig per (maze, task) ──generate_many──▶ D⁺  (cache "pointmaze_dplus")
+    D⁺[:, dims] ──build_carrier (k=12, σ=½, ratio 2.5, ≤4·10⁴ nodes)──▶ carrier
+                                                         (cache "pointmaze_carrier")
+    carrier ──Planner.from_carrier(ℓ = UNITS.lookahead)──▶ planner
+    planner × α-paired episode seeds ──rollout_batch (process pool)──▶ rollouts
+                                                         (cache "pointmaze_rollouts")
+
+Conditions (:data:`CONDITIONS`: the observation dims of the carrier and the anchor
+metric): ``position`` (x, y), OGBench's setting and the paper's; ``state`` (x, y, vx, vy).
+Episodes are α-paired: episode e of seed group g of a task has the same reset noise in
+every condition.
+
+Experiment sizes: :data:`FULL` (the registries, ``verify.py --regenerate``): 3 mazes × 5
+tasks × 3 seed groups × 20 episodes per condition. :data:`LIVE` (``verify.py --all``):
+medium, 5 tasks, seed group 0, episodes 0–9, a subset of FULL. ``--quick`` reads the
+cache only (:func:`live_run` keeps the first :data:`QUICK_TASKS` tasks); a miss is a
+SKIP (no MuJoCo).
+
+Public: :class:`Experiment`, :data:`FULL`, :data:`LIVE`, :data:`CONDITIONS`,
+:data:`CARRIER_KW`, :func:`probe` (a cache read that never computes), :func:`load_dplus`,
+:func:`build_carriers` with :func:`carrier_arrays` / :func:`carrier_from_arrays` (a
+carrier to and from cacheable arrays), :class:`Run`, :func:`load_run`, :func:`live_run`.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from theorems.claims import SkipClaim
+from theorems.store import arrays_sha256, config_hash
+from topogates.carrier import CARRIER_IMPL, build_carrier
+from topogates.envs.oracle import OracleConfig, generate_many, split_trajectories
+from topogates.envs.pointmaze import HORIZONS, MAZES, UNITS, episode_seed, run_jobs, task_cells
+from topogates.planner import Planner, PlannerConfig, lookahead_waypoints, rollout_batch
+
+__all__ = ["CONDITIONS", "CARRIER_KW", "MAZE_ORDER", "COND_ORDER", "Experiment", "FULL", "LIVE",
+           "probe", "Run", "load_dplus", "carrier_arrays", "carrier_from_arrays", "build_carriers",
+           "load_run", "QUICK_TASKS", "live_run"]
+
+CONDITIONS = {"position": (0, 1), "state": (0, 1, 2, 3)}   # observation dims per condition
+CARRIER_KW = dict(k=12, sigma=0.5, ratio=2.5, max_nodes=40000, seed=0)  # def:graph
+MAZE_ORDER = tuple(MAZES)        # maze / condition indices of the packed rollouts
+COND_ORDER = tuple(CONDITIONS)
+
+
+# =========================================================================== experiment
+@dataclass(frozen=True)
+class Experiment:
+    """Which rollouts to run; every field but ``workers`` enters the cache keys."""
+
+    mazes: tuple = ("medium", "large", "giant")
+    tasks: tuple = (1, 2, 3, 4, 5)
+    seeds: tuple = (0, 1, 2)            # evaluation seed groups
+    episodes: int = 20                  # episodes per seed group (≥ 50 per task in FULL)
+    conditions: tuple = ("position", "state")
+    n_success: int = 200                # |D⁺| per task
+    data_seed: int = 0                  # D⁺ generation seed
+    horizon: tuple = ()                 # ((maze, steps), ...) overrides of HORIZONS
+    workers: int | None = field(default=None, compare=False)   # process-pool size only
+
+    def __post_init__(self):
+        for m in self.mazes:
+            if m not in MAZES:
+                raise ValueError(f"mazes: unknown maze {m!r}")
+        for t in self.tasks:
+            task_cells(self.mazes[0], t)
+        for c in self.conditions:
+            if c not in CONDITIONS:
+                raise ValueError(f"conditions: unknown condition {c!r}; known {sorted(CONDITIONS)}")
+        if self.episodes < 1 or not self.seeds:
+            raise ValueError("episodes must be >= 1 and seeds non-empty")
+
+    def steps(self, maze: str) -> int:
+        return int(dict(self.horizon).get(maze, HORIZONS[maze]))
+
+    def oracle(self, maze: str, task: int) -> OracleConfig:
+        return OracleConfig(maze=maze, task=task, n_success=self.n_success, seed=self.data_seed,
+                            horizon=self.steps(maze))
+
+    def planner(self, cond: str) -> PlannerConfig:
+        return PlannerConfig(state_dims=CONDITIONS[cond])
+
+    def cells(self):
+        return [(m, t) for m in self.mazes for t in self.tasks]
+
+    def key(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("workers")
+        d["horizon"] = {m: self.steps(m) for m in self.mazes}
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+    def episode_keys(self):
+        """(seed group, episode) in the order every per-episode list is stored."""
+        return [(s, e) for s in self.seeds for e in range(self.episodes)]
+
+
+FULL = Experiment()
+LIVE = Experiment(mazes=("medium",), seeds=(0,), episodes=10)
+
+
+# =========================================================================== data layer
+class _Miss(Exception):
+    """Raised by the compute of :func:`probe`: the entry is not cached."""
+
+
+def probe(ctx, name, config):
+    """CachedData of ``name`` / ``config`` if cached, else None (never computes, logs
+    nothing). The one cache probe of the PointMaze data, the cross-embodiment D⁺
+    (:mod:`theorems.embodiments`) and the transfer rollouts."""
+    from theorems.store import cached_arrays
+
+    def miss():
+        raise _Miss
+    try:
+        return cached_arrays(name, config, miss, cache_dir=ctx.cache_dir, log=None)
+    except _Miss:
+        return None
+
+
+def _refuse(name, config, ctx):
+    raise SkipClaim(f"--quick reads cached data only and {name} (config {config_hash(config)[:12]}) "
+                    f"is not in {ctx.cache_dir}; run `python verify.py --all` once (no MuJoCo in --quick)")
+
+
+@dataclass
+class Run:
+    """Everything one experiment produced (see the module docstring)."""
+
+    exp: Experiment
+    dplus: dict            # (maze, task) -> D⁺ arrays (topogates.envs.oracle layout)
+    dplus_sha: dict        # "maze/task" -> content hash
+    carriers: dict         # (maze, task, cond) -> Carrier
+    planners: dict         # (maze, task, cond) -> Planner
+    episodes: dict         # (maze, task, cond) -> list of episode dicts (in episode_keys order)
+    rollout_sha: str
+    rollouts_reproduced: bool | None = None   # fresh rollouts == cached ones (None: no cache)
+
+
+def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
+    """({(maze, task): D⁺ arrays}, {"maze/task": content hash}) of every cell of ``exp``;
+    the missing D⁺ are generated in one batch when ``allow_compute``, else SkipClaim."""
+    out, sha, missing = {}, {}, []
+    for maze, task in exp.cells():
+        cfg = exp.oracle(maze, task)
+        hit = probe(ctx, "pointmaze_dplus", cfg.as_dict())
+        if hit is None:
+            if not allow_compute:
+                _refuse("pointmaze_dplus", cfg.as_dict(), ctx)
+            missing.append(cfg)
+        else:
+            out[(maze, task)], sha[f"{maze}/{task}"] = hit.arrays, hit.sha256
+    if missing:
+        ctx.log(f"generating D⁺ for {len(missing)} task(s) with the OGBench-style oracle")
+        from theorems.store import cached_arrays
+        for cfg, arrays in zip(missing, generate_many(missing, workers=exp.workers, log=ctx.log)):
+            cd = cached_arrays("pointmaze_dplus", cfg.as_dict(), lambda a=arrays: a, cache_dir=ctx.cache_dir)
+            out[(cfg.maze, cfg.task)], sha[f"{cfg.maze}/{cfg.task}"] = cd.arrays, cd.sha256
+    return out, sha
+
+
+_FS_FIELDS = ("candidates", "deleted_midpoint", "deleted_xy", "deleted", "probes_certified",
+              "probes_queried", "merged_duplicates")
+
+
+def carrier_arrays(c) -> dict:
+    """A Carrier as named arrays (the cache layout of "pointmaze_carrier")."""
+    g = c.graph.tocsr()
+    return dict(states=c.states, eta=c.eta, weights=c.weights, g_data=g.data, g_indices=g.indices,
+                g_indptr=g.indptr, goal_nodes=c.goal_nodes, radial=c.radial, parent=c.parent,
+                traj_id=c.traj_id, time_index=c.time_index, knn_radius=c.knn_radius,
+                filter_stats=np.array([getattr(c.filter_stats, f) for f in _FS_FIELDS], dtype=np.int64))
+
+
+def carrier_from_arrays(a: dict, xy_dims=(0, 1)):
+    """The Carrier of :func:`carrier_arrays` (``xy`` = the ``xy_dims`` columns of the states)."""
+    import scipy.sparse as sp
+    from topogates.carrier import Carrier, FilterStats
+    P = a["states"].shape[0]
+    g = sp.csr_matrix((a["g_data"], a["g_indices"], a["g_indptr"]), shape=(P, P))
+    fs = FilterStats(**{f: int(v) for f, v in zip(_FS_FIELDS, a["filter_stats"])})
+    return Carrier(states=a["states"], xy=a["states"][:, list(xy_dims)].copy(), eta=a["eta"],
+                   weights=a["weights"], graph=g, goal_nodes=a["goal_nodes"], radial=a["radial"],
+                   parent=a["parent"], traj_id=a["traj_id"], time_index=a["time_index"],
+                   knn_radius=a["knn_radius"], filter_stats=fs, config=dict(CARRIER_KW))
+
+
+def build_carriers(dplus: dict, exp: Experiment, ctx=None, dplus_sha: dict | None = None,
+                   builder=build_carrier) -> dict:
+    """``build_carrier`` on each D⁺ projected to each condition's dims (``def:graph``:
+    k = 12, σ = 1/2, ratio 2.5, ≤ 4·10⁴ nodes). With ``ctx`` the carriers go through the
+    data cache ("pointmaze_carrier", keyed by the D⁺ content hash, dims, parameters and
+    ``topogates.carrier.CARRIER_IMPL``); the build is deterministic, so cached and rebuilt
+    carriers are identical."""
+    out = {}
+    for (maze, task), d in dplus.items():
+        for cond in exp.conditions:
+            dims = list(CONDITIONS[cond])
+
+            def make(d=d, dims=dims):
+                trajs = split_trajectories(d["states"], d["lengths"])
+                return carrier_arrays(builder([t[:, dims] for t in trajs], **CARRIER_KW))
+            if ctx is None:
+                out[(maze, task, cond)] = carrier_from_arrays(make())
+                continue
+            from theorems.store import cached_arrays
+            key = dict(data=dplus_sha[f"{maze}/{task}"], dims=dims, carrier=CARRIER_KW,
+                       builder=f"{builder.__module__}.{builder.__qualname__}", impl=CARRIER_IMPL)
+            cd = cached_arrays("pointmaze_carrier", key, make, cache_dir=ctx.cache_dir)
+            out[(maze, task, cond)] = carrier_from_arrays(cd.arrays)
+    return out
+
+
+def _pack(exp, episodes) -> dict:
+    rows, states, anchors, wps = [], [], [], []
+    for (maze, task, cond), eps in episodes.items():
+        for (s, e), ep in zip(exp.episode_keys(), eps):
+            n = len(ep["states"])
+            rows.append((MAZE_ORDER.index(maze), task, COND_ORDER.index(cond), s, e,
+                         int(ep["success"]), n, ep["goal"][0], ep["goal"][1]))
+            states.append(ep["states"])
+            anchors.append(ep["anchor"])
+            wps.append(np.r_[ep["waypoint"], -2])
+    R = np.array(rows, dtype=float).reshape(-1, 9)
+    return dict(ep_int=R[:, :7].astype(np.int64), ep_goal=R[:, 7:9],
+                states=np.concatenate(states), anchor=np.concatenate(anchors).astype(np.int64),
+                waypoint=np.concatenate(wps).astype(np.int64))
+
+
+def _unpack(exp, arrays) -> dict:
+    out: dict = {}
+    off = 0
+    for row, goal in zip(arrays["ep_int"], arrays["ep_goal"]):
+        mi, task, ci, s, e, succ, n = (int(v) for v in row)
+        key = (MAZE_ORDER[mi], task, COND_ORDER[ci])
+        out.setdefault(key, []).append(dict(
+            states=arrays["states"][off:off + n], anchor=arrays["anchor"][off:off + n],
+            waypoint=arrays["waypoint"][off:off + n - 1], success=bool(succ), goal=goal,
+            seed=s, episode=e))
+        off += n
+    return out
+
+
+def _rollout_jobs(exp, planners):
+    jobs, owner = [], []
+    for maze, task in exp.cells():
+        start, goal = task_cells(maze, task)
+        for cond in exp.conditions:
+            pl = planners[(maze, task, cond)]
+            for s in exp.seeds:
+                seeds = [episode_seed("eval", s, maze, task, e) for e in range(exp.episodes)]
+                jobs.append((pl.arrays(), pl.config.as_dict(), maze, start, goal, seeds,
+                             exp.steps(maze)))
+                owner.append((maze, task, cond))
+    return jobs, owner
+
+
+def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
+             waypoints=lookahead_waypoints, tasks: tuple | None = None) -> Run:
+    """D⁺ → carriers → planners → rollouts. ``fresh``: run the rollouts now even when
+    cached, and record whether they reproduce the cached ones bit for bit. ``tasks``:
+    keep only these tasks of the (cached) experiment downstream (``--quick``)."""
+    dplus_all, dsha = load_dplus(ctx, exp, allow_compute=allow_compute)
+    dplus = dplus_all if tasks is None else {k: v for k, v in dplus_all.items() if k[1] in tasks}
+
+    def planners_for(cars):
+        return {k: Planner.from_carrier(c, exp.planner(k[2]), waypoints=waypoints)
+                for k, c in cars.items()}
+
+    carriers = build_carriers(dplus, exp, ctx, dsha)
+    planners = planners_for(carriers)
+    rcfg = dict(experiment=exp.key(), data=dsha, carrier=CARRIER_KW,
+                planner={c: exp.planner(c).as_dict() for c in exp.conditions},
+                waypoints=f"{waypoints.__module__}.{waypoints.__qualname__}",
+                units=UNITS.as_dict())
+
+    def compute():
+        # the rollouts are cached for the whole experiment, so a miss runs every task,
+        # also those ``tasks`` leaves out downstream (their planners are built only now)
+        rest = {k: v for k, v in dplus_all.items() if k not in dplus}
+        more = planners_for(build_carriers(rest, exp, ctx, dsha)) if rest else {}
+        jobs, owner = _rollout_jobs(exp, {**planners, **more})
+        import time
+        t0 = time.perf_counter()
+        res = run_jobs(rollout_batch, jobs, workers=exp.workers)
+        eps: dict = {}
+        for key, batch in zip(owner, res):
+            eps.setdefault(key, []).extend(batch)
+        n = sum(len(ep["states"]) - 1 for b in res for ep in b)
+        dt = time.perf_counter() - t0
+        ctx.log(f"rollouts: {sum(len(b) for b in res)} episodes, {n} env steps in {dt:.1f}s "
+                f"= {n / max(dt, 1e-9):,.0f} steps/s (planner + MuJoCo, {len(jobs)} jobs)")
+        return _pack(exp, eps)
+
+    reproduced = None
+    if fresh:
+        if not allow_compute:
+            raise ValueError("fresh rollouts need allow_compute=True")
+        arrays = compute()
+        cached = probe(ctx, "pointmaze_rollouts", rcfg)
+        if cached is None:
+            from theorems.store import cached_arrays
+            cd = cached_arrays("pointmaze_rollouts", rcfg, lambda: arrays, cache_dir=ctx.cache_dir)
+        else:
+            reproduced = cached.sha256 == arrays_sha256(arrays)
+            cd = cached
+            if not reproduced:
+                ctx.log("fresh rollouts differ from the cached ones (non-determinism?)")
+        arrays_used = arrays
+        sha = arrays_sha256(arrays)
+    else:
+        cd = ctx.cached("pointmaze_rollouts", rcfg,
+                        compute if allow_compute else (lambda: _refuse("pointmaze_rollouts", rcfg, ctx)))
+        arrays_used, sha = cd.arrays, cd.sha256
+    episodes = _unpack(exp, arrays_used)
+    if tasks is not None:
+        exp = dataclasses.replace(exp, tasks=tuple(t for t in exp.tasks if t in tasks))
+        episodes = {k: v for k, v in episodes.items() if k[1] in tasks}
+    return Run(exp=exp, dplus=dplus, dplus_sha=dsha, carriers=carriers, planners=planners,
+               episodes=episodes, rollout_sha=sha, rollouts_reproduced=reproduced)
+
+
+QUICK_TASKS = 2     # --quick: the first two tasks of the cached live set (no MuJoCo)
+
+
+def live_run(ctx, exp: Experiment, *, fresh=False, **kw) -> Run:
+    """The run of a live claim: in ``--quick`` the cached rollouts of the first
+    :data:`QUICK_TASKS` tasks of ``exp`` (SkipClaim when absent), else :func:`load_run` with
+    computation allowed (``fresh``: rerun the rollouts and compare with the cache).
+    ``exp`` is the caller's (its own ``LIVE``, which tests may patch), never defaulted here."""
+    if ctx.quick:
+        return load_run(ctx, exp, allow_compute=False, tasks=exp.tasks[:QUICK_TASKS], **kw)
+    return load_run(ctx, exp, allow_compute=True, fresh=fresh, **kw)
