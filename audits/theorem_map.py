@@ -15,48 +15,31 @@ What is audited (:func:`audit_static`)
 * **Code references.** Every dotted path in a registered claim's ``code`` resolves
   (import + getattr, :func:`theorems.claims.resolve_code_path`). A path whose import
   fails only because an optional third-party dependency is missing is a warning.
-* **Positive and negative tests**, found statically by :func:`scan_tests` (rule below).
+* **Positive and negative tests**, from pytest's collection (:func:`collect_tests`,
+  rule below). Markers naming no claim, or malformed, fail the gate.
 * **Registries.** Every registry named by a claim exists (``registries/<name>.json`` and
   ``registries/schemas/<name>.schema.json``); every registry file is read by some claim.
-* **Dependency graph** (:data:`PAPER_GRAPH`): one node per result of the paper (its
-  LaTeX label) with the claim IDs that encode it and the results its proof uses, read
-  off Appendix B (``app:proofs``); edges are the table's ``uses`` plus every
-  ``Claim.depends``.
+* **Dependency graph** (:func:`paper_graph`): one node per result of the paper (its
+  LaTeX label). Its claims, and what its statement and its proof use, are declared once,
+  on each claim: ``@claim(node="thm:t2", uses=(...), proof_uses=("lem:deta", ...))``
+  (the ``\uses{}`` of a Lean blueprint, statement and proof apart), read off Appendix B;
+  :data:`PAPER_RESULTS` only titles the nodes and :data:`UNENCODED_USES` holds the uses
+  of the results no claim encodes. Edges are the uses plus every ``Claim.depends``;
+  cycles come from networkx.
 
-The test-scanning rule (exact)
-------------------------------
-Every ``tests/*.py`` file is parsed with :mod:`ast` (nothing is imported or run).
+The test rule (exact)
+---------------------
+A test is associated with a claim only by a marker (:mod:`audits.pytest_claims`)::
 
-1. *Test functions* are module-level ``def test*`` and ``def test*`` methods of
-   module-level ``class Test*``; the node ID is ``tests/<file>::[Class::]name``.
-2. *Verdict references*: an attribute ``Verdict.PASS|FAIL|REFUTED|INCONCLUSIVE|SKIP`` (``Verdict``
-   as a bare name or as the last component of a dotted name).
-3. *Helpers*: a module-level non-test function's verdicts are the verdict references in
-   its body plus those of the helpers it calls (by bare name; a helper of the same file
-   wins over one of another file), to a fixed point. ``_fails(cid, ctx, **broken)`` of
-   ``tests/test_t1.py`` therefore carries ``FAIL``.
-4. *Claim IDs of an expression*: its string constants that are claim IDs (exact match,
-   registered or declared), plus the IDs bound to the names it mentions. Names are
-   bound (a) at module level by an assignment whose value holds claim IDs, or whose
-   value is a list comprehension ``[c.id for c in CLAIMS if <cond>]`` over the claim
-   registry (``CLAIMS``, ``theorems.CLAIMS`` or ``load_claims()``), evaluated against
-   the registry (``<cond>`` may only use names, attributes, constants, subscripts,
-   comparisons, boolean operators and ``.startswith`` / ``.endswith`` with constant
-   arguments); (b) inside a test by ``pytest.mark.parametrize``
-   (every arg name gets every claim ID of the argument values), by an assignment, or by
-   the target of a ``for`` loop.
-5. *Association*: inside a test, every simple statement (an ``if``/``while`` test and a
-   ``for`` header count as one) that contains both claim IDs and verdict references
-   (directly or through a helper call) associates each of its IDs with each of its
-   verdicts. ``FAIL`` makes the test a **negative** (must-FAIL) test of the claim;
-   ``PASS`` or ``REFUTED`` makes it a **positive** test.
+    @pytest.mark.claim("T2.label", expect="FAIL")                 # a must-FAIL test
+    @pytest.mark.claim(param="cid", expect=("PASS", "REFUTED"))   # the ID is a parameter
 
-So ``assert _verdict("T2.label", ctx, graph_fn=bad).verdict is Verdict.FAIL`` is a
-negative test of ``T2.label`` and ``r = run_claim(CLAIMS[claim_id], ctx)`` followed by
-``assert r.verdict in (Verdict.PASS, Verdict.REFUTED)`` (``tests/test_claims.py``,
-parametrised over ``[c.id for c in CLAIMS if "P" in c.kinds]``) a positive test of every
-property claim. A test that names a claim only in a statement without a verdict (e.g.
-``test_claim_declaration``) counts as neither.
+``expect="FAIL"`` (FAIL the only alternative) makes the test a **negative** test of the
+claim; any other expectation a **positive** one. The index is read from
+``pytest --collect-only`` (parametrised tests appear once per parameter, with their node
+IDs), nothing is inferred from the test's text. A marker is a fact, not a declaration:
+when the test runs, the plugin records every ``run_claim`` result and fails a passing
+test that did not see one of the expected verdicts for each marked claim.
 
 Status of a graph node (:func:`build_map`), derived from claim verdicts
 -----------------------------------------------------------------------
@@ -72,19 +55,18 @@ a cycle can be checked).
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 from theorems.claims import REPO_ROOT, ClaimRegistry, DeclaredClaim, resolve_code_path, to_jsonable
 
-__all__ = ["OUT_OF_SCOPE", "Node", "PAPER_GRAPH", "TestRef", "TestIndex", "scan_tests",
-           "Problem", "audit_static", "build_map", "node_of", "render_markdown",
-           "map_json", "gate_problems", "main", "GATE_KINDS"]
+__all__ = ["OUT_OF_SCOPE", "Node", "PAPER_RESULTS", "UNENCODED_USES", "paper_graph", "TestRef",
+           "TestIndex", "collect_tests", "Problem", "audit_static", "build_map", "node_of",
+           "find_cycles", "render_markdown", "map_json", "gate_problems", "main", "GATE_KINDS"]
 
 # --------------------------------------------------------------------------- scope
 #: Claims (CLAIMS.md IDs) or paper results (LaTeX labels, for results that have no
@@ -119,374 +101,218 @@ OUT_OF_SCOPE: dict[str, str] = {
 
 @dataclass(frozen=True)
 class Node:
-    """One result of the paper in the dependency graph.
+    """One result of the paper in the dependency graph (built by :func:`paper_graph`).
 
-    label:  its LaTeX label (``thm:t2``)
-    title:  short name
-    claims: claim IDs that encode the result itself (empty: stated but unencoded)
-    uses:   labels of the results its proof uses (Appendix B)
+    label:      its LaTeX label (``thm:t2``)
+    title:      short name (:data:`PAPER_RESULTS`)
+    claims:     claim IDs whose ``@claim(node=...)`` is this label (empty: unencoded)
+    uses:       labels its statement uses (union of its claims' ``uses``)
+    proof_uses: labels its proof uses (union of its claims' ``proof_uses``; for an
+                unencoded result, :data:`UNENCODED_USES`)
     """
     label: str
     title: str
     claims: tuple[str, ...] = ()
     uses: tuple[str, ...] = ()
+    proof_uses: tuple[str, ...] = ()
+
+    @property
+    def edges(self) -> tuple[str, ...]:
+        """Everything the node rests on: statement- and proof-uses."""
+        return tuple(sorted(set(self.uses) | set(self.proof_uses)))
 
 
-#: The paper's results and what their proofs use, read off Appendix B (``app:proofs``).
-#: Choices: assumptions (asm:*) and definitions are not nodes unless a claim encodes
-#: them (def:eta, def:persist); "the same technique as" is not a use; an empirical remark
-#: uses the results whose reading it is (rem:statlyap layers (i)-(iii)).
-PAPER_GRAPH: tuple[Node, ...] = (
-    # T1 (sec:t1)
-    Node("def:eta", "rectitude and transport weights", ("T1.eta.range",)),
-    Node("lem:deta", "metric properties of d_η", ("T1.deta.metric", "T1.deta.bilipschitz"),
-         ("def:eta",)),
-    Node("lem:latent", "latent Eikonal identity", ("T1.lem.latent_eikonal",)),
-    Node("thm:t1-app", "T1: discrete Eikonal triplet",
-         ("T1.a.metric", "T1.b.lipschitz", "T1.c.characteristic"),
-         ("lem:deta",)),                             # (a): w_uv = d_η > 0 for u ≠ v
-    Node("cor:unique-min", "unique minimality of the goal", ("T1.cor.unique_min",),
-         ("thm:t1-app",)),                           # positive definiteness, T1(a)
-    Node("cor:compat", "compatibility of the training supervision", ("T1.cor.compat",)),
-    Node("rem:statlyap", "statistical Lyapunov property (rollout descent)",
-         ("T1.empirical.descent",), ("thm:t1-app", "lem:advance", "lem:martingale")),
-    # δ-closure (sec:delta-closure)
-    Node("prop:threestate", "three-state increments and δ factorisation",
-         ("T5.delta.threestate", "T5.delta.closure"), ("thm:t1-app",)),  # T1(b), T1(c)
-    Node("rem:delta-closure", "numerical δ closure, rival models, per-trajectory ratios",
-         ("T5.delta.rivals", "T5.delta.per_traj", "T5.delta.wallcross"), ("prop:threestate",)),
-    # T2 (sec:t2)
-    Node("lem:filter", "two-filter fidelity",
-         ("T2.filter.locality", "T2.filter.fidelity", "T2.filter.soundness")),
-    Node("thm:t2", "T2: geodesic consistency", ("T2.consistency",),
-         ("lem:deta", "lem:filter")),                # proof steps 1 and 3
-    Node("cor:label", "consistency of radial labels", ("T2.label",), ("thm:t2",)),
-    Node("app:regime", "operating point of the asymptotic bounds",
-         ("T2.operating_point", "X.operating_point"), ("lem:filter",)),
-    # T3 (sec:t3)
-    Node("def:persist", "1D persistence (union-find, elder rule)", ("T3.persistence.exact",)),
-    Node("app:detector-control", "persistence = prominence", ("T3.detector.prominence",),
-         ("def:persist",)),
-    Node("lem:noise-tail", "tail bound on noise valleys", ("T3.lem.noise_tail",)),
-    Node("lem:gate-valley", "true gates are deep valleys", ("T3.lem.gate_valley",),
-         ("lem:noise-tail",)),                       # "sampling term delegated to noise-tail"
-    Node("lem:false-valley", "spurious valleys are shallow", (), ("lem:noise-tail",)),
-    Node("lem:elbow", "the elbow falls into the gap", ("T3.lem.elbow",)),
-    Node("rem:elbow-robust", "kneedle failure is conservative", ("T3.rem.elbow_conservative",),
-         ("lem:elbow",)),
-    Node("thm:t3-app", "T3: persistent-homology bottleneck certificate",
-         ("T3.b.separation", "T3.c.cheeger", "T3.d.detection", "T3.e.js_channel"),
-         ("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow")),
-    Node("rem:t3-constants", "calibrated constants of eq:sep; seed axis",
-         ("T3.constants", "T3.seed_robustness"), ("lem:gate-valley", "lem:false-valley")),
-    Node("lem:coord-stab", "stability under the radial coordinate", ("T3.lem.coord_stab",),
-         ("thm:t2",)),                               # ε_r = ε_T2
-    Node("rem:cascade", "cascading gates merge", ("T3.rem.cascade",), ("lem:gate-valley",)),
-    Node("lem:mech-inv", "mechanism invariance of the certified gate set",
-         ("T3.mechinv.e1", "T3.mechinv.swap", "T3.mechinv.live", "T3.mechinv.necessity"),
-         ("thm:t3-app",)),                           # (a) = T3(b), (b) via T3(d)
-    Node("app:h1", "multiscale persistent H1, winding-number route lock",
-         ("T3.h1.annulus", "T3.h1.maze", "T3.h1.winding")),
-    Node("sec:method-recursion", "recursive gate hierarchy", ("T3.hierarchy",), ("thm:t3-app",)),
-    Node("app:layout", "layout perturbation: the carrier is the sole mediator",
-         ("X.layout.N", "X.layout.AB")),
-    Node("app:transfer", "frozen gate transfer across embodiments (tab:transfer)",
-         ("X.transfer.frozen",), ("lem:mech-inv",)),
-    # T4 (sec:t4)
-    Node("lem:jac-bound", "Jacobian operator-norm bound", ("T4.lem.jac_bound",)),
-    Node("thm:t4-second", "second-moment closure (P_eff)", ("T4.second_moment",),
-         ("lem:jac-bound",)),
-    Node("thm:t4", "T4: spectral gap ⇔ effective dimension",
-         ("T4.a.rank", "T4.b.weyl", "T4.b.recovery"), ("thm:t4-second", "lem:jac-bound")),
-    # T6 (sec:t6)
-    Node("thm:t6", "T6: interface Wasserstein bound", ("T6.bound",)),
-    Node("lem:rules", "transport costs of the frame-selection rules",
-         ("T6.rules.ordering", "T6.velocity_block")),
-    Node("cor:rollout", "success decreases with interface W1", ("T6.rules.success",),
-         ("thm:t6", "lem:rules")),
-    # T5 (sec:t5)
-    Node("lem:anchor-cover", "covering bound for normal anchoring"),
-    Node("lem:advance", "one-step progress", ("T5.lem.advance",),
-         ("thm:t1-app", "cor:label")),               # T1(c) and the ε_T2 bridge
-    Node("lem:martingale", "path-level martingale concentration", ("T5.lem.martingale",),
-         ("thm:t6", "lem:anchor-cover")),            # δ̄ = per-state T6; κ sum
-    Node("thm:t5", "T5: cascade convergence and success decomposition", ("T5.success",),
-         ("lem:advance", "lem:martingale", "lem:anchor-cover", "thm:t2", "lem:filter")),
-    Node("rem:t5-numeric", "measured constants of T5 (its premises p_anchor, π̄ > 0)",
-         ("T5.p_anchor", "T5.net_progress")),
-)
+#: Titles of the paper's results that appear in the graph. Which claim encodes which
+#: result, and what each result's statement and proof use, are declared once, on the
+#: claim (``@claim(node=..., uses=..., proof_uses=...)``, read off Appendix B); this
+#: table only names the nodes. Choices: assumptions (asm:*) and definitions are not
+#: nodes unless a claim encodes them (def:eta, def:persist); "the same technique as" is
+#: not a use; an empirical remark uses the results whose reading it is (rem:statlyap).
+PAPER_RESULTS: dict[str, str] = {
+    "def:eta": "rectitude and transport weights",
+    "lem:deta": "metric properties of d_η",
+    "lem:latent": "latent Eikonal identity",
+    "thm:t1-app": "T1: discrete Eikonal triplet",
+    "cor:unique-min": "unique minimality of the goal",
+    "cor:compat": "compatibility of the training supervision",
+    "rem:statlyap": "statistical Lyapunov property (rollout descent)",
+    "prop:threestate": "three-state increments and δ factorisation",
+    "rem:delta-closure": "numerical δ closure, rival models, per-trajectory ratios",
+    "lem:filter": "two-filter fidelity",
+    "thm:t2": "T2: geodesic consistency",
+    "cor:label": "consistency of radial labels",
+    "app:regime": "operating point of the asymptotic bounds",
+    "def:persist": "1D persistence (union-find, elder rule)",
+    "app:detector-control": "persistence = prominence",
+    "lem:noise-tail": "tail bound on noise valleys",
+    "lem:gate-valley": "true gates are deep valleys",
+    "lem:false-valley": "spurious valleys are shallow",
+    "lem:elbow": "the elbow falls into the gap",
+    "rem:elbow-robust": "kneedle failure is conservative",
+    "thm:t3-app": "T3: persistent-homology bottleneck certificate",
+    "rem:t3-constants": "calibrated constants of eq:sep; seed axis",
+    "lem:coord-stab": "stability under the radial coordinate",
+    "rem:cascade": "cascading gates merge",
+    "lem:mech-inv": "mechanism invariance of the certified gate set",
+    "app:h1": "multiscale persistent H1, winding-number route lock",
+    "sec:method-recursion": "recursive gate hierarchy",
+    "app:layout": "layout perturbation: the carrier is the sole mediator",
+    "app:transfer": "frozen gate transfer across embodiments (tab:transfer)",
+    "lem:jac-bound": "Jacobian operator-norm bound",
+    "thm:t4-second": "second-moment closure (P_eff)",
+    "thm:t4": "T4: spectral gap ⇔ effective dimension",
+    "thm:t6": "T6: interface Wasserstein bound",
+    "lem:rules": "transport costs of the frame-selection rules",
+    "cor:rollout": "success decreases with interface W1",
+    "lem:anchor-cover": "covering bound for normal anchoring",
+    "lem:advance": "one-step progress",
+    "lem:martingale": "path-level martingale concentration",
+    "thm:t5": "T5: cascade convergence and success decomposition",
+    "rem:t5-numeric": "measured constants of T5 (its premises p_anchor, π̄ > 0)",
+}
+
+#: What the proofs of results *without* a claim use (a claim-encoded result takes its
+#: uses from its claims; a test keeps the two apart).
+UNENCODED_USES: dict[str, tuple[str, ...]] = {
+    "lem:false-valley": ("lem:noise-tail",),
+    "lem:anchor-cover": (),
+}
+
+
+def node_of(cid: str, registry: ClaimRegistry | None = None) -> str:
+    """The graph node of a claim: its ``@claim(node=...)``; for an ID that is not
+    registered or declares no node, the node of its longest registered dotted prefix
+    (``T2.filter.soundness.depth`` → ``lem:filter``), else ``group:<top>``
+    (``A.arith.tables`` → ``group:A``)."""
+    if registry is None:
+        import theorems
+        registry = theorems.load_claims()
+    parts = cid.split(".")
+    for n in range(len(parts), 0, -1):
+        c = registry.get(".".join(parts[:n]))
+        if c is not None and c.node:
+            return c.node
+    return f"group:{parts[0]}"
+
+
+def paper_graph(registry: ClaimRegistry, titles: Mapping[str, str] = PAPER_RESULTS,
+                unencoded: Mapping[str, Sequence[str]] = UNENCODED_USES) -> tuple[Node, ...]:
+    """The dependency graph from the claims' declarations: one node per label that a
+    claim encodes, that a claim or node uses, or that has a title; in title order."""
+    members: dict[str, list[str]] = {}
+    uses: dict[str, set[str]] = {}
+    puses: dict[str, set[str]] = {}
+    for c in registry:
+        nd = node_of(c.id, registry)
+        if nd.startswith("group:"):
+            continue
+        members.setdefault(nd, []).append(c.id)
+        uses.setdefault(nd, set()).update(c.uses)
+        puses.setdefault(nd, set()).update(c.proof_uses)
+    for label, u in unencoded.items():
+        if label not in members:
+            puses.setdefault(label, set()).update(u)
+    labels = list(titles) + sorted((set(members) | set(puses) | set(uses)
+                                    | {u for s in (*uses.values(), *puses.values()) for u in s}) - set(titles))
+    return tuple(Node(lab, titles.get(lab, lab), tuple(members.get(lab, ())),
+                      tuple(sorted(uses.get(lab, ()))), tuple(sorted(puses.get(lab, ()))))
+                 for lab in labels)
+
 
 # --------------------------------------------------------------------------- tests
-
-_VERDICT_ATTRS = ("PASS", "FAIL", "REFUTED", "INCONCLUSIVE", "SKIP")
-_POSITIVE = frozenset({"PASS", "REFUTED", "INCONCLUSIVE"})  # a verdict that ran and was judged
-_REGISTRY_NAMES = ("CLAIMS",)
 
 
 @dataclass(frozen=True)
 class TestRef:
-    """One (test, claim, verdict) association found by :func:`scan_tests`."""
-    node: str          # tests/test_t1.py::test_name
-    line: int          # line of the associating statement
-    verdict: str       # PASS / FAIL / REFUTED / SKIP
+    """One (test, claim, expectation) from a ``@pytest.mark.claim`` marker."""
+    node: str                      # pytest node ID, e.g. tests/test_t1.py::test_name[param]
+    expect: tuple[str, ...]        # the verdicts the test must see (FAIL alone: must-FAIL)
+
+    @property
+    def negative(self) -> bool:
+        return self.expect == ("FAIL",)
 
 
 @dataclass
 class TestIndex:
-    """``refs[claim_id]`` = every association of that claim (see the module docstring)."""
+    """``refs[claim_id]`` = every marker expectation of that claim (module docstring).
+
+    ``errors``: (node, message) of malformed markers; ``available`` is False when the
+    tests could not be collected (``reason`` says why)."""
     refs: dict[str, list[TestRef]] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
     tests: int = 0
+    errors: list[tuple[str, str]] = field(default_factory=list)
+    available: bool = True
+    reason: str = ""
 
     def negative(self, cid: str) -> list[str]:
-        return sorted({r.node for r in self.refs.get(cid, ()) if r.verdict == "FAIL"})
+        return sorted({r.node for r in self.refs.get(cid, ()) if r.negative})
 
     def positive(self, cid: str) -> list[str]:
-        return sorted({r.node for r in self.refs.get(cid, ()) if r.verdict in _POSITIVE})
+        return sorted({r.node for r in self.refs.get(cid, ()) if not r.negative})
 
 
-def _is_verdict(node: ast.AST) -> str | None:
-    if isinstance(node, ast.Attribute) and node.attr in _VERDICT_ATTRS:
-        v = node.value
-        if (isinstance(v, ast.Name) and v.id == "Verdict") or \
-                (isinstance(v, ast.Attribute) and v.attr == "Verdict"):
-            return node.attr
-    return None
+_INDEX_MEMO: dict[tuple, TestIndex] = {}
 
 
-def _direct_verdicts(node: ast.AST) -> set[str]:
-    return {v for n in ast.walk(node) if (v := _is_verdict(n))}
+def _tests_signature(tests_dir: Path) -> tuple:
+    return tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(tests_dir.glob("*.py")))
 
 
-def _called_names(node: ast.AST) -> set[str]:
-    return {n.func.id for n in ast.walk(node)
-            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+def collect_tests(tests_dir: Path | str | None = None) -> TestIndex:
+    """The claim ↔ test index from pytest's own collection of ``tests_dir``.
 
-
-_SAFE_COND = (ast.Expression, ast.Compare, ast.BoolOp, ast.UnaryOp, ast.Attribute, ast.Name,
-              ast.Constant, ast.Subscript, ast.Load, ast.And, ast.Or, ast.Not, ast.In,
-              ast.NotIn, ast.Eq, ast.NotEq, ast.Is, ast.IsNot, ast.Lt, ast.LtE, ast.Gt,
-              ast.GtE, ast.Tuple, ast.List, ast.Slice)
-
-
-def _safe_str_call(node: ast.AST) -> bool:
-    """``x.startswith("...")`` / ``x.endswith("...")`` with constant arguments."""
-    return (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
-            and node.func.attr in ("startswith", "endswith") and not node.keywords
-            and all(isinstance(a, ast.Constant) for a in node.args))
-
-
-def _is_registry_expr(node: ast.AST) -> bool:
-    """``CLAIMS`` / ``theorems.CLAIMS`` / ``load_claims()`` / ``theorems.load_claims()``."""
-    if isinstance(node, ast.Name):
-        return node.id in _REGISTRY_NAMES
-    if isinstance(node, ast.Attribute):
-        return node.attr in _REGISTRY_NAMES
-    if isinstance(node, ast.Call) and not node.args:
-        f = node.func
-        return (isinstance(f, ast.Name) and f.id == "load_claims") or \
-            (isinstance(f, ast.Attribute) and f.attr == "load_claims")
-    return False
-
-
-def _registry_comprehension(node: ast.AST, registry: ClaimRegistry | None) -> set[str] | None:
-    """IDs of ``[c.id for c in CLAIMS if cond]`` evaluated against ``registry``."""
-    if registry is None or not isinstance(node, (ast.ListComp, ast.SetComp, ast.GeneratorExp)):
-        return None
-    if len(node.generators) != 1:
-        return None
-    gen = node.generators[0]
-    if not (isinstance(gen.target, ast.Name) and _is_registry_expr(gen.iter)):
-        return None
-    elt = node.elt
-    if not (isinstance(elt, ast.Attribute) and elt.attr == "id" and isinstance(elt.value, ast.Name)
-            and elt.value.id == gen.target.id):
-        return None
-    conds = []
-    for cond in gen.ifs:
-        expr = ast.Expression(cond)
-        if not all(isinstance(n, _SAFE_COND) or _safe_str_call(n) for n in ast.walk(expr)):
-            return None
-        conds.append(compile(ast.fix_missing_locations(expr), "<parametrize>", "eval"))
-    out = set()
-    for c in registry:
-        env = {gen.target.id: c}
-        try:
-            if all(eval(code, {"__builtins__": {}}, env) for code in conds):  # noqa: S307
-                out.add(c.id)
-        except Exception:  # noqa: BLE001 - an unevaluable filter binds nothing
-            return None
-    return out
-
-
-class _Scanner:
-    def __init__(self, known: set[str], registry: ClaimRegistry | None):
-        self.known = known
-        self.registry = registry
-
-    def ids(self, node: ast.AST, bound: Mapping[str, set[str]]) -> set[str]:
-        out: set[str] = set()
-        for n in ast.walk(node):
-            if isinstance(n, ast.Constant) and isinstance(n.value, str) and n.value in self.known:
-                out.add(n.value)
-            elif isinstance(n, ast.Name) and n.id in bound:
-                out |= bound[n.id]
-            elif (s := _registry_comprehension(n, self.registry)) is not None:
-                out |= s
-        return out
-
-
-def _parametrize_bindings(func: ast.FunctionDef, sc: _Scanner,
-                          module_bound: Mapping[str, set[str]]) -> dict[str, set[str]]:
-    out: dict[str, set[str]] = {}
-    for dec in func.decorator_list:
-        if not (isinstance(dec, ast.Call) and isinstance(dec.func, ast.Attribute)
-                and dec.func.attr == "parametrize" and len(dec.args) >= 2):
-            continue
-        names_node, values = dec.args[0], dec.args[1]
-        if isinstance(names_node, ast.Constant) and isinstance(names_node.value, str):
-            names = [s.strip() for s in names_node.value.split(",") if s.strip()]
-        elif isinstance(names_node, (ast.List, ast.Tuple)):
-            names = [e.value for e in names_node.elts if isinstance(e, ast.Constant)]
-        else:
-            continue
-        found = sc.ids(values, module_bound)
-        if found:
-            for nm in names:
-                out.setdefault(nm, set()).update(found)
-    return out
-
-
-def _simple_parts(stmt: ast.stmt) -> tuple[list[ast.AST], list[list[ast.stmt]]]:
-    """(expressions evaluated by this statement itself, nested statement blocks)."""
-    if isinstance(stmt, (ast.If, ast.While)):
-        return [stmt.test], [stmt.body, stmt.orelse]
-    if isinstance(stmt, (ast.For, ast.AsyncFor)):
-        return [stmt.iter], [stmt.body, stmt.orelse]
-    if isinstance(stmt, (ast.With, ast.AsyncWith)):
-        return [i.context_expr for i in stmt.items], [stmt.body]
-    if isinstance(stmt, ast.Try) or type(stmt).__name__ == "TryStar":
-        return [], [stmt.body, *[h.body for h in stmt.handlers], stmt.orelse, stmt.finalbody]
-    if isinstance(stmt, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-        return [], []          # nested definitions are not executed by the statement
-    return [stmt], []
-
-
-def _targets(t: ast.AST) -> list[str]:
-    return [n.id for n in ast.walk(t) if isinstance(n, ast.Name)]
-
-
-def _scan_function(func, node_id: str, sc: _Scanner, helpers: Mapping[str, set[str]],
-                   module_bound: Mapping[str, set[str]], index: TestIndex) -> None:
-    bound: dict[str, set[str]] = {k: set(v) for k, v in module_bound.items()}
-    for name, ids in _parametrize_bindings(func, sc, module_bound).items():
-        bound.setdefault(name, set()).update(ids)
-
-    def visit(block: Sequence[ast.stmt]) -> None:
-        for stmt in block:
-            exprs, blocks = _simple_parts(stmt)
-            if isinstance(stmt, (ast.For, ast.AsyncFor)):
-                ids = sc.ids(stmt.iter, bound)
-                if ids:
-                    for nm in _targets(stmt.target):
-                        bound.setdefault(nm, set()).update(ids)
-            for e in exprs:
-                ids = sc.ids(e, bound)
-                verdicts = _direct_verdicts(e)
-                for nm in _called_names(e):
-                    verdicts |= helpers.get(nm, set())
-                if ids and verdicts:
-                    for cid in ids:
-                        for v in verdicts:
-                            index.refs.setdefault(cid, []).append(TestRef(node_id, stmt.lineno, v))
-                if isinstance(e, (ast.Assign, ast.AnnAssign)) and e.value is not None and ids:
-                    tgts = e.targets if isinstance(e, ast.Assign) else [e.target]
-                    for t in tgts:
-                        for nm in _targets(t):
-                            bound.setdefault(nm, set()).update(ids)
-            for b in blocks:
-                visit(b)
-
-    visit(func.body)
-
-
-def scan_tests(tests_dir: Path | str | None = None, *, known: Iterable[str] = (),
-               registry: ClaimRegistry | None = None) -> TestIndex:
-    """Statically associate tests with claims (rule in the module docstring).
-
-    ``known``: the claim IDs to look for (default: the registry's IDs); ``registry``
-    evaluates ``[c.id for c in CLAIMS if ...]`` parametrisations."""
+    Runs ``pytest --collect-only`` with :mod:`audits.pytest_claims` in a subprocess (a
+    collection imports every test module; in-process it would share this process's
+    modules and plugins) and reads the expectations it writes (``--claims-index``).
+    Memoised per process on the test files' names, sizes and mtimes. If pytest is not
+    installed or the collection fails, the index is ``available=False`` with the reason
+    (the audit reports it as a gate problem)."""
     tests_dir = Path(tests_dir) if tests_dir is not None else REPO_ROOT / "tests"
-    known = set(known) or (set(registry.ids()) if registry is not None else set())
-    sc = _Scanner(known, registry)
-    files = sorted(p for p in tests_dir.glob("*.py") if p.name != "conftest.py")
-    parsed = []
-    for p in files:
-        try:
-            parsed.append((p, ast.parse(p.read_text(encoding="utf-8"), filename=str(p))))
-        except SyntaxError:
-            continue  # a test file that does not parse is pytest's problem, not ours
-    # helpers: module-level non-test functions, verdicts to a fixed point
-    local: dict[Path, dict[str, ast.FunctionDef]] = {}
-    for p, tree in parsed:
-        local[p] = {n.name: n for n in tree.body
-                    if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-                    and not n.name.startswith("test")}
-    verd: dict[tuple[Path, str], set[str]] = {(p, nm): _direct_verdicts(fn)
-                                              for p, fns in local.items() for nm, fn in fns.items()}
-
-    def resolve(p: Path) -> dict[str, set[str]]:
-        out: dict[str, set[str]] = {}
-        for (q, nm), v in verd.items():      # other files first, own file wins
-            if q != p:
-                out.setdefault(nm, set()).update(v)
-        for (q, nm), v in verd.items():
-            if q == p:
-                out[nm] = set(v)
-        return out
-
-    changed = True
-    while changed:
-        changed = False
-        for p, fns in local.items():
-            table = resolve(p)
-            for nm, fn in fns.items():
-                extra = set().union(*(table.get(c, set()) for c in _called_names(fn))) \
-                    if _called_names(fn) else set()
-                if not extra <= verd[(p, nm)]:
-                    verd[(p, nm)] |= extra
-                    changed = True
-
-    index = TestIndex(files=[str(p.relative_to(tests_dir.parent)) if p.is_relative_to(tests_dir.parent)
-                             else str(p) for p, _ in parsed])
-    for p, tree in parsed:
-        rel = str(p.relative_to(tests_dir.parent)) if p.is_relative_to(tests_dir.parent) else p.name
-        helpers = resolve(p)
-        module_bound: dict[str, set[str]] = {}
-        for n in tree.body:
-            if isinstance(n, (ast.Assign, ast.AnnAssign)) and n.value is not None:
-                ids = sc.ids(n.value, module_bound)
-                if ids:
-                    for t in (n.targets if isinstance(n, ast.Assign) else [n.target]):
-                        for nm in _targets(t):
-                            module_bound.setdefault(nm, set()).update(ids)
-        for n in tree.body:
-            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.name.startswith("test"):
-                index.tests += 1
-                _scan_function(n, f"{rel}::{n.name}", sc, helpers, module_bound, index)
-            elif isinstance(n, ast.ClassDef) and n.name.startswith("Test"):
-                for m in n.body:
-                    if isinstance(m, (ast.FunctionDef, ast.AsyncFunctionDef)) and m.name.startswith("test"):
-                        index.tests += 1
-                        _scan_function(m, f"{rel}::{n.name}::{m.name}", sc, helpers,
-                                       module_bound, index)
+    key = (str(tests_dir.resolve()), _tests_signature(tests_dir))
+    if key in _INDEX_MEMO:
+        return _INDEX_MEMO[key]
+    import importlib.util
+    import os
+    import subprocess
+    import tempfile
+    if importlib.util.find_spec("pytest") is None:
+        return TestIndex(available=False, reason="pytest is not installed (pip install -e '.[test]')")
+    with tempfile.TemporaryDirectory(prefix="topogates-index-") as tmp:
+        out = Path(tmp) / "index.json"
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [str(REPO_ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        env.pop("PYTEST_ADDOPTS", None)
+        env.pop("PYTEST_XDIST_WORKER", None)
+        cmd = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts=", "-p", "no:xdist",
+               "-p", "no:cacheprovider", "-p", "no:randomly", "--claims-index", str(out), str(tests_dir)]
+        if not (tests_dir / "conftest.py").is_file():
+            cmd[3:3] = ["-p", "audits.pytest_claims"]
+        proc = subprocess.run(cmd, cwd=str(tests_dir.parent), env=env, capture_output=True, text=True)
+        if proc.returncode not in (0, 5) or not out.is_file():
+            tail = (proc.stdout + proc.stderr).strip().splitlines()[-12:]
+            return TestIndex(available=False, reason=f"pytest --collect-only exited {proc.returncode}: "
+                                                     + " | ".join(tail))
+        doc = json.loads(out.read_text(encoding="utf-8"))
+    index = TestIndex()
+    files = set()
+    for t in doc["tests"]:
+        index.tests += 1
+        files.add(t["node"].split("::")[0])
+        if t.get("error"):
+            index.errors.append((t["node"], t["error"]))
+        for c in t["claims"]:
+            index.refs.setdefault(c["id"], []).append(TestRef(t["node"], tuple(c["expect"])))
+    index.files = sorted(files)
+    _INDEX_MEMO[key] = index
     return index
 
 
 # --------------------------------------------------------------------------- static audit
 
 #: problem kinds that fail the CI gate (``--check``, tests/test_audits.py)
-GATE_KINDS = ("dangling_code", "no_negative_test")
+GATE_KINDS = ("dangling_code", "no_negative_test", "dangling_test_ref", "bad_test_marker", "no_test_index")
 
 
 @dataclass(frozen=True)
@@ -500,27 +326,6 @@ class Problem:
         return self.kind in GATE_KINDS
 
 
-def _node_index(graph: Sequence[Node]) -> dict[str, str]:
-    out = {}
-    for n in graph:
-        for cid in n.claims:
-            out[cid] = n.label
-    return out
-
-
-def node_of(cid: str, graph: Sequence[Node] = PAPER_GRAPH) -> str:
-    """The graph node of a claim: from the table, else the node of its longest dotted
-    prefix in the table (``T2.filter.soundness.depth`` → ``lem:filter``), else
-    ``group:<top>`` (``A.arith.tables`` → ``group:A``)."""
-    idx = _node_index(graph)
-    parts = cid.split(".")
-    for n in range(len(parts), 0, -1):
-        hit = idx.get(".".join(parts[:n]))
-        if hit:
-            return hit
-    return f"group:{parts[0]}"
-
-
 def _paper_labels() -> set[str] | None:
     from theorems.claims import SHARED_CLAIMS_MD
     paper = sorted((SHARED_CLAIMS_MD.parent / "paper").glob("*.txt"))
@@ -531,23 +336,34 @@ def _paper_labels() -> set[str] | None:
 
 def audit_static(registry: ClaimRegistry, declared: Sequence[DeclaredClaim], *,
                  tests_dir: Path | None = None, registry_dir: Path | None = None,
-                 graph: Sequence[Node] = PAPER_GRAPH,
+                 graph: Sequence[Node] | None = None,
                  out_of_scope: Mapping[str, str] = OUT_OF_SCOPE) -> dict:
     """Everything that can be audited without running a claim. Returns a JSON-able dict
-    with ``claims`` (one row per declared or registered ID), ``registries``, ``problems``."""
+    with ``claims`` (one row per declared or registered ID), ``registries``, ``problems``.
+
+    ``graph``: default :func:`paper_graph` of ``registry``; ``()`` audits no graph."""
+    graph = paper_graph(registry) if graph is None else tuple(graph)
     registry_dir = Path(registry_dir) if registry_dir is not None else REPO_ROOT / "registries"
     decl = {d.id: d for d in declared}
     from audits.runner import ordered_ids
     ids = ordered_ids(list(decl), registry.ids())
-    index = scan_tests(tests_dir, known=set(ids), registry=registry)
+    index = collect_tests(tests_dir)
     problems: list[Problem] = []
+    if not index.available:
+        problems.append(Problem("no_test_index", "tests", f"no test index: {index.reason}"))
+    for node, msg in index.errors:
+        problems.append(Problem("bad_test_marker", node, f"{node}: {msg}"))
+    for cid in sorted(set(index.refs) - set(ids)):
+        for r in index.refs[cid]:
+            problems.append(Problem("dangling_test_ref", cid,
+                                    f"{r.node}: @pytest.mark.claim names {cid!r}, no such claim"))
     rows = []
     for cid in ids:
         c = registry.get(cid)
         d = decl.get(cid)
         row: dict[str, Any] = {"id": cid, "declared": d is not None,
                                "kind": c.kind if c else (d.kind if d else ""),
-                               "node": node_of(cid, graph)}
+                               "node": node_of(cid, registry)}
         if c is None:
             row["status"] = "out of scope" if cid in out_of_scope else "TODO"
             row["reason"] = out_of_scope.get(cid)
@@ -570,12 +386,12 @@ def audit_static(registry: ClaimRegistry, declared: Sequence[DeclaredClaim], *,
         row["negative_tests"] = index.negative(cid)
         if not row["negative_tests"]:
             problems.append(Problem("no_negative_test", cid,
-                                    f"{cid}: no test asserts Verdict.FAIL for it (rule: "
-                                    f"audits/theorem_map.py docstring)"))
+                                    f"{cid}: no test is marked @pytest.mark.claim({cid!r}, "
+                                    f"expect=\"FAIL\") (audits/pytest_claims.py)"))
         if not row["positive_tests"]:
             problems.append(Problem("no_positive_test", cid,
-                                    f"{cid}: no test asserts PASS/REFUTED for it (verify.py "
-                                    f"runs it; pytest does not)"))
+                                    f"{cid}: no test is marked with a non-FAIL expectation for it "
+                                    f"(verify.py runs it; pytest does not)"))
         row["registry"] = c.registry
         if c.registry:
             f = registry_dir / f"{c.registry}.json"
@@ -620,23 +436,21 @@ def audit_static(registry: ClaimRegistry, declared: Sequence[DeclaredClaim], *,
                 problems.append(Problem("unknown_label", key, f"OUT_OF_SCOPE: {key} is no label of the paper"))
         elif key not in decl:
             problems.append(Problem("unknown_scope_id", key, f"OUT_OF_SCOPE: {key} is not in CLAIMS.md"))
-    seen: dict[str, str] = {}
+    known_labels = graph_labels | set(PAPER_RESULTS)
     for n in graph:
         if labels is not None and n.label not in labels:
-            problems.append(Problem("unknown_label", n.label, f"PAPER_GRAPH: {n.label} is no label of the paper"))
-        for u in n.uses:
-            if u not in graph_labels:
-                problems.append(Problem("graph_table", n.label, f"PAPER_GRAPH: {n.label} uses {u}, not a node"))
-        for cid in n.claims:
-            if cid not in decl and cid not in registry:
-                problems.append(Problem("graph_table", n.label,
-                                        f"PAPER_GRAPH: {n.label} lists {cid}, neither declared nor registered"))
-            if cid in seen:
-                problems.append(Problem("graph_table", n.label, f"PAPER_GRAPH: {cid} in {seen[cid]} and {n.label}"))
-            seen[cid] = n.label
-    for cid in decl:
-        if cid not in seen:
-            problems.append(Problem("graph_table", cid, f"{cid} (CLAIMS.md) is in no PAPER_GRAPH node"))
+            problems.append(Problem("unknown_label", n.label, f"graph: {n.label} is no label of the paper"))
+        for u in n.edges:
+            if u not in known_labels:
+                problems.append(Problem("graph_table", n.label, f"graph: {n.label} uses {u}, not a node"))
+        if n.claims and n.label in UNENCODED_USES:
+            problems.append(Problem("graph_table", n.label, f"UNENCODED_USES lists {n.label}, but "
+                                    f"{', '.join(n.claims)} encode it (their uses= decide)"))
+    if graph:
+        for cid in decl:
+            c = registry.get(cid)
+            if c is not None and not c.node:
+                problems.append(Problem("graph_table", cid, f"{cid} (CLAIMS.md) declares no @claim(node=...)"))
     return {"claims": rows, "registries": reg_rows, "tests": {"files": index.files, "functions": index.tests},
             "problems": [dict(kind=p.kind, subject=p.subject, message=p.message, gate=p.gate)
                          for p in problems],
@@ -658,16 +472,21 @@ _RUN_VERDICTS = ("PASS", "FAIL", "REFUTED", "INCONCLUSIVE", "SKIP")
 
 def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
               registry: ClaimRegistry | None = None,
-              graph: Sequence[Node] = PAPER_GRAPH) -> dict:
+              graph: Sequence[Node] | None = None) -> dict:
     """Graph nodes with counts and derived status (rule in the module docstring).
 
     ``verdicts``: claim ID → "PASS"/"FAIL"/"REFUTED"/"INCONCLUSIVE"/"SKIP"/"TODO" (e.g. from a
     ``verify.py --json`` file); None → every implemented claim counts as not run."""
     verdicts = dict(verdicts or {})
+    if graph is None:
+        if registry is None:
+            import theorems
+            registry = theorems.load_claims()
+        graph = paper_graph(registry)
     rows = {r["id"]: r for r in static["claims"]}
     members: dict[str, list[str]] = {n.label: [] for n in graph}
     titles = {n.label: n.title for n in graph}
-    uses: dict[str, set[str]] = {n.label: set(n.uses) for n in graph}
+    uses: dict[str, set[str]] = {n.label: set(n.edges) for n in graph}
     for cid, r in rows.items():
         members.setdefault(r["node"], []).append(cid)
         titles.setdefault(r["node"], f"claims {r['node'][6:]}.* outside the paper's results"
@@ -676,7 +495,8 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
     # claim-level depends add node edges
     for cid, r in rows.items():
         for dep in r.get("depends", []):
-            nd = node_of(dep, graph)
+            nd = node_of(dep, registry) if registry is not None else next(
+                (rows[d]["node"] for d in (dep,) if d in rows), f"group:{dep.split('.')[0]}")
             if nd != r["node"]:
                 uses[r["node"]].add(nd)
     nodes: dict[str, dict] = {}
@@ -725,7 +545,7 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
         memo[label] = (ok, refuted)
         return memo[label]
 
-    cycles = _cycles({label: n["uses"] for label, n in nodes.items()})
+    cycles = find_cycles({label: n["uses"] for label, n in nodes.items()})
     for label, n in nodes.items():
         ok, refuted = checked(label)
         n["checked"] = ok
@@ -744,26 +564,20 @@ def build_map(static: Mapping, verdicts: Mapping[str, str] | None = None, *,
     return {"nodes": list(nodes.values()), "claims": claims, "totals": totals, "cycles": cycles}
 
 
-def _cycles(edges: Mapping[str, Sequence[str]]) -> list[list[str]]:
-    """Elementary cycles found by depth-first search (one per back edge); a proof
+def find_cycles(edges: Mapping[str, Sequence[str]]) -> list[list[str]]:
+    """Every elementary cycle of the use graph (``networkx.simple_cycles``), each
+    rotated to start at its smallest label and closed (``[a, b, c, a]``), sorted; a proof
     dependency cycle means no node on it can ever count as checked."""
-    out, state, stack = [], {}, []
-
-    def visit(u):
-        state[u] = 1
-        stack.append(u)
-        for v in edges.get(u, ()):
-            if state.get(v) == 1:
-                out.append(stack[stack.index(v):] + [v])
-            elif v in edges and not state.get(v):
-                visit(v)
-        stack.pop()
-        state[u] = 2
-
-    for u in edges:
-        if not state.get(u):
-            visit(u)
-    return out
+    import networkx as nx
+    g = nx.DiGraph()
+    g.add_nodes_from(edges)
+    g.add_edges_from((u, v) for u, vs in edges.items() for v in vs if v in edges)
+    out = []
+    for cyc in nx.simple_cycles(g):
+        i = cyc.index(min(cyc))
+        cyc = cyc[i:] + cyc[:i]
+        out.append(cyc + [cyc[0]])
+    return sorted(out)
 
 
 # --------------------------------------------------------------------------- output

@@ -22,6 +22,9 @@ from theorems.properties import load_profile_from_env, register_profiles  # noqa
 register_profiles()
 HYPOTHESIS_PROFILE = load_profile_from_env("HYPOTHESIS_PROFILE", default="dev")
 
+#: the claim marker, the shared ``ctx`` / ``must_fail`` fixtures, ``--claims PREFIX``
+pytest_plugins = ("audits.pytest_claims",)
+
 
 #: the values schema of the toy registry the harness tests write ('x', 'shares', 'label')
 TOY_VALUES_SCHEMA = {
@@ -48,6 +51,21 @@ def toy_registry_dir(tmp_path: Path, values_schema: dict = TOY_VALUES_SCHEMA, na
     shutil.copy(envelope, d / "schemas" / envelope.name)
     (d / "schemas" / f"{name}.schema.json").write_text(
         json.dumps(store.schema_template(name, values_schema), indent=1))
+    return d
+
+
+#: the values schema of the one-number toy registry the CLI tests freeze ('x')
+CLI_VALUES_SCHEMA = {"type": "object", "required": ["x"], "additionalProperties": False,
+                     "properties": {"x": {"type": "number"}}}
+
+
+def cli_registry_dir(tmp_path: Path) -> Path:
+    """A registries directory holding one frozen registry 'toy' = {"x": 1.0} (+ schemas,
+    manifest): the CLI tests' (test_cli_hardening, test_junit) registry."""
+    from theorems import store
+    d = toy_registry_dir(tmp_path, CLI_VALUES_SCHEMA)
+    prov = store.make_provenance(config={"n": 1}, seeds=[0], data_sha256=None)
+    store.write_registry("toy", {"x": 1.0}, prov, {}, registry_dir=d)
     return d
 
 
@@ -89,14 +107,6 @@ def pytest_report_header(config):
     return f"hypothesis profile: {HYPOTHESIS_PROFILE}"
 
 
-@pytest.fixture
-def harness_ctx(tmp_path):
-    """A quiet quick-mode Context whose registries and cache live under tmp_path."""
-    from theorems.claims import Context
-    return Context(seed=0, mode="quick", registry_dir=tmp_path / "registries",
-                   cache_dir=tmp_path / "cache", quiet=True)
-
-
 @pytest.fixture(scope="session")
 def pointmaze_ctx(tmp_path_factory):
     """A quick Context on the repository's registries (read only) and PointMaze data.
@@ -115,7 +125,7 @@ def pointmaze_ctx(tmp_path_factory):
     c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=ROOT / ".cache",
                 quiet=True)
     try:
-        t3g._data(c)
+        t3g.gate_data(c)
         return c
     except SkipClaim:
         pass
@@ -123,11 +133,11 @@ def pointmaze_ctx(tmp_path_factory):
     t0 = time.perf_counter()
     gen = Context(seed=0, mode="all", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
     with exclusive(cache):          # one xdist worker generates, the others wait and read it
-        t3g._data(gen)              # D⁺ + carriers into the temporary cache; no registry is touched
+        t3g.gate_data(gen)          # D⁺ + carriers into the temporary cache; no registry is touched
     print(f"\npointmaze_ctx: PointMaze D⁺ and carriers ready in {time.perf_counter() - t0:.0f} s "
           f"({cache})", file=sys.stderr)
     c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
-    t3g._data(c)
+    t3g.gate_data(c)
     return c
 
 

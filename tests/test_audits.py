@@ -20,18 +20,6 @@ CLAIMS = theorems.load_claims()
 A_CLAIMS = [c.id for c in CLAIMS if c.id.startswith("A.arith.")]
 
 
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=tmp_path, quiet=True)
-
-
-def _fails(cid, ctx, **broken):
-    r = run_claim(CLAIMS[cid], ctx, **broken)
-    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
-    assert r.evidence.counterexample is not None or r.error
-    return r
-
-
 # =========================================================================== theorem map
 
 
@@ -42,15 +30,17 @@ def test_ci_gate_no_dangling_code_and_every_registered_claim_has_a_negative_test
     assert not gate, "\n".join(p["message"] for p in gate)
 
 
-def test_scanner_reads_the_existing_tests():
-    idx = tm.scan_tests(known=set(CLAIMS.ids()), registry=CLAIMS)
+def test_index_reads_the_markers_of_the_existing_tests():
+    idx = tm.collect_tests()
+    assert idx.available, idx.reason
     assert "tests/test_t1.py::test_eta_range_fails_on_signed_rectitude" in idx.negative("T1.eta.range")
-    assert "tests/test_claims.py::test_property_claim" in idx.positive("T1.eta.range")   # kind P
+    assert "tests/test_claims.py::test_property_claim[T1.eta.range]" in idx.positive("T1.eta.range")  # kind P
     assert "tests/test_t2.py::test_consistency_and_label_fail_on_wall_blind_graph" in idx.negative("T2.label")
     assert "tests/test_t2.py::test_depth_refuted_and_fails_on_misplaced_probes" in \
         idx.positive("T2.filter.soundness.depth")                                      # REFUTED counts
-    # a test naming a claim without a verdict is neither positive nor negative
+    # a test naming a claim without a marker is neither positive nor negative
     assert not any("test_claim_declaration" in n for n in idx.positive("T2.label") + idx.negative("T2.label"))
+    assert not idx.errors
 
 
 def _toy_registry():
@@ -83,32 +73,41 @@ def test_gate_catches_a_missing_negative_test_and_a_dangling_code_path(tmp_path)
         import pytest
         from theorems.claims import Verdict, run_claim
 
-        def _fails(cid, **kw):
-            assert run_claim(cid).verdict is Verdict.FAIL
-
+        @pytest.mark.claim("T9.toy.ok", expect="FAIL")
         def test_ok_fails_on_broken():
-            _fails("T9.toy.ok", broken=True)              # through a helper
+            pass
 
+        @pytest.mark.claim(param="cid", expect="FAIL")
         @pytest.mark.parametrize("cid", ["T9.toy.param", "T9.toy.dangling"])
         def test_param(cid):
-            r = run_claim(cid)
-            assert r.verdict is Verdict.FAIL              # through a bound name
+            pass
 
+        @pytest.mark.claim("T9.toy.untested", expect=("PASS", "REFUTED"))
         def test_untested_positive_only():
-            assert run_claim("T9.toy.untested").verdict is Verdict.PASS
+            pass
 
-        def test_mentions_without_verdict():
-            assert "T9.toy.untested" != ""
+        def test_mentions_without_marker():
+            assert run_claim("T9.toy.untested").verdict is Verdict.FAIL
+
+        @pytest.mark.claim("T9.toy.nonexistent", expect="FAIL")
+        def test_names_a_claim_that_does_not_exist():
+            pass
+
+        @pytest.mark.claim("T9.toy.ok", expect="FAILED")
+        def test_malformed_marker():
+            pass
     '''))
     reg = _toy_registry()
     declared = [DeclaredClaim(c.id, "P") for c in reg]
     static = tm.audit_static(reg, declared, tests_dir=tests, registry_dir=tmp_path / "registries",
                              graph=(), out_of_scope={})
     gate = {(p["kind"], p["subject"]) for p in tm.gate_problems(static)}
-    assert gate == {("no_negative_test", "T9.toy.untested"), ("dangling_code", "T9.toy.dangling")}
+    assert gate == {("no_negative_test", "T9.toy.untested"), ("dangling_code", "T9.toy.dangling"),
+                    ("dangling_test_ref", "T9.toy.nonexistent"),
+                    ("bad_test_marker", "tests/test_toy.py::test_malformed_marker")}
     rows = {r["id"]: r for r in static["claims"]}
     assert rows["T9.toy.ok"]["negative_tests"] == ["tests/test_toy.py::test_ok_fails_on_broken"]
-    assert rows["T9.toy.param"]["negative_tests"] == ["tests/test_toy.py::test_param"]
+    assert rows["T9.toy.param"]["negative_tests"] == ["tests/test_toy.py::test_param[T9.toy.param]"]
     assert rows["T9.toy.untested"]["positive_tests"] == ["tests/test_toy.py::test_untested_positive_only"]
     assert tm.main(["--check", "--json", str(tmp_path / "m.json")]) in (0, 1)   # the CLI runs
 
@@ -120,6 +119,11 @@ def test_graph_table_covers_claims_md_and_labels_exist():
     assert not table, table
     assert tm.node_of("T2.filter.soundness.depth") == "lem:filter"
     assert tm.node_of("A.arith.tables") == "group:A"
+    graph = {n.label: n for n in tm.paper_graph(CLAIMS)}
+    assert graph["thm:t2"].claims == ("T2.consistency",)
+    assert graph["thm:t2"].proof_uses == ("lem:deta", "lem:filter")
+    assert graph["lem:deta"].uses == ("def:eta",)                 # a statement-use, not a proof-use
+    assert graph["lem:false-valley"].claims == () and graph["lem:false-valley"].proof_uses == ("lem:noise-tail",)
 
 
 def test_graph_status_rests_on_refuted_and_unencoded_nodes():
@@ -134,7 +138,8 @@ def test_graph_status_rests_on_refuted_and_unencoded_nodes():
     assert g["cor:label"]["rests_on_refuted"]                        # transitively
     assert g["lem:false-valley"]["own"] == "unencoded" and not g["thm:t3-app"]["checked"]
     assert tm.build_map(static, verdicts)["cycles"] == []             # the proofs form a DAG
-    assert tm._cycles({"a": ["b"], "b": ["c"], "c": ["a"]}) == [["a", "b", "c", "a"]]
+    assert tm.find_cycles({"a": ["b"], "b": ["c"], "c": ["a"]}) == [["a", "b", "c", "a"]]
+    assert tm.find_cycles({"b": ["c"], "c": ["b", "a"], "a": []}) == [["b", "c", "b"]]
     verdicts["T2.filter.soundness"] = "PASS"
     verdicts["T2.filter.soundness.depth"] = "PASS"
     g = {n["label"]: n for n in tm.build_map(static, verdicts)["nodes"]}
@@ -174,6 +179,7 @@ def test_map_outputs(tmp_path):
 # =========================================================================== paper arithmetic
 
 
+@pytest.mark.claim(param="cid", expect="PASS")
 @pytest.mark.parametrize("cid", A_CLAIMS)
 def test_arithmetic_claim_passes(cid, ctx):
     r = run_claim(CLAIMS[cid], ctx)
@@ -197,9 +203,10 @@ BROKEN = [
 ]
 
 
+@pytest.mark.claim(param="cid", expect="FAIL")
 @pytest.mark.parametrize("cid,broken", BROKEN)
-def test_arithmetic_claim_fails_on_a_wrong_implementation(cid, broken, ctx):
-    _fails(cid, ctx, **broken)
+def test_arithmetic_claim_fails_on_a_wrong_implementation(cid, broken, ctx, must_fail):
+    must_fail(cid, ctx, **broken)
 
 
 def test_known_findings_are_reported():
@@ -326,6 +333,7 @@ def test_input_check_catches_an_input_missing_from_the_anchor():
     assert pa.printed_values(r"74{,}593 and $6\times10^4$ and $-1.6$") == {74593.0, 60000.0, 1.6}
 
 
+@pytest.mark.claim("A.arith.tables", expect="PASS")
 def test_issue14_arithmetic_items_rejudged():
     res = {r.item.name: r for r in pa.audit()}
     k = res["kitchen.object_dims"]                                   # half-open qpos[9:30]

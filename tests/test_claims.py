@@ -38,6 +38,7 @@ def claims_ctx(tmp_path_factory):
                    cache_dir=tmp_path_factory.mktemp("claims-cache"), quiet=True)
 
 
+@pytest.mark.claim(param="claim_id", expect=("PASS", "REFUTED", "INCONCLUSIVE"))
 @pytest.mark.parametrize("claim_id", P_CLAIMS)
 def test_property_claim(claim_id, claims_ctx):
     r = run_claim(CLAIMS[claim_id], claims_ctx)

@@ -22,8 +22,8 @@ import jsonschema
 import pytest
 
 from audits import junit
-from conftest import toy_registry_dir
-from test_cli_hardening import TOY_VALUES_SCHEMA, _declared, _main, _refused, toy_registry
+from conftest import cli_registry_dir
+from test_cli_hardening import _declared, _main, _refused, toy_registry
 from theorems import store
 from theorems.claims import Context, DeclaredClaim, Evidence, Verdict, run_claim
 
@@ -43,10 +43,7 @@ CASE_CHILDREN = {"skipped", "error", "failure", "system-out", "system-err", "pro
 
 @pytest.fixture
 def regdir(tmp_path) -> Path:
-    d = toy_registry_dir(tmp_path, TOY_VALUES_SCHEMA)
-    prov = store.make_provenance(config={"n": 1}, seeds=[0], data_sha256=None)
-    store.write_registry("toy", {"x": 1.0}, prov, {}, registry_dir=d)
-    return d
+    return cli_registry_dir(tmp_path)
 
 
 @pytest.fixture

@@ -54,7 +54,7 @@ def test_kinematic_action_saturates_to_the_unit_disc_and_lands_exactly():
 
 def test_config_records_the_backend_and_the_dataset_sizes():
     from theorems.t3_gates import GATE_EXP
-    from theorems.t5_cascade import Experiment
+    from theorems.pointmaze_data import Experiment
     from topogates.envs.oracle import OracleConfig
 
     cfg = oe.OGBenchOracleConfig(maze="medium", task=2)

@@ -75,6 +75,8 @@ def test_edited_copy_passes_the_manifest_check(tmp_path):
 # --------------------------------------------------------------------------- t3_elbow (the issue's example)
 
 
+@pytest.mark.claim("T3.lem.elbow", expect="FAIL")
+@pytest.mark.claim("T3.rem.elbow_conservative", expect="REFUTED")
 def test_elbow_tau_edit_fails_naming_the_path(tmp_path):
     ctx = _ctx(tmp_path, "t3_elbow", lambda v: v["elbow_counterexample"].update(tau=5.0), max_examples=30)
     _assert_fails_naming(run_claim(CLAIMS["T3.lem.elbow"], ctx), "$.values.elbow_counterexample.tau",
@@ -83,6 +85,7 @@ def test_elbow_tau_edit_fails_naming_the_path(tmp_path):
     assert run_claim(CLAIMS["T3.rem.elbow_conservative"], ctx).verdict is Verdict.REFUTED
 
 
+@pytest.mark.claim("T3.lem.elbow", expect="FAIL")
 def test_elbow_all_mode_reruns_the_writer(tmp_path):
     """In mode 'all' the seeded search is re-run: an edit the pin's own τ cannot reveal
     (the other pin's spectrum) is found by the whole-registry comparison."""
@@ -92,6 +95,7 @@ def test_elbow_all_mode_reruns_the_writer(tmp_path):
                          "$.values.conservative_counterexample.false[0]")
 
 
+@pytest.mark.claim("T3.lem.elbow", expect="REFUTED")
 def test_elbow_unedited_copy_keeps_its_verdict_and_says_what_was_rederived(tmp_path):
     ctx = _ctx(tmp_path, "t3_elbow", lambda v: None, max_examples=30)
     r = run_claim(CLAIMS["T3.lem.elbow"], ctx)
@@ -102,17 +106,20 @@ def test_elbow_unedited_copy_keeps_its_verdict_and_says_what_was_rederived(tmp_p
 # --------------------------------------------------------------------------- t2_filter, t2_operating_point
 
 
+@pytest.mark.claim("T2.filter.soundness", expect="FAIL")
 def test_t2_soundness_pin_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "t2_filter", lambda v: v["counterexample"].update(chord_length=0.79), max_examples=20)
     _assert_fails_naming(run_claim(CLAIMS["T2.filter.soundness"], ctx), "$.values.counterexample.chord_length")
 
 
+@pytest.mark.claim("T2.filter.soundness.depth", expect="FAIL")
 def test_t2_depth_pin_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "t2_filter", lambda v: v["depth_counterexample"].update(R_k=0.3), max_examples=20)
     _assert_fails_naming(run_claim(CLAIMS["T2.filter.soundness.depth"], ctx),
                          "$.values.depth_counterexample.R_k", frozen=0.3)
 
 
+@pytest.mark.claim("T2.operating_point", expect="FAIL")
 def test_t2_operating_point_edit_fails(tmp_path):
     def edit(v):
         v["two_rooms_200traj"]["deleted"] += 1
@@ -123,11 +130,13 @@ def test_t2_operating_point_edit_fails(tmp_path):
 # --------------------------------------------------------------------------- e1_grid
 
 
+@pytest.mark.claim("T3.mechinv.swap", expect="FAIL")
 def test_e1_swap_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "e1_grid", lambda v: v["swap"].update(max_steps=201))
     _assert_fails_naming(run_claim(CLAIMS["T3.mechinv.swap"], ctx), "$.values.swap.max_steps", frozen=201)
 
 
+@pytest.mark.claim("T3.mechinv.e1", expect="FAIL")
 def test_e1_construction_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "e1_grid", lambda v: v["construction"]["literal"]["M_split"].update(left=0))
     _assert_fails_naming(run_claim(CLAIMS["T3.mechinv.e1"], ctx),
@@ -137,17 +146,20 @@ def test_e1_construction_edit_fails(tmp_path):
 # --------------------------------------------------------------------------- T5 registries (quick: no cache needed)
 
 
+@pytest.mark.claim("T1.empirical.descent", "T5.net_progress", "T5.success", expect="FAIL")
 def test_success_pool_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "pointmaze_success", lambda v: v["mazes"]["position/large"].update(sr=99.0))
     for cid in ("T5.success", "T1.empirical.descent", "T5.net_progress"):
         _assert_fails_naming(run_claim(CLAIMS[cid], ctx), "$.values.mazes.position/large.sr", frozen=99.0)
 
 
+@pytest.mark.claim("T5.delta.closure", expect="FAIL")
 def test_closure_pooled_ratio_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "delta_closure", lambda v: v["pooled"]["all"].update(ratio=1.06))
     _assert_fails_naming(run_claim(CLAIMS["T5.delta.closure"], ctx), "$.values.pooled.all.ratio", frozen=1.06)
 
 
+@pytest.mark.claim("T5.p_anchor", expect="FAIL")
 def test_anchoring_cell_bound_edit_fails(tmp_path):
     ctx = _ctx(tmp_path, "anchoring", lambda v: v["cells"]["position/large/3"].update(cp95=1e-5))
     _assert_fails_naming(run_claim(CLAIMS["T5.p_anchor"], ctx), "$.values.cells.position/large/3.cp95")
@@ -156,6 +168,7 @@ def test_anchoring_cell_bound_edit_fails(tmp_path):
 # --------------------------------------------------------------------------- PointMaze data (pointmaze_ctx)
 
 
+@pytest.mark.claim("T3.d.detection", expect="FAIL")
 def test_gate_registry_edit_fails(pointmaze_ctx, tmp_path):
     reg = rederive.edited_registry_copy(REG, tmp_path / "registries", "t3_gates",
                                         lambda v: v["tasks"]["large/2"].update(tau=v["tasks"]["large/2"]["tau"] * 1.01))

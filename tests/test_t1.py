@@ -8,23 +8,11 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 import theorems
-from theorems.claims import Context, Verdict, run_claim
 from topogates.carrier import radial_coordinate
 
+pytestmark = pytest.mark.ctx(registries="tmp", max_examples=60)
+
 CLAIMS = theorems.load_claims()
-
-
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", max_examples=60, registry_dir=tmp_path, cache_dir=tmp_path,
-                   quiet=True)
-
-
-def _fails(cid, ctx, **broken):
-    r = run_claim(CLAIMS[cid], ctx, **broken)
-    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
-    assert r.evidence.counterexample is not None or r.error
-    return r
 
 
 # ---------------------------------------------------------------- broken implementations
@@ -93,46 +81,56 @@ def squared_isometry_loss(psi_x, radial, u, v, w, lam=1.0):
 
 
 # ---------------------------------------------------------------- the negative tests
-def test_eta_range_fails_on_signed_rectitude(ctx):
-    _fails("T1.eta.range", ctx, rectitude=signed_rectitude)
+@pytest.mark.claim("T1.eta.range", expect="FAIL")
+def test_eta_range_fails_on_signed_rectitude(ctx, must_fail):
+    must_fail("T1.eta.range", ctx, rectitude=signed_rectitude)
 
 
-def test_eta_range_fails_on_sigma_one(ctx):
-    _fails("T1.eta.range", ctx, transport_weights=weights_sigma_one)
+@pytest.mark.claim("T1.eta.range", expect="FAIL")
+def test_eta_range_fails_on_sigma_one(ctx, must_fail):
+    must_fail("T1.eta.range", ctx, transport_weights=weights_sigma_one)
 
 
-def test_deta_metric_fails_without_sqrt(ctx):
-    _fails("T1.deta.metric", ctx, d_eta=squared_d_eta)
+@pytest.mark.claim("T1.deta.metric", expect="FAIL")
+def test_deta_metric_fails_without_sqrt(ctx, must_fail):
+    must_fail("T1.deta.metric", ctx, d_eta=squared_d_eta)
 
 
-def test_deta_bilipschitz_fails_without_weights(ctx):
-    _fails("T1.deta.bilipschitz", ctx, d_eta=unweighted_d_eta)
+@pytest.mark.claim("T1.deta.bilipschitz", expect="FAIL")
+def test_deta_bilipschitz_fails_without_weights(ctx, must_fail):
+    must_fail("T1.deta.bilipschitz", ctx, d_eta=unweighted_d_eta)
 
 
-def test_t1a_fails_on_directed_graph(ctx):
-    _fails("T1.a.metric", ctx, build_graph=directed_knn_graph)
+@pytest.mark.claim("T1.a.metric", expect="FAIL")
+def test_t1a_fails_on_directed_graph(ctx, must_fail):
+    must_fail("T1.a.metric", ctx, build_graph=directed_knn_graph)
 
 
-def test_t1b_fails_on_hop_count_radial(ctx):
-    _fails("T1.b.lipschitz", ctx, radial=hop_count_radial)
+@pytest.mark.claim("T1.b.lipschitz", expect="FAIL")
+def test_t1b_fails_on_hop_count_radial(ctx, must_fail):
+    must_fail("T1.b.lipschitz", ctx, radial=hop_count_radial)
 
 
-def test_t1c_fails_on_shuffled_parents(ctx):
-    _fails("T1.c.characteristic", ctx, radial=shuffled_parent_radial)
+@pytest.mark.claim("T1.c.characteristic", expect="FAIL")
+def test_t1c_fails_on_shuffled_parents(ctx, must_fail):
+    must_fail("T1.c.characteristic", ctx, radial=shuffled_parent_radial)
 
 
-def test_unique_min_fails_on_single_source(ctx):
-    _fails("T1.cor.unique_min", ctx, radial=single_source_radial)
+@pytest.mark.claim("T1.cor.unique_min", expect="FAIL")
+def test_unique_min_fails_on_single_source(ctx, must_fail):
+    must_fail("T1.cor.unique_min", ctx, radial=single_source_radial)
 
 
-def test_latent_eikonal_fails_on_squared_norm(ctx):
+@pytest.mark.claim("T1.lem.latent_eikonal", expect="FAIL")
+def test_latent_eikonal_fails_on_squared_norm(ctx, must_fail):
     pytest.importorskip("torch")
-    _fails("T1.lem.latent_eikonal", ctx, potential=squared_potential)
+    must_fail("T1.lem.latent_eikonal", ctx, potential=squared_potential)
 
 
-def test_compat_fails_on_squared_isometry(ctx):
+@pytest.mark.claim("T1.cor.compat", expect="FAIL")
+def test_compat_fails_on_squared_isometry(ctx, must_fail):
     pytest.importorskip("torch")
-    _fails("T1.cor.compat", ctx, loss=squared_isometry_loss)
+    must_fail("T1.cor.compat", ctx, loss=squared_isometry_loss)
 
 
 def test_d_eta_no_underflow_counterexample():
@@ -141,7 +139,8 @@ def test_d_eta_no_underflow_counterexample():
     assert d_eta(np.array([0.0]), np.array([1.0]), np.array([7.48e-291])) > 0
 
 
-def test_compat_fails_when_the_radial_term_ignores_the_labels(ctx):
+@pytest.mark.claim("T1.cor.compat", expect="FAIL")
+def test_compat_fails_when_the_radial_term_ignores_the_labels(ctx, must_fail):
     """The converse of cor:compat (issue #14): labels off the spheres must make the radial
     term positive; a radial term that never looks at the labels (it measures ‖z‖ against
     ‖z‖) must FAIL."""
@@ -151,4 +150,4 @@ def test_compat_fails_when_the_radial_term_ignores_the_labels(ctx):
     def blind(Z, r, u, v, w):
         tot, lr, li = rectification_loss(Z, torch.linalg.norm(Z, dim=1), u, v, w)
         return tot, lr, li
-    _fails("T1.cor.compat", ctx, loss=blind)
+    must_fail("T1.cor.compat", ctx, loss=blind)

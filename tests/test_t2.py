@@ -7,18 +7,15 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 import theorems
+from theorems.stats import cp_upper
 import theorems.t2_filter as t2
-from theorems.claims import Context, Verdict, run_claim
+from theorems.claims import Verdict, run_claim
 from topogates.carrier import dual_filter, knn_candidates
+
+pytestmark = pytest.mark.ctx(max_examples=25)
 
 CLAIMS = theorems.load_claims()
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", max_examples=25, registry_dir=ROOT / "registries",
-                   cache_dir=tmp_path, quiet=True)
 
 
 def _verdict(cid, ctx, **ov):
@@ -52,17 +49,22 @@ def wall_blind_graph(xy):
                          shape=(n, n)).tocsr()
 
 
+@pytest.mark.claim("T2.filter.locality", expect="FAIL")
+@pytest.mark.claim("T2.filter.locality", expect="PASS")
 def test_locality_passes_and_fails_on_random_pairs(ctx):
     assert _verdict("T2.filter.locality", ctx).verdict is Verdict.PASS
     assert _verdict("T2.filter.locality", ctx, knn=random_pairs_knn).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T2.filter.fidelity", expect="FAIL")
 def test_fidelity_fails_on_inverted_ratio_test(ctx):
     r = _verdict("T2.filter.fidelity", ctx, filter_fn=inverted_filter)
     assert r.verdict is Verdict.FAIL
     assert isinstance(r.evidence.control["discriminates"], bool)          # the control rides along
 
 
+@pytest.mark.claim("T2.filter.soundness", expect="FAIL")
+@pytest.mark.claim("T2.filter.soundness", expect="INCONCLUSIVE")
 def test_soundness_inconclusive_vacuous_and_fails_when_pin_stops_refuting(ctx):
     """Issue #14: lem:filter (iii) is w.h.p.; its budget P^{1-c_k/16} = P e^{-k/16} is >= 1 at
     k = 12 for every P >= 3, so the pinned surviving crossing cannot refute it."""
@@ -81,6 +83,8 @@ def test_soundness_inconclusive_vacuous_and_fails_when_pin_stops_refuting(ctx):
     assert _verdict("T2.filter.soundness", ctx, filter_fn=delete_everything).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T2.filter.soundness.depth", expect="FAIL")
+@pytest.mark.claim("T2.filter.soundness.depth", expect="REFUTED")
 def test_depth_refuted_and_fails_on_misplaced_probes(ctx):
     r = _verdict("T2.filter.soundness.depth", ctx)
     assert r.verdict is Verdict.REFUTED
@@ -97,6 +101,9 @@ def test_depth_refuted_and_fails_on_misplaced_probes(ctx):
     assert bad.verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T2.consistency", "T2.label", expect="FAIL")
+@pytest.mark.claim("T2.label", expect="INCONCLUSIVE")
+@pytest.mark.claim("T2.consistency", expect="PASS")
 def test_consistency_and_label_fail_on_wall_blind_graph(ctx):
     assert _verdict("T2.consistency", ctx).verdict is Verdict.PASS
     assert _verdict("T2.consistency", ctx, graph_fn=wall_blind_graph).verdict is Verdict.FAIL
@@ -109,6 +116,8 @@ def test_consistency_and_label_fail_on_wall_blind_graph(ctx):
     assert r.evidence.passed and r.evidence.control["discriminates"] is False
 
 
+@pytest.mark.claim("T2.operating_point", expect="FAIL")
+@pytest.mark.claim("T2.operating_point", expect="PASS")
 def test_operating_point_fails_when_the_carrier_changes(ctx, monkeypatch):
     assert _verdict("T2.operating_point", ctx).verdict is Verdict.PASS
     real = t2.build_carrier
@@ -128,7 +137,7 @@ def test_filter_budget_vacuous_at_k12_and_probe_rule():
 
 
 def test_paper_arithmetic_for_the_operating_point():
-    assert t2.clopper_pearson_upper(0, 420292) == pytest.approx(1 - 0.05 ** (1 / 420292), rel=1e-9)
+    assert cp_upper(0, 420292) == pytest.approx(1 - 0.05 ** (1 / 420292), rel=1e-9)
     b = t2.filter_budget(6e4)
     assert b["c_k"] == pytest.approx(12 / np.log(6e4))
     assert b["k_nonvacuous"] == 177          # the paper prints 178
@@ -143,6 +152,7 @@ def _control(ev):
     return c
 
 
+@pytest.mark.claim("T2.filter.locality", expect=("INCONCLUSIVE", "PASS"))
 def test_locality_control_present_and_flips(ctx, monkeypatch):
     r = _verdict("T2.filter.locality", ctx)
     c = _control(r.evidence)
@@ -189,12 +199,14 @@ def test_depth_positive_control_and_flip(ctx, monkeypatch):
     assert flipped["discriminates"] is False and flipped["result"]["R_k < h"] >= 1
 
 
+@pytest.mark.claim("T2.filter.soundness.depth", expect="REFUTED")
 def test_soundness_and_depth_evidence_carry_controls(ctx):
     r = _verdict("T2.filter.soundness.depth", ctx)
     assert r.verdict is Verdict.REFUTED and _control(r.evidence)["discriminates"]
     assert "positive control" in r.evidence.control["what"]
 
 
+@pytest.mark.claim("T2.consistency", expect="PASS")
 def test_consistency_control_present_and_flips(ctx):
     r = _verdict("T2.consistency", ctx)
     c = _control(r.evidence)
@@ -204,6 +216,7 @@ def test_consistency_control_present_and_flips(ctx):
     assert t2.consistency_control(ctx, "eps", Ps)["discriminates"] is True
 
 
+@pytest.mark.claim("T2.operating_point", expect="PASS")
 def test_operating_point_control_present_and_flips(ctx):
     r = _verdict("T2.operating_point", ctx)
     c = _control(r.evidence)

@@ -11,14 +11,10 @@ from theorems.oracles import kneedle_convex_plain, kneedle_plain
 from topogates.persistence import Bar, kneedle_elbow, prominence, sublevel_persistence
 from topogates.shells import detrend
 
+pytestmark = pytest.mark.ctx(max_examples=80)
+
 CLAIMS = theorems.load_claims()
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", max_examples=80, registry_dir=ROOT / "registries",
-                   cache_dir=tmp_path, quiet=True)
 
 
 def _v(cid, ctx, **ov):
@@ -66,18 +62,23 @@ def lower_edge_elbow(lifetimes):
     return below[-1] if below else tau
 
 
+@pytest.mark.claim("T3.persistence.exact", expect="FAIL")
 def test_persistence_exact_fails_without_elder_rule(ctx):
     assert _v("T3.persistence.exact", ctx, persistence=sea_level_for_all) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.detector.prominence", expect="FAIL")
 def test_prominence_fails_on_max_col(ctx):
     assert _v("T3.detector.prominence", ctx, prominence=max_col_prominence) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.lem.gate_valley", expect="FAIL")
 def test_gate_valley_fails_on_too_narrow_envelope(ctx):
     assert _v("T3.lem.gate_valley", ctx, detrend_fn=lambda p: detrend(p, 0.5)) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.lem.elbow", "T3.rem.elbow_conservative", expect="FAIL")
+@pytest.mark.claim("T3.lem.elbow", "T3.rem.elbow_conservative", expect="REFUTED")
 def test_elbow_claims_refuted_and_fail_with_another_elbow(ctx):
     for cid in ("T3.lem.elbow", "T3.rem.elbow_conservative"):
         r = run_claim(CLAIMS[cid], ctx)
@@ -89,31 +90,39 @@ def test_elbow_claims_refuted_and_fail_with_another_elbow(ctx):
         assert _v(cid, ctx, elbow=largest_gap_elbow) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.rem.elbow_conservative", expect="REFUTED")
 def test_conservative_counterexample_is_a_false_positive_in_both_readings(ctx):
     pin = run_claim(CLAIMS["T3.rem.elbow_conservative"], ctx).evidence.counterexample
     allv = pin["false"] + pin["true"]
     assert kneedle_elbow(allv) <= max(pin["false"]) and kneedle_convex_plain(allv) <= max(pin["false"])
 
 
+@pytest.mark.claim("T3.lem.elbow.strict", expect="FAIL")
+@pytest.mark.claim("T3.lem.elbow.strict", expect="PASS")
 def test_elbow_strict_fails_on_lower_edge_rule(ctx):
     assert _v("T3.lem.elbow.strict", ctx) is Verdict.PASS
     assert _v("T3.lem.elbow.strict", ctx, elbow=lower_edge_elbow) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.lem.coord_stab", expect="FAIL")
 def test_coord_stab_fails_on_an_expansive_detrend(ctx):
     bad = lambda p: tuple(3.0 * x for x in detrend(p, 4.0, boundary="nearest"))
     assert _v("T3.lem.coord_stab", ctx, detrend_fn=bad) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.rem.cascade", expect="FAIL")
 def test_cascade_fails_when_only_the_deepest_survives(ctx):
     assert _v("T3.rem.cascade", ctx, elbow=lambda ls: max(ls)) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.lem.noise_tail", expect="FAIL")
+@pytest.mark.claim("T3.lem.noise_tail", expect="PASS")
 def test_noise_tail_fails_when_fluctuations_do_not_shrink(ctx):
     assert _v("T3.lem.noise_tail", ctx) is Verdict.PASS
     assert _v("T3.lem.noise_tail", ctx, shell_scale=lambda rng: rng.lognormal(0.0, 0.3)) is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.lem.noise_tail", expect="PASS")
 def test_noise_tail_control_present_and_discriminates(ctx):
     r = run_claim(CLAIMS["T3.lem.noise_tail"], ctx)
     ctl = r.evidence.control
@@ -141,4 +150,4 @@ def test_t3_elbow_registry_regenerates_to_its_frozen_values(tmp_path):
                       cache_dir=tmp_path, quiet=True)
     fresh = store.recompute("t3_elbow", reg_ctx, registry=CLAIMS)
     frozen = store.read_registry("t3_elbow", registry_dir=ROOT / "registries")
-    assert store._to_registry_json(dict(fresh.values), frozen.path, "$.values") == frozen.values
+    assert store.to_registry_json(dict(fresh.values), frozen.path, "$.values") == frozen.values

@@ -44,6 +44,8 @@ def no_detrend(profile, sigma):
     return lp, np.zeros_like(lp)
 
 
+@pytest.mark.claim("T3.constants", expect="FAIL")
+@pytest.mark.claim("T3.constants", expect="INCONCLUSIVE")
 def test_constants_measured_and_fail_without_detrending(ctx):
     """The check's own condition holds on the data (evidence.passed), but its control shows
     it cannot discriminate (shuffled profiles pass it too): INCONCLUSIVE (cannot_discriminate,
@@ -72,6 +74,7 @@ def doubled_detrend(profile, sigma):
     return 2.0 * np.asarray(res, float), trend
 
 
+@pytest.mark.claim("T3.constants", expect="PASS")
 def test_constants_control_can_discriminate(ctx):
     """The control flips when the tracking condition separates the data from shuffled
     profiles: with a residual on a doubled scale the check still passes on the data and
@@ -94,7 +97,7 @@ def test_constants_control_is_deterministic_and_shuffles_only_values(ctx):
 
 
 def test_envelope_segment_rule(ctx):
-    e, ro, _ = t3g._entries(ctx)["medium/1"]
+    e, ro, _ = t3g.gate_entries(ctx)["medium/1"]
     env = t3c.envelope_residuals(ro)
     zone = set(ro.zones["goal_bins"]) | set(ro.zones["start_bins"])
     for b in env["bins"]:
@@ -125,6 +128,7 @@ def planted(offset_from_valley: bool = True, shuffle: bool = False):
     return js
 
 
+@pytest.mark.claim("T3.e.js_channel", expect="INCONCLUSIVE")
 def test_js_channel_not_significant_is_inconclusive(ctx):
     """Issue #14: p ≈ 0.58 on the data is non-significance, which cannot refute: INCONCLUSIVE
     (not_significant) with the numbers; the corner-window peaks on a valley edge are kept as
@@ -145,6 +149,7 @@ def test_js_channel_not_significant_is_inconclusive(ctx):
     assert ctl["result"]["check says"] == "PASS"
 
 
+@pytest.mark.claim("T3.e.js_channel", expect="PASS")
 def test_js_channel_positive_control_passes(ctx):
     """A planted J passes; its control (the same J permuted per task) must then not pass."""
     r = _v("T3.e.js_channel", ctx, js=planted(), n_perm=300)
@@ -165,11 +170,13 @@ def test_js_control_can_flip(ctx):
     assert bad["discriminates"] is False and bad["result"]["check says"] == "not PASS"
 
 
+@pytest.mark.claim("T3.e.js_channel", expect="FAIL")
 def test_js_channel_fails_on_shuffled_shells(ctx):
     r = _v("T3.e.js_channel", ctx, js=planted(shuffle=True), n_perm=300)
     assert r.verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.e.js_channel", expect="FAIL")
 def test_js_channel_fails_when_peaks_sit_on_valleys(ctx):
     r = _v("T3.e.js_channel", ctx, js=planted(offset_from_valley=False), n_perm=300)
     assert r.verdict is Verdict.FAIL

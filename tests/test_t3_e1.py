@@ -7,19 +7,13 @@ import pytest
 
 import theorems
 import theorems.t3_e1 as e1
-from theorems.claims import Context, Verdict, run_claim
+from theorems.claims import Verdict, run_claim
 from topogates.carrier import radial_coordinate
 from topogates.envs.grid import (GridLayout, REGIMES, bfs_distance, e1_layout, executor_swap,
                                  generate_regime, rollout)
 
 CLAIMS = theorems.load_claims()
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=tmp_path,
-                   quiet=True)
 
 
 def _run(cid, ctx, **ov):
@@ -94,6 +88,7 @@ def test_kneed_elbow_is_the_lower_edge():
 
 
 # ------------------------------------------------------------------ claims and must-FAIL
+@pytest.mark.claim("T3.mechinv.e1", expect="PASS")
 def test_mechinv_e1_passes_with_paper_ratio_reported(ctx):
     r = _run("T3.mechinv.e1", ctx)
     assert r.verdict is Verdict.PASS, r.evidence.measured
@@ -104,15 +99,18 @@ def test_mechinv_e1_passes_with_paper_ratio_reported(ctx):
     assert crit["tie (counted)"] is True and crit["exact (the paper's literal words)"] is False
 
 
+@pytest.mark.claim("T3.mechinv.e1", expect="FAIL")
 def test_mechinv_e1_fails_when_r_is_measured_from_a_wrong_cell(ctx):
     wrong = lambda graph, goal: radial_coordinate(graph, [0])   # node 0: bottom-left hall cell
     assert _run("T3.mechinv.e1", ctx, radial=wrong).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.mechinv.e1", expect="FAIL")
 def test_mechinv_e1_fails_when_r_is_measured_from_the_goal_cell(ctx):
     assert _run("T3.mechinv.e1", ctx, goal_from="cell").verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.mechinv.e1", expect="FAIL")
 def test_mechinv_e1_fails_on_broken_elbow(ctx):
     # an elbow above every lifetime: nothing survives
     assert _run("T3.mechinv.e1", ctx, elbow=lambda l: 2 * max(l)).verdict is Verdict.FAIL
@@ -120,6 +118,8 @@ def test_mechinv_e1_fails_on_broken_elbow(ctx):
     assert _run("T3.mechinv.e1", ctx, elbow=lambda l: float(np.median(l))).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.mechinv.swap", expect="FAIL")
+@pytest.mark.claim("T3.mechinv.swap", expect="INCONCLUSIVE")
 def test_mechinv_swap_holds_but_cannot_discriminate_and_fails_on_a_wrong_waypoint(ctx):
     r = _run("T3.mechinv.swap", ctx)
     assert r.evidence.passed                     # the counts are the paper's, registry matches
@@ -131,6 +131,7 @@ def test_mechinv_swap_holds_but_cannot_discriminate_and_fails_on_a_wrong_waypoin
     assert _run("T3.mechinv.swap", ctx, waypoint=(2, 8)).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.mechinv.swap", expect="FAIL")
 def test_mechinv_swap_fails_with_an_executor_that_ignores_the_block(ctx):
     def leaky(layout, waypoint, **kw):
         res = executor_swap(layout, waypoint, **kw)
@@ -179,6 +180,7 @@ def test_e1_no_neck_control_fails_there_and_flips_with_a_criterion_that_cannot_f
     assert e1.e1_no_neck_control(statement=always)["discriminates"] is False
 
 
+@pytest.mark.claim("T3.mechinv.e1", expect="INCONCLUSIVE")
 def test_mechinv_e1_control_reads_inconclusive_with_a_criterion_that_cannot_fail(ctx):
     def always(readouts, *, rule="tie", tie_factor=2.0):
         st = e1.e1_statement(readouts, rule=rule, tie_factor=tie_factor)

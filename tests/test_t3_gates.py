@@ -28,7 +28,7 @@ def ctx(pointmaze_ctx):
 
 @pytest.fixture(scope="module")
 def medium1(ctx):
-    D = t3g._data(ctx)[("medium", 1)]
+    D = t3g.gate_data(ctx)[("medium", 1)]
     s, g = D["cells"]
     entry, ro = t3g.task_readout(D["carrier"], D["trajs"], D["geom"], s, g)
     return entry, ro, D
@@ -72,6 +72,7 @@ def no_gates(carrier, **kw):
     return dataclasses.replace(ro, tau=float("inf"), survivors=[], marginal=[], gates=[], gap=None)
 
 
+@pytest.mark.claim("T3.d.detection", expect="FAIL")
 def test_detection_fails_without_gates(ctx):
     r = _v("T3.d.detection", ctx, discover=no_gates)
     assert r.verdict == Verdict.FAIL
@@ -82,6 +83,7 @@ def test_detection_fails_without_gates(ctx):
     assert ctl["discriminates"] is True and ctl["what"].startswith("positive control")
 
 
+@pytest.mark.claim("T3.d.detection", expect="FAIL")
 def test_detection_positive_control_flips(ctx, medium1):
     """Oracle gates at every must-pass neck pass the detection check by construction; a
     detection check that can never match (negative radius) fails on them, so its control
@@ -103,7 +105,7 @@ def test_single_survivor_tasks_now_carry_a_load_bearing_gate(ctx):
     """Issue 14, item 5: under the paper's literal reading (pers == τ) every single-survivor
     task had no load-bearing gate (giant/4: persistence 2.006, gap 1.358); the default
     elbow_tied rule counts it, the literal one does not, and the claims report both."""
-    res = t3g._entries(ctx)
+    res = t3g.gate_entries(ctx)
     e, ro, _ = res["giant/4"]
     assert len(ro.gates) == 1 and ro.gates[0].persistence == pytest.approx(2.006, abs=5e-4)
     assert ro.gap == pytest.approx(1.358, abs=5e-4)
@@ -142,6 +144,7 @@ def no_removal(carrier, readout, entry, geom):
             for x in t3g.separation(carrier, readout, entry, geom)]
 
 
+@pytest.mark.claim("T3.b.separation", expect="FAIL")
 def test_separation_claim_fails(ctx):
     r = _v("T3.b.separation", ctx, separate=no_removal)
     assert r.verdict == Verdict.FAIL
@@ -171,6 +174,7 @@ def test_separation_positive_control_flips(medium1):
     assert t3g.separation_positive_control(res, no_removal)["discriminates"] is False
 
 
+@pytest.mark.claim("T3.b.separation", expect="INCONCLUSIVE")
 def test_separation_is_inconclusive_on_pointmaze(ctx):
     """Issue #14: every non-gate shell separates as the gate shells do (intermediate-value
     theorem), so the control does not discriminate; the gate-specific narrowness reading
@@ -214,6 +218,7 @@ def test_null_control_flag_on_a_toy():
     assert t3g.null_control([])["discriminates"] is False
 
 
+@pytest.mark.claim("T3.b.separation", expect=("INCONCLUSIVE", "PASS"))
 def test_separation_verdict_reasoning_on_toys(ctx):
     wide = [float(v) for v in range(2, 12)]
     # non-gate shells fail the check: the control discriminates -> PASS
@@ -233,6 +238,7 @@ def test_separation_verdict_reasoning_on_toys(ctx):
 
 
 # ------------------------------------------------------------------ T3.c.cheeger
+@pytest.mark.claim("T3.c.cheeger", expect="FAIL")
 def test_cheeger_fails_on_wrong_spectrum(ctx):
     wrong = functools.partial(t3g.cheeger_witness, eig=lambda N: (1.0, np.arange(N.shape[0], dtype=float)))
     r = _v("T3.c.cheeger", ctx, witness=wrong)
@@ -252,6 +258,8 @@ def toy_witness(lam2, gate_rhs, null_phi):
     return witness
 
 
+@pytest.mark.claim("T3.c.cheeger", expect="FAIL")
+@pytest.mark.claim("T3.c.cheeger", expect=("INCONCLUSIVE", "PASS"))
 def test_cheeger_verdict_reasoning_on_toys(ctx):
     null = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
     # witness fails at the gate -> FAIL; λ2/2 = 0.5 also exceeds the sparser non-gate cuts, which
@@ -286,6 +294,7 @@ def noisy_discover(carrier, **kw):
     return discover_gates(carrier, bins=64 + noisy_discover.calls % 2, **kw)
 
 
+@pytest.mark.claim("X.layout.N", expect="FAIL")
 def test_layout_n_fails(ctx):
     for bad in (discover_with_map, noisy_discover):
         r = _v("X.layout.N", ctx, discover=bad)
@@ -308,7 +317,7 @@ def test_layout_n_control_flips(ctx, medium1):
 
 # ------------------------------------------------------------------ X.layout.AB
 def test_layout_ab_fails_when_gates_ignore_the_data(ctx):
-    D = t3g._data(ctx)[("medium", 3)]
+    D = t3g.gate_data(ctx)[("medium", 3)]
     s, g = D["cells"]
     entry, ro = t3g.task_readout(D["carrier"], D["trajs"], D["geom"], s, g)
     ok = t3g.layout_ab(ctx, D, "medium/3", entry, ro)
@@ -317,6 +326,7 @@ def test_layout_ab_fails_when_gates_ignore_the_data(ctx):
     assert any(b["corridor_gates"] and not b["disappeared"] for b in frozen["blocks"])
 
 
+@pytest.mark.claim("X.layout.AB", expect="FAIL")
 def test_layout_ab_claim_fails_without_gates(ctx):
     r = _v("X.layout.AB", ctx, discover=no_gates)
     assert r.verdict == Verdict.FAIL
@@ -324,6 +334,8 @@ def test_layout_ab_claim_fails_without_gates(ctx):
 
 
 # ------------------------------------------------------------------ positive runs
+@pytest.mark.claim("T3.c.cheeger", expect="INCONCLUSIVE")
+@pytest.mark.claim("X.layout.N", expect="PASS")
 def test_cheeger_inconclusive_and_layout_n_pass(ctx):
     r = _v("T3.c.cheeger", ctx)
     assert r.verdict == Verdict.INCONCLUSIVE, r.evidence.measured
@@ -345,6 +357,7 @@ def test_shuffled_entry_keeps_size_and_avoids_gates(medium1):
     assert not {s["bin"] for s in e2["survivors"]} & ({g.bin for g in ro.gates} | zone)
 
 
+@pytest.mark.claim("T3.d.detection", expect="INCONCLUSIVE")
 def test_detection_is_inconclusive_not_refuted(ctx):
     """Issue #14, re-judged: precision in the paper's (route-conditioned) reading is 28/28
     under the default marginal rule (18/18 under the literal pers == τ reading), global
@@ -369,6 +382,7 @@ def test_detection_is_inconclusive_not_refuted(ctx):
     assert "revised_after_data" in ev.details
 
 
+@pytest.mark.claim("X.layout.AB", expect="PASS")
 def test_layout_ab_passes_on_the_papers_reading(ctx):
     """Issue #14: the paper prints 2/4 within 1.5 and 3/4 within 2.5 as 'persists'; ours
     (quick: medium) agrees within one gate of four; gates of an unrelated task persist at
@@ -382,6 +396,7 @@ def test_layout_ab_passes_on_the_papers_reading(ctx):
     assert "revised_after_data" in ev.details
 
 
+@pytest.mark.claim("X.layout.AB", expect="FAIL")
 def test_layout_ab_rule_fails_below_the_papers_fractions(ctx):
     """The paper's reading can fail: the same blocks with no other-route gate persisting
     fall below 2/4 - 0.25 within 1.5 (and 3/4 - 0.25 within 2.5)."""
@@ -400,6 +415,6 @@ def test_layout_ab_rule_fails_below_the_papers_fractions(ctx):
     # ... and an empty blocked readout does not (nothing persists): the rule can fail on the control input
     rows = r.evidence.details["per_task"]
     keyed = [(k, b) for k, x in sorted(rows.items()) for b in x["blocks"] if b["corridor_gates"] or b["other_gates"]]
-    res = t3g._entries(ctx)
+    res = t3g.gate_entries(ctx)
     assert t3g._ab_rule_on(res, rows, keyed, t3g._planted_afters(res, rows, keyed))["holds"] is True
     assert t3g._ab_rule_on(res, rows, keyed, [[] for _ in keyed])["holds"] is False

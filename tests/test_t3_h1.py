@@ -6,19 +6,15 @@ import pytest
 from scipy import ndimage
 
 import theorems
-from theorems.claims import Context, Verdict, run_claim
+from theorems.claims import Verdict, run_claim
 from topogates.homology import (H1Barcode, coverage_filtration, cubical_h1, cumulative_winding,
                                 geometric_lock, h1_barcode, rasterize, route_signature,
                                 winding_lock, winding_number)
 
+pytestmark = pytest.mark.ctx(max_examples=20)
+
 CLAIMS = theorems.load_claims()
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", max_examples=20, registry_dir=ROOT / "registries",
-                   cache_dir=tmp_path, quiet=True)
 
 
 def _run(cid, ctx, **ov):
@@ -120,11 +116,15 @@ def keeps_essential(xy, **kw):
     return H1Barcode(iv[order], life[order], np.zeros((len(iv), 2)), R)
 
 
+@pytest.mark.claim("T3.h1.annulus", expect="FAIL")
+@pytest.mark.claim("T3.h1.annulus", expect="PASS")
 def test_annulus_passes_and_fails_when_the_essential_interval_is_kept(ctx):
     assert _run("T3.h1.annulus", ctx).verdict is Verdict.PASS
     assert _run("T3.h1.annulus", ctx, barcode=keeps_essential).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.h1.maze", expect="FAIL")
+@pytest.mark.claim("T3.h1.maze", expect="PASS")
 def test_maze_passes_and_fails_on_wrong_readouts(ctx):
     assert _run("T3.h1.maze", ctx).verdict is Verdict.PASS
     assert _run("T3.h1.maze", ctx, barcode=keeps_essential).verdict is Verdict.FAIL
@@ -132,6 +132,8 @@ def test_maze_passes_and_fails_on_wrong_readouts(ctx):
     assert _run("T3.h1.maze", ctx, barcode=lambda xy: h1_barcode(xy, h=3.0)).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.h1.winding", expect="FAIL")
+@pytest.mark.claim("T3.h1.winding", expect="PASS")
 def test_winding_passes_and_fails_without_branch_cut(ctx):
     assert _run("T3.h1.winding", ctx).verdict is Verdict.PASS
     nb = lambda path, hole, closed=False: winding_number(path, hole, closed=closed, branch_cut=False)
@@ -140,12 +142,14 @@ def test_winding_passes_and_fails_without_branch_cut(ctx):
     assert _run("T3.h1.winding", ctx, cumulative=nbc).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.h1.winding", expect="FAIL")
 def test_winding_fails_for_a_lock_without_hysteresis(ctx):
     no_hyst = lambda *a, **kw: winding_lock(*a, **{**kw, "hysteresis": 1e-6})
     assert _run("T3.h1.winding", ctx, lock=no_hyst).verdict is Verdict.FAIL
 
 
 # ------------------------------------------------------------------ controls
+@pytest.mark.claim("T3.h1.annulus", expect="PASS")
 def test_annulus_control_present_and_discriminates(ctx):
     r = _run("T3.h1.annulus", ctx)
     ctl = r.evidence.control
@@ -169,6 +173,7 @@ def test_annulus_control_flips_for_a_check_that_cannot_fail(ctx):
     assert not (np.mod(np.arctan2(pts[:, 1], pts[:, 0]), 2 * np.pi) < np.pi / 2).any()
 
 
+@pytest.mark.claim("T3.h1.maze", expect="PASS")
 def test_maze_control_present_and_discriminates(ctx):
     r = _run("T3.h1.maze", ctx)
     ctl = r.evidence.control
@@ -178,13 +183,14 @@ def test_maze_control_present_and_discriminates(ctx):
 
 
 def test_maze_control_flips_for_a_check_that_cannot_fail(ctx):
-    from theorems.t3_h1 import _maze_data, maze_control
-    trajs = _maze_data(ctx)
+    from theorems.t3_h1 import maze_control, maze_data
+    trajs = maze_data(ctx)
     always = lambda sub, barcode: (True, {"full": {"dominant": True, "n_bars": 1}}, 3)
     assert maze_control(trajs, check=always)["discriminates"] is False
     assert maze_control(trajs)["discriminates"] is True
 
 
+@pytest.mark.claim("T3.h1.winding", expect="PASS")
 def test_winding_control_present_and_discriminates(ctx):
     r = _run("T3.h1.winding", ctx)
     ctl = r.evidence.control

@@ -166,6 +166,7 @@ def _inject(ctx, mutate):
     return hierarchy
 
 
+@pytest.mark.claim("T3.hierarchy", expect="PASS")
 def test_live_claim_on_the_band_reading(live):
     """Issue #14: the shell-width reading fails on medium/1 (edges jump the thin segment
     shells) and is reported; the band reading separates at every sub-gate *and* at every
@@ -238,6 +239,7 @@ def test_recheck_uses_the_band(ctx, live):
     assert rc["recheck_counts"] and not rc["rechecked"] and rc["recheck_separation"]["separated"]
 
 
+@pytest.mark.claim("T3.hierarchy", expect="FAIL")
 def test_stopping_early_fails(ctx, live):
     def stop(H, carrier):
         for rh in H.routes.values():
@@ -249,6 +251,7 @@ def test_stopping_early_fails(ctx, live):
     assert r.evidence.control == t3h.NO_CHEAP_POSITIVE     # said so, never a silent missing control
 
 
+@pytest.mark.claim("T3.hierarchy", expect="FAIL")
 def test_never_terminating_recursion_fails(ctx, live):
     always = functools.partial(discover_hierarchy, rule=lambda *a: True)     # ignores the rule
     r = run_claim(CLAIMS["T3.hierarchy"], ctx, tasks=TASK, hierarchy=always, max_depth=1)
@@ -256,6 +259,7 @@ def test_never_terminating_recursion_fails(ctx, live):
     assert r.evidence.measured["verification problems"] > 0
 
 
+@pytest.mark.claim("T3.hierarchy", expect="FAIL")
 def test_certificate_on_the_wrong_carrier_fails(ctx, live):
     def wrong(H, carrier):
         for s in H.walk():
@@ -269,6 +273,7 @@ def test_certificate_on_the_wrong_carrier_fails(ctx, live):
     assert any("certificate" in p for p in r.evidence.details["problems"])
 
 
+@pytest.mark.claim("T3.hierarchy", expect="FAIL")
 def test_pieces_outside_the_segment_fail(ctx, live):
     def shift(H, carrier):
         s = next(s for s in H.walk() if s.pieces)
@@ -285,6 +290,7 @@ def test_bad_arguments(ctx):
         t3h.t3_hierarchy(ctx, max_depth=0)
 
 
+@pytest.mark.claim("T3.hierarchy", expect="FAIL")
 def test_edited_registry_value_fails(ctx, live, tmp_path):
     """Stored values re-derived: a frozen segment's noise level edited (manifest line
     refreshed) differs from the live hierarchy: FAIL naming the JSON path."""

@@ -72,6 +72,7 @@ def test_live_rule_needs_every_pair_and_a_non_empty_statement():
 
 
 # ----------------------------------------------------------------------------- T3.mechinv.live
+@pytest.mark.claim("T3.mechinv.live", expect="PASS")
 def test_live_passes_on_equal_sets_and_its_random_control_discriminates(strip, tmp_path):
     car, _ = strip
     g = [_gate_at(car, 1.0), _gate_at(car, 2.0)]
@@ -81,6 +82,7 @@ def test_live_passes_on_equal_sets_and_its_random_control_discriminates(strip, t
     assert ev.control["discriminates"] and ev.control["result"]["passing"] <= M.DISCRIMINATES_AT
 
 
+@pytest.mark.claim("T3.mechinv.live", expect="FAIL")
 def test_live_fails_when_one_embodiment_reads_other_gates(strip, tmp_path):
     """A deliberately wrong readout: the third embodiment's gates moved 1.2 cells along the strip."""
     car, _ = strip
@@ -95,6 +97,7 @@ def test_live_fails_when_one_embodiment_reads_other_gates(strip, tmp_path):
     assert run_claim("T3.mechinv.live", _ctx(tmp_path), data=data, discover=discover2).verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("T3.mechinv.live", expect="FAIL")
 def test_live_claim_reports_fail_with_a_broken_matching_rule(strip, tmp_path):
     car, _ = strip
     g = [_gate_at(car, 1.0)]
@@ -126,6 +129,7 @@ def test_spatial_passage_and_truncate(strip):
     assert all(len(c) == len(t) // 2 for c, t in zip(cut, trajs))
 
 
+@pytest.mark.claim("T3.mechinv.necessity", expect="PASS")
 def test_necessity_passes_on_crossing_paths_and_its_control_discriminates(strip, tmp_path):
     car, _ = strip
     g = [_gate_at(car, 1.0)]
@@ -133,6 +137,7 @@ def test_necessity_passes_on_crossing_paths_and_its_control_discriminates(strip,
     assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"]
 
 
+@pytest.mark.claim("T3.mechinv.necessity", expect="FAIL")
 def test_necessity_reports_fail_with_a_wrong_crossing_test(strip, tmp_path):
     """A deliberately wrong implementation: r read at the samples of every 40th point only."""
     car, _ = strip

@@ -152,6 +152,7 @@ def test_marginal_readings_toy():
     assert t3s.marginal_readings({"2": ([{k: v for k, v in base.items() if k != "_tau"}, *retr], retr)}) is None
 
 
+@pytest.mark.claim("T3.seed_robustness", expect="FAIL")
 def test_claim_quick_rederives_the_stored_statistic(ctx, tmp_path):
     import json
     import shutil
@@ -174,6 +175,7 @@ def _all(ctx):
     return dataclasses.replace(ctx, mode="all")
 
 
+@pytest.mark.claim("T3.seed_robustness", expect="INCONCLUSIVE")
 def test_matcher_ignoring_position_is_caught_by_the_control(ctx):
     # a matcher that ignores xy (every gate "re-localizes" at distance 0): its control (random
     # gate sets) re-localizes too, so the check cannot PASS; a different readout is never a
@@ -184,6 +186,7 @@ def test_matcher_ignoring_position_is_caught_by_the_control(ctx):
     assert res.verdict is Verdict.FAIL or res.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
+@pytest.mark.claim("T3.seed_robustness", expect="INCONCLUSIVE")
 def test_matcher_ignoring_position_cannot_pass_under_other_numerics(ctx, monkeypatch):
     # on another machine the frozen readout is not reproduced bit for bit; the blind matcher
     # must still not PASS: its control (random gate sets) passes too
@@ -194,6 +197,7 @@ def test_matcher_ignoring_position_cannot_pass_under_other_numerics(ctx, monkeyp
     assert res.verdict is Verdict.FAIL or res.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
+@pytest.mark.claim("T3.seed_robustness", expect="FAIL")
 def test_gates_of_another_task_fail(ctx):
     # task 2's seed-0 gates compared against the retrains of task 5
     res = run_claim(CLAIMS["T3.seed_robustness"], _all(ctx), retrain_task={2: 5})

@@ -45,12 +45,6 @@ def _run(cid, ctx, **ov):
     return run_claim(CLAIMS[cid], ctx, **ov)
 
 
-def _fails(cid, ctx, **ov):
-    r = _run(cid, ctx, **ov)
-    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
-    return r
-
-
 # ---------------------------------------------------------------- broken implementations
 def bound_without_first_layer(Ws):
     """Forgets W_1 in the product: too small whenever ‖W_1‖_op > 1."""
@@ -59,7 +53,7 @@ def bound_without_first_layer(Ws):
 
 def max_pointwise_rank(J):
     """'d_ψ' read as the largest rank of a single J(x): misses the rotating images."""
-    from topogates.embedding import pointwise_ranks
+    from topogates.spectral import pointwise_ranks
     return int(pointwise_ranks(J).max())
 
 
@@ -108,28 +102,35 @@ SMALL_MOMENT = t4.MomentDesign(n_bank=60, n_trajs=(4, 16), sizes=(50, 800), reps
 
 
 # ---------------------------------------------------------------- T4.lem.jac_bound
-def test_jac_bound_passes_and_fails_on_wrong_bound(ctx):
+@pytest.mark.claim("T4.lem.jac_bound", expect="FAIL")
+@pytest.mark.claim("T4.lem.jac_bound", expect="PASS")
+def test_jac_bound_passes_and_fails_on_wrong_bound(ctx, must_fail):
     assert _run("T4.lem.jac_bound", ctx, include_trained=False).verdict is Verdict.PASS
-    _fails("T4.lem.jac_bound", ctx, include_trained=False, bound_fn=bound_without_first_layer)
+    must_fail("T4.lem.jac_bound", ctx, include_trained=False, bound_fn=bound_without_first_layer)
 
 
-def test_jac_bound_needs_its_hypothesis(ctx):
+@pytest.mark.claim("T4.lem.jac_bound", expect="FAIL")
+def test_jac_bound_needs_its_hypothesis(ctx, must_fail):
     """Slope-2 activations break |a'| ≤ 1: the same check must then FAIL."""
-    _fails("T4.lem.jac_bound", ctx, include_trained=False, activations=(("scaled_relu", 2.0),))
+    must_fail("T4.lem.jac_bound", ctx, include_trained=False, activations=(("scaled_relu", 2.0),))
 
 
 # ---------------------------------------------------------------- T4.a.rank
-def test_rank_passes_and_fails_on_pointwise_rank(ctx):
+@pytest.mark.claim("T4.a.rank", expect="FAIL")
+@pytest.mark.claim("T4.a.rank", expect="PASS")
+def test_rank_passes_and_fails_on_pointwise_rank(ctx, must_fail):
     r = _run("T4.a.rank", ctx, include_trained=False)
     assert r.verdict is Verdict.PASS, r.evidence.measured
     assert r.evidence.measured["d_ψ > max_x rank J(x) (images rotate)"] > 0
-    _fails("T4.a.rank", ctx, include_trained=False, span_dim=max_pointwise_rank)
+    must_fail("T4.a.rank", ctx, include_trained=False, span_dim=max_pointwise_rank)
 
 
-def test_rank_fails_on_a_map_that_misreports_its_rank(ctx):
-    _fails("T4.a.rank", ctx, include_trained=False, build_case=lying_rank_case)
+@pytest.mark.claim("T4.a.rank", expect="FAIL")
+def test_rank_fails_on_a_map_that_misreports_its_rank(ctx, must_fail):
+    must_fail("T4.a.rank", ctx, include_trained=False, build_case=lying_rank_case)
 
 
+@pytest.mark.claim("T4.a.rank", expect="PASS")
 def test_rank_reports_the_trained_d_psi(ctx):
     r = run_claim(CLAIMS["T4.a.rank"], dataclasses.replace(ctx, max_examples=5), base_fn=tiny_base)
     assert r.verdict is Verdict.PASS
@@ -138,14 +139,17 @@ def test_rank_reports_the_trained_d_psi(ctx):
 
 
 # ---------------------------------------------------------------- T4.b.weyl
-def test_weyl_passes_and_fails_on_unsorted_eigenvalues(ctx):
+@pytest.mark.claim("T4.b.weyl", expect="FAIL")
+@pytest.mark.claim("T4.b.weyl", expect="PASS")
+def test_weyl_passes_and_fails_on_unsorted_eigenvalues(ctx, must_fail):
     assert _run("T4.b.weyl", ctx).verdict is Verdict.PASS
-    _fails("T4.b.weyl", ctx, eigvals_fn=unsorted_eigvals)
+    must_fail("T4.b.weyl", ctx, eigvals_fn=unsorted_eigvals)
 
 
 # ---------------------------------------------------------------- T4.b.recovery
-def test_recovery_fails_when_psi_is_not_trained(ctx):
-    r = _fails("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=untrained)
+@pytest.mark.claim("T4.b.recovery", expect="FAIL")
+def test_recovery_fails_when_psi_is_not_trained(ctx, must_fail):
+    r = must_fail("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=untrained)
     assert "precondition" in str(r.evidence.measured)
 
 
@@ -165,6 +169,7 @@ def _empty_window(a):
     return a
 
 
+@pytest.mark.claim("T4.b.recovery", expect=("INCONCLUSIVE", "REFUTED"))
 def test_recovery_runs_a_sweep_and_judges_in_the_theorem_regime(ctx):
     r = _run("T4.b.recovery", ctx, sweeps=TINY_SWEEP, train_fn=tiny_train)
     assert r.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), r.evidence.measured
@@ -222,6 +227,7 @@ def test_recovery_control_rank_map_passes_and_flips(cache):
         t4.rank_d_map(np.zeros((5, 2)), 16, 3, seed=0)
 
 
+@pytest.mark.claim("T4.b.recovery", expect="INCONCLUSIVE")
 def test_recovery_pass_has_no_negative_control(ctx):
     """A PASS of T4.b.recovery certifies nothing beyond 'some configuration entered the
     regime' (m̂_eff = d_ψ there by arithmetic): its control says so, and the harness turns
@@ -278,6 +284,7 @@ def test_recovery_frozen_registry_window_is_empty_everywhere(ctx):
 
 
 # ---------------------------------------------------------------- T4.second_moment
+@pytest.mark.claim("T4.second_moment", expect="REFUTED")
 def test_second_moment_refuted_with_interval_outside_the_rate(ctx):
     """The pre-registered refutation: the slope's bootstrap interval misses −1 ± 0.5."""
     r = _run("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base)
@@ -292,6 +299,7 @@ def test_second_moment_refuted_with_interval_outside_the_rate(ctx):
     assert ctl["result"]["outcome"] == "pass"
 
 
+@pytest.mark.claim("T4.second_moment", expect="INCONCLUSIVE")
 def test_second_moment_overlapping_interval_is_inconclusive_not_fail(ctx, monkeypatch):
     """A slope outside −1 ± 0.5 whose interval overlaps the range is not significant:
     INCONCLUSIVE (not_significant), neither FAIL nor REFUTED (DESIGN.md, "Verdicts")."""
@@ -375,8 +383,9 @@ def test_frozen_moment_is_rechecked(ctx, tmp_path):
         t4._frozen_moment(dataclasses.replace(ctx, registry_dir=d))
 
 
-def test_second_moment_fails_on_summed_gram(ctx):
-    r = _fails("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+@pytest.mark.claim("T4.second_moment", expect="FAIL")
+def test_second_moment_fails_on_summed_gram(ctx, must_fail):
+    r = must_fail("T4.second_moment", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
     # the positive control uses the same broken estimator: the field no longer passes either
     assert r.evidence.control["discriminates"] is False, r.evidence.control
 
@@ -386,7 +395,9 @@ def uncentred_stats(XX, tid, G):
     return t4.trajectory_stats(XX, tid, np.zeros_like(G))
 
 
-def test_second_moment_corrected_passes_and_fails_on_summed_gram(ctx):
+@pytest.mark.claim("T4.second_moment.corrected", expect="FAIL")
+@pytest.mark.claim("T4.second_moment.corrected", expect="PASS")
+def test_second_moment_corrected_passes_and_fails_on_summed_gram(ctx, must_fail):
     r = _run("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base)
     assert r.verdict is Verdict.PASS, r.evidence.measured
     rows = r.evidence.details["design_effect_check"]
@@ -396,7 +407,7 @@ def test_second_moment_corrected_passes_and_fails_on_summed_gram(ctx):
     ctl = r.evidence.control                  # negative control: the halved pair term is rejected
     assert ctl["what"].startswith("negative control") and ctl["discriminates"] is True, ctl
     assert r.evidence.revised_after_data["what"]
-    f = _fails("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
+    f = must_fail("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, gram_fn=summed_gram)
     # the positive control runs the same (broken) estimator on a synthetic bank: it fails too, which says
     # the FAIL comes from the estimator, not from the bank
     assert f.evidence.control["what"].startswith("positive control")
@@ -445,9 +456,10 @@ def test_corrected_controls_flip_on_a_synthetic_cluster_bank():
         t4.design_effect_check({**res, "cluster": {**res["cluster"], "points": []}}, measured=meas)
 
 
-def test_second_moment_corrected_fails_on_uncentred_rho(ctx):
+@pytest.mark.claim("T4.second_moment.corrected", expect="FAIL")
+def test_second_moment_corrected_fails_on_uncentred_rho(ctx, must_fail):
     """A wrong ρ̄_w (correlations of X, not of X − G) predicts DE ≈ m: FAIL."""
-    r = _fails("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, stats_fn=uncentred_stats)
+    r = must_fail("T4.second_moment.corrected", ctx, design=SMALL_MOMENT, base_fn=tiny_base, stats_fn=uncentred_stats)
     assert r.evidence.counterexample["design"] == "rollout"
 
 
@@ -504,6 +516,7 @@ def test_pointmaze_quick_reads_cached_data_only(tmp_path):
         t4._pointmaze_arrays(t4.POINTMAZE_N, 0, q)
 
 
+@pytest.mark.claim("T4.a.rank", "T4.lem.jac_bound", expect="PASS")
 def test_p_claims_report_the_trained_psi_as_skipped_without_data(tmp_path):
     """... and the P claims still judge their property, reporting the trained ψθ as skipped."""
     q = Context(seed=0, mode="quick", max_examples=5, registry_dir=ROOT / "registries", cache_dir=tmp_path,
@@ -514,6 +527,7 @@ def test_p_claims_report_the_trained_psi_as_skipped_without_data(tmp_path):
         assert str(r.evidence.measured["trained ψθ"]).startswith("skipped")
 
 
+@pytest.mark.claim("T4.a.rank", expect="PASS")
 def test_pointmaze_tiny_dplus_end_to_end(tmp_path):
     """A tiny live D⁺ (8 MuJoCo trajectories, ~1 s) through the same route as the live
     checks: carrier (x, y, vx, vy), ψθ, spectrum; d_ψ stated for the trained ReLU ψθ."""

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import theorems
+import theorems.pointmaze_data as pmd
 import theorems.t5_cascade as t5
 from theorems import store
 from theorems.claims import Context, Verdict, run_claim
@@ -23,9 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 T5_IDS = ["T5.success", "T1.empirical.descent", "T5.delta.threestate", "T5.delta.closure",
           "T5.delta.rivals", "T5.delta.per_traj", "T5.delta.wallcross", "T5.p_anchor",
           "T5.net_progress", "T5.lem.advance", "T5.lem.martingale"]
-TINY = t5.Experiment(mazes=("medium",), tasks=(3,), seeds=(0, 1), episodes=3, n_success=20,
+TINY = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0, 1), episodes=3, n_success=20,
                      horizon=(("medium", 600),), workers=1)
-TINY_LIVE = t5.Experiment(mazes=("medium",), tasks=(3,), seeds=(0,), episodes=2, n_success=20,
+TINY_LIVE = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0,), episodes=2, n_success=20,
                           horizon=(("medium", 600),), workers=1)
 
 
@@ -47,12 +48,6 @@ def world(tmp_path_factory):
 
 def _run(cid, ctx, **ov):
     return run_claim(CLAIMS[cid], ctx, **ov)
-
-
-def _fails(cid, ctx, **ov):
-    r = _run(cid, ctx, **ov)
-    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured, r.error)
-    return r
 
 
 def test_every_claim_is_registered_with_its_registry():
@@ -97,6 +92,8 @@ MAY_BE_INCONCLUSIVE = {"T5.delta.closure": {"premise", "not_significant", "canno
 CONTROLLED = [c for c in T5_IDS if c != "T5.lem.martingale"]
 
 
+@pytest.mark.claim("T1.empirical.descent", "T5.delta.closure", "T5.delta.per_traj", "T5.delta.rivals", "T5.success", expect="INCONCLUSIVE")
+@pytest.mark.claim("T5.delta.threestate", "T5.delta.wallcross", "T5.lem.advance", "T5.lem.martingale", "T5.net_progress", "T5.p_anchor", expect="PASS")
 def test_all_claims_hold_or_refute_on_the_tiny_world(world):
     for cid in T5_IDS:
         r = _run(cid, world)
@@ -114,6 +111,8 @@ def test_all_claims_hold_or_refute_on_the_tiny_world(world):
             assert r.evidence.control["discriminates"] is True, (cid, r.evidence.control)
 
 
+@pytest.mark.claim("T1.empirical.descent", "T5.delta.closure", "T5.delta.per_traj", "T5.delta.rivals", "T5.success", expect="INCONCLUSIVE")
+@pytest.mark.claim("T5.delta.threestate", "T5.delta.wallcross", "T5.lem.advance", "T5.net_progress", "T5.p_anchor", expect="PASS")
 def test_every_empirical_claim_carries_a_control(world):
     for cid in CONTROLLED:
         r = _run(cid, world)
@@ -123,6 +122,7 @@ def test_every_empirical_claim_carries_a_control(world):
         assert ctl["what"] and ctl["result"] is not None, cid
 
 
+@pytest.mark.claim("T5.success", expect=("INCONCLUSIVE", "SKIP"))
 def test_quick_mode_skips_without_cached_data(world, tmp_path):
     quick = Context(seed=0, mode="quick", registry_dir=world.registry_dir, cache_dir=tmp_path, quiet=True)
     r = _run("T5.success", quick)
@@ -132,8 +132,9 @@ def test_quick_mode_skips_without_cached_data(world, tmp_path):
     assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "vacuous"
 
 
+@pytest.mark.claim("T5.success", expect="FAIL")
 def test_live_experiment_must_be_a_subset_of_the_frozen_one(world):
-    bigger = t5.Experiment(mazes=("medium",), tasks=(3,), seeds=(0,), episodes=9, n_success=20,
+    bigger = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0,), episodes=9, n_success=20,
                            horizon=(("medium", 600),), workers=1)
     r = _run("T5.success", world, experiment=bigger)
     assert r.verdict is Verdict.FAIL and "subset" in str(r.evidence.measured)
@@ -171,47 +172,57 @@ def crosses_everything(p, q):
     return np.ones(len(np.atleast_2d(p)), dtype=bool)
 
 
-def test_success_fails_when_the_waypoint_rule_is_wrong(world):
-    _fails("T5.success", world, waypoints=always_dock)
+@pytest.mark.claim("T5.success", expect="FAIL")
+def test_success_fails_when_the_waypoint_rule_is_wrong(world, must_fail):
+    must_fail("T5.success", world, waypoints=always_dock)
 
 
-def test_descent_fails_on_negated_increments(world):
-    _fails("T1.empirical.descent", world, increments=negated_increments)
+@pytest.mark.claim("T1.empirical.descent", expect="FAIL")
+def test_descent_fails_on_negated_increments(world, must_fail):
+    must_fail("T1.empirical.descent", world, increments=negated_increments)
 
 
-def test_threestate_fails_when_the_plateau_atom_is_smeared(world):
-    _fails("T5.delta.threestate", world, increments=jittered_increments)
+@pytest.mark.claim("T5.delta.threestate", expect="FAIL")
+def test_threestate_fails_when_the_plateau_atom_is_smeared(world, must_fail):
+    must_fail("T5.delta.threestate", world, increments=jittered_increments)
 
 
-def test_closure_fails_on_a_wrong_pair_prior(world):
-    _fails("T5.delta.closure", world, pairs_fn=random_pairs)
+@pytest.mark.claim("T5.delta.closure", expect="FAIL")
+def test_closure_fails_on_a_wrong_pair_prior(world, must_fail):
+    must_fail("T5.delta.closure", world, pairs_fn=random_pairs)
 
 
-def test_rivals_and_per_traj_fail_on_negated_increments(world):
-    _fails("T5.delta.rivals", world, increments=negated_increments)
-    _fails("T5.delta.per_traj", world, increments=negated_increments)
+@pytest.mark.claim("T5.delta.per_traj", "T5.delta.rivals", expect="FAIL")
+def test_rivals_and_per_traj_fail_on_negated_increments(world, must_fail):
+    must_fail("T5.delta.rivals", world, increments=negated_increments)
+    must_fail("T5.delta.per_traj", world, increments=negated_increments)
 
 
-def test_wallcross_fails_on_a_broken_crossing_test(world):
-    _fails("T5.delta.wallcross", world, crosses=crosses_everything)
+@pytest.mark.claim("T5.delta.wallcross", expect="FAIL")
+def test_wallcross_fails_on_a_broken_crossing_test(world, must_fail):
+    must_fail("T5.delta.wallcross", world, crosses=crosses_everything)
 
 
-def test_p_anchor_fails_on_a_broken_bound_or_crossing_test(world):
-    _fails("T5.p_anchor", world, cp=lambda x, n: 0.0)
-    _fails("T5.p_anchor", world, crosses=crosses_everything)
+@pytest.mark.claim("T5.p_anchor", expect="FAIL")
+def test_p_anchor_fails_on_a_broken_bound_or_crossing_test(world, must_fail):
+    must_fail("T5.p_anchor", world, cp=lambda x, n: 0.0)
+    must_fail("T5.p_anchor", world, crosses=crosses_everything)
 
 
-def test_net_progress_fails_on_negated_increments(world):
-    _fails("T5.net_progress", world, increments=negated_increments)
+@pytest.mark.claim("T5.net_progress", expect="FAIL")
+def test_net_progress_fails_on_negated_increments(world, must_fail):
+    must_fail("T5.net_progress", world, increments=negated_increments)
 
 
-def test_advance_fails_when_the_waypoint_drop_is_below_ell(world):
-    r = _fails("T5.lem.advance", world, waypoints=one_hop)
+@pytest.mark.claim("T5.lem.advance", expect="FAIL")
+def test_advance_fails_when_the_waypoint_drop_is_below_ell(world, must_fail):
+    r = must_fail("T5.lem.advance", world, waypoints=one_hop)
     assert r.evidence.counterexample
 
 
-def test_martingale_fails_on_unbounded_increments(world):
-    _fails("T5.lem.martingale", world, families=("gaussian_unbounded",))
+@pytest.mark.claim("T5.lem.martingale", expect="FAIL")
+def test_martingale_fails_on_unbounded_increments(world, must_fail):
+    must_fail("T5.lem.martingale", world, families=("gaussian_unbounded",))
 
 
 def test_azuma_frequency_is_below_alpha_for_bounded_differences():
@@ -247,14 +258,14 @@ def test_load_run_with_a_task_subset_computes_every_task_on_a_cache_miss(tmp_pat
     crash (KeyError: no planner for the other tasks; found by a cold-cache
     ``verify.py --regenerate``). Now the miss runs every task, the subset is kept
     downstream, and the other task's rollouts come from the cache afterwards."""
-    exp = t5.Experiment(mazes=("medium",), tasks=(3, 4), seeds=(0,), episodes=1, n_success=8,
+    exp = pmd.Experiment(mazes=("medium",), tasks=(3, 4), seeds=(0,), episodes=1, n_success=8,
                         conditions=("position",), horizon=(("medium", 600),), workers=1)
     ctx = Context(seed=0, mode="all", registry_dir=tmp_path / "reg", cache_dir=tmp_path / "cache",
                   quiet=True)
-    run = t5.load_run(ctx, exp, allow_compute=True, tasks=(3,))
+    run = pmd.load_run(ctx, exp, allow_compute=True, tasks=(3,))
     assert set(run.episodes) == {("medium", 3, "position")}
     assert set(run.carriers) == {("medium", 3, "position")}
-    other = t5.load_run(ctx, exp, allow_compute=False, tasks=(4,))
+    other = pmd.load_run(ctx, exp, allow_compute=False, tasks=(4,))
     assert set(other.episodes) == {("medium", 4, "position")} and other.rollout_sha == run.rollout_sha
 
 
@@ -293,6 +304,7 @@ def test_parent_waypoints_is_one_tree_edge():
     np.testing.assert_array_equal(t5.parent_waypoints(C, np.array([3, 2, 0]), np.array([0, 0, 0])), [2, 1, 0])
 
 
+@pytest.mark.claim("T5.lem.advance", expect="INCONCLUSIVE")
 def test_advance_is_inconclusive_when_the_control_cannot_fail(world):
     """A 'control' that keeps the planner's own waypoints breaks nothing: the check cannot
     show it could fail, so the verdict is INCONCLUSIVE (cannot_discriminate), not PASS."""
@@ -302,6 +314,7 @@ def test_advance_is_inconclusive_when_the_control_cannot_fail(world):
     assert r.evidence.control["discriminates"] is False
 
 
+@pytest.mark.claim("T5.lem.advance", expect="PASS")
 def test_advance_control_discriminates_on_the_tiny_world(world):
     r = _run("T5.lem.advance", world)
     assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True
@@ -335,6 +348,7 @@ def test_eq_t5_is_vacuous_where_ell_minus_two_eps_t2_is_not_positive():
     assert dec["undetermined"] == ["position/medium/1"]
 
 
+@pytest.mark.claim("T5.success", expect="INCONCLUSIVE")
 def test_success_reports_the_vacuity_with_its_numbers(world):
     r = _run("T5.success", world)
     reason = r.evidence.inconclusive["reason"]
@@ -382,6 +396,7 @@ def test_nn_spacing_of_a_lattice():
     assert t5.nn_spacing(g) == pytest.approx(0.01)
 
 
+@pytest.mark.claim("T5.delta.closure", expect="INCONCLUSIVE")
 def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world):
     r = _run("T5.delta.closure", world)
     ev = r.evidence
@@ -405,6 +420,7 @@ def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world):
         assert "recheck_voronoi_ridges" in ev.counterexample
 
 
+@pytest.mark.claim("T5.delta.per_traj", expect="INCONCLUSIVE")
 def test_per_traj_reports_both_medians(world):
     r = _run("T5.delta.per_traj", world)
     m = r.evidence.measured
@@ -412,6 +428,7 @@ def test_per_traj_reports_both_medians(world):
     assert r.evidence.details["revised_after_data"] == t5.BAND_REVISED
 
 
+@pytest.mark.claim("T5.delta.closure", "T5.delta.per_traj", expect="INCONCLUSIVE")
 def test_premise_failure_is_inconclusive_not_refuted(world, monkeypatch):
     """With the premise threshold above any reachable share and a band nothing misses, a
     failed literal closure is INCONCLUSIVE (premise), and so is the per-trajectory median."""
@@ -430,7 +447,7 @@ _REAL_COUNT_TEST = t5.count_test
 
 # ---------------------------------------------------------------- controls (a PASS must have been able to fail)
 def _tiny_run(world):
-    return t5.load_run(world, TINY_LIVE, allow_compute=False)
+    return pmd.load_run(world, TINY_LIVE, allow_compute=False)
 
 
 def keep_anchors(carrier, ep, rng):
@@ -462,6 +479,7 @@ def test_descent_test_fails_on_the_time_reversed_rollouts(world):
     assert not out["passed"] and len(out["drift_bad"]) == out["rollouts"] and not out["median_ok"]
 
 
+@pytest.mark.claim("T1.empirical.descent", expect=("INCONCLUSIVE", "PASS"))
 def test_descent_control_flips_with_its_input(world):
     r = _run("T1.empirical.descent", world, controls=(t5.time_reversed,))
     assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True
@@ -482,6 +500,7 @@ def test_threestate_content_detects_a_missing_atom_and_a_symmetric_split():
     assert t5.threestate_content(plateau=7193, forward=10371, bounce=1465, n=19029)["passed"]
 
 
+@pytest.mark.claim("T5.delta.threestate", expect=("INCONCLUSIVE", "PASS"))
 def test_threestate_controls_break_the_atom_and_the_asymmetry(world):
     r = _run("T5.delta.threestate", world)
     assert r.verdict is Verdict.PASS
@@ -494,16 +513,18 @@ def test_threestate_controls_break_the_atom_and_the_asymmetry(world):
     assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
-def test_threestate_fails_when_the_increments_are_symmetric(world, monkeypatch):
+@pytest.mark.claim("T5.delta.threestate", expect="FAIL")
+def test_threestate_fails_when_the_increments_are_symmetric(world, monkeypatch, must_fail):
     """The content is part of the PASS: with a sign-symmetrised reading of the live increments
     (the frozen counts as stored) the asymmetry test fails and so does the claim."""
     real = t5._live_threestate_counts
     monkeypatch.setattr(t5, "_live_threestate_counts", lambda run, deltas_of: real(
         run, lambda c, pl, eps: t5.sign_symmetrised(c, pl, eps, deltas_of(c, pl, eps), np.random.default_rng(0))))
-    r = _fails("T5.delta.threestate", world)
+    r = must_fail("T5.delta.threestate", world)
     assert r.evidence.details["content"]["live"]["asymmetric"] is False
 
 
+@pytest.mark.claim("T5.net_progress", expect=("INCONCLUSIVE", "PASS"))
 def test_net_progress_control_flips_with_its_potential(world):
     r = _run("T5.net_progress", world)
     assert r.verdict is Verdict.PASS and r.evidence.control["discriminates"] is True
@@ -525,6 +546,7 @@ def identity_rule(carrier, planner, eps):
     return [np.asarray(ep["anchor"], np.int64) for ep in eps]
 
 
+@pytest.mark.claim("T5.delta.wallcross", "T5.p_anchor", expect=("INCONCLUSIVE", "PASS"))
 def test_anchoring_failure_controls_find_failures_and_flip(world):
     run = _tiny_run(world)
     for rule in t5.BLINDED_ANCHORS:
@@ -540,6 +562,7 @@ def test_anchoring_failure_controls_find_failures_and_flip(world):
         assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
+@pytest.mark.claim("T5.delta.wallcross", expect="REFUTED")
 def test_a_certified_wall_crossing_bounce_refutes(world, monkeypatch):
     real = t5.wallcross_events
     fake = {"bounces": 9, "wallcross": 1, "events": [{"cell": "position/medium/3", "step": 4}]}
@@ -549,6 +572,7 @@ def test_a_certified_wall_crossing_bounce_refutes(world, monkeypatch):
     assert r.verdict is Verdict.REFUTED and r.evidence.counterexample["live count"] == 1
 
 
+@pytest.mark.claim("T5.p_anchor", expect="REFUTED")
 def test_a_certified_anchoring_failure_refutes(world, monkeypatch):
     real = t5.anchoring_values
 
@@ -660,6 +684,7 @@ def test_refuted_without_a_passing_positive_control_is_inconclusive():
     assert inc["inconclusive"]["category"] == "premise" and "blind" in inc["inconclusive"]["reason"]
 
 
+@pytest.mark.claim("T5.success", expect="INCONCLUSIVE")
 def test_eq_t5_positive_control_holds_by_construction_and_flips(world):
     frozen = store.read_registry("pointmaze_success", registry_dir=world.registry_dir)
     adv = store.read_registry("anchoring", registry_dir=world.registry_dir).values["advance"]

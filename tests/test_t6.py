@@ -12,18 +12,6 @@ from topogates.transport import assignment_w1, ground_cost, wasserstein1
 CLAIMS = theorems.load_claims()
 
 
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", max_examples=60, registry_dir=tmp_path, cache_dir=tmp_path,
-                   quiet=True)
-
-
-def _fails(cid, ctx, **broken):
-    r = run_claim(CLAIMS[cid], ctx, **broken)
-    assert r.verdict is Verdict.FAIL, (cid, r.verdict, r.evidence and r.evidence.measured)
-    return r
-
-
 # ---------------------------------------------------------------- transport
 @pytest.mark.parametrize("seed", range(8))
 def test_w1_matches_assignment(seed):
@@ -62,6 +50,7 @@ def test_lipschitz_delta_family_is_lipschitz():
 
 
 # ---------------------------------------------------------------- T6.bound must-FAIL
+@pytest.mark.claim("T6.bound", expect="PASS")
 def test_bound_passes(ctx):
     assert run_claim(CLAIMS["T6.bound"], ctx).verdict is Verdict.PASS
 
@@ -88,21 +77,24 @@ def chebyshev_cost_w1(x, y, a=None, b=None):
     return float(ot.emd2(a, b, C))
 
 
-def test_bound_fails_on_non_lipschitz_delta(ctx):
-    _fails("T6.bound", ctx, delta_builder=squared_delta)
+@pytest.mark.claim("T6.bound", expect="FAIL")
+def test_bound_fails_on_non_lipschitz_delta(ctx, must_fail):
+    must_fail("T6.bound", ctx, delta_builder=squared_delta)
 
 
-def test_bound_fails_on_mean_distance_w1(ctx):
-    _fails("T6.bound", ctx, w1=mean_distance_w1)
+@pytest.mark.claim("T6.bound", expect="FAIL")
+def test_bound_fails_on_mean_distance_w1(ctx, must_fail):
+    must_fail("T6.bound", ctx, w1=mean_distance_w1)
 
 
-def test_bound_fails_on_chebyshev_cost_w1(tmp_path):
+@pytest.mark.claim("T6.bound", expect="FAIL")
+def test_bound_fails_on_chebyshev_cost_w1(tmp_path, must_fail):
     """The L∞ cost differs from the Euclidean one only off the axes, so the violation needs
     a diagonal displacement: a larger budget than the other negative tests (at 60 examples
     whether one is drawn depended on the set of loaded theorem modules)."""
     ctx = Context(seed=0, mode="quick", max_examples=300, registry_dir=tmp_path, cache_dir=tmp_path,
                   quiet=True)
-    _fails("T6.bound", ctx, w1=chebyshev_cost_w1)
+    must_fail("T6.bound", ctx, w1=chebyshev_cost_w1)
 
 
 # ---------------------------------------------------------------- frame rules on a synthetic corridor
@@ -155,15 +147,17 @@ def test_rule_config_bad_input():
         FramePool(np.zeros((5, 2)), [5])
 
 
+@pytest.mark.claim("T6.rules.ordering", "T6.velocity_block", expect="PASS")
 def test_ordering_and_velocity_pass_on_corridor(ctx, corridor):
     for cid in ("T6.rules.ordering", "T6.velocity_block"):
         r = run_claim(CLAIMS[cid], ctx, world=corridor)
         assert r.verdict is Verdict.PASS, (cid, r.evidence.measured)
 
 
-def test_ordering_fails_when_loose_takes_any_frame(ctx, corridor):
+@pytest.mark.claim("T6.rules.ordering", expect="FAIL")
+def test_ordering_fails_when_loose_takes_any_frame(ctx, corridor, must_fail):
     broken = dict(RULES, loose=RULES["off"])
-    _fails("T6.rules.ordering", ctx, world=corridor, rules=broken)
+    must_fail("T6.rules.ordering", ctx, world=corridor, rules=broken)
 
 
 def incoherent_mu_path(pool, s, node_xy, u, cfg):
@@ -171,8 +165,9 @@ def incoherent_mu_path(pool, s, node_xy, u, cfg):
     return RULES["off"](pool, s, node_xy, u, cfg)
 
 
-def test_ordering_fails_on_incoherent_mu_path(ctx, corridor):
-    _fails("T6.rules.ordering", ctx, world=corridor, mu=incoherent_mu_path)
+@pytest.mark.claim("T6.rules.ordering", expect="FAIL")
+def test_ordering_fails_on_incoherent_mu_path(ctx, corridor, must_fail):
+    must_fail("T6.rules.ordering", ctx, world=corridor, mu=incoherent_mu_path)
 
 
 def product_coupling(x, y, a=None, b=None):
@@ -180,17 +175,21 @@ def product_coupling(x, y, a=None, b=None):
     return np.full((len(x), len(y)), 1.0 / (len(x) * len(y)))
 
 
-def test_velocity_block_fails_on_non_optimal_coupling(ctx, corridor):
-    _fails("T6.velocity_block", ctx, world=corridor, coupling=product_coupling)
+@pytest.mark.claim("T6.velocity_block", expect="FAIL")
+def test_velocity_block_fails_on_non_optimal_coupling(ctx, corridor, must_fail):
+    must_fail("T6.velocity_block", ctx, world=corridor, coupling=product_coupling)
 
 
-def test_velocity_block_fails_on_swapped_blocks(ctx, corridor):
-    _fails("T6.velocity_block", ctx, world=corridor, velocity_dims=(0, 1))
+@pytest.mark.claim("T6.velocity_block", expect="FAIL")
+def test_velocity_block_fails_on_swapped_blocks(ctx, corridor, must_fail):
+    must_fail("T6.velocity_block", ctx, world=corridor, velocity_dims=(0, 1))
 
 
 # ---------------------------------------------------------------- T6.rules.success (frozen registries)
 import os  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+pytestmark = pytest.mark.ctx(registries="tmp", max_examples=60)
 
 # T6_REGISTRIES: run the frozen-registry tests against another registry dir (e.g. a t6_success
 # written by the writer into a temporary dir before the committed one is regenerated)
@@ -204,6 +203,7 @@ def frozen_ctx(tmp_path):
     return Context(seed=0, mode="quick", registry_dir=REGISTRIES, cache_dir=tmp_path, quiet=True)
 
 
+@pytest.mark.claim("T6.rules.success", expect="INCONCLUSIVE")
 def test_success_on_frozen_is_judged_with_a_control(frozen_ctx):
     r = run_claim(CLAIMS["T6.rules.success"], frozen_ctx)
     assert r.verdict in (Verdict.PASS, Verdict.REFUTED, Verdict.INCONCLUSIVE), r.evidence.measured
@@ -246,6 +246,7 @@ def reversed_interface(ctx):
     return {r: -v for r, v in m.items()}
 
 
+@pytest.mark.claim("T6.rules.success", expect="INCONCLUSIVE")
 def test_success_on_a_reversed_interface_is_never_a_pass(frozen_ctx):
     # a sign error in the cost reverses the W1 ranks: the claim must not certify it; it is
     # REFUTED when the executors separate the rules, INCONCLUSIVE when they cannot
@@ -255,6 +256,7 @@ def test_success_on_a_reversed_interface_is_never_a_pass(frozen_ctx):
     assert r.verdict in (Verdict.REFUTED, Verdict.INCONCLUSIVE, Verdict.PASS)
 
 
+@pytest.mark.claim("T6.rules.success", expect="FAIL")
 def test_success_fails_on_an_edited_stored_rate(frozen_ctx, tmp_path):
     from theorems.rederive import edited_registry_copy
     reg = edited_registry_copy(REGISTRIES, tmp_path / "reg", "t6_success",
@@ -264,14 +266,15 @@ def test_success_fails_on_an_edited_stored_rate(frozen_ctx, tmp_path):
     assert r.verdict is Verdict.FAIL and "$.values.rules.off.sr_mean" in str(r.evidence.measured)
 
 
-def test_success_fails_when_live_episodes_differ(frozen_ctx, tmp_path):
+@pytest.mark.claim("T6.rules.success", expect="FAIL")
+def test_success_fails_when_live_episodes_differ(frozen_ctx, tmp_path, must_fail):
     import json
     frozen = json.loads((REGISTRIES / "t6_success.json").read_text())["values"]["rules"]
 
     def flipped_runner(ctx, seeds, episodes, rules=None, executor_seed=0):
         return {"rules": {r: {"success": [[1 - s for s in v["success"][0][:episodes]]]} for r, v in frozen.items()}}
     ctx_all = Context(seed=0, mode="all", registry_dir=REGISTRIES, cache_dir=tmp_path, quiet=True)
-    _fails("T6.rules.success", ctx_all, runner=flipped_runner)
+    must_fail("T6.rules.success", ctx_all, runner=flipped_runner)
 
 
 # ---------------------------------------------------------------- GCBC executor
@@ -357,6 +360,7 @@ def test_live_outcomes_exact_under_same_numerics_statistical_under_others(monkey
     assert t6.compare_live_outcomes(fv, other, _live_from(fv, flip=10))["problems"]
 
 
+@pytest.mark.claim("T6.velocity_block", expect="PASS")
 def test_velocity_block_reports_the_units_robustness(ctx, corridor):
     """Issue #14: the velocity majority is re-checked with the velocity block on the xy
     scale; an unsurvived rescaling makes a PASS INCONCLUSIVE."""
@@ -371,6 +375,7 @@ def test_velocity_block_reports_the_units_robustness(ctx, corridor):
 
 # ---------------------------------------------------------------- controls (the harness turns an E PASS
 # without a discriminating control into INCONCLUSIVE, so each control is shown to be able to flip)
+@pytest.mark.claim("T6.rules.ordering", expect="PASS")
 def test_ordering_control_breaks_the_ordering_on_corridor(ctx, corridor):
     r = run_claim(CLAIMS["T6.rules.ordering"], ctx, world=corridor)
     ctl = r.evidence.control
@@ -379,6 +384,7 @@ def test_ordering_control_breaks_the_ordering_on_corridor(ctx, corridor):
     assert ctl["result"]["valid steps"] > 0 and "against the path" in ctl["what"]
 
 
+@pytest.mark.claim("T6.rules.ordering", expect="INCONCLUSIVE")
 def test_ordering_control_flips_when_the_control_rule_is_the_loose_rule(ctx, corridor):
     """A 'control' that is the correct loose rule satisfies the ordering: the control
     does not discriminate and the harness makes the PASS INCONCLUSIVE."""
@@ -395,6 +401,7 @@ def test_ordering_control_is_deterministic(ctx, corridor):
     assert a == b and a["result"]["valid steps"] == 8
 
 
+@pytest.mark.claim("T6.velocity_block", expect="PASS")
 def test_velocity_control_reports_no_dominance_on_matched_velocities(ctx, corridor):
     r = run_claim(CLAIMS["T6.velocity_block"], ctx, world=corridor)
     ctl = r.evidence.control
@@ -402,6 +409,7 @@ def test_velocity_control_reports_no_dominance_on_matched_velocities(ctx, corrid
     assert ctl["result"]["velocity share"] == pytest.approx(0.0, abs=1e-9)   # a translate: exact
 
 
+@pytest.mark.claim("T6.velocity_block", expect="INCONCLUSIVE")
 def test_velocity_control_flips_with_a_non_optimal_coupling(ctx, corridor):
     """The control run with the product coupling (feasible, not optimal) sees velocity
     mismatch that an optimal plan avoids: it no longer discriminates, and a PASS with such
@@ -509,6 +517,7 @@ def _with_harder(tab_pct, episodes=50):
     return edit
 
 
+@pytest.mark.claim("T6.rules.success", expect=("INCONCLUSIVE", "PASS", "REFUTED"))
 @pytest.mark.parametrize("name,table,verdict,category", [
     ("saturated", SATURATED, Verdict.INCONCLUSIVE, "cannot_discriminate"),
     ("paper", PAPER_LIKE, Verdict.PASS, None),
@@ -531,6 +540,7 @@ def test_success_claim_judges_the_harder_condition(frozen_ctx, tmp_path, name, t
         assert run_claim(CLAIMS["T6.rules.success"], ctx, interface=reversed_interface).verdict is Verdict.REFUTED
 
 
+@pytest.mark.claim("T6.rules.success", expect="FAIL")
 def test_success_fails_on_an_edited_harder_rate_or_task(frozen_ctx, tmp_path):
     from theorems.rederive import edited_registry_copy
 

@@ -41,12 +41,6 @@ def fake_evidence(verdicts=None, measured=None, categories=None):
     return evidence_of
 
 
-@pytest.fixture
-def ctx(tmp_path):
-    return Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=tmp_path,
-                   quiet=True)
-
-
 def _run(ctx, **ov):
     return run_claim(CLAIMS["X.operating_point"], ctx, **ov)
 
@@ -65,6 +59,7 @@ def _non_vacuous(reg, eps_t2=0.1):
     return reg
 
 
+@pytest.mark.claim("X.operating_point", expect="PASS")
 def test_all_rows_certified_passes(ctx):
     """Only a table whose T5 row is not vacuous (ε_T2 edited) can PASS: every row certified.
     Stored values are not re-derived from the edited copy (table= bypasses the reads)."""
@@ -75,6 +70,7 @@ def test_all_rows_certified_passes(ctx):
     assert all(x["status"] == "certified" for x in r.evidence.details["rows"])
 
 
+@pytest.mark.claim("X.operating_point", expect="INCONCLUSIVE")
 def test_t5_row_is_vacuous_on_the_frozen_registries(ctx):
     """eq:t5 as T5.success judges it: π̄ ≤ ℓ − 2ε_T2 < 0 on every position task, so the
     T5 row is vacuous (not "holds 15/15") and, no row violated, the claim is INCONCLUSIVE."""
@@ -102,6 +98,7 @@ def test_row_values_come_from_the_registries(ctx):
     assert rows[1]["value"]["k_required"] > 12 and rows[1]["value"]["theorem_covered"] is False
 
 
+@pytest.mark.claim("X.operating_point", expect="REFUTED")
 def test_uncertified_row_is_refuted_not_passed(ctx):
     """A wall-crossing edge in one carrier: the T2 rows lose their certification."""
     reg = {n: ctx.read_registry(n).values for n in
@@ -115,12 +112,14 @@ def test_uncertified_row_is_refuted_not_passed(ctx):
     assert {c["bound"] for c in r.evidence.counterexample} == {"T2 filter budget", "Filter non-vacuity"}
 
 
+@pytest.mark.claim("X.operating_point", expect="REFUTED")
 def test_cheeger_ratio_above_one_is_not_certified(ctx):
     r = _run(ctx, evidence_of=fake_evidence(measured={"T3.c.cheeger": {"LHS": 2, "RHS": 1, "ratio": 2.0}}))
     assert r.verdict is Verdict.REFUTED
     assert [c["bound"] for c in r.evidence.counterexample] == ["T3 Cheeger witness"]
 
 
+@pytest.mark.claim("X.operating_point", expect="INCONCLUSIVE")
 def test_t4_premise_not_met_is_not_applicable_not_refuted(ctx):
     """T4.b.recovery INCONCLUSIVE (premise: the spectral window is empty): the T4 row is
     "not applicable (premise)", and the claim is INCONCLUSIVE (premise), not REFUTED."""
@@ -133,6 +132,7 @@ def test_t4_premise_not_met_is_not_applicable_not_refuted(ctx):
     assert "T5 success factors" in r.evidence.inconclusive["reason"]     # vacuous, named too
 
 
+@pytest.mark.claim("X.operating_point", expect="REFUTED")
 def test_violated_row_refutes_even_beside_premise_rows(ctx):
     r = _run(ctx, evidence_of=fake_evidence({"T4.b.recovery": Verdict.INCONCLUSIVE},
                                             measured={"T3.c.cheeger": {"LHS": 2, "RHS": 1, "ratio": 2.0}}))
@@ -140,6 +140,7 @@ def test_violated_row_refutes_even_beside_premise_rows(ctx):
     assert [c["bound"] for c in r.evidence.counterexample] == ["T3 Cheeger witness"]
 
 
+@pytest.mark.claim("X.operating_point", expect="REFUTED")
 def test_eq_t5_violated_where_tested_refutes(ctx):
     """Non-vacuous eq:t5 (small ε_T2) with SR < bound on one task: the T5 row is violated."""
     reg = _non_vacuous(_registries(ctx))
@@ -151,18 +152,21 @@ def test_eq_t5_violated_where_tested_refutes(ctx):
     assert [c["bound"] for c in r.evidence.counterexample] == ["T5 success factors"]
 
 
+@pytest.mark.claim("X.operating_point", expect="REFUTED")
 def test_refuted_dependency_makes_its_row_uncertified(ctx):
     r = _run(ctx, evidence_of=fake_evidence({"T4.b.recovery": Verdict.REFUTED}))
     assert r.verdict is Verdict.REFUTED
     assert [c["bound"] for c in r.evidence.counterexample] == ["T4 spectral window"]
 
 
+@pytest.mark.claim("X.operating_point", expect="FAIL")
 @pytest.mark.parametrize("cid", ["T3.c.cheeger", "T3.constants", "T4.second_moment"])
 def test_failing_or_missing_dependency_fails(ctx, cid):
     r = _run(ctx, evidence_of=fake_evidence({cid: Verdict.FAIL}))
     assert r.verdict is Verdict.FAIL and cid in r.evidence.explanation
 
 
+@pytest.mark.claim("X.operating_point", expect="FAIL")
 def test_missing_registry_field_fails(ctx):
     reg = {n: ctx.read_registry(n).values for n in
            ("pointmaze_success", "anchoring", "t6_interface", "t3_gates")}
@@ -173,6 +177,7 @@ def test_missing_registry_field_fails(ctx):
     assert r.verdict is Verdict.FAIL and "anchoring" in r.evidence.explanation
 
 
+@pytest.mark.claim("X.operating_point", expect="FAIL")
 def test_a_table_that_drops_a_row_fails(ctx):
     def short(ctx, evidence_of=None):
         return xo.operating_point_table(ctx, evidence_of=evidence_of)[:-1]
@@ -180,6 +185,8 @@ def test_a_table_that_drops_a_row_fails(ctx):
     assert r.verdict is Verdict.FAIL
 
 
+@pytest.mark.claim("X.operating_point", expect="INCONCLUSIVE")
+@pytest.mark.claim("T1.eta.range", expect="PASS")
 def test_result_of_reuses_this_process_results(ctx):
     first = run_claim(CLAIMS["T1.eta.range"], ctx)
     assert result_of("T1.eta.range", ctx) is first
@@ -192,6 +199,7 @@ def test_result_of_reuses_this_process_results(ctx):
         __import__("theorems.claims", fromlist=["_RESULT_MEMO"])._RESULT_MEMO
 
 
+@pytest.mark.claim("X.operating_point", expect="FAIL")
 def test_edited_registry_value_the_table_rests_on_fails(tmp_path):
     """Stored values re-derived: anchoring's pooled step count (the p_anchor row) edited,
     manifest refreshed: FAIL naming the JSON path (quick mode: no cache needed)."""
@@ -205,6 +213,7 @@ def test_edited_registry_value_the_table_rests_on_fails(tmp_path):
 
 
 # ------------------------------------------------------------------ the control (two-sided)
+@pytest.mark.claim("X.operating_point", expect="INCONCLUSIVE")
 def test_control_is_present_and_discriminates(ctx):
     """Positive: premises met, dependencies PASS (ε_T2 := ℓ/4 on the frozen registries)
     gives PASS; negative: each value moved across its bound REFUTEs exactly its rows."""
@@ -219,6 +228,7 @@ def test_control_is_present_and_discriminates(ctx):
     assert len(moved) == len(xo.MOVES) and all(v.startswith("REFUTED") for v in moved.values())
 
 
+@pytest.mark.claim("X.operating_point", expect="INCONCLUSIVE")
 def test_control_flips_on_a_table_that_never_certifies_t5(ctx):
     """A table builder that marks the T5 row vacuous whatever ε_T2 is: the positive control
     cannot PASS, so the control does not discriminate (the check's INCONCLUSIVE would be
@@ -235,6 +245,7 @@ def test_control_flips_on_a_table_that_never_certifies_t5(ctx):
     assert ctl["result"]["positive"].startswith("INCONCLUSIVE")
 
 
+@pytest.mark.claim("X.operating_point", expect="INCONCLUSIVE")
 def test_control_flips_on_a_table_blind_to_wall_crossings(ctx):
     """A table builder that ignores the wall-crossing audit: moving that value across its
     bound no longer REFUTEs, so the control does not discriminate."""
@@ -258,6 +269,7 @@ def test_judge_matches_the_module_rule():
     assert xo.judge([row("a", xo.VIOLATED), row("b", xo.VACUOUS)])[0] == "REFUTED"
 
 
+@pytest.mark.claim("X.operating_point", expect="FAIL")
 def test_a_failing_table_still_carries_a_control_that_does_not_pass_it(ctx):
     """FAIL paths carry the control too; a table that drops a row cannot PASS its positive
     control, so the control does not discriminate."""

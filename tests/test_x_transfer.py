@@ -115,43 +115,28 @@ def _tables(rates):
     return {"reach": t, "radial": t}
 
 
+@pytest.mark.claim("X.transfer.frozen", expect="PASS")
 def test_claim_passes_when_ph_beats_direct_and_the_random_control_does_not(tmp_path):
     r = run_claim("X.transfer.frozen", _ctx(tmp_path), rollouts=_tables({("direct", 4): 0.5, ("random", 4): 0.5}))
     assert r.verdict is Verdict.PASS, r.evidence.explanation
     assert r.evidence.control["discriminates"]
 
 
+@pytest.mark.claim("X.transfer.frozen", expect="INCONCLUSIVE")
 def test_claim_with_random_as_good_as_ph_cannot_discriminate(tmp_path):
     r = run_claim("X.transfer.frozen", _ctx(tmp_path), rollouts=_tables({("direct", 4): 0.5}))
     assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "cannot_discriminate"
 
 
+@pytest.mark.claim("X.transfer.frozen", expect="INCONCLUSIVE")
 def test_claim_at_the_ceiling_is_premise_with_a_positive_control(tmp_path):
     r = run_claim("X.transfer.frozen", _ctx(tmp_path), rollouts=_tables({}))
     assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "premise"
     assert r.evidence.control["discriminates"]                 # the forced table passes the rule
 
 
+@pytest.mark.claim("X.transfer.frozen", expect="FAIL")
 def test_claim_reports_fail_with_a_broken_rule(tmp_path):
     broken = lambda st, **kw: dict(passed=False, ceiling=[], reverse=[])   # noqa: E731
     r = run_claim("X.transfer.frozen", _ctx(tmp_path), rollouts=_tables({("direct", 4): 0.5}), rule=broken)
     assert r.verdict is Verdict.FAIL
-
-
-@pytest.mark.parametrize("mod", ["theorems.x_transfer", "theorems.t3_mechinv"])
-def test_paper_references_are_anchored_in_the_paper_source(mod):
-    """Every paper number of the cross-embodiment claims is printed on a line of the paper
-    source that holds its anchor."""
-    import importlib
-    from theorems import paper_arithmetic as pa
-    text = pa.paper_source()
-    if text is None:
-        pytest.skip("paper source (../shared/paper) not present")
-    m = importlib.import_module(mod)
-    refs = m.PAPER_TRANSFER if mod.endswith("x_transfer") else m.PAPER_CHAIN_ISOLATION
-    assert set(m.PAPER_ANCHORS) == set(refs)
-    for key, anchor in m.PAPER_ANCHORS.items():
-        lines = [ln for ln in text.splitlines() if anchor in ln]
-        assert lines, f"{key}: anchor {anchor!r} not in the paper"
-        assert any(f"{refs[key]:.2f}".rstrip("0").rstrip(".") in ln or f"{refs[key]:.1f}" in ln for ln in lines), \
-            f"{key}: {refs[key]} not on the anchor's line"
