@@ -10,6 +10,7 @@
     python verify.py --all --json out.json --report report/ --seed 3 -j 2
     python verify.py --all --junit junit.xml   JUnit XML for CI, one testcase per claim
     python verify.py --regenerate --scheduler local:2   fan out on a dask LocalCluster (or tcp://host:8786)
+    python verify.py --quick -v            progress and debug lines on stderr (-q: warnings only)
 
 Verdicts: PASS, FAIL, REFUTED (a pinned counterexample), INCONCLUSIVE (the check ran
 but neither certifies nor refutes here; a reason category and a reason), SKIP, TODO.
@@ -31,6 +32,13 @@ and --junit are written atomically (a failed write leaves the previous file).
 with the reason, REFUTED -> a passed testcase whose <system-out> says REFUTED (a finding
 about the paper, exit 0).
 
+Streams: the results table, the summary and ``--json -`` go to stdout; progress and
+diagnostics go to stderr through :mod:`logging` (module loggers ``verify``, ``audits.*``,
+``theorems.*``, ``topogates.*``; :func:`configure_logging` installs the one handler).
+Default: INFO (a line per finished claim, the paths written); ``-q``: WARNING (and no
+per-stage ``ctx.log`` lines); ``-v``: DEBUG of this project's loggers, ``-vv`` also of
+third-party ones. Refusals (exit 2) are printed as ``verify: <message>`` whatever the level.
+
 Thin CLI: :func:`main` parses and dispatches to one short function per action (list,
 check, regenerate, run, outputs); every refusal is a :class:`HarnessError`, which main
 maps to exit 2. Orchestration is in audits/runner.py, claims in theorems/, registry I/O
@@ -40,13 +48,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import shlex
 import sys
 import traceback
 from pathlib import Path
 
-__all__ = ["main", "build_parser", "HarnessError"]
+__all__ = ["main", "build_parser", "HarnessError", "configure_logging"]
+
+_log = logging.getLogger("verify")       # not __name__: that is "__main__" under `python verify.py`
+#: the loggers whose level -q / -v set (third-party loggers stay at WARNING unless -vv)
+LOGGERS = ("verify", "audits", "theorems", "topogates")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -87,8 +100,52 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where data generation and rollouts fan out (topogates.fanout): 'local' "
                           "(default, processes here), 'local:N' (a dask LocalCluster of N workers) or a "
                           "Dask scheduler address (tcp://host:8786); results are identical")
-    run.add_argument("-q", "--quiet", action="store_true", help="no per-stage progress lines")
+    run.add_argument("-q", "--quiet", action="store_true",
+                     help="no progress lines (per claim or per stage): warnings and the results only")
+    run.add_argument("-v", "--verbose", action="count", default=0,
+                     help="debug lines on stderr as well (-vv: also from third-party libraries)")
     return p
+
+
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to whatever ``sys.stderr`` is when a record is emitted (so that a
+    caller, or pytest's capture, that replaces sys.stderr gets the lines)."""
+
+    def __init__(self):
+        super().__init__()
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):  # StreamHandler.__init__ assigns it; the stream is always sys.stderr
+        pass
+
+
+class _Formatter(logging.Formatter):
+    """INFO lines as they are (the per-claim progress lines); others name level and logger."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        msg = super().format(record)
+        if record.levelno == logging.INFO:
+            return msg
+        return f"{record.levelname.lower()}: {record.name}: {msg}"
+
+
+def configure_logging(verbosity: int = 0) -> None:
+    """The root handler (stderr) and the levels: ``verbosity`` -1 (-q) WARNING, 0 INFO, 1 (-v)
+    DEBUG for :data:`LOGGERS`, 2 (-vv) DEBUG for every logger. Idempotent: calling it again
+    (``main`` in one process several times) changes levels, never adds a second handler."""
+    root = logging.getLogger()
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(_Formatter("%(message)s"))
+        root.addHandler(handler)
+    level = logging.WARNING if verbosity < 0 else (logging.INFO if verbosity == 0 else logging.DEBUG)
+    root.setLevel(logging.DEBUG if verbosity >= 2 else logging.WARNING)
+    for name in LOGGERS:
+        logging.getLogger(name).setLevel(level)
 
 
 def _err(msg: str) -> None:
@@ -109,6 +166,8 @@ def _run_requested(args: argparse.Namespace) -> bool:
 def _flag_problem(args: argparse.Namespace) -> str | None:
     """The first contradictory combination of flags (one line), or None."""
     regen = args.regenerate is not None
+    if args.quiet and args.verbose:
+        return "-q and -v ask for less and more output; give one"
     if args.all and args.quick:
         return "--all and --quick are two run modes; give one"
     if args.all and args.only:
@@ -185,6 +244,7 @@ def main(argv: list[str] | None = None, *, registry=None, declared=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help -> 0, usage error -> 2
         return int(exc.code or 0)
+    configure_logging(-1 if args.quiet and not args.verbose else args.verbose)  # -q -v: refused below
     try:
         return _dispatch(parser, args, argv, registry, declared)
     except HarnessError as exc:
@@ -256,8 +316,11 @@ def _use_scheduler(spec) -> None:
     from topogates import fanout
     try:
         fanout.use(fanout.executor_from_spec(spec))
+    except ImportError as exc:  # the optional extra 'cluster' (dask, distributed) is not installed
+        raise HarnessError(f"--scheduler {spec}: {exc}") from exc
     except (ValueError, OSError) as exc:
         raise HarnessError(str(exc)) from exc
+    _log.debug("scheduler: %s", spec)
 
 
 def _harness_modules():
@@ -338,8 +401,11 @@ def _context(args, run_requested: bool):
     if args.jobs < 1 or args.seed < 0 or (args.max_examples is not None and args.max_examples < 1):
         raise HarnessError("-j, --seed and --max-examples must be positive (--seed may be 0)")
     kw = {k: v for k, v in (("registry_dir", args.registry_dir), ("cache_dir", args.cache_dir)) if v}
-    return Context(seed=args.seed, mode=mode, profile=profile, max_examples=args.max_examples,
-                   quiet=args.quiet, **kw), profile
+    ctx = Context(seed=args.seed, mode=mode, profile=profile, max_examples=args.max_examples,
+                  quiet=args.quiet, **kw)
+    _log.debug("context: mode %s, seed %d, hypothesis profile %s, max examples %s, registries %s, cache %s",
+               ctx.mode, ctx.seed, profile, ctx.max_examples, ctx.registry_dir, ctx.cache_dir)
+    return ctx, profile
 
 
 def _do_check(store, ctx, registry) -> int:
@@ -384,6 +450,7 @@ def _do_run(args, argv, runner, store, ctx, profile, registry, declared, rows, r
         if r.harness_error:
             _err(f"{r.id}: harness could not run it: {runner.dependency_hint(r.error) or r.error}")
     from topogates.numerics import numerics_info
+    _log.debug("numerics: %s", numerics_info())
     meta = {"command": "python verify.py " + shlex.join(argv), "seed": ctx.seed,
             "mode": ctx.mode, "profile": profile, "jobs": args.jobs, "exit_code": code,
             "numerics": numerics_info(),
@@ -403,13 +470,13 @@ def _write_outputs(args, runner, ctx, registry, declared, results, meta) -> None
                                     ensure_ascii=False) + "\n")
     elif args.json is not None:
         try:
-            print(f"results: {runner.write_json(Path(args.json), results, meta)}", file=sys.stderr)
+            _log.info("results: %s", runner.write_json(Path(args.json), results, meta))
         except OSError as exc:
             raise HarnessError(f"--json {args.json}: cannot write: {exc}") from exc
     if args.junit is not None:
         from audits.junit import write_junit
         try:
-            print(f"junit: {write_junit(Path(args.junit), results, meta)}", file=sys.stderr)
+            _log.info("junit: %s", write_junit(Path(args.junit), results, meta))
         except OSError as exc:
             raise HarnessError(f"--junit {args.junit}: cannot write: {exc}") from exc
     if args.report:
@@ -418,7 +485,7 @@ def _write_outputs(args, runner, ctx, registry, declared, results, meta) -> None
                                        declared=declared)
         except OSError as exc:
             raise HarnessError(f"--report {args.report}: cannot write: {exc}") from exc
-        print(f"report: {page} (+ report.md, figures/, results.json)", file=sys.stderr)
+        _log.info("report: %s (+ report.md, figures/, results.json)", page)
 
 
 if __name__ == "__main__":

@@ -22,70 +22,156 @@ mutation run (:data:`audits.mutation.SUMMARY_PATH`; "not run" with the command w
 absent -- a mutation run takes minutes, so the report never starts one).
 
 The page is built once as a list of blocks (:class:`H`, :class:`P`, :class:`Table`,
-:class:`Code`, :class:`Fig`, :class:`Details`, :class:`Banner`) and rendered twice
-(:func:`to_markdown`, :func:`to_html`). Text is literal unless wrapped in :class:`M`
-(inline Markdown subset: ```code``` and ``**bold**``). Nothing depends on the clock: the
-same results give the same bytes. A section that cannot be built (a registry missing, an
-import failing) becomes a note saying so; the report is always written.
+:class:`Code`, :class:`Fig`, :class:`Details`, :class:`Banner`) and rendered twice by the
+Jinja2 templates ``audits/templates/report.md.j2`` (:func:`to_markdown`) and
+``report.html.j2`` (:func:`to_html`, autoescaped; the CSS and the on-load script are
+``report.css`` and ``report.js`` beside them). Text in a block is *inline content*: a str
+(literal text), a :class:`Span` made by :func:`code`, :func:`strong` or :func:`link`, or a
+list of those -- there is no Markdown parsing: every text, a claim's statement included,
+is literal, and each template escapes it for its format (HTML entities; Markdown
+backslash escapes). Nothing depends on the clock: the same results give the same bytes. A
+section that cannot be built (a registry missing, an import failing) becomes a note saying
+so; the report is always written.
 """
 from __future__ import annotations
 
 import base64
-import html
+import functools
 import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence
 
 from theorems.claims import (INCONCLUSIVE_CATEGORIES, REPO_ROOT, Context, Result, Verdict, needs_control,
                              to_jsonable)
 
-__all__ = ["write_report", "build_blocks", "to_markdown", "to_html", "M", "H", "P", "Table", "Code",
-           "Fig", "Details", "Banner", "mutation_summary_path"]
+__all__ = ["write_report", "build_blocks", "to_markdown", "to_html", "Span", "code", "strong", "link",
+           "H", "P", "Table", "Code", "Fig", "Details", "Banner", "mutation_summary_path", "TEMPLATE_DIR"]
 
 VERDICTS = ("PASS", "FAIL", "REFUTED", "INCONCLUSIVE", "SKIP", "TODO")
 MUTATION_COMMAND = "python -m audits.mutation -j 2"
+#: the Jinja2 templates (shipped as package data: pyproject [tool.setuptools.package-data])
+TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
+
+
+# =========================================================================== inline content
+
+
+@dataclass(frozen=True)
+class Span:
+    """One piece of inline content: ``text`` (literal), ``code`` (a code span), ``strong``
+    or ``link`` (an in-page link, ``href`` = ``#anchor``; Markdown shows its text only)."""
+    kind: str
+    text: str = ""
+    parts: tuple = ()
+    href: str = ""
+
+
+def _inline(x: Any) -> tuple[Span, ...]:
+    """Inline content as a tuple of spans: a str is literal text, a Span itself, a list or
+    tuple the concatenation; anything else is ``str(x)``."""
+    if isinstance(x, Span):
+        return (x,)
+    if isinstance(x, (list, tuple)):
+        return tuple(s for item in x for s in _inline(item))
+    return (Span("text", x if isinstance(x, str) else str(x)),)
+
+
+def code(s: Any) -> Span:
+    return Span("code", str(s))
+
+
+def strong(*parts: Any) -> Span:
+    return Span("strong", parts=_inline(list(parts)))
+
+
+def link(href: str, *parts: Any) -> Span:
+    return Span("link", parts=_inline(list(parts)), href=href)
+
+
+def _join(sep: Any, items) -> list:
+    """``items`` with ``sep`` between them (the inline counterpart of ``sep.join``)."""
+    out: list = []
+    for i, x in enumerate(items):
+        if i:
+            out.append(sep)
+        out.append(x)
+    return out
+
+
+def _plain(spans: Sequence[Span]) -> str:
+    return "".join(s.text if s.kind in ("text", "code") else _plain(s.parts) for s in spans)
 
 
 # =========================================================================== blocks
 
 
-class M(str):
-    """Text in the inline Markdown subset (`code`, **bold**); plain str is literal."""
-
-
 @dataclass
 class H:
     level: int
-    text: str
+    text: Any
     anchor: str | None = None
+    kind: ClassVar[str] = "h"
+
+    def __post_init__(self):
+        self.text = _inline(self.text)
 
 
 @dataclass
 class P:
-    text: str                  # str (literal) or M
+    text: Any
+    kind: ClassVar[str] = "p"
+
+    def __post_init__(self):
+        self.text = _inline(self.text)
 
 
 @dataclass
 class Banner:
-    kind: str                  # "fail" | "ok" | "note"
-    text: str
+    level: str                 # "fail" | "ok" | "note" (the CSS class)
+    text: Any
+    kind: ClassVar[str] = "banner"
+
+    def __post_init__(self):
+        self.text = _inline(self.text)
+
+
+@dataclass(frozen=True)
+class Row:
+    cells: tuple
+    cls: str = ""
+    anchor: str | None = None
 
 
 @dataclass
 class Table:
-    head: Sequence[str]
+    head: Sequence[Any]
     rows: list[Sequence[Any]]
     row_class: list[str] | None = None   # CSS class per row (HTML), e.g. "v-FAIL"
     anchors: list[str | None] | None = None
     cls: str = ""                        # CSS class of the table (HTML)
+    kind: ClassVar[str] = "table"
+
+    def __post_init__(self):
+        self.head = [_inline(h) for h in self.head]
+        self.rows = [[_inline(c) for c in row] for row in self.rows]
+
+    @property
+    def body(self) -> list[Row]:
+        return [Row(tuple(row), (self.row_class[i] if self.row_class else "") or "",
+                    self.anchors[i] if self.anchors else None) for i, row in enumerate(self.rows)]
 
 
 @dataclass
 class Code:
     text: str
     lang: str = ""
+    kind: ClassVar[str] = "code"
+
+    @property
+    def body(self) -> str:
+        return self.text.rstrip()
 
 
 @dataclass
@@ -93,15 +179,27 @@ class Fig:
     name: str
     title: str
     png: bytes
-    caption: str               # M
+    caption: Any
     placeholder: bool = False
+    kind: ClassVar[str] = "fig"
+
+    def __post_init__(self):
+        self.caption = _inline(self.caption)
+
+    @property
+    def base64(self) -> str:
+        return base64.b64encode(self.png).decode("ascii")
 
 
 @dataclass
 class Details:
-    summary: str
+    summary: Any
     blocks: list = field(default_factory=list)
     open: bool = False
+    kind: ClassVar[str] = "details"
+
+    def __post_init__(self):
+        self.summary = _inline(self.summary)
 
 
 # =========================================================================== small helpers
@@ -122,9 +220,8 @@ def _anchor(cid: str) -> str:
     return "claim-" + re.sub(r"[^A-Za-z0-9_-]", "-", cid)
 
 
-def _code(s: Any) -> str:
-    """A code span of ``s`` in the inline subset (backticks in s are replaced)."""
-    return "`" + str(s).replace("`", "'") + "`"
+def _claim_link(cid: str) -> Span:
+    return link(f"#{_anchor(cid)}", code(cid))
 
 
 def _agree(r: Result) -> str:
@@ -148,23 +245,25 @@ def _summary(results: Sequence[Result], meta: dict) -> list:
     s = summary_counts(results)
     v = s["verdicts"]
     out: list = [H(1, "topogates verification report")]
-    out.append(P(M(f"Command: {_code(meta.get('command', ''))} · seed {meta.get('seed')} · mode "
-                   f"{meta.get('mode')} · hypothesis profile {meta.get('profile')} · exit code "
-                   f"{meta.get('exit_code')}")))
+    out.append(P(["Command: ", code(meta.get("command", "")),
+                  f" · seed {meta.get('seed')} · mode {meta.get('mode')} · hypothesis profile "
+                  f"{meta.get('profile')} · exit code {meta.get('exit_code')}"]))
     fails = [r.id for r in results if r.verdict is Verdict.FAIL]
     if fails:
-        out.append(Banner("fail", M(f"**{len(fails)} claim{'s' if len(fails) != 1 else ''} FAIL**: "
-                                    + ", ".join(f"[{_code(i)}](#{_anchor(i)})" for i in fails))))
+        out.append(Banner("fail", [strong(f"{len(fails)} claim{'s' if len(fails) != 1 else ''} FAIL"), ": ",
+                                   _join(", ", [_claim_link(i) for i in fails])]))
     else:
-        out.append(Banner("ok", M(f"No claim FAILs ({len(results)} claims: {v.get('PASS', 0)} PASS, "
-                                  f"{v.get('REFUTED', 0)} REFUTED, {v.get('INCONCLUSIVE', 0)} INCONCLUSIVE, "
-                                  f"{v.get('SKIP', 0)} SKIP, {v.get('TODO', 0)} TODO).")))
+        out.append(Banner("ok", f"No claim FAILs ({len(results)} claims: {v.get('PASS', 0)} PASS, "
+                                f"{v.get('REFUTED', 0)} REFUTED, {v.get('INCONCLUSIVE', 0)} INCONCLUSIVE, "
+                                f"{v.get('SKIP', 0)} SKIP, {v.get('TODO', 0)} TODO)."))
     herr = [r.id for r in results if r.harness_error]
     if herr:
-        out.append(Banner("fail", M("**Harness errors** (verify exits 2): " + ", ".join(_code(i) for i in herr))))
+        out.append(Banner("fail", [strong("Harness errors"), " (verify exits 2): ",
+                                   _join(", ", [code(i) for i in herr])]))
     rc = meta.get("registry_check") or {}
     if rc.get("errors"):
-        out.append(Banner("fail", M("**Registry check errors**: " + "; ".join(_code(e) for e in rc["errors"]))))
+        out.append(Banner("fail", [strong("Registry check errors"), ": ",
+                                   _join("; ", [code(e) for e in rc["errors"]])]))
     out += [H(2, "Summary", "summary"),
             Table(list(v), [[str(n) for n in v.values()]],
                   row_class=["summary" + (" has-fail" if v["FAIL"] else "")]),
@@ -195,9 +294,9 @@ def _control_cell(r: Result) -> Any:
     ctl = _control(r)
     if ctl is None:
         ran = r.evidence is not None and r.verdict not in (Verdict.SKIP, Verdict.TODO) and not r.error
-        return M("**missing**") if ran and needs_control(r.kind) else ""
-    word = "yes" if ctl.get("discriminates") else "**no**"
-    return M(f"[{word}](#detail-{_anchor(r.id)})")
+        return strong("missing") if ran and needs_control(r.kind) else ""
+    word = "yes" if ctl.get("discriminates") else strong("no")
+    return link(f"#detail-{_anchor(r.id)}", word)
 
 
 def _claims_table(results: Sequence[Result]) -> list:
@@ -211,7 +310,7 @@ def _claims_table(results: Sequence[Result]) -> list:
             measured = note
         elif r.error and measured is None:
             measured = r.error
-        rows.append([M(_code(r.id)), r.kind, M(f"**{r.verdict.value}**"), _compact(measured, 90),
+        rows.append([code(r.id), r.kind, strong(r.verdict.value), _compact(measured, 90),
                      e.tried if e is not None else "", r.claim.paper if r.claim is not None else "",
                      _compact(r.reference, 40),
                      _compact(r.tolerance, 30) + (" (revised after data)" if _revised(r) else ""),
@@ -232,8 +331,7 @@ def _inconclusive_block(inc: Any) -> P:
     inc = dict(inc) if isinstance(inc, Mapping) else {}
     cat = str(inc.get("category", "?"))
     desc = INCONCLUSIVE_CATEGORIES.get(cat, "unknown category")
-    return P(M(f"**Inconclusive** — {_code(cat)} ({_escape_inline(desc)}): "
-               + _escape_inline(inc.get("reason", ""))))
+    return P([strong("Inconclusive"), " — ", code(cat), f" ({desc}): ", str(inc.get("reason", ""))])
 
 
 def _revised(r: Result) -> list:
@@ -247,11 +345,11 @@ def _revised(r: Result) -> list:
 def _control_blocks(ctl: dict) -> list:
     disc = bool(ctl.get("discriminates"))
     res = ctl.get("result")
-    verdict = "it discriminates" if disc else "**it does not discriminate**"
-    head = P(M(f"**Control** (the same check on input with a known outcome): "
-               f"{_escape_inline(ctl.get('what', ''))} — {verdict}."))
+    verdict = "it discriminates" if disc else strong("it does not discriminate")
+    head = P([strong("Control"), " (the same check on input with a known outcome): ",
+              str(ctl.get("what", "")), " — ", verdict, "."])
     if isinstance(res, str) and "\n" not in res and len(res) <= 200:
-        return [head, P(M("Control result: " + _code(res)))]
+        return [head, P(["Control result: ", code(res)])]
     return [head, P("Control result:"), Code(_dump(res), "json")]
 
 
@@ -262,26 +360,26 @@ def _details(results: Sequence[Result]) -> list:
         out.append(H(2, "Details", "details"))
     for r in det:
         e = r.evidence
-        out.append(H(3, M(f"{_code(r.id)} — {r.verdict.value}"), "detail-" + _anchor(r.id)))
+        out.append(H(3, [code(r.id), f" — {r.verdict.value}"], "detail-" + _anchor(r.id)))
         if r.claim is not None:
-            out.append(P(M(f"**{_escape_inline(r.claim.paper)}**: " + _escape_inline(r.claim.statement))))
-            out.append(P(M("Code: " + (", ".join(_code(c) for c in r.claim.code) or "—"))))
+            out.append(P([strong(r.claim.paper), ": ", r.claim.statement]))
+            out.append(P(["Code: ", _join(", ", [code(c) for c in r.claim.code]) or "—"]))
         if r.error:
-            out.append(P(M(f"Error: {_code(r.error)}")))
+            out.append(P(["Error: ", code(r.error)]))
         if e is not None:
             if e.skip_reason:
                 out.append(P(f"Skipped: {e.skip_reason}"))
             if r.verdict is Verdict.INCONCLUSIVE and e.inconclusive is not None:
                 out.append(_inconclusive_block(e.inconclusive))
                 if e.measured is not None:     # the claim table shows the reason instead
-                    out.append(P(M("Measured: " + _code(_compact(e.measured, 300)))))
+                    out.append(P(["Measured: ", code(_compact(e.measured, 300))]))
             if e.explanation:
                 out.append(P(e.explanation))
             if _control(r) is not None:
                 out += _control_blocks(_control(r))
             for rev in _revised(r):
-                out.append(P(M("**Revised after data** — " + _escape_inline(rev.get("what", "")) + ". Reason: "
-                               + _escape_inline(rev.get("reason", "")))))
+                out.append(P([strong("Revised after data"), " — ", str(rev.get("what", "")), ". Reason: ",
+                              str(rev.get("reason", ""))]))
             if e.counterexample is not None:
                 out += [P("Counterexample (pinned, re-checked every run):"), Code(_dump(e.counterexample), "json")]
             tb = e.details.get("traceback") if isinstance(e.details, dict) else None
@@ -289,12 +387,8 @@ def _details(results: Sequence[Result]) -> list:
                 out.append(Code(str(tb).rstrip()))
     todo = [r.id for r in results if r.verdict is Verdict.TODO]
     if todo:
-        out += [H(2, "Not implemented (TODO)", "todo"), P(M(", ".join(_code(i) for i in todo)))]
+        out += [H(2, "Not implemented (TODO)", "todo"), P(_join(", ", [code(i) for i in todo]))]
     return out
-
-
-def _escape_inline(s: str) -> str:
-    return str(s).replace("`", "'").replace("**", "\\*\\*")
 
 
 def _figures(figs: Sequence) -> list:
@@ -303,9 +397,8 @@ def _figures(figs: Sequence) -> list:
     if not figs:
         out.append(P("Figures were not rendered."))
     for i, r in enumerate(figs, 1):
-        cap = M(f"**Figure {i}. {r.title}.** " + _escape_inline(r.caption) + " Supports: "
-                + ", ".join(f"[{_code(c)}](#{_anchor(c)})" for c in r.claims)
-                + f". Regenerate: {_code(r.command)}.")
+        cap = [strong(f"Figure {i}. {r.title}."), " ", r.caption, " Supports: ",
+               _join(", ", [_claim_link(c) for c in r.claims]), ". Regenerate: ", code(r.command), "."]
         out.append(Fig(r.name, r.title, png_bytes(r.fig), cap, r.placeholder))
     return out
 
@@ -325,37 +418,36 @@ def _theorem_map(results: Sequence[Result], registry, declared, registry_dir: Pa
                  f"claims not in this run count as 'not run'."))
     gates = tm.gate_problems(static)
     out.append(Banner("fail" if gates else "ok",
-                      M(f"CI gate (dangling code references, registered claims without a negative test): "
-                        f"**{'FAIL' if gates else 'ok'}** ({len(gates)} problems).")))
+                      ["CI gate (dangling code references, registered claims without a negative test): ",
+                       strong("FAIL" if gates else "ok"), f" ({len(gates)} problems)."]))
     if gmap.get("cycles"):
         out.append(P("Dependency cycles: " + "; ".join(" → ".join(c) for c in gmap["cycles"])))
     rows, cls = [], []
     for n in gmap["nodes"]:
         c = n["counts"]
         st = n["status"] + (" (rests on refuted)" if n["rests_on_refuted"] else "")
-        rows.append([M(_code(n["label"])), n["title"], ", ".join(n["uses"]) or "—", c["stated"], c["implemented"],
+        rows.append([code(n["label"]), n["title"], ", ".join(n["uses"]) or "—", c["stated"], c["implemented"],
                      c["PASS"], c["FAIL"], c["REFUTED"], c["INCONCLUSIVE"], c["SKIP"] + c["not run"], c["TODO"],
-                     M(f"**{st}**"),
-                     ", ".join(n["blocked_by"]) or "—"])
+                     strong(st), ", ".join(n["blocked_by"]) or "—"])
         cls.append("n-" + n["status"].replace(" ", "-"))
     out.append(Table(["node", "result", "uses", "stated", "impl.", "PASS", "FAIL", "REFUTED", "INCONCLUSIVE",
                       "SKIP/not run", "TODO", "status", "blocked by"], rows, row_class=cls))
     crow = []
     for r in static["claims"]:
-        code = ", ".join(_code(c["path"]) + ("" if c["state"] == "ok" else f" ({c['state']})")
-                         for c in r.get("code", []))
+        paths = _join(", ", [[code(c["path"]), "" if c["state"] == "ok" else f" ({c['state']})"]
+                             for c in r.get("code", [])])
         reg = r["status"] == "registered"
-        crow.append([M(_code(r["id"]) + ("" if r["declared"] else " (extra)")), r["kind"], r["status"],
-                     gmap["claims"].get(r["id"], {}).get("verdict", ""), r["node"], M(code or "—"),
+        crow.append([[code(r["id"]), "" if r["declared"] else " (extra)"], r["kind"], r["status"],
+                     gmap["claims"].get(r["id"], {}).get("verdict", ""), r["node"], paths or "—",
                      len(r.get("positive_tests", [])) if reg else "", len(r.get("negative_tests", [])) if reg else "",
                      r.get("registry") or ""])
     out.append(Details("Claims: code, tests and registries", [Table(
         ["ID", "kind", "status", "verdict", "node", "code", "positive tests", "negative tests", "registry"], crow)]))
     out.append(Details("Registries", [Table(["registry", "file", "writer", "read by"], [
-        [M(_code(r["name"])), "yes" if r["file"] else "no", "yes" if r["writer"] else "no",
+        [code(r["name"]), "yes" if r["file"] else "no", "yes" if r["writer"] else "no",
          ", ".join(r["read_by"]) or "—"] for r in static["registries"]])]))
     out.append(Details("Out of scope", [Table(["result", "reason"], [
-        [M(_code(k)), v] for k, v in static["out_of_scope"].items()])]))
+        [code(k), v] for k, v in static["out_of_scope"].items()])]))
     probs = static["problems"]
     out.append(Details(f"Problems ({len(probs)})", [Table(["gate", "kind", "message"], [
         ["gate" if p["gate"] else "", p["kind"], p["message"]] for p in probs]) if probs else P("None.")],
@@ -364,8 +456,8 @@ def _theorem_map(results: Sequence[Result], registry, declared, registry_dir: Pa
 
 
 def _fmt(x) -> str:
-    from theorems.paper_arithmetic import _fmt as f
-    return f(x)
+    from theorems.paper_arithmetic import format_value
+    return format_value(x)
 
 
 def _arithmetic() -> list:
@@ -387,8 +479,8 @@ def _arithmetic() -> list:
     def row(r):
         stated = r.item.stated if r.item.stated is not None else _fmt(r.stated_value)
         v = "error: " + r.error if r.error else ("agrees" if r.agrees else "differs")
-        return [M(_code(r.item.name)), r.item.where, r.line or "—", r.item.formula,
-                f"{r.item.relation} {stated}", _fmt(r.recomputed), _fmt(r.tolerance.get("total")), M(f"**{v}**")]
+        return [code(r.item.name), r.item.where, r.line or "—", r.item.formula,
+                f"{r.item.relation} {stated}", _fmt(r.recomputed), _fmt(r.tolerance.get("total")), strong(v)]
     head = ["item", "where", "line", "formula", "stated", "recomputed", "tolerance", "verdict"]
     diff = [r for r in res if r.agrees is False or r.error]
     if diff:
@@ -407,8 +499,8 @@ def _arithmetic() -> list:
 def _mutation(path: Path) -> list:
     out: list = [H(2, "Fault injection (mutation)", "mutation")]
     if not path.is_file():
-        out.append(Banner("note", M(f"Not run — command: {_code(MUTATION_COMMAND)} (takes minutes; it saves "
-                                    f"its summary to {_code(_rel(path))}, which this report embeds).")))
+        out.append(Banner("note", ["Not run — command: ", code(MUTATION_COMMAND), " (takes minutes; it saves "
+                                   "its summary to ", code(_rel(path)), ", which this report embeds)."]))
         return out
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -416,16 +508,15 @@ def _mutation(path: Path) -> list:
         lo, hi = doc["wilson95"]
         rate = doc["kill_rate"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        out.append(Banner("fail", M(f"The saved mutation summary {_code(_rel(path))} is unreadable "
-                                    f"({type(exc).__name__}: {exc}); rerun {_code(MUTATION_COMMAND)}.")))
+        out.append(Banner("fail", ["The saved mutation summary ", code(_rel(path)), " is unreadable "
+                                   f"({type(exc).__name__}: {exc}); rerun ", code(MUTATION_COMMAND), "."]))
         return out
     run = doc.get("run", {})
     commit = run.get("git_commit")
-    when = M(f"Most recent saved run: {run.get('date_utc', 'date unknown')}, commit "
-             f"{_code((commit or 'unknown')[:12])}{' (dirty tree)' if run.get('git_dirty') else ''}, "
-             f"command {_code(run.get('command', '?'))}, selection {run.get('selection', '?')}; "
-             f"from {_code(_rel(path))}.")
-    out.append(P(when))
+    out.append(P([f"Most recent saved run: {run.get('date_utc', 'date unknown')}, commit ",
+                  code((commit or "unknown")[:12]), " (dirty tree)" if run.get("git_dirty") else "",
+                  ", command ", code(run.get("command", "?")), f", selection {run.get('selection', '?')}; from ",
+                  code(_rel(path)), "."]))
     try:
         rate_s = f"{float(rate):.3f}"
     except (TypeError, ValueError):
@@ -433,14 +524,14 @@ def _mutation(path: Path) -> list:
     n = doc.get("n_scored")
     gate = run.get("gate")
     below = gate is not None and (not n or float(rate) < float(gate))
-    out.append(Banner("fail" if below else "ok", M(
+    out.append(Banner("fail" if below else "ok", [
         f"{len(doc.get('results', []))} faults: killed {c.get('killed')}, timeout {c.get('timeout')}, survived "
-        f"{c.get('survived')}, equivalent {c.get('equivalent')}, stale {c.get('stale')}. Kill rate "
-        f"**{rate_s}** (n = {n}; Wilson 95 % [{lo:.3f}, {hi:.3f}])"
-        + (f"; gate {gate}: **{'FAIL' if below else 'ok'}**" if gate is not None else "") + ".")))
+        f"{c.get('survived')}, equivalent {c.get('equivalent')}, stale {c.get('stale')}. Kill rate ",
+        strong(rate_s), f" (n = {n}; Wilson 95 % [{lo:.3f}, {hi:.3f}])",
+        [f"; gate {gate}: ", strong("FAIL" if below else "ok")] if gate is not None else "", "."]))
     rows, cls = [], []
     for r in doc.get("results", []):
-        rows.append([r.get("id"), r.get("file"), r.get("description"), M(f"**{r.get('status')}**"),
+        rows.append([r.get("id"), r.get("file"), r.get("description"), strong(str(r.get("status"))),
                      r.get("killed_by") or "—", f"{float(r.get('seconds', 0)):.1f}", r.get("note") or "—"])
         cls.append("m-" + str(r.get("status")))
     out.append(Details("Faults", [Table(["fault", "file", "fault injected", "status", "detected by", "s", "note"],
@@ -462,7 +553,7 @@ def _guard(title: str, anchor: str, fn, *args) -> list:
         return fn(*args)
     except Exception as exc:  # noqa: BLE001 - a broken section must not take the report down
         return [H(2, title, anchor),
-                Banner("fail", M(f"This section could not be built: {_code(f'{type(exc).__name__}: {exc}')}"))]
+                Banner("fail", ["This section could not be built: ", code(f"{type(exc).__name__}: {exc}")])]
 
 
 def build_blocks(results: Sequence[Result], meta: dict, *, figures: Sequence = (), registry=None,
@@ -486,167 +577,43 @@ def build_blocks(results: Sequence[Result], meta: dict, *, figures: Sequence = (
     return blocks
 
 
-# =========================================================================== Markdown
+# =========================================================================== rendering (Jinja2)
 
 
-_MD_LINK = re.compile(r"\[([^\]]*)\]\(#[^)\s]*\)")
-
-
-def _md_text(s: Any) -> str:
-    if isinstance(s, M):      # in-page links (#claim-…) only exist in the HTML
-        return _MD_LINK.sub(r"\1", str(s)).replace("\n", " ")
+def _md_escape(s: Any) -> str:
+    """Literal text in Markdown: backslash-escape what would start markup, one line."""
     t = str(s).replace("\\", "\\\\").replace("\n", " ").replace("*", "\\*").replace("`", "\\`")
     return t.replace("<", "&lt;").replace("[", "\\[")
 
 
-def _md_cell(s: Any) -> str:
-    return _md_text(s).replace("|", "\\|")
+def _md_code(s: Any) -> str:
+    """The content of a Markdown code span (a backtick would end it; one line)."""
+    return str(s).replace("`", "'").replace("\n", " ")
+
+
+@functools.lru_cache(maxsize=1)
+def _environment():
+    import jinja2
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)),
+        autoescape=jinja2.select_autoescape(enabled_extensions=("html.j2",), default_for_string=True,
+                                            default=False),
+        trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined, auto_reload=False)
+    env.filters["md"] = _md_escape
+    env.filters["md_code"] = _md_code
+    return env
 
 
 def to_markdown(blocks: Sequence, figure_dir: str = "figures") -> str:
-    out: list[str] = []
-
-    def emit(b):
-        nonlocal out
-        if isinstance(b, H):
-            out.append("#" * b.level + " " + _md_text(b.text))
-            out.append("")
-        elif isinstance(b, P):
-            out += [_md_text(b.text), ""]
-        elif isinstance(b, Banner):
-            out += ["> " + _md_text(b.text), ""]
-        elif isinstance(b, Table):
-            out.append("| " + " | ".join(_md_cell(h) for h in b.head) + " |")
-            out.append("|" + "---|" * len(b.head))
-            for row in b.rows:
-                out.append("| " + " | ".join(_md_cell(c) for c in row) + " |")
-            out.append("")
-        elif isinstance(b, Code):
-            out += [f"```{b.lang}", b.text.rstrip(), "```", ""]
-        elif isinstance(b, Fig):
-            out += [f"![{_md_text(b.title)}]({figure_dir}/{b.name}.png)", "", _md_text(b.caption), ""]
-        elif isinstance(b, Details):
-            out += [f"**{_md_text(b.summary)}**", ""]
-            for x in b.blocks:
-                emit(x)
-        else:  # pragma: no cover - programming error
-            raise TypeError(f"unknown block {type(b).__name__}")
-
-    for b in blocks:
-        emit(b)
-    return "\n".join(out).rstrip() + "\n"
-
-
-# =========================================================================== HTML
-
-_CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,"DejaVu Sans",sans-serif;margin:0 auto;
-max-width:1280px;padding:1rem 1.5rem 4rem;color:#1b1b1b;line-height:1.4;font-size:14px}
-h1{font-size:1.6rem;margin:.5rem 0}h2{font-size:1.3rem;margin-top:2rem;border-bottom:2px solid #ddd;
-padding-bottom:.2rem}h3{font-size:1.05rem;margin-top:1.2rem}
-nav{font-size:.9rem;margin:.3rem 0 1rem}nav a{margin-right:.8rem}
-table{border-collapse:collapse;margin:.5rem 0 1rem;font-size:12.5px;width:100%}
-th,td{border:1px solid #d6d6d6;padding:3px 6px;text-align:left;vertical-align:top}
-th{background:#f3f3f3;position:sticky;top:0}
-td{overflow-wrap:anywhere}td code,td strong{overflow-wrap:normal}
-table.claims td:nth-child(-n+3),table.claims td:nth-child(n+9){white-space:nowrap;overflow-wrap:normal}
-table.claims td:nth-child(4){min-width:16em}table.claims td:nth-child(5){min-width:10em}
-code{font-family:"DejaVu Sans Mono",Menlo,Consolas,monospace;font-size:.92em;background:#f5f5f5;
-padding:0 2px;border-radius:2px}
-pre{background:#f7f7f7;border:1px solid #e2e2e2;padding:.6rem;overflow-x:auto;font-size:12px}
-.banner{padding:.6rem .9rem;border-radius:4px;margin:.6rem 0;border:1px solid}
-.banner.fail{background:#fde2e1;border-color:#d62728;color:#7a0b0b;font-size:1.05rem}
-.banner.ok{background:#e6f4e6;border-color:#2ca02c}.banner.note{background:#fff4e5;border-color:#ff7f0e}
-tr.v-PASS td:nth-child(3){color:#1c7c1c}
-tr.v-FAIL td{background:#fde2e1}tr.v-FAIL td:nth-child(3){color:#b00000;font-size:1.1em}
-tr.v-REFUTED td:nth-child(3){color:#8e3ab8}tr.v-SKIP td:nth-child(3){color:#8a6d00}
-tr.v-INCONCLUSIVE td:nth-child(3){color:#c05a00}
-tr.v-TODO td{color:#888}
-tr.summary td{font-size:1.2em;text-align:center}tr.summary.has-fail td:nth-child(2){background:#fde2e1;
-color:#b00000;font-weight:bold}
-tr.differs td{background:#fff1d6}tr.n-failing td{background:#fde2e1}tr.n-checked td:nth-child(12){color:#1c7c1c}
-tr.m-survived td,tr.m-stale td{background:#fff1d6}
-figure{margin:1rem 0 2rem;border:1px solid #e2e2e2;padding:.5rem;border-radius:4px}
-figure img{max-width:100%;height:auto;display:block;margin:0 auto}
-figure.placeholder{border-color:#ff7f0e}
-figcaption{font-size:.9rem;margin-top:.4rem}
-details{margin:.4rem 0}summary{cursor:pointer;font-weight:600}
-"""
-
-_SCRIPT = """window.addEventListener('load',function(){var im=document.images,ok=0;
-for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0){ok++;}}
-document.body.dataset.figuresLoaded=String(ok);document.body.dataset.figuresTotal=String(im.length);});"""
-
-_INLINE = re.compile(r"`([^`]*)`|\*\*(.+?)\*\*|\[([^\]]*)\]\((#[^)\s]*)\)")
-
-
-def _html_inline(s: str) -> str:
-    out, pos = [], 0
-    for m in _INLINE.finditer(s):
-        out.append(html.escape(s[pos:m.start()].replace("\\*", "*")))
-        if m.group(1) is not None:
-            out.append(f"<code>{html.escape(m.group(1))}</code>")
-        elif m.group(2) is not None:
-            out.append(f"<strong>{_html_inline(m.group(2))}</strong>")
-        else:
-            out.append(f'<a href="{html.escape(m.group(4))}">{_html_inline(m.group(3))}</a>')
-        pos = m.end()
-    out.append(html.escape(s[pos:].replace("\\*", "*")))
-    return "".join(out)
-
-
-def _html_text(s: Any) -> str:
-    return _html_inline(str(s)) if isinstance(s, M) else html.escape(str(s))
+    text = _environment().get_template("report.md.j2").render(blocks=list(blocks), figure_dir=figure_dir)
+    return text.rstrip() + "\n"
 
 
 def to_html(blocks: Sequence) -> str:
-    title = next((b.text for b in blocks if isinstance(b, H) and b.level == 1), "report")
+    title = next((_plain(b.text) for b in blocks if isinstance(b, H) and b.level == 1), "report")
     nav = [b for b in blocks if isinstance(b, H) and b.level == 2 and b.anchor]
-    out = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
-           '<meta name="viewport" content="width=device-width, initial-scale=1">',
-           f"<title>{html.escape(str(title))}</title>", f"<style>{_CSS}</style>",
-           f"<script>{_SCRIPT}</script>", "</head>", "<body>"]
-
-    def emit(b):
-        if isinstance(b, H):
-            aid = f' id="{html.escape(b.anchor)}"' if b.anchor else ""
-            out.append(f"<h{b.level}{aid}>{_html_text(b.text)}</h{b.level}>")
-            if b.level == 1 and nav:
-                out.append("<nav>" + "".join(f'<a href="#{html.escape(n.anchor)}">{_html_text(n.text)}</a>'
-                                             for n in nav) + "</nav>")
-        elif isinstance(b, P):
-            out.append(f"<p>{_html_text(b.text)}</p>")
-        elif isinstance(b, Banner):
-            out.append(f'<div class="banner {b.kind}">{_html_text(b.text)}</div>')
-        elif isinstance(b, Table):
-            tcls = f' class="{html.escape(b.cls)}"' if b.cls else ""
-            out.append(f"<table{tcls}><thead><tr>" + "".join(f"<th>{_html_text(h)}</th>" for h in b.head)
-                       + "</tr></thead><tbody>")
-            for i, row in enumerate(b.rows):
-                cls = b.row_class[i] if b.row_class and b.row_class[i] else ""
-                aid = b.anchors[i] if b.anchors else None
-                attrs = (f' class="{html.escape(cls)}"' if cls else "") + (f' id="{html.escape(aid)}"' if aid else "")
-                out.append(f"<tr{attrs}>" + "".join(f"<td>{_html_text(c)}</td>" for c in row) + "</tr>")
-            out.append("</tbody></table>")
-        elif isinstance(b, Code):
-            out.append(f"<pre><code>{html.escape(b.text.rstrip())}</code></pre>")
-        elif isinstance(b, Fig):
-            data = base64.b64encode(b.png).decode("ascii")
-            cls = ' class="placeholder"' if b.placeholder else ""
-            out.append(f'<figure id="fig-{html.escape(b.name)}"{cls}><img alt="{html.escape(b.title)}" '
-                       f'src="data:image/png;base64,{data}"><figcaption>{_html_text(b.caption)}</figcaption></figure>')
-        elif isinstance(b, Details):
-            out.append(f"<details{' open' if b.open else ''}><summary>{_html_text(b.summary)}</summary>")
-            for x in b.blocks:
-                emit(x)
-            out.append("</details>")
-        else:  # pragma: no cover
-            raise TypeError(f"unknown block {type(b).__name__}")
-
-    for b in blocks:
-        emit(b)
-    out += ["</body>", "</html>"]
-    return "\n".join(out) + "\n"
+    return _environment().get_template("report.html.j2").render(blocks=list(blocks), title=title, nav=nav)
 
 
 # =========================================================================== entry point

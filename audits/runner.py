@@ -8,6 +8,9 @@ Exit codes: 0 nothing FAILed (REFUTED, INCONCLUSIVE, SKIP, TODO and paper-number
 disagreements do not fail); 1 something FAILed; 2 the harness could not run (bad
 registry, missing dependency, unknown claim pattern, claim declaration problem,
 contradictory flags, an output path that cannot be written or lies in the registries).
+
+Progress goes to the ``audits.runner`` logger (one INFO line per finished claim, DEBUG as
+each starts); verify.py configures the handler (stderr) and the level (``-q`` / ``-v``).
 """
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ import concurrent.futures as cf
 import contextlib
 import importlib
 import json
+import logging
 import multiprocessing
 import os
 import re
@@ -34,6 +38,8 @@ __all__ = ["Row", "plan", "ordered_ids", "run_rows", "progress_line", "render_ta
            "verdict_note", "write_text_atomic", "output_problem", "DEPENDENCIES",
            "RUN_DEPENDENCIES", "CHECK_DEPENDENCIES", "missing_dependency_line",
            "dependency_problems", "dependency_hint"]
+
+_log = logging.getLogger(__name__)
 
 VERDICT_ORDER = (Verdict.PASS, Verdict.FAIL, Verdict.REFUTED, Verdict.INCONCLUSIVE, Verdict.SKIP,
                  Verdict.TODO)
@@ -98,6 +104,23 @@ def plan(registry: ClaimRegistry, declared: Sequence[DeclaredClaim],
 # --------------------------------------------------------------------------- running
 
 
+def _worker_logging(levels: dict[str, int]) -> None:
+    """Pool initializer: the parent's logger levels, and a plain stderr handler when this
+    (spawned) process has none, so that ``-v`` reaches the workers too."""
+    root = logging.getLogger()
+    if not root.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        root.addHandler(handler)
+    for name, level in levels.items():
+        logging.getLogger(name or None).setLevel(level)
+
+
+def _logging_levels() -> dict[str, int]:
+    names = ("", "verify", "audits", "theorems", "topogates")
+    return {n: logging.getLogger(n or None).level for n in names}
+
+
 def _worker(source: str, cid: str, ctx: Context) -> tuple:
     mod, _, attr = source.partition(":")
     reg = getattr(importlib.import_module(mod), attr)
@@ -137,25 +160,36 @@ def progress_line(i: int, n: int, r: Result) -> str:
 
 def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs: int = 1,
              progress: TextIO | None = None) -> list[Result]:
-    """Run every implemented row; TODO for the others. Results keep the rows' order."""
-    progress = progress if progress is not None else sys.stderr
+    """Run every implemented row; TODO for the others. Results keep the rows' order.
+
+    A :func:`progress_line` per finished claim goes to ``progress`` when given, else to the
+    ``audits.runner`` logger at INFO."""
     todo = [r for r in rows if r.claim is not None]
     n = len(todo)
     done: dict[str, Result] = {}
 
     def report(res: Result) -> None:
         done[res.id] = res
-        print(progress_line(len(done), n, res), file=progress, flush=True)
+        line = progress_line(len(done), n, res)
+        if progress is not None:
+            print(line, file=progress, flush=True)
+        else:
+            _log.info(line)
 
     if jobs > 1 and n > 1 and registry.source is None:
-        ctx.log("-j ignored: this claim registry has no importable source; running serially")
+        _log.warning("-j ignored: this claim registry has no importable source; running serially")
         jobs = 1
+    _log.debug("running %d claims (%d TODO) in %s, mode %s, seed %d", n, len(rows) - n,
+               "this process" if jobs <= 1 or n <= 1 else f"a pool of {jobs} spawned processes",
+               ctx.mode, ctx.seed)
     if jobs <= 1 or n <= 1:
         for row in todo:
+            _log.debug("%s: start", row.id)
             report(run_claim(row.claim, ctx))
     else:
         mp = multiprocessing.get_context("spawn")  # fork is unsafe with torch/threads
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp) as pool:
+        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp, initializer=_worker_logging,
+                                    initargs=(_logging_levels(),)) as pool:
             futs = {pool.submit(_worker, registry.source, row.id, ctx): row for row in todo}
             for fut in cf.as_completed(futs):
                 row = futs[fut]

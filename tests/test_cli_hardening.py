@@ -27,9 +27,7 @@ from theorems.properties import run_property
 
 ROOT = Path(__file__).resolve().parents[1]
 ENVELOPE = ROOT / "registries" / "schemas" / store.ENVELOPE_SCHEMA_NAME
-TOY_VALUES_SCHEMA = {"type": "object", "required": ["x"], "additionalProperties": False,
-                     "properties": {"x": {"type": "number"}}}
-from conftest import toy_registry_dir  # noqa: E402
+from conftest import cli_registry_dir  # noqa: E402
 
 SUMMARY_HEAD = "PASS {}  FAIL {}  REFUTED {}  INCONCLUSIVE {}  SKIP {}  TODO {}"
 
@@ -39,11 +37,7 @@ SUMMARY_HEAD = "PASS {}  FAIL {}  REFUTED {}  INCONCLUSIVE {}  SKIP {}  TODO {}"
 
 @pytest.fixture
 def regdir(tmp_path) -> Path:
-    """A registries directory holding one frozen registry 'toy' (+ schemas, manifest)."""
-    d = toy_registry_dir(tmp_path, TOY_VALUES_SCHEMA)
-    prov = store.make_provenance(config={"n": 1}, seeds=[0], data_sha256=None)
-    store.write_registry("toy", {"x": 1.0}, prov, {}, registry_dir=d)
-    return d
+    return cli_registry_dir(tmp_path)
 
 
 @pytest.fixture
@@ -456,3 +450,53 @@ def test_every_refusal_is_one_harness_error_mapped_to_exit_2(monkeypatch, capsys
     assert len(inspect.getsource(V.main).splitlines()) <= 25
     for name in ("_do_list", "_do_check", "_do_regenerate", "_do_run", "_write_outputs", "_dispatch"):
         assert len(inspect.getsource(getattr(V, name)).splitlines()) <= 45, name
+
+
+# --------------------------------------------------------------------------- streams, -q / -v, extras
+
+
+def test_progress_goes_to_stderr_and_q_v_set_its_level(capsys, tmp_path, base):
+    """The table and the summary are stdout, the same bytes at every level; progress is
+    stderr through logging: a line per claim and the paths written by default, none with
+    -q, debug lines as well with -v; -q with -v is refused."""
+    argv = ["--only", "Z.h.pass", "--json", str(tmp_path / "r.json"), *base]
+    outs = {}
+    for flag in ([], ["-q"], ["-v"]):
+        code, out, err = _main(capsys, [*flag, *argv])
+        assert code == 0, err
+        outs[tuple(flag)] = (out, err)
+    assert outs[()][0] == outs[("-q",)][0] == outs[("-v",)][0]
+    assert "Z.h.pass" in outs[()][0] and SUMMARY_HEAD.format(1, 0, 0, 0, 0, 0) in outs[()][0]
+    default, quiet, loud = outs[()][1], outs[("-q",)][1], outs[("-v",)][1]
+    assert "[1/1] Z.h.pass PASS" in default and f"results: {tmp_path / 'r.json'}" in default
+    assert "debug:" not in default
+    assert quiet == ""
+    assert "[1/1] Z.h.pass PASS" in loud and "debug: audits.runner: Z.h.pass: start" in loud
+    assert "debug: verify: context: mode all" in loud
+    code, out, err = _main(capsys, ["-q", "-v", *argv])
+    _refused(code, err, "-q", "-v")
+
+
+def test_json_to_stdout_stays_pure_with_v(capsys, base):
+    code, out, err = _main(capsys, ["-v", "--only", "Z.h.pass", "--json", *base])
+    assert code == 0 and json.loads(out)["summary"]["verdicts"]["PASS"] == 1
+    assert "debug:" in err and "[1/1] Z.h.pass PASS" in err
+
+
+def test_logging_is_configured_once(capsys, base):
+    import logging
+    for _ in range(3):
+        verify.main(["--list"], registry=toy_registry(), declared=_declared(toy_registry()))
+    capsys.readouterr()
+    handlers = [h for h in logging.getLogger().handlers if isinstance(h, verify._StderrHandler)]
+    assert len(handlers) == 1
+
+
+def test_scheduler_without_the_cluster_extra_is_exit_2_naming_the_package(capsys, base, monkeypatch):
+    """dask / distributed are the optional extra 'cluster' (imported only for --scheduler):
+    without them --scheduler local:2 is a refusal naming the package and the install command."""
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    code, out, err = _main(capsys, ["--check", "--scheduler", "local:2", *base])
+    _refused(code, err, "--scheduler local:2", "distributed", "pip install 'topogates[cluster]'")
+    code, out, err = _main(capsys, ["--check", "--scheduler", "local", *base])   # local needs no dask
+    assert code == 0, err

@@ -195,6 +195,74 @@ def test_figures_from_committed_registries_are_real(built):
             assert f"**Figure {i}. {fd.title}.** Placeholder:" not in md, fd.name
 
 
+# --------------------------------------------------------------------------- templates
+
+
+SCRIPT = "<script>alert('x')</script>"
+
+
+def _hostile_results() -> tuple[ClaimRegistry, list[Result]]:
+    """A claim whose statement, paper label, explanation, measured value and control hold
+    markup (and Markdown-significant characters): all of it must come out as text."""
+    reg = ClaimRegistry()
+
+    @reg.claim("Z.rep.hostile", kind="E", paper=f"thm:{SCRIPT}", statement=f"x < y & {SCRIPT} *a* [b](#c) `d`")
+    def _hostile(ctx):
+        return Evidence(passed=False, measured={"html": SCRIPT}, tried=SCRIPT, explanation=f"why: {SCRIPT}",
+                        control={"what": f"noise {SCRIPT}", "result": SCRIPT, "discriminates": True})
+
+    results = [run_claim(c, Context(quiet=True)) for c in reg]
+    assert results[0].verdict is Verdict.FAIL
+    return reg, results
+
+
+def test_claim_text_with_markup_is_escaped(tmp_path):
+    reg, results = _hostile_results()
+    out = R.write_report(tmp_path, results, META, registry=reg,
+                         declared=[DeclaredClaim(c.id, c.kind, c.statement) for c in reg], figures=False,
+                         mutation_path=tmp_path / "none.json")
+    page = out["html"].read_text(encoding="utf-8")
+    md = out["md"].read_text(encoding="utf-8")
+    assert "alert(" in page and "<script>alert" not in page
+    assert page.count("<script") == 1                                  # only the report's own on-load script
+    assert "&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;" in page
+    assert "x &lt; y &amp; &lt;script&gt;" in page                       # the statement, in the details
+    assert '<a href="#c">' not in page and "<em>" not in page        # no Markdown is interpreted
+    # Markdown: literal text is escaped (no raw tag, no emphasis, no link, no code span); inside
+    # a code span (the control's result) a tag is literal by definition
+    assert "Control result: `<script>alert('x')</script>`" in md
+    assert "<script>" not in re.sub(r"`[^`]*`", "", md.replace("\\`", ""))
+    assert r"x &lt; y & &lt;script>alert('x')&lt;/script> \*a\* \[b](#c) \`d\`" in md
+
+
+def test_two_renders_of_the_same_blocks_are_byte_identical(tmp_path):
+    results = _results()
+    reg = _toy_registry()
+    declared = [DeclaredClaim(c.id, c.kind, c.statement) for c in reg]
+    blocks = R.build_blocks(results, META, registry=reg, declared=declared, mutation_path=tmp_path / "none.json")
+    assert R.to_html(blocks) == R.to_html(blocks)
+    assert R.to_markdown(blocks) == R.to_markdown(blocks)
+    again = R.build_blocks(_results(), META, registry=reg, declared=declared, mutation_path=tmp_path / "none.json")
+    assert R.to_html(again).encode() == R.to_html(blocks).encode()
+    assert R.to_markdown(again).encode() == R.to_markdown(blocks).encode()
+
+
+def test_templates_are_package_data():
+    """The templates are found relative to audits/report.py and shipped by setuptools
+    (pyproject [tool.setuptools.package-data]), so a non-editable install renders too."""
+    import fnmatch
+    import tomllib
+    assert R.TEMPLATE_DIR == Path(R.__file__).resolve().parent / "templates"
+    files = sorted(p.name for p in R.TEMPLATE_DIR.iterdir() if p.is_file())
+    assert {"report.html.j2", "report.md.j2", "report.css", "report.js"} <= set(files)
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    patterns = cfg["tool"]["setuptools"]["package-data"]["audits"]
+    for name in files:
+        assert any(fnmatch.fnmatch(f"templates/{name}", p) for p in patterns), name
+    deps = cfg["project"]["dependencies"]
+    assert any(d.replace(" ", "").lower().startswith("jinja2==") for d in deps)
+
+
 # --------------------------------------------------------------------------- missing data
 
 
@@ -323,7 +391,7 @@ def test_inconclusive_and_control_are_shown(tmp_path):
     assert "### `Z.rep.pass` — PASS" in md                                # its control is in the details
     assert 'id="detail-claim-Z-rep-inconclusive"' in page and 'id="detail-claim-Z-rep-weak_control"' in page
     assert (f"<p><strong>Inconclusive</strong> — <code>premise</code> ({desc}): {reason}</p>") in page
-    assert "the toy check on shuffled labels — it discriminates." in page and "&quot;rejected&quot;: 4" in page
+    assert "the toy check on shuffled labels — it discriminates." in page and "&#34;rejected&#34;: 4" in page
     assert "<strong>it does not discriminate</strong>" in page and "<code>passed too</code>" in page
     # the theorem map counts INCONCLUSIVE on its own (not as 'not run')
     tmap = f"PASS 1, FAIL 0, REFUTED 0, INCONCLUSIVE 2, SKIP 0, not run {len(reg) - len(ids)}, TODO 0."

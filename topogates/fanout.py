@@ -14,7 +14,9 @@ Results are identical whichever executor runs the jobs: every job carries its ow
 results come back in job order (Dask futures are gathered in submission order), and
 nothing depends on which worker ran what (tested: a small D⁺ generated locally and on a
 2-worker LocalCluster is the same bytes). Dask is imported only when a Dask executor is
-asked for. Progress (tasks done / remaining, ETA) goes to a ``log`` callable when given.
+asked for; it is the optional extra ``topogates[cluster]``. Progress (tasks done /
+remaining, ETA) goes to a ``log`` callable when given, else to the ``topogates.fanout``
+logger at DEBUG (``verify.py -v`` shows it); this module configures no handler.
 
 Written here rather than with ``concurrent.futures`` alone because the same call must run
 on a Dask cluster without a second code path; ``distributed.Client`` already implements
@@ -24,13 +26,18 @@ from __future__ import annotations
 
 import atexit
 import concurrent.futures as cf
+import logging
 import multiprocessing
 import os
 import time
 from typing import Any, Callable, Sequence
 
 __all__ = ["LocalExecutor", "DaskExecutor", "executor_from_spec", "use", "current", "map_jobs",
-           "default_workers"]
+           "default_workers", "CLUSTER_INSTALL"]
+
+_log = logging.getLogger(__name__)
+#: how to install the optional Dask executor (pyproject extra ``cluster``)
+CLUSTER_INSTALL = "pip install 'topogates[cluster]'"
 
 
 def default_workers() -> int:
@@ -39,10 +46,13 @@ def default_workers() -> int:
 
 
 class _Progress:
-    """Progress lines to ``log``: at most one per :data:`PROGRESS_EVERY` seconds, and the last."""
+    """Progress lines to ``log`` (None: the module logger at DEBUG): at most one per
+    :data:`PROGRESS_EVERY` seconds, and the last."""
 
     def __init__(self, log, total: int):
         self.log, self.total, self.t0, self.last = log, total, time.perf_counter(), -1e9
+        if log is None:
+            self.log = _log.debug if _log.isEnabledFor(logging.DEBUG) else None
 
     def __call__(self, done: int) -> None:
         if self.log is None or self.total < 2:
@@ -76,6 +86,8 @@ class LocalExecutor:
         if n < 1:
             raise ValueError(f"workers: must be >= 1, got {n}")
         prog = _Progress(log, len(jobs))
+        _log.debug("fan-out: %d jobs of %s on %d local process(es)", len(jobs), _name(fn),
+                   1 if n == 1 or len(jobs) <= 1 else min(n, len(jobs)))
         if n == 1 or len(jobs) <= 1:
             out = []
             for j in jobs:
@@ -98,14 +110,19 @@ class DaskExecutor:
     def __init__(self, address: str | None = None, *, n_workers: int | None = None):
         try:
             from distributed import Client, LocalCluster
-        except ImportError as exc:     # pragma: no cover - distributed is a dependency
-            raise ModuleNotFoundError("--scheduler needs dask.distributed: pip install distributed",
-                                      name="distributed") from exc
+        except ImportError as exc:     # the optional extra 'cluster' is not installed
+            raise ModuleNotFoundError(f"a Dask executor needs the packages dask and distributed, which are "
+                                      f"not installed ({type(exc).__name__}: {exc}); install them with "
+                                      f"`{CLUSTER_INSTALL}`", name="distributed") from exc
         self.cluster = None
         if address is None:
             self.cluster = LocalCluster(n_workers=int(n_workers or default_workers()), threads_per_worker=1,
                                         processes=True, dashboard_address=None)
             address = self.cluster.scheduler_address
+            _log.info("fan-out: dask LocalCluster of %d workers at %s", int(n_workers or default_workers()),
+                      address)
+        else:
+            _log.info("fan-out: dask cluster at %s", address)
         self.client = Client(address)
         self.address = address
         atexit.register(self.close)
@@ -114,6 +131,7 @@ class DaskExecutor:
             log: Callable[[str], None] | None = None) -> list:
         from distributed import as_completed
         prog = _Progress(log, len(jobs))
+        _log.debug("fan-out: %d jobs of %s on the dask cluster at %s", len(jobs), _name(fn), self.address)
         futs = [self.client.submit(fn, j, pure=False) for j in jobs]
         for k, _ in enumerate(as_completed(futs), 1):
             prog(k)
@@ -127,6 +145,10 @@ class DaskExecutor:
                 except Exception:  # noqa: BLE001 - closing at exit must not raise
                     pass
         self.client = self.cluster = None
+
+
+def _name(fn) -> str:
+    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
 
 
 def executor_from_spec(spec: str | None):
