@@ -165,7 +165,9 @@ def pytest_fixture_setup(fixturedef, request):
     from theorems.claims import observe_runs
     with observe_runs() as seen:
         out = yield
-    if seen:
+    if fixturedef.scope == "function":     # set up anew for each test: only this setup's runs
+        _FIXTURE_RUNS[id(fixturedef)] = list(seen)
+    elif seen:
         _FIXTURE_RUNS.setdefault(id(fixturedef), []).extend(seen)
     return out
 
