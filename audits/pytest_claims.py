@@ -111,21 +111,20 @@ def _matches(cid: str, patterns: list[str]) -> bool:
 
 def pytest_collection_modifyitems(session, config, items):
     index_mode = config.getoption("claims_index") is not None
-    known = None
-    if not index_mode:
-        import theorems
-        known = set(theorems.load_claims().ids())
     for it in items:
         try:
-            exp = expectations(it)
+            it.stash[_EXPECT] = expectations(it)
         except ValueError as exc:
             it.stash[_BAD] = str(exc)
-            exp = []
-        if known is not None:
-            bad = sorted({cid for cid, _ in exp if cid not in known})
+            it.stash[_EXPECT] = []
+    marked = [it for it in items if it.stash[_EXPECT]]
+    if marked and not index_mode:          # the registry is loaded only when a marker names it
+        import theorems
+        known = set(theorems.load_claims().ids())
+        for it in marked:
+            bad = sorted({cid for cid, _ in it.stash[_EXPECT] if cid not in known})
             if bad:
                 it.stash[_BAD] = f"@pytest.mark.claim names unregistered claim(s) {bad}"
-        it.stash[_EXPECT] = exp
     patterns = [p for opt in config.getoption("claims") for p in opt.split(",") if p.strip()]
     if patterns:
         keep, drop = [], []
