@@ -403,6 +403,8 @@ class ClaimRegistry:
                            depends=tuple(depends), func=func, node=node, uses=tuple(uses),
                            proof_uses=tuple(proof_uses)))
             func.claim_id = id  # type: ignore[attr-defined]
+            if getattr(func, "on_backends", False):     # theorems.backends.on_backends
+                func.claim_kind = kind  # type: ignore[attr-defined]
             return func
 
         return deco
@@ -471,6 +473,8 @@ class Context:
     registry_dir:  frozen registries (read by R claims, written by --regenerate)
     cache_dir:     generated data cache (.npz keyed by config hash); not committed
     quiet:         suppress ctx.log progress lines
+    backend:       the PointMaze backend of a live claim that runs on both
+                   (:mod:`theorems.backends`); None = every backend, the paper's first
     """
 
     seed: int = 0
@@ -480,6 +484,7 @@ class Context:
     registry_dir: Path = field(default_factory=lambda: REPO_ROOT / "registries")
     cache_dir: Path = field(default_factory=lambda: REPO_ROOT / ".cache")
     quiet: bool = False
+    backend: str | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("quick", "all", "regenerate"):
@@ -488,6 +493,9 @@ class Context:
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"Context.seed must be a non-negative int, got {self.seed!r}")
         self.seed = int(self.seed)
+        if self.backend is not None:
+            from theorems.backends import check_backend
+            check_backend(self.backend)
         self.registry_dir = Path(self.registry_dir)
         self.cache_dir = Path(self.cache_dir)
 

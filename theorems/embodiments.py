@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from theorems.claims import SkipClaim
-from theorems.pointmaze_data import Experiment, build_carriers, load_dplus, probe
+from theorems.pointmaze_data import Experiment, build_carriers, load_dplus, ogbench_to_frame, probe
 from theorems.store import cached_arrays, config_hash
 from topogates.envs.oracle import split_trajectories
 from topogates.envs.pointmaze import MazeGeometry, task_cells
@@ -98,16 +98,6 @@ def _native_dplus(ctx, embodiment: str, cells, allow_compute: bool) -> dict:
     return out
 
 
-def _to_frame(maze: str, d: dict) -> dict:
-    """A native OGBench-unit D⁺ in the gymnasium-robotics frame (positions only)."""
-    from topogates.envs.ogbench_env import OGBenchGeometry
-    g = OGBenchGeometry.of(maze)
-    return dict(states=g.to_pointmaze_xy(d["states"][:, :2]), lengths=np.asarray(d["lengths"], np.int64),
-                goal=g.to_pointmaze_xy(d["goal"]), start=g.to_pointmaze_xy(d["start"]),
-                attempts=np.asarray(d["attempts"]), failures=np.asarray(d["failures"]),
-                env_steps=np.asarray(d["env_steps"]))
-
-
 class EmbodiedTask(dict):
     """One (embodiment, maze, task): ``carrier``, ``trajs`` (positions, frame above),
     ``sha`` (D⁺ content hash), ``success_fraction``, ``env_steps``, ``geom``, ``cells``."""
@@ -135,7 +125,7 @@ def load_embodied(ctx, *, mazes=MAZES, tasks=TASKS, embodiments=EMBODIMENTS) -> 
             dplus, sha = {}, {}
             for (maze, task), cd in native.items():
                 cfg = dict(source=f"{emb}_dplus", data=cd.sha256, frame=_FRAME)
-                fr = cached_arrays("embodied_frame", cfg, lambda m=maze, a=cd.arrays: _to_frame(m, a),
+                fr = cached_arrays("embodied_frame", cfg, lambda m=maze, a=cd.arrays: ogbench_to_frame(m, a),
                                    cache_dir=ctx.cache_dir)
                 dplus[(maze, task)], sha[f"{maze}/{task}"] = fr.arrays, fr.sha256
         carriers = build_carriers(dplus, exp, ctx, sha)

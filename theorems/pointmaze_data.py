@@ -25,6 +25,32 @@ medium, 5 tasks, seed group 0, episodes 0–9, a subset of FULL. ``--quick`` rea
 cache only (:func:`live_run` keeps the first :data:`QUICK_TASKS` tasks); a miss is a
 SKIP (no MuJoCo).
 
+Backends (:mod:`theorems.backends`; :attr:`Experiment.backend`, recorded in every cache
+key and provenance): ``"gymrobotics"`` (gymnasium-robotics' force-driven ball, the default
+of :class:`Experiment`) and ``"ogbench"`` (OGBench's own kinematic point, the paper's
+environment). On ``"ogbench"`` D⁺ is OGBench-style navigate data in OGBench units
+(:func:`topogates.envs.ogbench_env.generate_many`, cache ``"ogbench_dplus"``, shared with
+:mod:`theorems.embodiments`), the rollouts run OGBench's env with its own success rule and
+the :func:`~topogates.envs.ogbench_env.kinematic_action` executor (cache
+``"ogbench_rollouts"``), and only the position condition exists (OGBench observes (x, y)).
+Its default evaluation horizon is OGBench's own (the env's ``max_episode_steps``).
+
+One frame for the analysis. Both backends' D⁺, carriers, planners and rollouts are expressed
+in the gymnasium-robotics frame of :class:`~topogates.envs.pointmaze.MazeGeometry` (cell 1,
+y mirrored; :func:`ogbench_to_frame`, the cross-embodiment layer's map), so every claim reads
+a Run the same way and the unit-bearing constants are ``UNITS`` of that frame. On OGBench
+this is the paper's constants in OGBench units, scaled by exactly 1/4 (ℓ = 2.0 → 0.5,
+tolerance 0.05 → 0.0125, ω = 1.0 → 0.25): the planner is built in the frame and drives
+OGBench's env through the inverse map (:func:`topogates.envs.ogbench_env.rollout` with
+``frame=True``); the env, its action scale, reset noise and success radius (1.0) are
+OGBench's own and untouched. The chain is scale-covariant (η̃ normalises the axes), so the
+frame fixes units, not results; a length a claim reports is converted back (× 4) where it
+compares with a printed number.
+
+Cache keys: the gymnasium-robotics keys predate the backend field and are unchanged (an
+Experiment on ``"gymrobotics"`` keys as before); the cache *names* carry the backend
+(``pointmaze_*`` vs ``ogbench_*``), so no entry of one backend can be read as the other's.
+
 Public: :class:`Experiment`, :data:`FULL`, :data:`LIVE`, :data:`CONDITIONS`,
 :data:`CARRIER_KW`, :func:`probe` (a cache read that never computes), :func:`load_dplus`,
 :func:`build_carriers` with :func:`carrier_arrays` / :func:`carrier_from_arrays` (a
@@ -44,11 +70,16 @@ from topogates.envs.oracle import OracleConfig, generate_many, split_trajectorie
 from topogates.envs.pointmaze import HORIZONS, MAZES, UNITS, episode_seed, run_jobs, task_cells
 from topogates.planner import Planner, PlannerConfig, lookahead_waypoints, rollout_batch
 
+from theorems.backends import BACKENDS, PAPERS_ENV, SECOND
+
 __all__ = ["CONDITIONS", "CARRIER_KW", "MAZE_ORDER", "COND_ORDER", "Experiment", "FULL", "LIVE",
+           "FULL_OGBENCH", "LIVE_OGBENCH", "experiments", "BACKEND_CONDITIONS", "ogbench_to_frame",
            "probe", "Run", "load_dplus", "carrier_arrays", "carrier_from_arrays", "build_carriers",
            "load_run", "QUICK_TASKS", "live_run"]
 
 CONDITIONS = {"position": (0, 1), "state": (0, 1, 2, 3)}   # observation dims per condition
+#: the conditions a backend can run (OGBench's observation is (x, y) only)
+BACKEND_CONDITIONS = {SECOND: ("position", "state"), PAPERS_ENV: ("position",)}
 CARRIER_KW = dict(k=12, sigma=0.5, ratio=2.5, max_nodes=40000, seed=0)  # def:graph
 MAZE_ORDER = tuple(MAZES)        # maze / condition indices of the packed rollouts
 COND_ORDER = tuple(CONDITIONS)
@@ -66,10 +97,13 @@ class Experiment:
     conditions: tuple = ("position", "state")
     n_success: int = 200                # |D⁺| per task
     data_seed: int = 0                  # D⁺ generation seed
-    horizon: tuple = ()                 # ((maze, steps), ...) overrides of HORIZONS
+    horizon: tuple = ()                 # ((maze, steps), ...) overrides of the eval horizons
     workers: int | None = field(default=None, compare=False)   # process-pool size only
+    backend: str = SECOND               # theorems.backends.BACKENDS
 
     def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {self.backend!r}")
         for m in self.mazes:
             if m not in MAZES:
                 raise ValueError(f"mazes: unknown maze {m!r}")
@@ -78,13 +112,27 @@ class Experiment:
         for c in self.conditions:
             if c not in CONDITIONS:
                 raise ValueError(f"conditions: unknown condition {c!r}; known {sorted(CONDITIONS)}")
+            if c not in BACKEND_CONDITIONS[self.backend]:
+                raise ValueError(f"conditions: {c!r} does not exist on the {self.backend} backend "
+                                 f"(it has {list(BACKEND_CONDITIONS[self.backend])})")
         if self.episodes < 1 or not self.seeds:
             raise ValueError("episodes must be >= 1 and seeds non-empty")
 
     def steps(self, maze: str) -> int:
-        return int(dict(self.horizon).get(maze, HORIZONS[maze]))
+        """Evaluation horizon: the override, else the backend's own episode length."""
+        if maze in dict(self.horizon):
+            return int(dict(self.horizon)[maze])
+        if self.backend == PAPERS_ENV:
+            from topogates.envs.ogbench_env import eval_horizon
+            return int(eval_horizon(maze))
+        return int(HORIZONS[maze])
 
-    def oracle(self, maze: str, task: int) -> OracleConfig:
+    def oracle(self, maze: str, task: int):
+        """The D⁺ config of one cell: gymnasium-robotics' OracleConfig (horizon = the eval
+        horizon, as before) or OGBench's OGBenchOracleConfig (OGBench's navigate length)."""
+        if self.backend == PAPERS_ENV:
+            from topogates.envs.ogbench_env import OGBenchOracleConfig
+            return OGBenchOracleConfig(maze=maze, task=task, n_success=self.n_success, seed=self.data_seed)
         return OracleConfig(maze=maze, task=task, n_success=self.n_success, seed=self.data_seed,
                             horizon=self.steps(maze))
 
@@ -97,6 +145,8 @@ class Experiment:
     def key(self) -> dict:
         d = dataclasses.asdict(self)
         d.pop("workers")
+        if self.backend == SECOND:
+            d.pop("backend")         # the keys of gymnasium-robotics predate the field (module docstring)
         d["horizon"] = {m: self.steps(m) for m in self.mazes}
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
@@ -107,6 +157,21 @@ class Experiment:
 
 FULL = Experiment()
 LIVE = Experiment(mazes=("medium",), seeds=(0,), episodes=10)
+#: the same sizes on OGBench's PointMaze (position only: OGBench observes (x, y))
+FULL_OGBENCH = dataclasses.replace(FULL, backend=PAPERS_ENV, conditions=("position",))
+LIVE_OGBENCH = dataclasses.replace(LIVE, backend=PAPERS_ENV, conditions=("position",))
+
+
+def experiments(backend: str, module=None) -> tuple[Experiment, Experiment]:
+    """(FULL, LIVE) of ``backend``: the globals ``FULL`` / ``LIVE`` or ``FULL_OGBENCH`` /
+    ``LIVE_OGBENCH`` of ``module`` (a theorem module that imported them, so a test that
+    patches them there is obeyed), else of this module."""
+    import sys
+    mod = module if module is not None else sys.modules[__name__]
+    suffix = "" if backend == SECOND else "_" + backend.upper()
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
+    return getattr(mod, "FULL" + suffix), getattr(mod, "LIVE" + suffix)
 
 
 # =========================================================================== data layer
@@ -146,10 +211,16 @@ class Run:
     rollout_sha: str
     rollouts_reproduced: bool | None = None   # fresh rollouts == cached ones (None: no cache)
 
+    @property
+    def backend(self) -> str:
+        return self.exp.backend
+
 
 def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
     """({(maze, task): D⁺ arrays}, {"maze/task": content hash}) of every cell of ``exp``;
     the missing D⁺ are generated in one batch when ``allow_compute``, else SkipClaim."""
+    if exp.backend == PAPERS_ENV:
+        return _load_ogbench_dplus(ctx, exp, allow_compute=allow_compute)
     out, sha, missing = {}, {}, []
     for maze, task in exp.cells():
         cfg = exp.oracle(maze, task)
@@ -166,6 +237,50 @@ def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict
         for cfg, arrays in zip(missing, generate_many(missing, workers=exp.workers, log=ctx.log)):
             cd = cached_arrays("pointmaze_dplus", cfg.as_dict(), lambda a=arrays: a, cache_dir=ctx.cache_dir)
             out[(cfg.maze, cfg.task)], sha[f"{cfg.maze}/{cfg.task}"] = cd.arrays, cd.sha256
+    return out, sha
+
+
+def ogbench_to_frame(maze: str, d: dict) -> dict:
+    """A native OGBench-unit D⁺ in the gymnasium-robotics frame (positions only; the
+    cross-embodiment layer's map, cache ``"embodied_frame"``)."""
+    from topogates.envs.ogbench_env import OGBenchGeometry
+    g = OGBenchGeometry.of(maze)
+    return dict(states=g.to_pointmaze_xy(d["states"][:, :2]), lengths=np.asarray(d["lengths"], np.int64),
+                goal=g.to_pointmaze_xy(d["goal"]), start=g.to_pointmaze_xy(d["start"]),
+                attempts=np.asarray(d["attempts"]), failures=np.asarray(d["failures"]),
+                env_steps=np.asarray(d["env_steps"]))
+
+
+def _load_ogbench_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
+    """OGBench D⁺ ("ogbench_dplus", OGBench units) → the frame ("embodied_frame"); the
+    content hash is the framed D⁺'s (the carriers' key, shared with theorems.embodiments).
+    The native per-trajectory ``episode`` / ``detour`` arrays ride along (not hashed: the
+    framed arrays are what the carriers are built on)."""
+    from theorems.store import cached_arrays
+    from topogates.envs.ogbench_env import generate_many as ogb_generate_many
+    native, missing = {}, []
+    for maze, task in exp.cells():
+        cfg = exp.oracle(maze, task)
+        hit = probe(ctx, "ogbench_dplus", cfg.as_dict())
+        if hit is None:
+            if not allow_compute:
+                _refuse("ogbench_dplus", cfg.as_dict(), ctx)
+            missing.append(cfg)
+        else:
+            native[(maze, task)] = hit
+    if missing:
+        ctx.log(f"generating OGBench D⁺ for {len(missing)} task(s) (OGBench's navigate oracle)")
+        for cfg, arrays in zip(missing, ogb_generate_many(missing, workers=exp.workers, log=ctx.log)):
+            native[(cfg.maze, cfg.task)] = cached_arrays("ogbench_dplus", cfg.as_dict(), lambda a=arrays: a,
+                                                         cache_dir=ctx.cache_dir)
+    out, sha = {}, {}
+    for (maze, task), cd in native.items():
+        key = dict(source="ogbench_dplus", data=cd.sha256, frame="pointmaze")
+        fr = cached_arrays("embodied_frame", key, lambda m=maze, a=cd.arrays: ogbench_to_frame(m, a),
+                           cache_dir=ctx.cache_dir)
+        out[(maze, task)] = dict(fr.arrays, episode=np.asarray(cd.arrays["episode"]),
+                                 detour=np.asarray(cd.arrays["detour"]))
+        sha[f"{maze}/{task}"] = fr.sha256
     return out, sha
 
 
@@ -252,17 +367,34 @@ def _unpack(exp, arrays) -> dict:
 
 
 def _rollout_jobs(exp, planners):
+    """(worker, jobs, owner): gymnasium-robotics' :func:`topogates.planner.rollout_batch` or
+    OGBench's :func:`topogates.envs.ogbench_env.rollout_batch` with the frame flag. The episode
+    seeds are the same on both backends (α-paired by index; each env draws its own reset noise)."""
+    ogb = exp.backend == PAPERS_ENV
+    if ogb:
+        from topogates.envs.ogbench_env import rollout_batch as worker
+    else:
+        worker = rollout_batch
     jobs, owner = [], []
+    if ogb:
+        from topogates.envs.ogbench_env import task_cells as cells_of    # the env's task_infos
+    else:
+        cells_of = task_cells
     for maze, task in exp.cells():
-        start, goal = task_cells(maze, task)
+        start, goal = cells_of(maze, task)
         for cond in exp.conditions:
             pl = planners[(maze, task, cond)]
             for s in exp.seeds:
                 seeds = [episode_seed("eval", s, maze, task, e) for e in range(exp.episodes)]
-                jobs.append((pl.arrays(), pl.config.as_dict(), maze, start, goal, seeds,
-                             exp.steps(maze)))
+                job = (pl.arrays(), pl.config.as_dict(), maze, start, goal, seeds, exp.steps(maze))
+                jobs.append(job + (True,) if ogb else job)
                 owner.append((maze, task, cond))
-    return jobs, owner
+    return worker, jobs, owner
+
+
+def rollout_cache_name(exp: Experiment) -> str:
+    """The rollouts' cache name: the backend's (module docstring)."""
+    return "ogbench_rollouts" if exp.backend == PAPERS_ENV else "pointmaze_rollouts"
 
 
 def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
@@ -283,16 +415,22 @@ def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
                 planner={c: exp.planner(c).as_dict() for c in exp.conditions},
                 waypoints=f"{waypoints.__module__}.{waypoints.__qualname__}",
                 units=UNITS.as_dict())
+    if exp.backend == PAPERS_ENV:
+        from topogates.envs import ogbench_env
+        rcfg.update(backend=exp.backend, ogbench=ogbench_env.OGBENCH_VERSION,
+                    env_units=ogbench_env.UNITS.as_dict(), executor="ogbench_env.kinematic_action",
+                    frame="pointmaze")
+    rname = rollout_cache_name(exp)
 
     def compute():
         # the rollouts are cached for the whole experiment, so a miss runs every task,
         # also those ``tasks`` leaves out downstream (their planners are built only now)
         rest = {k: v for k, v in dplus_all.items() if k not in dplus}
         more = planners_for(build_carriers(rest, exp, ctx, dsha)) if rest else {}
-        jobs, owner = _rollout_jobs(exp, {**planners, **more})
+        worker, jobs, owner = _rollout_jobs(exp, {**planners, **more})
         import time
         t0 = time.perf_counter()
-        res = run_jobs(rollout_batch, jobs, workers=exp.workers)
+        res = run_jobs(worker, jobs, workers=exp.workers)
         eps: dict = {}
         for key, batch in zip(owner, res):
             eps.setdefault(key, []).extend(batch)
@@ -307,10 +445,10 @@ def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
         if not allow_compute:
             raise ValueError("fresh rollouts need allow_compute=True")
         arrays = compute()
-        cached = probe(ctx, "pointmaze_rollouts", rcfg)
+        cached = probe(ctx, rname, rcfg)
         if cached is None:
             from theorems.store import cached_arrays
-            cd = cached_arrays("pointmaze_rollouts", rcfg, lambda: arrays, cache_dir=ctx.cache_dir)
+            cd = cached_arrays(rname, rcfg, lambda: arrays, cache_dir=ctx.cache_dir)
         else:
             reproduced = cached.sha256 == arrays_sha256(arrays)
             cd = cached
@@ -319,8 +457,7 @@ def load_run(ctx, exp: Experiment, *, allow_compute: bool, fresh: bool = False,
         arrays_used = arrays
         sha = arrays_sha256(arrays)
     else:
-        cd = ctx.cached("pointmaze_rollouts", rcfg,
-                        compute if allow_compute else (lambda: _refuse("pointmaze_rollouts", rcfg, ctx)))
+        cd = ctx.cached(rname, rcfg, compute if allow_compute else (lambda: _refuse(rname, rcfg, ctx)))
         arrays_used, sha = cd.arrays, cd.sha256
     episodes = _unpack(exp, arrays_used)
     if tasks is not None:

@@ -229,6 +229,14 @@ class OGBenchGeometry:
         i = (p[..., 1] + self.offset[1]) / self.unit
         return np.stack([j + 0.5 - W / 2, H / 2 - (i + 0.5)], axis=-1)
 
+    def from_pointmaze_xy(self, xy) -> np.ndarray:
+        """The inverse of :meth:`to_pointmaze_xy`: the gymnasium-robotics frame → OGBench xy."""
+        p = np.asarray(xy, float)
+        H, W = self.shape
+        j = p[..., 0] - 0.5 + W / 2
+        i = H / 2 - 0.5 - p[..., 1]
+        return np.stack([self.unit * j - self.offset[0], self.unit * i - self.offset[1]], axis=-1)
+
 
 # ----------------------------------------------------------------------------- env
 def _close_fds_to(path: str) -> None:
@@ -587,43 +595,57 @@ def planner_config(**overrides):
     return PlannerConfig(**kw)
 
 
-def rollout(env: OGBenchPointMaze, planner, start_cell, goal_cell, seed: int, horizon: int) -> dict:
+def rollout(env: OGBenchPointMaze, planner, start_cell, goal_cell, seed: int, horizon: int,
+            *, frame: bool = False) -> dict:
     """One pure-planner episode (``def:planner``: anchor, ℓ-waypoint, docking) with the
     :func:`kinematic_action` executor; the layout of :func:`topogates.planner.rollout`
-    with 2-D states. ``success``: OGBench's rule (radius 1.0, after the step)."""
+    with 2-D states. ``success``: OGBench's rule (radius 1.0, after the step).
+
+    ``frame``: the planner was built in the gymnasium-robotics frame
+    (:meth:`OGBenchGeometry.to_pointmaze_xy`, the frame of the analysis in
+    :mod:`theorems.pointmaze_data`): it sees observations and the goal mapped into that
+    frame, its target is mapped back to OGBench xy for the executor, and the stored
+    states / targets / goal are in the frame. The env, its action, its success rule and
+    the executor stay OGBench's, in OGBench units."""
     for name, v in (("seed", seed), ("horizon", horizon)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"{name}: must be an integer >= 0, got {v!r}")
+    g = env.geometry
+    to_frame = g.to_pointmaze_xy if frame else np.asarray
+    from_frame = g.from_pointmaze_xy if frame else np.asarray
     obs, goal = env.reset(start_cell, goal_cell, seed=int(seed))
-    states, anchors, wps, targets = [obs], [], [], []
+    goal_p = to_frame(goal)
+    states, anchors, wps, targets = [to_frame(obs)], [], [], []
     success = False
     for _ in range(int(horizon)):
-        tgt, q, w = planner.target(obs, goal)
+        tgt, q, w = planner.target(states[-1], goal_p)
         anchors.append(q)
         wps.append(w)
         targets.append(tgt)
-        obs, success = env.step(kinematic_action(obs, tgt))
-        states.append(obs)
+        obs, success = env.step(kinematic_action(obs, from_frame(tgt)))
+        states.append(to_frame(obs))
         if success:
             break
     states = np.asarray(states)
     anchors.append(int(planner.anchor(states[-1:])[0]))
     return dict(states=states, anchor=np.asarray(anchors, np.int64),
                 waypoint=np.asarray(wps, np.int64), target=np.asarray(targets).reshape(-1, 2),
-                success=bool(success), goal=np.asarray(goal, float))
+                success=bool(success), goal=np.asarray(goal_p, float))
 
 
 def rollout_batch(job) -> list[dict]:
     """Worker for :func:`~topogates.envs.pointmaze.run_jobs`, the job layout of
     :func:`topogates.planner.rollout_batch`: (planner arrays, PlannerConfig fields, maze,
-    start cell, goal cell, [episode seeds], horizon)."""
+    start cell, goal cell, [episode seeds], horizon), optionally followed by ``frame``
+    (:func:`rollout`; default False)."""
     from topogates.planner import Planner, PlannerConfig
-    arrays, cfg, maze, start, goal, seeds, horizon = job
+    arrays, cfg, maze, start, goal, seeds, horizon, *rest = job
+    frame = bool(rest[0]) if rest else False
     cfg = dict(cfg)
     cfg["gains"], cfg["state_dims"] = tuple(cfg["gains"]), tuple(cfg["state_dims"])
     planner = Planner.from_arrays(arrays, PlannerConfig(**cfg))
     env = make_env(maze, max_episode_steps=max(int(horizon), 1))
     try:
-        return [rollout(env, planner, start, goal, s, horizon) for s in seeds]
+        return [rollout(env, planner, start, goal, s, horizon, frame=frame) for s in seeds]
     finally:
         env.close()

@@ -1,0 +1,119 @@
+"""The two PointMaze mechanisms of the live claims, and how one claim reports both (issue 15).
+
+Backends (:data:`BACKENDS`), both on the OGBench medium / large / giant layouts and tasks:
+
+* ``"ogbench"`` — OGBench's own PointMaze (:mod:`topogates.envs.ogbench_env`: a kinematic
+  point, ``qpos += 0.2·a``), **the paper's environment** (:data:`PAPERS_ENV`);
+* ``"gymrobotics"`` — gymnasium-robotics' PointMaze (:mod:`topogates.envs.pointmaze`: a
+  force on a ball with inertia), the second mechanism.
+
+A claim decorated with :func:`on_backends` (under ``@claim``) runs its check once per
+backend, with ``ctx.backend`` set, and returns one :class:`~theorems.claims.Evidence`:
+
+* the verdict is the paper's environment's (its ``passed`` / ``refuted`` /
+  ``inconclusive`` / ``control`` / reference comparison, unchanged);
+* ``measured`` holds both backends' measurements side by side, each under its label, and a
+  ``"backends"`` line that says whether their verdicts agree and, where they do not, both;
+* ``details["backends"]`` keeps each backend's verdict, tried, explanation and details.
+
+A check never falls back from one backend to the other: a missing ``ogbench`` is an error
+of the claim (the import raises, naming the package), not a gymnasium-robotics verdict.
+A test (or ``ctx.backend``) may ask for one backend only; the check then runs once.
+
+Registries: each backend has its own (``registry_name``): the gymnasium-robotics ones keep
+their names (``pointmaze_success`` …), the OGBench ones are prefixed (``ogbench_pointmaze_success``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Callable
+
+__all__ = ["BACKENDS", "PAPERS_ENV", "SECOND", "LABELS", "check_backend", "backend_of",
+           "registry_name", "with_backend", "combine", "on_backends"]
+
+PAPERS_ENV = "ogbench"
+SECOND = "gymrobotics"
+#: run order of :func:`on_backends`: the paper's environment first
+BACKENDS = (PAPERS_ENV, SECOND)
+LABELS = {"ogbench": "OGBench PointMaze (the paper's environment)",
+          "gymrobotics": "gymnasium-robotics PointMaze (second mechanism)"}
+
+
+def check_backend(backend) -> str:
+    """``backend`` if it names a backend, else ValueError naming the argument."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
+    return backend
+
+
+def backend_of(ctx, default: str = SECOND) -> str:
+    """The backend a check runs on: ``ctx.backend`` when set, else ``default``."""
+    b = getattr(ctx, "backend", None)
+    return check_backend(default if b is None else b)
+
+
+def registry_name(base: str, backend: str) -> str:
+    """The registry of ``base`` on ``backend``: gymnasium-robotics' keeps the name, OGBench's
+    is ``ogbench_<base>``."""
+    return base if check_backend(backend) == SECOND else f"{backend}_{base}"
+
+
+def with_backend(ctx, backend: str):
+    """A copy of ``ctx`` that runs on ``backend``."""
+    return dataclasses.replace(ctx, backend=check_backend(backend))
+
+
+def combine(evidence: dict, kind: str):
+    """One Evidence from {backend: Evidence} (both backends, see the module docstring); the
+    verdict is :data:`PAPERS_ENV`'s, computed as ``run_claim`` would (controls enforced)."""
+    from theorems.claims import derive_verdict, enforce_control, to_jsonable
+    paper = evidence[PAPERS_ENV]
+    verdicts = {b: derive_verdict(enforce_control(kind, ev)) for b, ev in evidence.items()}
+
+    def label(b):
+        ev = enforce_control(kind, evidence[b])
+        v = verdicts[b].value
+        return v + (f" ({ev.inconclusive['category']})" if v == "INCONCLUSIVE" and ev.inconclusive else "")
+    agree = len({label(b) for b in evidence}) == 1
+    line = ("agree: " if agree else "DISAGREE: ") + ", ".join(f"{b} {label(b)}" for b in evidence) \
+        + f"; the verdict is {PAPERS_ENV}'s (the paper's environment)"
+    measured = {LABELS[b]: ev.measured for b, ev in evidence.items()}
+    measured["backends"] = line
+    details = dict(paper.details)
+    details["backends"] = {b: dict(verdict=label(b), tried=ev.tried, explanation=ev.explanation,
+                                   measured=to_jsonable(ev.measured), details=to_jsonable(ev.details),
+                                   inconclusive=ev.inconclusive, control=ev.control,
+                                   skip_reason=ev.skip_reason)
+                           for b, ev in evidence.items()}
+    inconclusive = paper.inconclusive
+    if inconclusive is not None:
+        inconclusive = dict(inconclusive, reason=f"{PAPERS_ENV}: {inconclusive['reason']}")
+    skip = None if paper.skip_reason is None else f"{PAPERS_ENV}: {paper.skip_reason}"
+    expl = paper.explanation
+    if not agree:
+        expl = (expl + " " if expl else "") + (
+            "The two mechanisms disagree (" + ", ".join(f"{b} {label(b)}" for b in evidence)
+            + "); the verdict follows the paper's environment.")
+    return dataclasses.replace(
+        paper, measured=measured, details=details, inconclusive=inconclusive, skip_reason=skip,
+        tried="; ".join(f"{b}: {ev.tried}" for b, ev in evidence.items()), explanation=expl)
+
+
+def on_backends(fn: Callable) -> Callable:
+    """Run the check ``fn(ctx, **kw)`` on every backend (the paper's first) and
+    :func:`combine` the results; with ``ctx.backend`` set, or with an ``experiment``
+    keyword (whose ``backend`` decides), run it on that backend only. The claim's kind
+    (for the control rule) is read from the claim registry at call time."""
+    @functools.wraps(fn)
+    def run(ctx, *args, **kw):
+        exp = kw.get("experiment")
+        if getattr(ctx, "backend", None) is not None:
+            return fn(ctx, *args, **kw)
+        if exp is not None:
+            return fn(with_backend(ctx, exp.backend), *args, **kw)
+        evidence = {b: fn(with_backend(ctx, b), *args, **kw) for b in BACKENDS}
+        return combine(evidence, run.claim_kind)
+    run.claim_kind = "E"          # set by @claim (theorems.claims) to the claim's kind
+    run.on_backends = True
+    return run
