@@ -36,13 +36,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from typing import Callable
 
 import numpy as np
 from scipy import stats
 
 from theorems.claims import Evidence, claim, printed_tolerance, within
-from theorems.pointmaze_data import (CARRIER_KW, COND_ORDER, FULL, LIVE, MAZE_ORDER, Experiment, Run,
+from theorems.backends import backend_of, on_backends, registry_name, with_backend
+from theorems.pointmaze_data import (CARRIER_KW, COND_ORDER, FULL, FULL_OGBENCH, LIVE, LIVE_OGBENCH,
+                                     MAZE_ORDER, Experiment, Run, experiments,
                                      build_carriers, live_run, load_dplus, load_run)
 from theorems.store import RegistryPayload, compare, config_hash, read_registry, registry_writer
 from theorems.stats import cp_lower, cp_upper, poisson_ci
@@ -240,6 +243,22 @@ FROZEN_SEEDS = dict(data_seed=FULL.data_seed, eval_seed_groups=list(FULL.seeds),
                     carrier_seed=CARRIER_KW["seed"])
 
 
+def _reg(ctx, base: str) -> str:
+    """Registry ``base`` of the backend ``ctx`` runs on (theorems.backends.registry_name)."""
+    return registry_name(base, backend_of(ctx))
+
+
+def _live(ctx) -> Experiment:
+    """The live experiment of ``ctx``'s backend: this module's ``LIVE`` / ``LIVE_OGBENCH``
+    (tests patch them here)."""
+    return experiments(backend_of(ctx), sys.modules[__name__])[1]
+
+
+def _full(ctx) -> Experiment:
+    """The frozen experiment of ``ctx``'s backend: ``FULL`` / ``FULL_OGBENCH`` of this module."""
+    return experiments(backend_of(ctx), sys.modules[__name__])[0]
+
+
 def _payload(values, run: Run, tolerances) -> RegistryPayload:
     return RegistryPayload(values=values,
                            config=dict(experiment=run.exp.key(), carrier=CARRIER_KW,
@@ -256,10 +275,16 @@ def _full_tol(tol: dict) -> dict:
     return {k: {"atol": float(v.get("atol", 0.0)), "rtol": float(v.get("rtol", 0.0))} for k, v in tol.items()}
 
 
-@registry_writer("pointmaze_success", description="T5.success / T1.empirical.descent: planner rollouts on OGBench PointMaze")
+@registry_writer("pointmaze_success", description="T5.success / T1.empirical.descent: planner rollouts on gymnasium-robotics PointMaze (OGBench layouts)")
 def write_pointmaze_success(ctx):
-    run = load_run(ctx, FULL, allow_compute=True)
+    run = load_run(ctx, _full(ctx), allow_compute=True)
     return _payload(success_values(run), run, SUCCESS_TOLERANCES)
+
+
+@registry_writer("ogbench_pointmaze_success", description="T5.success / T1.empirical.descent: planner rollouts on OGBench's own PointMaze (the paper's environment)")
+def write_ogbench_pointmaze_success(ctx):
+    """``pointmaze_success`` on OGBench's PointMaze (``FULL_OGBENCH``)."""
+    return write_pointmaze_success(with_backend(ctx, "ogbench"))
 
 
 # =========================================================================== live vs frozen
@@ -271,7 +296,7 @@ def _frozen_exp(doc) -> Experiment:
 
 def _check_subset(live: Experiment, frozen: Experiment) -> str | None:
     probs = []
-    for f in ("n_success", "data_seed"):
+    for f in ("backend", "n_success", "data_seed"):
         if getattr(live, f) != getattr(frozen, f):
             probs.append(f"{f}: live {getattr(live, f)} vs frozen {getattr(frozen, f)}")
     for f in ("mazes", "tasks", "seeds", "conditions"):
@@ -394,11 +419,13 @@ PAPER_SR_TOL = printed_tolerance("100")      # "100 ± 0": half a unit in the la
        statement="planner success on PointMaze medium/large/giant (paper: pure planner 100±0) and SR ≥ 1−ε_plan−2α−ε_term where π̄ > 0 is possible (vacuous where π̄ ≤ ℓ−2ε_T2 ≤ 0)",
        code=("topogates.planner.Planner", "topogates.planner.lookahead_waypoints",
              "topogates.planner.rollout", "topogates.envs.pointmaze.PointMaze",
-             "topogates.envs.oracle.generate_many"),
+             "topogates.envs.oracle.generate_many", "topogates.envs.ogbench_env.rollout",
+             "topogates.envs.ogbench_env.generate_many", "theorems.backends.on_backends"),
        registry="pointmaze_success", reference=PAPER_SR, tolerance=PAPER_SR_TOL,
        tolerance_reason="'100 ± 0' printed as integers: half a unit in the last digit; compared per maze on the position condition (OGBench's observation)",
        depends=("T5.lem.advance", "T5.lem.martingale", "T5.p_anchor"),
        node="thm:t5", proof_uses=("lem:advance", "lem:martingale", "lem:anchor-cover", "thm:t2", "lem:filter"))
+@on_backends
 def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     """Measured success (live rollouts vs the frozen registry; the paper's "100 ± 0" compared
     per maze on the position condition) and eq:t5 with its measurable terms.
@@ -421,9 +448,9 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
-    frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
+    frozen = read_registry(_reg(ctx, "pointmaze_success"), registry_dir=ctx.registry_dir)
     fexp = _frozen_exp(frozen)
-    live_exp = experiment or LIVE
+    live_exp = experiment or _live(ctx)
     bad = _check_subset(live_exp, fexp)
     if bad:
         return Evidence(passed=False, measured=f"live experiment is not a subset of the frozen one: {bad}",
@@ -435,7 +462,7 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
                     for part in ("carriers", "data")))     # the live cells' carriers (both conditions), D⁺
     if not cdiff.ok:
         from theorems.rederive import mismatch_evidence
-        return mismatch_evidence(cdiff, registry="pointmaze_success",
+        return mismatch_evidence(cdiff, registry=_reg(ctx, "pointmaze_success"),
                                  how="carrier audits and D⁺ summaries of the live cells recomputed")
     horizon = {m: live_exp.steps(m) for m in live_exp.mazes}
     diff, exact = _live_vs_frozen(
@@ -448,7 +475,7 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
     anch_fail, anch_stamp = _stored_or_fail(ctx, "anchoring")
     if anch_fail is not None:
         return anch_fail
-    adv = read_registry("anchoring", registry_dir=ctx.registry_dir).values["advance"]
+    adv = read_registry(_reg(ctx, "anchoring"), registry_dir=ctx.registry_dir).values["advance"]
     cells = eq_t5_cells(fv["decomposition"], adv)
     live_cells = eq_t5_cells(live["decomposition"], adv)
     dec = eq_t5_decision(cells)
@@ -633,6 +660,7 @@ def descent_control(ctx, run: Run, controls=DESCENT_CONTROLS, *, increments=incr
        tolerance_reason="printed digits (95.1%); the paper's rollouts are AntMaze-giant, ours PointMaze",
        depends=("T1.c.characteristic",),
        node="rem:statlyap", proof_uses=("thm:t1-app", "lem:advance", "lem:martingale"))
+@on_backends
 def t1_descent(ctx, *, experiment=None, increments=increments, controls=DESCENT_CONTROLS):
     """Statement checked: the statistical Lyapunov reading of ``rem:statlyap`` (ii) —
     negative drift: on every successful rollout the mean increment is < 0 and the median
@@ -643,8 +671,8 @@ def t1_descent(ctx, *, experiment=None, increments=increments, controls=DESCENT_
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
-    frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
-    live_exp = experiment or LIVE
+    frozen = read_registry(_reg(ctx, "pointmaze_success"), registry_dir=ctx.registry_dir)
+    live_exp = experiment or _live(ctx)
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}",
@@ -842,14 +870,20 @@ CLOSURE_TOLERANCES = {
 
 @registry_writer("delta_closure", description="δ-closure on PointMaze rollouts: three-state split, Voronoi prior, rivals")
 def write_delta_closure(ctx):
-    run = load_run(ctx, FULL, allow_compute=True)
+    run = load_run(ctx, _full(ctx), allow_compute=True)
     return _payload(closure_values(run), run, CLOSURE_TOLERANCES)
+
+
+@registry_writer("ogbench_delta_closure", description="δ-closure on OGBench PointMaze rollouts (the paper's environment): three-state split, Voronoi prior, rivals")
+def write_ogbench_delta_closure(ctx):
+    """``delta_closure`` on OGBench's PointMaze (``FULL_OGBENCH``)."""
+    return write_delta_closure(with_backend(ctx, "ogbench"))
 
 
 def _closure_live(ctx, experiment, **kw):
     """(frozen doc, live values, live-vs-frozen diff) for the δ claims."""
-    frozen = read_registry("delta_closure", registry_dir=ctx.registry_dir)
-    live_exp = experiment or LIVE
+    frozen = read_registry(_reg(ctx, "delta_closure"), registry_dir=ctx.registry_dir)
+    live_exp = experiment or _live(ctx)
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return frozen, None, bad
@@ -1139,6 +1173,7 @@ def threestate_control(ctx, run: Run, controls=THREESTATE_CONTROLS, *, increment
        tolerance={"atol": printed_tolerance("37.8")["atol"] / 100, "rtol": 0.0},
        tolerance_reason="printed digits of the shares (%); the paper's rollouts are AntMaze-giant",
        node="prop:threestate", proof_uses=("thm:t1-app",))
+@on_backends
 def delta_threestate(ctx, *, experiment=None, increments=increments, anchor_check=None,
                      controls=THREESTATE_CONTROLS):
     """Statement: the split is exhaustive and the plateau is an atom — Δ_t = 0 exactly
@@ -1439,6 +1474,7 @@ def _gate_on_positive_control(v: dict, control: dict, pin: dict, why: str) -> di
        tolerance_reason="half a unit in the last printed digit; tol 0.05 → 0.0125 (×1/4, OGBench cells)",
        depends=("T5.delta.threestate",),
        node="prop:threestate", proof_uses=("thm:t1-app",))
+@on_backends
 def delta_closure(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
                   control_magnitudes=prior_magnitudes):
     """Statement: δ_pred agrees with δ_emp at the "1.0×-level" — read, from the paper's own
@@ -1589,6 +1625,7 @@ PAPER_RIVALS = {"gaussian": 3.62, "skew_mixture": 1.37, "knn_edge_prior": 1.14, 
        tolerance={k: printed_tolerance(s) for k, s in dict(gaussian="3.62", skew_mixture="1.37", knn_edge_prior="1.14", three_state="1.06").items()},
        tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",),
        node="rem:delta-closure", proof_uses=("prop:threestate",))
+@on_backends
 def delta_rivals(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
                  control_tails=binomial_tails):
     """Statement: |log ratio| of the three-state (Voronoi) prediction is smaller than that
@@ -1742,6 +1779,7 @@ def per_traj_control(ctx, frozen, *, tails=binomial_tails, reps: int = COUNT_CON
        tolerance={k: printed_tolerance(s) for k, s in dict(median="1.09", q25="0.97", q75="1.12").items()},
        tolerance_reason="half a unit in the last printed digit", depends=("T5.delta.closure",),
        node="rem:delta-closure", proof_uses=("prop:threestate",))
+@on_backends
 def delta_per_traj(ctx, *, experiment=None, increments=increments, pairs_fn=voronoi_pairs,
                    control_tails=binomial_tails):
     """Statement: the agreement is not an accident of individual trajectories — the median
@@ -1912,6 +1950,7 @@ def anchor_rule_control(run: Run, count, rules=BLINDED_ANCHORS, *, statement: st
        registry="delta_closure", reference=0, tolerance={"atol": 0, "rtol": 0},
        tolerance_reason="a count", depends=("T5.delta.threestate",),
        node="rem:delta-closure", proof_uses=("prop:threestate",))
+@on_backends
 def delta_wallcross(ctx, *, experiment=None, crosses=None, control_rules=BLINDED_ANCHORS):
     """Statement: no bounce step's new anchor is a wall-crossing anchor failure
     (``def:anchorfail``, ω = 0.25; paper: 0 of 1469) — the count is 0 on the frozen full
@@ -2250,8 +2289,14 @@ ANCHOR_TOLERANCES = {"tasks.*.steps": {"rtol": 0.05}, "tasks.*.near_wall": {"rto
 
 @registry_writer("anchoring", description="anchoring failures (def:anchorfail), forward drops and eq:advance terms on PointMaze")
 def write_anchoring(ctx):
-    run = load_run(ctx, FULL, allow_compute=True)
+    run = load_run(ctx, _full(ctx), allow_compute=True)
     return _payload(anchoring_values(run), run, ANCHOR_TOLERANCES)
+
+
+@registry_writer("ogbench_anchoring", description="anchoring failures, forward drops and eq:advance terms on OGBench PointMaze (the paper's environment)")
+def write_ogbench_anchoring(ctx):
+    """``anchoring`` on OGBench's PointMaze (``FULL_OGBENCH``)."""
+    return write_anchoring(with_backend(ctx, "ogbench"))
 
 
 PAPER_ANCHOR = dict(failures=0, steps=48029, near_wall_share=0.239, near_wall=11494, cp95=6.2e-5)
@@ -2265,6 +2310,7 @@ PAPER_ANCHOR = dict(failures=0, steps=48029, near_wall_share=0.239, near_wall=11
        tolerance={"failures": {"atol": 0, "rtol": 0}, "cp95": printed_tolerance("6.2e-5")},
        tolerance_reason="a count; the bound to half a unit in its last printed digit",
        node="rem:t5-numeric")
+@on_backends
 def p_anchor(ctx, *, experiment=None, cp=cp_upper, crosses=None, wall_distance=None,
              control_rules=BLINDED_ANCHORS):
     """E: count E_t = {s_t within ω = 0.25 of a wall and q(s_t) across a wall} over every
@@ -2281,8 +2327,8 @@ def p_anchor(ctx, *, experiment=None, cp=cp_upper, crosses=None, wall_distance=N
     stored_fail, stored = _stored_or_fail(ctx, "anchoring")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
-    frozen = read_registry("anchoring", registry_dir=ctx.registry_dir)
-    live_exp = experiment or LIVE
+    frozen = read_registry(_reg(ctx, "anchoring"), registry_dir=ctx.registry_dir)
+    live_exp = experiment or _live(ctx)
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -2424,6 +2470,7 @@ def net_progress_control(run: Run, potential=start_radial, *, increments=increme
        reference=PAPER_NET, tolerance=printed_tolerance("0.103"),
        tolerance_reason="printed digits; ours converted to OGBench progress units (÷ scale = ×4); the paper's 12 rollouts are AntMaze",
        node="rem:t5-numeric")
+@on_backends
 def net_progress(ctx, *, experiment=None, increments=increments, control_potential=start_radial):
     """Statement: the median over successful rollouts of (r(q(s_0)) − r(q(s_T))) / T is > 0
     (frozen full set, every maze, and live; :func:`net_progress_test`); live readings
@@ -2432,8 +2479,8 @@ def net_progress(ctx, *, experiment=None, increments=increments, control_potenti
     stored_fail, stored = _stored_or_fail(ctx, "pointmaze_success")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
-    frozen = read_registry("pointmaze_success", registry_dir=ctx.registry_dir)
-    live_exp = experiment or LIVE
+    frozen = read_registry(_reg(ctx, "pointmaze_success"), registry_dir=ctx.registry_dir)
+    live_exp = experiment or _live(ctx)
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -2468,6 +2515,7 @@ def net_progress(ctx, *, experiment=None, increments=increments, control_potenti
        code=("topogates.planner.lookahead_waypoints", "topogates.envs.walled.grid_geodesic"),
        registry="anchoring", depends=("T1.c.characteristic", "T2.label"),
        node="lem:advance", proof_uses=("thm:t1-app", "cor:label"))
+@on_backends
 def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints, control=parent_waypoints):
     """Each term of eq:advance on every non-docking step of the live rollouts (position
     condition): R and d_M are ground truth (:class:`ManifoldMetric`, exact pair geodesics,
@@ -2490,8 +2538,8 @@ def lem_advance(ctx, *, experiment=None, waypoints=lookahead_waypoints, control=
     stored_fail, stored = _stored_or_fail(ctx, "anchoring")   # stored values re-derived
     if stored_fail is not None:
         return stored_fail
-    frozen = read_registry("anchoring", registry_dir=ctx.registry_dir)
-    live_exp = experiment or LIVE
+    frozen = read_registry(_reg(ctx, "anchoring"), registry_dir=ctx.registry_dir)
+    live_exp = experiment or _live(ctx)
     bad = _check_subset(live_exp, _frozen_exp(frozen))
     if bad:
         return Evidence(passed=False, measured=f"live experiment not a subset of the frozen one: {bad}", tried="nothing")
@@ -2681,8 +2729,8 @@ def stored_values_check(ctx, name: str):
     registry file. The per-episode records themselves are checked by the claims' live
     rollouts (the LIVE episodes); the others would need the full rollouts."""
     from theorems.rederive import as_registry_json, compare_values, merge, provenance_diff
-    doc = read_registry(name, registry_dir=ctx.registry_dir)
-    key = (name, str(ctx.registry_dir), str(ctx.cache_dir), ctx.quick, doc.sha256)
+    doc = read_registry(_reg(ctx, name), registry_dir=ctx.registry_dir)
+    key = (_reg(ctx, name), str(ctx.registry_dir), str(ctx.cache_dir), ctx.quick, doc.sha256)
     if key not in _STORED_MEMO:
         data = _position_carriers(ctx, doc)
         fresh, hashes = _REDERIVE[name](doc, data)
@@ -2703,7 +2751,7 @@ def _stored_or_fail(ctx, name):
     from theorems.rederive import mismatch_evidence, stamp
     diff, how = stored_values_check(ctx, name)
     if not diff.ok:
-        return mismatch_evidence(diff, registry=name, how=how), None
+        return mismatch_evidence(diff, registry=_reg(ctx, name), how=how), None
     return None, stamp(diff, how=how) + "; per-episode records outside the live episodes are read as stored"
 
 
