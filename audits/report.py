@@ -324,6 +324,33 @@ def _claims_table(results: Sequence[Result]) -> list:
                   cls="claims")]
 
 
+def _backends_table(results: Sequence[Result]) -> list:
+    """The claims run on both PointMaze mechanisms (``theorems.backends``), side by side:
+    each backend's verdict and measurement; the claim's verdict is the paper's environment's."""
+    from theorems.backends import BACKENDS, LABELS, PAPERS_ENV
+    rows, anchors = [], []
+    for r in results:
+        e = r.evidence
+        per = e.details.get("backends") if e is not None and isinstance(e.details, dict) else None
+        if not isinstance(per, Mapping) or set(per) != set(BACKENDS):
+            continue
+        cells = []
+        for b in BACKENDS:
+            cells += [strong(str(per[b].get("verdict"))), _compact(per[b].get("measured"), 120)]
+        agree = len({str(per[b].get("verdict")) for b in BACKENDS}) == 1
+        rows.append([code(r.id), strong(r.verdict.value)] + cells + ["yes" if agree else strong("no")])
+        anchors.append("backends-" + _anchor(r.id))
+    if not rows:
+        return []
+    head = ["ID", "verdict"]
+    for b in BACKENDS:
+        head += [f"{LABELS[b]}: verdict", "measured"]
+    return [H(2, "Two mechanisms", "backends"),
+            P(f"Claims whose meaning depends on the mechanism run on both PointMaze backends, on the "
+              f"same layouts, tasks and data sizes; the verdict is {LABELS[PAPERS_ENV]}'s."),
+            Table(head + ["agree"], rows, anchors=anchors, cls="claims")]
+
+
 _DETAIL_VERDICTS = (Verdict.FAIL, Verdict.REFUTED, Verdict.INCONCLUSIVE, Verdict.SKIP)
 
 
@@ -563,6 +590,7 @@ def build_blocks(results: Sequence[Result], meta: dict, *, figures: Sequence = (
     blocks: list = []
     blocks += _summary(results, meta)
     blocks += _claims_table(results)
+    blocks += _backends_table(results)
     blocks += _details(results)
     blocks += _guard("Figures", "figures", _figures, figures)
     if registry is None or declared is None:

@@ -16,6 +16,7 @@ import pytest
 import theorems
 import theorems.pointmaze_data as pmd
 import theorems.t5_cascade as t5
+from theorems import backends as bk
 from theorems import store
 from theorems.claims import Context, Verdict, run_claim
 
@@ -28,6 +29,20 @@ TINY = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0, 1), episodes=3, n
                      horizon=(("medium", 600),), workers=1)
 TINY_LIVE = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0,), episodes=2, n_success=20,
                           horizon=(("medium", 600),), workers=1)
+#: the same tiny world on OGBench's PointMaze (position only; OGBench's own horizons)
+TINY_OGB = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0, 1), episodes=3, n_success=20,
+                          conditions=("position",), backend="ogbench", workers=1)
+TINY_LIVE_OGB = pmd.Experiment(mazes=("medium",), tasks=(3,), seeds=(0,), episodes=2, n_success=20,
+                               conditions=("position",), backend="ogbench", workers=1)
+T5_REGISTRIES = ["pointmaze_success", "delta_closure", "anchoring",
+                 "ogbench_pointmaze_success", "ogbench_delta_closure", "ogbench_anchoring"]
+
+
+def _patch_world(mp):
+    mp.setattr(t5, "FULL", TINY)
+    mp.setattr(t5, "LIVE", TINY_LIVE)
+    mp.setattr(t5, "FULL_OGBENCH", TINY_OGB)
+    mp.setattr(t5, "LIVE_OGBENCH", TINY_LIVE_OGB)
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +52,9 @@ def world(tmp_path_factory):
     for f in (ROOT / "registries" / "schemas").glob("*.json"):
         shutil.copy(f, base / "registries" / "schemas" / f.name)
     mp = pytest.MonkeyPatch()
-    mp.setattr(t5, "FULL", TINY)
-    mp.setattr(t5, "LIVE", TINY_LIVE)
+    _patch_world(mp)
     reg = Context(seed=0, mode="regenerate", registry_dir=base / "registries", cache_dir=base / "cache", quiet=True)
-    store.regenerate(["pointmaze_success", "delta_closure", "anchoring"], reg, registry=CLAIMS)
+    store.regenerate(T5_REGISTRIES, reg, registry=CLAIMS)
     yield Context(seed=0, mode="all", max_examples=4, registry_dir=base / "registries",
                   cache_dir=base / "cache", quiet=True)
     mp.undo()
@@ -54,18 +68,18 @@ def test_every_claim_is_registered_with_its_registry():
     for cid in T5_IDS:
         assert cid in CLAIMS
     assert {CLAIMS[c].registry for c in T5_IDS} == {"pointmaze_success", "delta_closure", "anchoring", None}
-    assert {"pointmaze_success", "delta_closure", "anchoring"} <= set(CLAIMS.writers)
+    assert set(T5_REGISTRIES) <= set(CLAIMS.writers)
 
 
 def test_regeneration_is_bit_identical(world, tmp_path):
     """Same commit, same cache: a second regeneration writes the same bytes."""
-    first = {n: (world.registry_dir / f"{n}.json").read_bytes() for n in ("pointmaze_success", "delta_closure", "anchoring")}
+    first = {n: (world.registry_dir / f"{n}.json").read_bytes() for n in T5_REGISTRIES}
     shutil.copytree(world.registry_dir / "schemas", tmp_path / "schemas")
     ctx = Context(seed=0, mode="regenerate", registry_dir=tmp_path, cache_dir=world.cache_dir, quiet=True)
     mp = pytest.MonkeyPatch()
-    mp.setattr(t5, "FULL", TINY)
+    _patch_world(mp)
     try:
-        store.regenerate(["pointmaze_success", "delta_closure", "anchoring"], ctx, registry=CLAIMS)
+        store.regenerate(T5_REGISTRIES, ctx, registry=CLAIMS)
     finally:
         mp.undo()
     import json
@@ -397,8 +411,9 @@ def test_nn_spacing_of_a_lattice():
 
 
 @pytest.mark.claim("T5.delta.closure", expect="INCONCLUSIVE")
-def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world):
-    r = _run("T5.delta.closure", world)
+@pytest.mark.parametrize("backend", bk.BACKENDS)
+def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world, backend):
+    r = _run("T5.delta.closure", bk.with_backend(world, backend))
     ev = r.evidence
     sweep = ev.details["sweep"]
     assert sweep["labels"][-1] == t5.CURRENT_TOL and set(sweep["premise_labels"]) == {"1x spacing", "2x spacing", "5x spacing"}
@@ -409,7 +424,7 @@ def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world):
             assert {"observed", "predicted", "ratio_ci", "p_value", "outside_band"} <= set(row[v])
     # 1×, 2×, 5× the carrier's own median nearest-node spacing
     for k, c in sweep["cells"].items():
-        assert c["tols"]["2x spacing"]["tol"] == pytest.approx(2 * c["spacing"])
+        assert c["tols"]["2x spacing"]["tol"] == pytest.approx(2 * c["spacing"], abs=2e-6)   # both stored at 6 digits
     assert ev.details["revised_after_data"] == t5.BAND_REVISED and ev.details["band"] == t5.PAPER_BAND
     share = ev.measured["anchor switches between Delaunay neighbours (frozen / live)"][0]
     if r.verdict is Verdict.INCONCLUSIVE and share < t5.PREMISE_SHARE:
@@ -421,8 +436,9 @@ def test_closure_reports_the_sweep_the_premise_and_the_revised_band(world):
 
 
 @pytest.mark.claim("T5.delta.per_traj", expect="INCONCLUSIVE")
-def test_per_traj_reports_both_medians(world):
-    r = _run("T5.delta.per_traj", world)
+@pytest.mark.parametrize("backend", bk.BACKENDS)
+def test_per_traj_reports_both_medians(world, backend):
+    r = _run("T5.delta.per_traj", bk.with_backend(world, backend))
     m = r.evidence.measured
     assert "frozen, bounce-but-no-tail trajectories as +∞" in m and "per maze, with +∞" in m
     assert r.evidence.details["revised_after_data"] == t5.BAND_REVISED
@@ -563,10 +579,22 @@ def test_anchoring_failure_controls_find_failures_and_flip(world):
 
 
 @pytest.mark.claim("T5.delta.wallcross", expect="REFUTED")
+def _live_runs(monkeypatch) -> list:
+    """Record the live runs the claims load (to alter those and not their controls' runs)."""
+    runs, real = [], t5.live_run
+
+    def recording(*a, **kw):
+        runs.append(real(*a, **kw))
+        return runs[-1]
+    monkeypatch.setattr(t5, "live_run", recording)
+    return runs
+
+
 def test_a_certified_wall_crossing_bounce_refutes(world, monkeypatch):
     real = t5.wallcross_events
+    live = _live_runs(monkeypatch)
     fake = {"bounces": 9, "wallcross": 1, "events": [{"cell": "position/medium/3", "step": 4}]}
-    monkeypatch.setattr(t5, "wallcross_events", lambda run, cond=t5.PRIMARY: fake if run.exp.conditions != ("position",)
+    monkeypatch.setattr(t5, "wallcross_events", lambda run, cond=t5.PRIMARY: fake if any(run is r for r in live)
                         else real(run, cond))                              # the live run only, not the control
     r = _run("T5.delta.wallcross", world)
     assert r.verdict is Verdict.REFUTED and r.evidence.counterexample["live count"] == 1
@@ -575,10 +603,11 @@ def test_a_certified_wall_crossing_bounce_refutes(world, monkeypatch):
 @pytest.mark.claim("T5.p_anchor", expect="REFUTED")
 def test_a_certified_anchoring_failure_refutes(world, monkeypatch):
     real = t5.anchoring_values
+    live = _live_runs(monkeypatch)
 
     def one_failure(run, **kw):
         out = real(run, **kw)
-        if run.exp.conditions != ("position",):                          # the live run only, not the control
+        if any(run is r for r in live):                                  # the live run only, not the control
             out["pooled"] = dict(out["pooled"], failures=1)
         return out
     monkeypatch.setattr(t5, "anchoring_values", one_failure)
@@ -695,3 +724,34 @@ def test_eq_t5_positive_control_holds_by_construction_and_flips(world):
     assert bad["discriminates"] is False and bad["result"]["violated"]
     r = _run("T5.success", world)
     assert r.evidence.control["discriminates"] is True and r.verdict is Verdict.INCONCLUSIVE
+
+
+# ---------------------------------------------------------------- two backends (issue 15)
+@pytest.mark.claim("T5.p_anchor", expect="FAIL")
+def test_a_broken_paper_environment_registry_fails_the_claim_whatever_the_second_says(world, tmp_path):
+    """The verdict follows OGBench's PointMaze (the paper's environment): a stored value of the
+    OGBench registry altered (so its re-derivation fails) FAILs the claim although the
+    gymnasium-robotics side passes; the evidence says the two disagree."""
+    import json
+    shutil.copytree(world.registry_dir, tmp_path / "registries")
+    path = tmp_path / "registries" / "ogbench_anchoring.json"
+    doc = json.loads(path.read_text())
+    doc["values"]["pooled"]["failures"] += 1
+    path.write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n")
+    man = tmp_path / "registries" / "MANIFEST.sha256"          # a hand edit, manifest line refreshed
+    man.write_text("".join(f"{store.file_sha256(path)}  {rel}\n" if rel == path.name else f"{h}  {rel}\n"
+                           for h, rel in (ln.split("  ", 1) for ln in man.read_text().splitlines())))
+    ctx = Context(seed=0, mode="all", max_examples=4, registry_dir=tmp_path / "registries",
+                  cache_dir=world.cache_dir, quiet=True)
+    r = _run("T5.p_anchor", ctx)
+    assert r.verdict is Verdict.FAIL
+    assert r.evidence.measured["backends"].startswith("DISAGREE")
+    assert r.evidence.details["backends"]["gymrobotics"]["verdict"] == "PASS"
+
+
+@pytest.mark.claim("T5.delta.threestate", expect="PASS")
+def test_each_claim_reports_both_backends_with_the_papers_first(world):
+    r = _run("T5.delta.threestate", world)
+    m = r.evidence.measured
+    assert list(m) == [bk.LABELS["ogbench"], bk.LABELS["gymrobotics"], "backends"]
+    assert set(r.evidence.details["backends"]) == {"ogbench", "gymrobotics"}
