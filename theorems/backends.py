@@ -30,7 +30,7 @@ import functools
 from typing import Callable
 
 __all__ = ["BACKENDS", "PAPERS_ENV", "SECOND", "LABELS", "check_backend", "backend_of",
-           "registry_name", "with_backend", "combine", "on_backends"]
+           "registry_name", "claim_registries", "with_backend", "combine", "on_backends"]
 
 PAPERS_ENV = "ogbench"
 SECOND = "gymrobotics"
@@ -57,6 +57,17 @@ def registry_name(base: str, backend: str) -> str:
     """The registry of ``base`` on ``backend``: gymnasium-robotics' keeps the name, OGBench's
     is ``ogbench_<base>``."""
     return base if check_backend(backend) == SECOND else f"{backend}_{base}"
+
+
+def claim_registries(claim) -> list[str]:
+    """The registries a claim reads: its ``registry`` on every backend when its check runs
+    on both (:func:`on_backends`), else its ``registry`` (none without one)."""
+    base = getattr(claim, "registry", None)
+    if not base:
+        return []
+    if getattr(getattr(claim, "func", None), "on_backends", False):
+        return [registry_name(base, b) for b in BACKENDS]
+    return [base]
 
 
 def with_backend(ctx, backend: str):

@@ -1327,9 +1327,10 @@ def _check_all(registry_dir: Path, claims: list, writers: Mapping[str, Any]) -> 
     for stale in stale_registries(registry_dir, writers):
         rep.warnings.append(stale.message)
     read_by: dict[str, list[str]] = {}
+    from theorems.backends import claim_registries
     for c in claims:
-        if getattr(c, "registry", None):
-            read_by.setdefault(c.registry, []).append(c.id)
+        for reg_name in claim_registries(c):
+            read_by.setdefault(reg_name, []).append(c.id)
     for reg_name, ids in read_by.items():
         if reg_name not in names:
             rep.errors.append(RegistryError(registry_dir / f"{reg_name}.json", None,
