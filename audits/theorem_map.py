@@ -410,10 +410,11 @@ def audit_static(registry: ClaimRegistry, declared: Sequence[DeclaredClaim], *,
                                     f"{cid} is registered but listed in OUT_OF_SCOPE"))
         rows.append(row)
     # registries: every file read by some claim
+    from theorems.backends import claim_registries
     readers: dict[str, list[str]] = {}
     for c in registry:
-        if c.registry:
-            readers.setdefault(c.registry, []).append(c.id)
+        for name in claim_registries(c):         # a claim on both backends reads each one's registry
+            readers.setdefault(name, []).append(c.id)
     reg_rows = []
     files = sorted(p.stem for p in registry_dir.glob("*.json")) if registry_dir.is_dir() else []
     for name in sorted(set(files) | set(readers) | set(registry.writers)):

@@ -114,30 +114,37 @@ def pointmaze_ctx(tmp_path_factory):
     Data: the repository's cache ``.cache/`` when it holds the D⁺ of the gate experiment
     (``verify.py --all`` made it). Otherwise (a clean checkout, CI) the fixture generates it
     exactly as ``verify.py --all`` would, into a session temporary cache (tests write only
-    to tmp paths): the OGBench-style oracle D⁺ of ``theorems.t3_gates.GATE_EXP`` (200
-    successful trajectories per task on medium, large and giant, data seed 0) and the
-    position carriers — about 45 s from empty on 2 cores (8 s medium, 11 s large, 20 s
+    to tmp paths): the OGBench-style oracle D⁺ of ``theorems.t3_gates.GATE_EXP`` and OGBench's
+    own D⁺ of ``GATE_EXP_OGBENCH`` (200 successful trajectories per task on medium, large and
+    giant, data seed 0, each) and the position carriers (OGBench's: about 2 min more) — about 45 s from empty on 2 cores (8 s medium, 11 s large, 20 s
     giant, 5 s carriers), bit-identical to the data the frozen registries record (their
     provenance holds the content hashes; the registry comparisons of the tests check it)."""
     import time
+    from theorems.backends import BACKENDS, with_backend
     from theorems.claims import Context, SkipClaim
     import theorems.t3_gates as t3g
+
+    def ready(ctx):
+        try:
+            for b in BACKENDS:      # both PointMaze backends (theorems.backends): the dual claims read both
+                t3g.gate_data(with_backend(ctx, b))
+            return True
+        except SkipClaim:
+            return False
     c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=ROOT / ".cache",
                 quiet=True)
-    try:
-        t3g.gate_data(c)
+    if ready(c):
         return c
-    except SkipClaim:
-        pass
     cache = shared_tmp_dir(tmp_path_factory, "pointmaze_cache")
     t0 = time.perf_counter()
     gen = Context(seed=0, mode="all", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
     with exclusive(cache):          # one xdist worker generates, the others wait and read it
-        t3g.gate_data(gen)          # D⁺ + carriers into the temporary cache; no registry is touched
+        for b in BACKENDS:          # D⁺ + carriers into the temporary cache; no registry is touched
+            t3g.gate_data(with_backend(gen, b))
     print(f"\npointmaze_ctx: PointMaze D⁺ and carriers ready in {time.perf_counter() - t0:.0f} s "
           f"({cache})", file=sys.stderr)
     c = Context(seed=0, mode="quick", registry_dir=ROOT / "registries", cache_dir=cache, quiet=True)
-    t3g.gate_data(c)
+    assert ready(c)
     return c
 
 

@@ -53,13 +53,28 @@ def test_both_backends_run_paper_first_and_the_verdict_is_the_papers():
     assert set(r.evidence.details["backends"]) == {"ogbench", "gymrobotics"}
 
 
-@pytest.mark.parametrize("ogb,gym,verdict", [(False, True, Verdict.FAIL), (True, False, Verdict.PASS)])
-def test_disagreement_is_reported_and_never_decides_for_the_paper(ogb, gym, verdict):
-    reg = _registry({"ogbench": _ev(ogb), "gymrobotics": _ev(gym)}, [])
-    r = run_claim(reg["Z.dual"], Context(mode="all"))
-    assert r.verdict is verdict
-    assert r.evidence.measured["backends"].startswith("DISAGREE")
-    assert "disagree" in r.evidence.explanation
+def test_disagreement_is_reported_and_the_paper_environment_decides():
+    refuted = _ev(False, refuted=True, counterexample={"x": 1})
+    inc = _ev(True, inconclusive={"category": "not_significant", "reason": "p = 0.4"})
+    for ogb, gym, verdict in ((_ev(False), _ev(True), Verdict.FAIL), (_ev(True), refuted, Verdict.PASS),
+                              (refuted, _ev(True), Verdict.REFUTED), (_ev(True), inc, Verdict.PASS),
+                              (inc, refuted, Verdict.INCONCLUSIVE)):
+        reg = _registry({"ogbench": ogb, "gymrobotics": gym}, [])
+        r = run_claim(reg["Z.dual"], Context(mode="all"))
+        assert r.verdict is verdict, (ogb, gym)
+        assert r.evidence.measured["backends"].startswith("DISAGREE")
+        assert "disagree" in r.evidence.explanation
+
+
+def test_a_fail_on_the_second_backend_is_never_hidden():
+    """A FAIL is a failed check (a registry that does not re-derive, a broken input), not a
+    finding about the paper: it fails the claim whatever the paper's environment says."""
+    for ogb in (_ev(True), _ev(False, refuted=True, counterexample={"x": 1}),
+                _ev(True, inconclusive={"category": "premise", "reason": "r"}), Evidence.skip("no cache")):
+        reg = _registry({"ogbench": ogb, "gymrobotics": _ev(False)}, [])
+        r = run_claim(reg["Z.dual"], Context(mode="all"))
+        assert r.verdict is Verdict.FAIL, ogb
+        assert "FAILs on gymrobotics" in r.evidence.explanation
 
 
 def test_inconclusive_and_skip_follow_the_paper_environment_with_its_name():
@@ -156,12 +171,27 @@ def test_ogbench_run_end_to_end_in_the_frame(tmp_path):
 
 def test_the_report_shows_both_backends_side_by_side():
     from audits.report import _backends_table
-    reg = _registry({"ogbench": _ev(False), "gymrobotics": _ev(True)}, [])
+    reg = _registry({"ogbench": _ev(False, refuted=True, counterexample={"x": 1}), "gymrobotics": _ev(True)}, [])
     r = run_claim(reg["Z.dual"], Context(mode="all"))
     blocks = _backends_table([r])
     table = blocks[-1]
     assert len(table.rows) == 1 and len(table.head) == 7
     text = repr(table.rows[0])
-    assert "FAIL" in text and "PASS" in text and "no" in text
+    assert "REFUTED" in text and "PASS" in text and "no" in text
     single = run_claim(reg["Z.dual"], Context(mode="all", backend="gymrobotics"))
     assert _backends_table([single]) == []        # one backend only: not in the table
+
+
+def test_a_skip_raised_on_one_backend_is_that_backends():
+    from theorems.claims import SkipClaim
+    reg = ClaimRegistry()
+
+    @reg.claim("Z.skip", kind="E", paper="x", statement="y")
+    @bk.on_backends
+    def skip(ctx):
+        if ctx.backend == "ogbench":
+            raise SkipClaim("no OGBench cache")
+        return _ev(False)
+    r = run_claim(reg["Z.skip"], Context(mode="quick"))
+    assert r.verdict is Verdict.FAIL                                  # the second's FAIL is not hidden
+    assert r.evidence.details["backends"]["ogbench"]["skip_reason"] == "no OGBench cache"

@@ -12,6 +12,7 @@ import pytest
 
 import theorems
 import theorems.t3_constants as t3c
+from theorems import backends as bk
 import theorems.t3_gates as t3g
 from theorems.claims import Verdict, run_claim
 from topogates.persistence import sublevel_persistence
@@ -134,6 +135,9 @@ def test_js_channel_not_significant_is_inconclusive(ctx):
     (not_significant) with the numbers; the corner-window peaks on a valley edge are kept as
     information, not as a counterexample."""
     r = _v("T3.e.js_channel", ctx)
+    assert r.verdict is Verdict.INCONCLUSIVE, r.evidence.measured
+    assert set(r.evidence.details["backends"]) == {"ogbench", "gymrobotics"}   # issue 15: both reported
+    r = _v("T3.e.js_channel", bk.with_backend(ctx, "gymrobotics"))           # gymnasium-robotics' numbers
     assert r.verdict is Verdict.INCONCLUSIVE, r.evidence.measured
     ev = r.evidence
     assert ev.inconclusive["category"] == "not_significant" and not ev.refuted

@@ -13,6 +13,7 @@ import scipy.sparse as sp
 
 import theorems
 import theorems.t3_gates as t3g
+from theorems import backends as bk
 from theorems.claims import Verdict, run_claim
 from topogates.envs.pointmaze import UNITS, MazeGeometry
 from topogates.gates import discover_gates
@@ -76,8 +77,9 @@ def no_gates(carrier, **kw):
 def test_detection_fails_without_gates(ctx):
     r = _v("T3.d.detection", ctx, discover=no_gates)
     assert r.verdict == Verdict.FAIL
-    found, total = r.evidence.measured["recall (necks outside trivial zones)"].split("/")
-    assert int(found) == 0 < int(total)
+    for b in bk.BACKENDS:                          # no gate on either backend: every neck missed
+        found, total = r.evidence.measured[bk.LABELS[b]]["recall (necks outside trivial zones)"].split("/")
+        assert int(found) == 0 < int(total)
     # the positive control (oracle gates, the same check) passes: the FAIL is the readout's
     ctl = r.evidence.control
     assert ctl["discriminates"] is True and ctl["what"].startswith("positive control")
@@ -179,7 +181,7 @@ def test_separation_is_inconclusive_on_pointmaze(ctx):
     """Issue #14: every non-gate shell separates as the gate shells do (intermediate-value
     theorem), so the control does not discriminate; the gate-specific narrowness reading
     does not rescue it on our data. Pinned: INCONCLUSIVE, cannot_discriminate."""
-    r = _v("T3.b.separation", ctx)
+    r = _v("T3.b.separation", bk.with_backend(ctx, "gymrobotics"))       # gymnasium-robotics' numbers
     assert r.verdict == Verdict.INCONCLUSIVE, r.evidence.measured
     ev = r.evidence
     assert ev.inconclusive["category"] == "cannot_discriminate"
@@ -220,6 +222,7 @@ def test_null_control_flag_on_a_toy():
 
 @pytest.mark.claim("T3.b.separation", expect=("INCONCLUSIVE", "PASS"))
 def test_separation_verdict_reasoning_on_toys(ctx):
+    ctx = bk.with_backend(ctx, "gymrobotics")           # the verdict reasoning, on one backend
     wide = [float(v) for v in range(2, 12)]
     # non-gate shells fail the check: the control discriminates -> PASS
     r = _v("T3.b.separation", ctx, separate=toy_separation(5.0, [False] * 10, wide))
@@ -261,6 +264,7 @@ def toy_witness(lam2, gate_rhs, null_phi):
 @pytest.mark.claim("T3.c.cheeger", expect="FAIL")
 @pytest.mark.claim("T3.c.cheeger", expect=("INCONCLUSIVE", "PASS"))
 def test_cheeger_verdict_reasoning_on_toys(ctx):
+    ctx = bk.with_backend(ctx, "gymrobotics")           # the verdict reasoning, on one backend
     null = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
     # witness fails at the gate -> FAIL; λ2/2 = 0.5 also exceeds the sparser non-gate cuts, which
     # Cheeger forbids: the positive control (the inequality at the non-gate cuts) fails too
@@ -337,7 +341,9 @@ def test_layout_ab_claim_fails_without_gates(ctx):
 @pytest.mark.claim("T3.c.cheeger", expect="INCONCLUSIVE")
 @pytest.mark.claim("X.layout.N", expect="PASS")
 def test_cheeger_inconclusive_and_layout_n_pass(ctx):
-    r = _v("T3.c.cheeger", ctx)
+    both = _v("T3.c.cheeger", ctx)                         # issue 15: both backends, OGBench's verdict
+    assert set(both.evidence.details["backends"]) == set(bk.BACKENDS)
+    r = _v("T3.c.cheeger", bk.with_backend(ctx, "gymrobotics"))
     assert r.verdict == Verdict.INCONCLUSIVE, r.evidence.measured
     assert r.evidence.inconclusive["category"] == "cannot_discriminate"
     assert r.evidence.control["discriminates"] is False    # Cheeger: λ2/2 ≤ φ at every non-gate cut
@@ -365,7 +371,7 @@ def test_detection_is_inconclusive_not_refuted(ctx):
     (d) is w.h.p. without constants -> INCONCLUSIVE (vacuous), never REFUTED. The control is
     the positive one (oracle gates pass the same check); the shuffled sets lose recall and
     global precision. Needs the t3_gates registry regenerated under the default rule."""
-    r = _v("T3.d.detection", ctx)
+    r = _v("T3.d.detection", bk.with_backend(ctx, "gymrobotics"))     # gymnasium-robotics' numbers
     ev = r.evidence
     assert r.verdict == Verdict.INCONCLUSIVE, ev.measured
     assert ev.inconclusive["category"] == "vacuous" and "O(n_ρ^-c)" in ev.inconclusive["reason"]
@@ -418,3 +424,17 @@ def test_layout_ab_rule_fails_below_the_papers_fractions(ctx):
     res = t3g.gate_entries(ctx)
     assert t3g._ab_rule_on(res, rows, keyed, t3g._planted_afters(res, rows, keyed))["holds"] is True
     assert t3g._ab_rule_on(res, rows, keyed, [[] for _ in keyed])["holds"] is False
+
+
+@pytest.mark.claim("T3.d.detection", expect="INCONCLUSIVE")
+def test_detection_runs_on_both_backends_and_the_paper_environment_decides(ctx):
+    """Issue 15: the claim reads OGBench's own D⁺ and its registry ``ogbench_t3_gates`` beside
+    gymnasium-robotics'; the verdict is OGBench's, both are reported."""
+    r = _v("T3.d.detection", ctx)
+    per = r.evidence.details["backends"]
+    assert set(per) == set(bk.BACKENDS) and list(r.evidence.measured)[0] == bk.LABELS["ogbench"]
+    assert r.verdict.value == per["ogbench"]["verdict"].split()[0]
+    assert "recall (necks outside trivial zones)" in r.evidence.measured[bk.LABELS["ogbench"]]
+    ogb = t3g.gate_data(bk.with_backend(ctx, "ogbench"))
+    gym = t3g.gate_data(bk.with_backend(ctx, "gymrobotics"))
+    assert set(ogb) == set(gym) and all(ogb[k]["sha"] != gym[k]["sha"] for k in ogb)   # other D⁺

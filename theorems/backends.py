@@ -11,7 +11,11 @@ A claim decorated with :func:`on_backends` (under ``@claim``) runs its check onc
 backend, with ``ctx.backend`` set, and returns one :class:`~theorems.claims.Evidence`:
 
 * the verdict is the paper's environment's (its ``passed`` / ``refuted`` /
-  ``inconclusive`` / ``control`` / reference comparison, unchanged);
+  ``inconclusive`` / ``control`` / reference comparison, unchanged), with one exception: a
+  FAIL on the second backend is a FAIL of the claim. A FAIL is a check that failed (a frozen
+  registry that does not re-derive, a broken input or implementation), not a finding about
+  the paper, so it is never hidden behind the other backend's verdict; a REFUTED or
+  INCONCLUSIVE of the second backend is reported beside the verdict and does not decide it;
 * ``measured`` holds both backends' measurements side by side, each under its label, and a
   ``"backends"`` line that says whether their verdicts agree and, where they do not, both;
 * ``details["backends"]`` keeps each backend's verdict, tried, explanation and details.
@@ -30,7 +34,7 @@ import functools
 from typing import Callable
 
 __all__ = ["BACKENDS", "PAPERS_ENV", "SECOND", "LABELS", "check_backend", "backend_of",
-           "registry_name", "claim_registries", "with_backend", "combine", "on_backends"]
+           "registry_name", "claim_registries", "with_backend", "combine", "on_backends", "project"]
 
 PAPERS_ENV = "ogbench"
 SECOND = "gymrobotics"
@@ -102,6 +106,15 @@ def combine(evidence: dict, kind: str):
         inconclusive = dict(inconclusive, reason=f"{PAPERS_ENV}: {inconclusive['reason']}")
     skip = None if paper.skip_reason is None else f"{PAPERS_ENV}: {paper.skip_reason}"
     expl = paper.explanation
+    failed = [b for b in evidence if b != PAPERS_ENV and verdicts[b].value == "FAIL"]
+    if failed and verdicts[PAPERS_ENV].value != "FAIL":
+        expl = (expl + " " if expl else "") + (
+            f"The check FAILs on {', '.join(failed)}: a failed check is never hidden behind the "
+            f"paper's environment's {label(PAPERS_ENV)}. " + " ".join(evidence[b].explanation for b in failed))
+        return dataclasses.replace(
+            paper, passed=False, refuted=False, counterexample=None, inconclusive=None, skip_reason=None,
+            measured=measured, details=details, explanation=expl.strip(),
+            tried="; ".join(f"{b}: {ev.tried}" for b, ev in evidence.items()))
     if not agree:
         expl = (expl + " " if expl else "") + (
             "The two mechanisms disagree (" + ", ".join(f"{b} {label(b)}" for b in evidence)
@@ -123,8 +136,35 @@ def on_backends(fn: Callable) -> Callable:
             return fn(ctx, *args, **kw)
         if exp is not None:
             return fn(with_backend(ctx, exp.backend), *args, **kw)
-        evidence = {b: fn(with_backend(ctx, b), *args, **kw) for b in BACKENDS}
+        from theorems.claims import Evidence, SkipClaim
+        evidence = {}
+        for b in BACKENDS:       # a SKIP of one backend (e.g. --quick without its cache) is that backend's
+            try:
+                evidence[b] = fn(with_backend(ctx, b), *args, **kw)
+            except SkipClaim as exc:
+                evidence[b] = Evidence.skip(str(exc) or "skipped")
         return combine(evidence, run.claim_kind)
     run.claim_kind = "E"          # set by @claim (theorems.claims) to the claim's kind
     run.on_backends = True
     return run
+
+
+def project(result, backend: str):
+    """The Result of one backend inside a Result of an :func:`on_backends` claim (its verdict,
+    measured values, inconclusive reason, control, tried, explanation and details, as the
+    combination recorded them); any other Result unchanged. For a consumer that reads one
+    backend's registries beside a claim's evidence (``X.operating_point`` reads
+    gymnasium-robotics')."""
+    from theorems.claims import Verdict
+    ev = getattr(result, "evidence", None)
+    per = ev.details.get("backends") if ev is not None and isinstance(ev.details, dict) else None
+    if not isinstance(per, dict) or check_backend(backend) not in per:
+        return result
+    one = per[backend]
+    verdict = Verdict(str(one["verdict"]).split()[0])
+    evidence = dataclasses.replace(
+        ev, passed=verdict is Verdict.PASS or (verdict is Verdict.INCONCLUSIVE and ev.passed),
+        refuted=verdict is Verdict.REFUTED, measured=one["measured"], details=one["details"] or {},
+        inconclusive=one["inconclusive"], control=one["control"], skip_reason=one["skip_reason"],
+        tried=one["tried"], explanation=one["explanation"])
+    return dataclasses.replace(result, verdict=verdict, evidence=evidence)

@@ -721,7 +721,7 @@ _RESULT_MEMO: dict = {}
 
 def _memo_key(ctx: Context) -> tuple:
     return (ctx.seed, ctx.mode, ctx.profile, ctx.max_examples, str(ctx.registry_dir),
-            str(ctx.cache_dir))
+            str(ctx.cache_dir), ctx.backend)
 
 
 def result_of(claim_id: str, ctx: Context, *, registry: ClaimRegistry | None = None) -> Result:

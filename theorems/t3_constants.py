@@ -42,6 +42,7 @@ import hashlib
 import numpy as np
 
 from theorems.claims import Evidence, claim
+from theorems.backends import on_backends
 from theorems.t3_gates import gate_entries
 from topogates.gates import discover_gates
 from topogates.persistence import kneedle
@@ -466,6 +467,7 @@ def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js)
        reference={"task 5 peaks": 16, "task 5 survivors": 5}, tolerance=0,
        tolerance_reason="counts; reported alongside, not part of the verdict (the paper's task-5 carrier differs)",
        node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
+@on_backends
 def t3_js_channel(ctx, *, discover=discover_gates, js=default_js, corners=corner_bins, n_perm=N_PERM):
     """The literal statement of clause (e) on the medium carriers (module docstring for
     the readings). Pooled over tasks: rate = fraction of surviving peaks near a corner;

@@ -47,6 +47,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from theorems.claims import Evidence, claim, to_jsonable
+from theorems.backends import backend_of, on_backends, registry_name, with_backend
 from theorems.pointmaze_data import Experiment, build_carriers, load_dplus
 from theorems.store import RegistryPayload, read_registry, registry_writer
 from topogates.envs.oracle import split_trajectories
@@ -56,13 +57,16 @@ from topogates.gates import DEFAULT_READING, EXACT_READING, MARGINAL_READINGS, T
 __all__ = ["marginal_sensitivity", "sensitivity_text", "oracle_entry", "covered_cell_control",
            "layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
            "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks",
-           "null_percentile", "null_control", "cell_graph", "gate_data", "gate_entries", "GATE_EXP",
+           "null_percentile", "null_control", "cell_graph", "gate_data", "gate_entries", "GATE_EXP", "GATE_EXP_OGBENCH", "gate_experiment",
            "MIN_CLASS", "DWELL", "NULL_PERCENTILE", "DISCRIMINATES_AT"]
 
 DWELL = 5            # states a trajectory must spend in a loop cell for it to count
 MIN_CLASS = 10       # trajectories of a major route class / nodes of a class in a shell
 REG_MAZES = ("medium", "large", "giant")
 GATE_EXP = Experiment(mazes=REG_MAZES, seeds=(0,), episodes=10, conditions=("position",))
+#: the same D⁺ (200 successes per task, data seed 0) on OGBench's PointMaze (theorems.backends)
+GATE_EXP_OGBENCH = Experiment(mazes=REG_MAZES, seeds=(0,), episodes=10, conditions=("position",),
+                              backend="ogbench")
 AB_RADII = (UNITS.paper_gate_radius, 2.5)   # OGBench units (app:layout); × UNITS.scale here
 SEPARATION_EPS = 0.0   # ε of clause (b), in units of the shell width (outer = r ≥ ρ_hi + ε·Δρ)
 NULL_PERCENTILE = 0.25  # gate-specific rules (T3.b narrowness, T3.c sparsity): the gate must rank in
@@ -680,9 +684,18 @@ def cheeger_witness(carrier, readout, *, eig=None) -> dict:
 
 
 # =========================================================================== data
-def gate_data(ctx, exp=GATE_EXP):
+def gate_experiment(ctx) -> Experiment:
+    """The gate experiment of the backend ``ctx`` runs on (``GATE_EXP`` on gymnasium-robotics,
+    the default; ``GATE_EXP_OGBENCH`` on OGBench's PointMaze), read from this module's globals."""
+    return GATE_EXP_OGBENCH if backend_of(ctx) == "ogbench" else GATE_EXP
+
+
+def gate_data(ctx, exp=None):
     """{(maze, task): dict(carrier, trajs, states, geom, cells, sha)}: the D⁺ and position
-    carriers of ``exp`` (:mod:`theorems.pointmaze_data`; cached data only in ``--quick``)."""
+    carriers of ``exp`` (default :func:`gate_experiment`; :mod:`theorems.pointmaze_data`;
+    cached data only in ``--quick``). OGBench data are in the gymnasium-robotics frame, so
+    ``geom`` and the cells are the same on both backends."""
+    exp = gate_experiment(ctx) if exp is None else exp
     allow = ctx.mode != "quick"
     dplus, sha = load_dplus(ctx, exp, allow_compute=allow)
     carriers = build_carriers(dplus, exp, ctx, sha)
@@ -702,7 +715,7 @@ def gate_entries(ctx, discover=discover_gates):
     """{"maze/task": (entry, readout, data)}. Readouts of the default ``discover_gates``
     are memoised per (cache dir, mode) within a process (deterministic, and the carriers
     are content-addressed); an injected ``discover`` is always re-run."""
-    key = (str(ctx.cache_dir), ctx.mode)
+    key = (str(ctx.cache_dir), ctx.mode, backend_of(ctx))
     if discover is discover_gates and key in _MEMO:
         return _MEMO[key]
     data = gate_data(ctx)
@@ -721,11 +734,17 @@ def write_t3_gates(ctx):
     res = gate_entries(ctx)
     values = {k: e for k, (e, _, _) in res.items()}
     return RegistryPayload(values=dict(tasks=values, gate_radius=UNITS.gate_radius),
-                           config=dict(experiment=GATE_EXP.key(), dwell=DWELL, min_class=MIN_CLASS,
+                           config=dict(experiment=gate_experiment(ctx).key(), dwell=DWELL, min_class=MIN_CLASS,
                                        discover="topogates.gates.discover_gates(defaults)",
                                        marginal=dict(rule="tie", tie_factor=TIE_FACTOR)),
                            seeds=[0], data_sha256={k: D["sha"] for k, (_, _, D) in res.items()},
                            tolerances={})
+
+
+@registry_writer("ogbench_t3_gates", description="T3 gate registry on OGBench's PointMaze (the paper's environment)")
+def write_ogbench_t3_gates(ctx):
+    """``t3_gates`` on OGBench's PointMaze (``GATE_EXP_OGBENCH``)."""
+    return write_t3_gates(with_backend(ctx, "ogbench"))
 
 
 _REG_MEMO: dict = {}
@@ -738,7 +757,7 @@ def registry_diff(ctx):
     stored number (survivors, persistences, τ, gap, zones, routes, chains, must-pass
     cells) is compared, in every mode (quick reads the same cached carriers)."""
     from theorems.rederive import as_registry_json, compare_values, with_float_tol
-    doc = read_registry("t3_gates", registry_dir=ctx.registry_dir)
+    doc = read_registry(registry_name("t3_gates", backend_of(ctx)), registry_dir=ctx.registry_dir)
     key = (str(ctx.cache_dir), ctx.mode, str(ctx.registry_dir), doc.sha256)
     if key not in _REG_MEMO:
         fresh = write_t3_gates(ctx)
@@ -749,7 +768,7 @@ def registry_diff(ctx):
 
 def _live_matches_registry(ctx, res) -> list:
     """Tasks whose live survivors differ from the frozen registry (bins / persistences)."""
-    doc = read_registry("t3_gates", registry_dir=ctx.registry_dir)
+    doc = read_registry(registry_name("t3_gates", backend_of(ctx)), registry_dir=ctx.registry_dir)
     bad = []
     for k, (e, _, _) in res.items():
         f = doc.values["tasks"].get(k)
@@ -789,6 +808,7 @@ def _missed_neck_valleys(res: dict, per: dict) -> list:
        statement="on the gate registry: every must-pass neck is matched by a gate (recall 1) and every load-bearing survivor is a waist of a route class (route-conditioned precision 1; global must-pass precision reported beside it)",
        code=("topogates.gates.discover_gates", "theorems.t3_gates.detection"), registry="t3_gates",
        node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
+@on_backends
 def t3_detection(ctx, *, discover=discover_gates, detect=detection):
     """Clause (d), re-judged for issue #14 (rules fixed before the control was run).
 
@@ -828,7 +848,7 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
         how = "the whole registry rebuilt from the live readout of the cached carriers"
         if not diff.ok:
             return dataclasses.replace(
-                mismatch_evidence(diff, registry="t3_gates", how=how,
+                mismatch_evidence(diff, registry=registry_name("t3_gates", backend_of(ctx)), how=how,
                                   tried=f"{len(res)} tasks' live readouts vs the frozen registry"), control=positive)
         stored = stamp(diff, how=how)
     per = {k: detect(e, D["geom"], D["carrier"], route_mp=rmp[k]) for k, (e, _, D) in res.items()}
@@ -934,6 +954,7 @@ def t3_detection(ctx, *, discover=discover_gates, detect=detection):
        statement="removing a load-bearing gate shell's nodes of a route class disconnects {r ≥ ρ*+ε} from V_g within that class on the carrier graph",
        code=("theorems.t3_gates.separation",), registry="t3_gates",
        node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
+@on_backends
 def t3_separation(ctx, *, discover=discover_gates, separate=separation):
     """Clause (b), with a control (issue #14). Rule written before it was run on the data.
 
@@ -1037,6 +1058,7 @@ def t3_separation(ctx, *, discover=discover_gates, separate=separation):
        tolerance={"LHS": 0.0005, "RHS": 0.0005, "ratio": 0.005},
        tolerance_reason="the paper prints bounds (LHS ≤ 0.072, RHS ≥ 0.081, ratio ≤ 0.89); agreement = our max LHS ≤ 0.072+tol, min RHS ≥ 0.081−tol, max ratio ≤ 0.89+tol",
        node="thm:t3-app", proof_uses=("lem:gate-valley", "lem:false-valley", "lem:noise-tail", "lem:elbow"))
+@on_backends
 def t3_cheeger(ctx, *, discover=discover_gates, witness=cheeger_witness):
     """Clause (c), with a control (issue #14). Rule written before it was run on the data.
 

@@ -135,6 +135,14 @@ def _claim_status(result) -> str:
     return VIOLATED
 
 
+def _second_backend_result(cid: str, ctx):
+    """``result_of`` for the table: a claim on both PointMaze backends (theorems.backends) is
+    read as its gymnasium-robotics result, the backend whose registries (pointmaze_success,
+    anchoring, t3_gates, t6_interface) this table reads beside it."""
+    from theorems.backends import SECOND, project
+    return project(result_of(cid, ctx), SECOND)
+
+
 def _measured(result, cid: str) -> Any:
     if result.evidence is None or result.verdict in (Verdict.SKIP, Verdict.TODO):
         raise TableError(f"{cid}: no evidence ({result.verdict.value}"
@@ -153,7 +161,7 @@ def operating_point_table(ctx, *, evidence_of: Callable | None = None,
     read(name) -> registry values (default ``ctx.read_registry(name).values``).
     Raises TableError when a source is missing or malformed.
     """
-    evidence_of = evidence_of or result_of
+    evidence_of = evidence_of or _second_backend_result
     if read is None:
         def read(name):
             return ctx.read_registry(name).values
@@ -478,7 +486,7 @@ def table_control(ctx, *, table: Callable = None, evidence_of: Callable | None =
     of :data:`MOVES` moves one value across its bound and must give REFUTED with exactly the
     rows resting on it. ``discriminates``: all of these hold."""
     import json
-    evidence_of = evidence_of or result_of
+    evidence_of = evidence_of or _second_backend_result
     table = table or operating_point_table
     read = read or (lambda name: ctx.read_registry(name).values)
     try:
