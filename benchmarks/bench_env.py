@@ -108,8 +108,9 @@ def main_ogbench(n: int = 20000):
       env      OGBenchPointMaze.step (the gymnasium wrappers + OGBench's step + success)
       oracle   the navigate-style oracle's control loop (subgoal table + noise + env step)
       planner  the pure planner's control loop (anchor query + waypoint + kinematic action)
-    Target: env >= 25% of raw/5 (the 5 sub-steps, not the Python around them, dominate),
-    planner >= 25% of env. Skipped (exit 0) when ogbench is not installed.
+    Target (issue 15): env >= 50% of raw/5 (the raw rate of the same model per control
+    step: the 5 sub-steps, not the Python around them, should dominate), planner >= 25% of
+    env. Skipped (exit 0) when ogbench is not installed.
     """
     try:
         from topogates.envs import ogbench_env as oe
@@ -159,10 +160,11 @@ def main_ogbench(n: int = 20000):
     print(f"[ogbench {oe.OGBENCH_VERSION}, pointmaze-medium-v0, frame_skip {frame_skip}]")
     print(f"raw mujoco.mj_step (same model):       {r_raw:12,.0f} steps/s  (raw/{frame_skip} = {per_ctrl:,.0f} control steps/s)")
     print(f"OGBenchPointMaze.step:                 {r_env:12,.0f} steps/s  ({r_env / r_raw:6.1%} of raw, "
-          f"{r_env / per_ctrl:6.1%} of raw/{frame_skip}; target >= 25%)")
+          f"{r_env / per_ctrl:6.1%} of raw/{frame_skip}; target >= 50%: "
+          f"{'met' if r_env / per_ctrl >= 0.5 else 'NOT met'})")
     print(f"oracle control loop (1 core):          {r_oracle:12,.0f} steps/s  ({r_oracle / r_env:6.1%} of env)")
     print(f"pure planner control loop (1 core):    {r_plan:12,.0f} steps/s  ({r_plan / r_env:6.1%} of env; target >= 25%)")
-    ok = r_env / per_ctrl >= 0.25 and r_plan / r_env >= 0.25
+    ok = r_env / per_ctrl >= 0.5 and r_plan / r_env >= 0.25
     print("ogbench targets met" if ok else "OGBENCH TARGET MISSED")
     return 0 if ok else 1
 
