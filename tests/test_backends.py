@@ -195,3 +195,16 @@ def test_a_skip_raised_on_one_backend_is_that_backends():
     r = run_claim(reg["Z.skip"], Context(mode="quick"))
     assert r.verdict is Verdict.FAIL                                  # the second's FAIL is not hidden
     assert r.evidence.details["backends"]["ogbench"]["skip_reason"] == "no OGBench cache"
+
+
+def test_project_gives_one_backends_result_and_leaves_others_alone():
+    inc = _ev(True, inconclusive={"category": "premise", "reason": "r"})
+    reg = _registry({"ogbench": inc, "gymrobotics": _ev(True)}, [])
+    r = run_claim(reg["Z.dual"], Context(mode="all"))
+    assert r.verdict is Verdict.INCONCLUSIVE
+    g = bk.project(r, "gymrobotics")
+    assert g.verdict is Verdict.PASS and g.evidence.measured == {"n": 1} and g.evidence.inconclusive is None
+    o = bk.project(r, "ogbench")
+    assert o.verdict is Verdict.INCONCLUSIVE and o.evidence.inconclusive["category"] == "premise"
+    single = run_claim(reg["Z.dual"], Context(mode="all", backend="gymrobotics"))
+    assert bk.project(single, "ogbench") is single           # not a dual result: unchanged
