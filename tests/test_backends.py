@@ -105,16 +105,23 @@ def test_one_backend_when_asked_by_ctx_or_by_the_experiment():
     assert r.verdict is Verdict.FAIL and calls == [("ogbench", pmd.LIVE_OGBENCH)]
 
 
-def test_a_crash_on_either_backend_is_an_error_not_a_fallback():
+def _raising_on_ogbench(exc: Exception, second: Evidence):
+    """A one-claim registry whose check raises ``exc`` on OGBench and returns ``second``."""
     reg = ClaimRegistry()
 
-    @reg.claim("Z.crash", kind="E", paper="x", statement="y")
+    @reg.claim("Z.raise", kind="E", paper="x", statement="y")
     @bk.on_backends
-    def crash(ctx):
+    def check(ctx):
         if ctx.backend == "ogbench":
-            raise ModuleNotFoundError("the 'ogbench' environment backend needs the package 'ogbench'")
-        return _ev(True)
-    r = run_claim(reg["Z.crash"], Context(mode="all"))
+            raise exc
+        return second
+    return reg["Z.raise"]
+
+
+def test_a_crash_on_either_backend_is_an_error_not_a_fallback():
+    c = _raising_on_ogbench(ModuleNotFoundError("the 'ogbench' environment backend needs the package 'ogbench'"),
+                            _ev(True))
+    r = run_claim(c, Context(mode="all"))
     assert r.verdict is Verdict.FAIL and "ogbench" in (r.error or "")
 
 
@@ -184,15 +191,7 @@ def test_the_report_shows_both_backends_side_by_side():
 
 def test_a_skip_raised_on_one_backend_is_that_backends():
     from theorems.claims import SkipClaim
-    reg = ClaimRegistry()
-
-    @reg.claim("Z.skip", kind="E", paper="x", statement="y")
-    @bk.on_backends
-    def skip(ctx):
-        if ctx.backend == "ogbench":
-            raise SkipClaim("no OGBench cache")
-        return _ev(False)
-    r = run_claim(reg["Z.skip"], Context(mode="quick"))
+    r = run_claim(_raising_on_ogbench(SkipClaim("no OGBench cache"), _ev(False)), Context(mode="quick"))
     assert r.verdict is Verdict.FAIL                                  # the second's FAIL is not hidden
     assert r.evidence.details["backends"]["ogbench"]["skip_reason"] == "no OGBench cache"
 
