@@ -286,8 +286,8 @@ def _dispatch(parser, args, argv, registry, declared) -> int:
     ctx, profile = _context(args, run_requested)
     _refuse_outputs(args, ctx.registry_dir)     # everything that can refuse the run is checked first
     rows = _plan(runner, registry, declared, args) if run_requested else None
-    needed = runner.RUN_DEPENDENCIES if (run_requested or args.regenerate is not None) else \
-        runner.CHECK_DEPENDENCIES
+    needed = _needed_modules(runner, registry, rows, args) if (run_requested or args.regenerate is not None) \
+        else runner.CHECK_DEPENDENCIES
     missing = runner.dependency_problems(needed)
     if missing:
         raise HarnessError("", lines=tuple(missing))
@@ -351,6 +351,16 @@ def _declared():
         return declared_claims()
     except (OSError, ValueError) as exc:
         raise HarnessError(f"cannot read the claim inventory: {exc}") from exc
+
+
+def _needed_modules(runner, registry, rows, args) -> tuple[str, ...]:
+    """The run dependencies and the packages the selected claims (and what they depend on)
+    or the registry writers to run declare (``theorems.backends.requires``). An unknown
+    writer name is left to --regenerate's own error."""
+    writers = registry.writers
+    chosen = () if args.regenerate is None else \
+        (list(writers.values()) if not args.regenerate else [writers[n] for n in args.regenerate if n in writers])
+    return runner.required_modules([r.claim for r in rows or ()], registry, chosen)
 
 
 def _plan(runner, registry, declared, args):

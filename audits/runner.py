@@ -36,7 +36,7 @@ __all__ = ["Row", "plan", "ordered_ids", "run_rows", "progress_line", "render_ta
            "write_report", "list_rows", "render_list", "PatternError", "VERDICT_ORDER",
            "verdict_note", "write_text_atomic", "output_problem", "DEPENDENCIES",
            "RUN_DEPENDENCIES", "CHECK_DEPENDENCIES", "missing_dependency_line",
-           "dependency_problems", "dependency_hint"]
+           "dependency_problems", "dependency_hint", "required_modules"]
 
 _log = logging.getLogger(__name__)
 
@@ -406,7 +406,8 @@ def output_problem(flag: str, path: Path | str, *, is_dir: bool, protected: Iter
 DEPENDENCIES = {"numpy": "numpy", "scipy": "scipy", "networkx": "networkx", "gudhi": "gudhi",
                 "jsonschema": "jsonschema", "hypothesis": "hypothesis", "pandas": "pandas",
                 "kneed": "kneed", "ot": "POT", "torch": "torch==2.13.0", "mujoco": "mujoco",
-                "gymnasium_robotics": "gymnasium-robotics", "matplotlib": "matplotlib"}
+                "gymnasium_robotics": "gymnasium-robotics", "matplotlib": "matplotlib",
+                "ogbench": "ogbench==1.2.2", "dm_control": "dm_control==1.0.53"}
 #: imported lazily (inside checks, hypothesis properties, the registry check), so that a
 #: missing one would surface as a FAIL (a crashed hypothesis example) or a traceback:
 #: verify imports them before it runs (RUN_) or checks (CHECK_) anything
@@ -422,6 +423,29 @@ def missing_dependency_line(module: str, reason: str) -> str:
     name = dist if dist.lower() == top.lower() else f"{dist} (import name '{top}')"
     return (f"missing dependency: {name} cannot be imported ({reason}); install it with "
             f"`pip install {req}` (or `pip install -e .` for every dependency)")
+
+
+def required_modules(claims: Iterable[Claim | None] = (), registry: ClaimRegistry | None = None,
+                     writers: Iterable[Any] = (), base: Sequence[str] = RUN_DEPENDENCIES) -> tuple[str, ...]:
+    """``base`` and every package that the given claims, the claims they depend on
+    (``depends``, transitively, looked up in ``registry``) or the given registry writers
+    declare with :func:`theorems.backends.requires` (``func.requires``), in first-seen
+    order. verify imports them all before it runs anything, so a missing ``ogbench`` is
+    exit 2 naming the package, not a FAIL of every claim on the paper's environment."""
+    out = dict.fromkeys(base)
+    seen: set[str] = set()
+    todo = [c for c in claims if c is not None]
+    while todo:
+        c = todo.pop(0)
+        if c.id in seen:
+            continue
+        seen.add(c.id)
+        out.update(dict.fromkeys(getattr(c.func, "requires", ())))
+        if registry is not None:
+            todo += [d for d in (registry.get(i) for i in c.depends) if d is not None]
+    for w in writers:
+        out.update(dict.fromkeys(getattr(getattr(w, "func", w), "requires", ())))
+    return tuple(out)
 
 
 def dependency_problems(modules: Iterable[str] = RUN_DEPENDENCIES) -> list[str]:

@@ -396,6 +396,74 @@ def test_missing_dependency_is_exit_2_naming_the_package(capsys, base, monkeypat
     assert len([ln for ln in err.splitlines() if "missing dependency" in ln]) == 1
 
 
+def _requires_ogbench(writer: bool = True) -> ClaimRegistry:
+    """A toy claim that declares ogbench (as every dual-backend claim does), one that only
+    depends on it, one that needs nothing, and a registry writer that declares it."""
+    from theorems.backends import on_backends, requires
+    from theorems.store import RegistryPayload
+    reg = ClaimRegistry()
+    ran = []
+
+    @reg.claim("Z.og.dual", kind="P", paper="x", statement="on both backends")
+    @on_backends
+    def _dual(ctx):
+        ran.append(ctx.backend)
+        return Evidence(passed=True, measured=None, tried="1")
+
+    @reg.claim("Z.og.after", kind="P", paper="x", statement="reads Z.og.dual", depends=("Z.og.dual",))
+    def _after(ctx):
+        return Evidence(passed=True, measured=None, tried="1")
+
+    @reg.claim("Z.og.none", kind="P", paper="x", statement="needs nothing")
+    def _none(ctx):
+        return Evidence(passed=True, measured=None, tried="1")
+
+    if writer:
+        @reg.registry_writer("z_og_writer")
+        @requires("ogbench")
+        def _w(ctx):
+            ran.append("writer")
+            return RegistryPayload(values={"x": 1})
+
+    reg.ran = ran
+    return reg
+
+
+def test_missing_ogbench_is_exit_2_before_the_run(capsys, base, monkeypatch):
+    """Old code: every claim on the paper's environment FAILed (the import raised inside the
+    check, once per backend), exit 1, after the whole run."""
+    reg = _requires_ogbench()
+    monkeypatch.setitem(sys.modules, "ogbench", None)
+    for argv in (["--all"], ["--only", "Z.og.dual"], ["--only", "Z.og.after"]):   # a dependent too
+        code, out, err = _main(capsys, [*argv, *base], reg, [])
+        _refused(code, err, "ogbench", "pip install ogbench==1.2.2")
+    code, out, err = _main(capsys, ["--regenerate", "z_og_writer", *base], reg, [])
+    _refused(code, err, "ogbench")
+    code, out, err = _main(capsys, ["--regenerate", *base], reg, [])           # all writers
+    _refused(code, err, "ogbench")
+    assert reg.ran == [] and not any(Path(base[1]).glob("z_og_writer*"))
+    reg = _requires_ogbench(writer=False)     # (a writer without a schema would be a registry error)
+    code, out, err = _main(capsys, ["--only", "Z.og.none", *base], reg, [])    # needs nothing: runs
+    assert code == 0, err
+
+
+def test_required_modules_of_the_real_claims():
+    """Every dual-backend claim and every writer of an OGBench registry declares ogbench;
+    a claim that reads a dual one through ``depends`` needs it too; a pure property does not."""
+    from theorems import load_claims
+    reg = load_claims()
+    for c in (reg.get(i) for i in reg.ids()):
+        if getattr(c.func, "on_backends", False):
+            assert "ogbench" in runner.required_modules([c], reg), c.id
+    for name, w in reg.writers.items():
+        if name.startswith("ogbench_") or name == "transfer_gates":
+            assert "ogbench" in runner.required_modules([], reg, [w]), name
+    for cid in ("T3.mechinv.live", "X.transfer.frozen", "X.operating_point"):
+        assert "ogbench" in runner.required_modules([reg.get(cid)], reg), cid
+    assert "ogbench" not in runner.required_modules([reg.get("T1.b.lipschitz")], reg)
+    assert runner.required_modules([], reg)[:len(runner.RUN_DEPENDENCIES)] == runner.RUN_DEPENDENCIES
+
+
 def test_missing_jsonschema_in_check_is_exit_2(capsys, base, monkeypatch):
     """Old code: an ImportError traceback out of store.check_all."""
     monkeypatch.setitem(sys.modules, "jsonschema", None)

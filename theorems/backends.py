@@ -20,8 +20,11 @@ backend, with ``ctx.backend`` set, and returns one :class:`~theorems.claims.Evid
   ``"backends"`` line that says whether their verdicts agree and, where they do not, both;
 * ``details["backends"]`` keeps each backend's verdict, tried, explanation and details.
 
-A check never falls back from one backend to the other: a missing ``ogbench`` is an error
-of the claim (the import raises, naming the package), not a gymnasium-robotics verdict.
+A check never falls back from one backend to the other. Every check and registry writer that
+imports ``ogbench`` declares it (:func:`requires`; :func:`on_backends` does so itself), and
+``verify.py`` refuses a run or a regeneration that needs a missing package before anything
+runs (exit 2, naming the package: :func:`audits.runner.required_modules`); inside a check, a
+missing ``ogbench`` is an error of the claim, never a gymnasium-robotics verdict.
 A test (or ``ctx.backend``) may ask for one backend only; the check then runs once.
 
 Registries: each backend has its own (``registry_name``): the gymnasium-robotics ones keep
@@ -34,7 +37,11 @@ import functools
 from typing import Callable
 
 __all__ = ["BACKENDS", "PAPERS_ENV", "SECOND", "LABELS", "check_backend", "backend_of",
-           "registry_name", "claim_registries", "with_backend", "combine", "on_backends", "project"]
+           "registry_name", "claim_registries", "with_backend", "combine", "on_backends", "project",
+           "requires", "PACKAGE"]
+
+#: the import name of the paper's environment's package (pyproject pins ``ogbench==1.2.2``)
+PACKAGE = "ogbench"
 
 PAPERS_ENV = "ogbench"
 SECOND = "gymrobotics"
@@ -84,10 +91,11 @@ def combine(evidence: dict, kind: str):
     verdict is :data:`PAPERS_ENV`'s, computed as ``run_claim`` would (controls enforced)."""
     from theorems.claims import derive_verdict, enforce_control, to_jsonable
     paper = evidence[PAPERS_ENV]
-    verdicts = {b: derive_verdict(enforce_control(kind, ev)) for b, ev in evidence.items()}
+    enforced = {b: enforce_control(kind, ev) for b, ev in evidence.items()}
+    verdicts = {b: derive_verdict(ev) for b, ev in enforced.items()}
 
     def label(b):
-        ev = enforce_control(kind, evidence[b])
+        ev = enforced[b]
         v = verdicts[b].value
         return v + (f" ({ev.inconclusive['category']})" if v == "INCONCLUSIVE" and ev.inconclusive else "")
     agree = len({label(b) for b in evidence}) == 1
@@ -128,7 +136,8 @@ def on_backends(fn: Callable) -> Callable:
     """Run the check ``fn(ctx, **kw)`` on every backend (the paper's first) and
     :func:`combine` the results; with ``ctx.backend`` set, or with an ``experiment``
     keyword (whose ``backend`` decides), run it on that backend only. The claim's kind
-    (for the control rule) is read from the claim registry at call time."""
+    (for the control rule) is set on the wrapper by ``@claim`` when the claim is
+    registered; the wrapper declares :data:`PACKAGE` (:func:`requires`)."""
     @functools.wraps(fn)
     def run(ctx, *args, **kw):
         exp = kw.get("experiment")
@@ -146,7 +155,19 @@ def on_backends(fn: Callable) -> Callable:
         return combine(evidence, run.claim_kind)
     run.claim_kind = "E"          # set by @claim (theorems.claims) to the claim's kind
     run.on_backends = True
-    return run
+    return requires(PACKAGE)(run)
+
+
+def requires(*modules: str) -> Callable[[Callable], Callable]:
+    """Declare the import names of packages a check or a registry writer needs beyond the
+    run dependencies (``fn.requires``, merged with any already declared). Put it under
+    ``@claim`` / ``@registry_writer``. ``verify.py`` imports every declared package of the
+    selected claims (their ``depends`` included) or writers before it runs anything and
+    exits 2 naming the one that is missing (:func:`audits.runner.required_modules`)."""
+    def deco(fn: Callable) -> Callable:
+        fn.requires = tuple(dict.fromkeys((*getattr(fn, "requires", ()), *modules)))
+        return fn
+    return deco
 
 
 def project(result, backend: str):

@@ -46,6 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from theorems.backends import requires
 from theorems.claims import Evidence, claim, to_jsonable
 from theorems.backends import backend_of, on_backends, registry_name, with_backend
 from theorems.pointmaze_data import Experiment, build_carriers, load_dplus
@@ -742,6 +743,7 @@ def write_t3_gates(ctx):
 
 
 @registry_writer("ogbench_t3_gates", description="T3 gate registry on OGBench's PointMaze (the paper's environment)")
+@requires("ogbench")
 def write_ogbench_t3_gates(ctx):
     """``t3_gates`` on OGBench's PointMaze (``GATE_EXP_OGBENCH``)."""
     return write_t3_gates(with_backend(ctx, "ogbench"))

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from theorems.backends import requires
 from theorems.claims import Evidence, claim
 from theorems.embodiments import EMBODIMENTS, LABELS, MAZES, SOURCE, TASKS, load_embodied, readouts
 from theorems.stats import bootstrap_ci, proportion_ci
@@ -182,6 +183,7 @@ def _sets(ros: dict) -> dict:
        reference=PAPER_CHAIN_ISOLATION, tolerance="the paper's value inside our 95 % interval (prec: Clopper–Pearson; recall_mean: percentile bootstrap), pooled over tasks",
        tolerance_reason="one task of another embodiment pair in the paper; a sampling interval of ours, fixed before the run",
        node="lem:mech-inv", proof_uses=("thm:t3-app",))
+@requires("ogbench")
 def mechinv_live(ctx, *, discover=discover_gates, data=None, rule=live_rule):
     """Rule (written before the run): a (pair, task) *coincides* when every load-bearing
     gate of one embodiment lies within the gate radius (1.5 OGBench units) of one of the
@@ -408,6 +410,7 @@ def truncate(trajs: list, frac: float = TRUNCATE_AT) -> list:
              "theorems.t3_mechinv.shell_crossings", "theorems.t3_mechinv.spatial_passage"),
        depends=("T3.mechinv.live",),
        node="lem:mech-inv", proof_uses=("thm:t3-app",))
+@requires("ogbench")
 def mechinv_necessity(ctx, *, discover=discover_gates, data=None, crossings=shell_crossings):
     """Rule (written before the run): for every gate-set embodiment A, trajectory
     embodiment B (A = B included) and task, every D⁺ trajectory of B (successful by

@@ -42,6 +42,7 @@ from typing import Callable
 import numpy as np
 from scipy import stats
 
+from theorems.backends import requires
 from theorems.claims import Evidence, claim, printed_tolerance, within
 from theorems.backends import backend_of, on_backends, registry_name, with_backend
 from theorems.pointmaze_data import (CARRIER_KW, COND_ORDER, FULL, FULL_OGBENCH, LIVE, LIVE_OGBENCH,
@@ -282,6 +283,7 @@ def write_pointmaze_success(ctx):
 
 
 @registry_writer("ogbench_pointmaze_success", description="T5.success / T1.empirical.descent: planner rollouts on OGBench's own PointMaze (the paper's environment)")
+@requires("ogbench")
 def write_ogbench_pointmaze_success(ctx):
     """``pointmaze_success`` on OGBench's PointMaze (``FULL_OGBENCH``)."""
     return write_pointmaze_success(with_backend(ctx, "ogbench"))
@@ -875,6 +877,7 @@ def write_delta_closure(ctx):
 
 
 @registry_writer("ogbench_delta_closure", description="δ-closure on OGBench PointMaze rollouts (the paper's environment): three-state split, Voronoi prior, rivals")
+@requires("ogbench")
 def write_ogbench_delta_closure(ctx):
     """``delta_closure`` on OGBench's PointMaze (``FULL_OGBENCH``)."""
     return write_delta_closure(with_backend(ctx, "ogbench"))
@@ -2294,6 +2297,7 @@ def write_anchoring(ctx):
 
 
 @registry_writer("ogbench_anchoring", description="anchoring failures, forward drops and eq:advance terms on OGBench PointMaze (the paper's environment)")
+@requires("ogbench")
 def write_ogbench_anchoring(ctx):
     """``anchoring`` on OGBench's PointMaze (``FULL_OGBENCH``)."""
     return write_anchoring(with_backend(ctx, "ogbench"))

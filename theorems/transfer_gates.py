@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from theorems.backends import requires
 from theorems.embodiments import EMBODIMENTS, SOURCE, load_embodied, readouts
 from theorems.store import RegistryPayload, registry_writer
 from topogates.envs.pointmaze import UNITS, episode_seed
@@ -150,6 +151,7 @@ def frozen_values(ctx) -> tuple[dict, dict]:
 
 
 @registry_writer("transfer_gates", description="keypoint sets frozen on the source embodiment (PH gates and the reference methods) for X.transfer.frozen")
+@requires("ogbench")
 def write_transfer_gates(ctx):
     values, sha = frozen_values(ctx)
     return RegistryPayload(values=values,

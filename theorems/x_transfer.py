@@ -58,6 +58,7 @@ import sys
 import numpy as np
 from scipy.spatial import cKDTree
 
+from theorems.backends import requires
 from theorems.claims import Evidence, claim
 from theorems.embodiments import LABELS, SOURCE, load_embodied
 from theorems.stats import holm_adjusted, proportion_ci
@@ -368,6 +369,7 @@ def _frozen_check(ctx, doc) -> list:
        tolerance_reason="another embodiment and executor than the paper's Humanoid; a sampling interval, fixed before the run",
        depends=("T3.mechinv.live",),
        node="app:transfer", proof_uses=("lem:mech-inv",))
+@requires("ogbench")
 def transfer_frozen(ctx, *, rollouts=None, rule=transfer_rule):
     """Rule (written before the run): PASS when, on every target, PH-pt beats direct on t4
     with a positive margin and a Holm-adjusted paired-t p < 0.05 (:func:`transfer_rule`),
