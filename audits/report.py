@@ -336,9 +336,11 @@ def _backends_table(results: Sequence[Result]) -> list:
             continue
         cells = []
         for b in BACKENDS:
-            cells += [strong(str(per[b].get("verdict"))), _compact(per[b].get("measured"), 120)]
-        agree = len({str(per[b].get("verdict")) for b in BACKENDS}) == 1
-        rows.append([code(r.id), strong(r.verdict.value)] + cells + ["yes" if agree else strong("no")])
+            cells += [strong(str(per[b].get("verdict"))),
+                      _compact(per[b]["measured"] if "measured" in per[b] else per[b].get("reason"), 120)]
+        verdicts = {str(per[b].get("verdict")) for b in BACKENDS}
+        agree = "n/a (no instance)" if "no instance" in verdicts else "yes" if len(verdicts) == 1 else strong("no")
+        rows.append([code(r.id), strong(r.verdict.value)] + cells + [agree])
         anchors.append("backends-" + _anchor(r.id))
     if not rows:
         return []
@@ -347,7 +349,9 @@ def _backends_table(results: Sequence[Result]) -> list:
         head += [f"{LABELS[b]}: verdict", "measured"]
     return [H(2, "Two mechanisms", "backends"),
             P(f"Claims whose meaning depends on the mechanism run on both PointMaze backends, on the "
-              f"same layouts, tasks and data sizes; the verdict is {LABELS[PAPERS_ENV]}'s."),
+              f"same layouts, tasks and data sizes; the verdict is {LABELS[PAPERS_ENV]}'s, except where the "
+              f"statement has no instance there (decided from the environment, e.g. an observation without the "
+              f"velocity block a statement is about): then the other backend's."),
             Table(head + ["agree"], rows, anchors=anchors, cls="claims")]
 
 

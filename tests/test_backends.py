@@ -207,3 +207,70 @@ def test_project_gives_one_backends_result_and_leaves_others_alone():
     assert o.verdict is Verdict.INCONCLUSIVE and o.evidence.inconclusive["category"] == "premise"
     single = run_claim(reg["Z.dual"], Context(mode="all", backend="gymrobotics"))
     assert bk.project(single, "ogbench") is single           # not a dual result: unchanged
+
+
+def _no_instance_registry(absent: set, outcomes: dict, calls: list):
+    """A one-claim registry whose statement has no instance on the backends in ``absent``."""
+    reg = ClaimRegistry()
+
+    @reg.claim("Z.frames", kind="E", paper="x", statement="y", registry="z_frames")
+    @bk.on_backends(instance=lambda ctx: "no velocity block" if ctx.backend in absent else None,
+                    registry_on=tuple(b for b in bk.BACKENDS if b not in absent))
+    def frames(ctx, **kw):
+        calls.append(ctx.backend)
+        return outcomes[ctx.backend]
+    return reg
+
+
+def test_no_instance_on_the_papers_environment_lets_the_other_decide():
+    """A statement without an instance on OGBench (decided from the env, e.g. T6's frame
+    rules on an (x, y) observation) is not run there; the second backend decides and the
+    evidence says why. The other way round the paper's environment decides as usual."""
+    calls: list = []
+    bad = _ev(False, refuted=True, counterexample={"x": 1})
+    reg = _no_instance_registry({"ogbench"}, {"gymrobotics": bad}, calls)
+    r = run_claim(reg["Z.frames"], Context(mode="all"))
+    assert calls == ["gymrobotics"] and r.verdict is Verdict.REFUTED
+    line = r.evidence.measured["backends"]
+    assert "ogbench no instance" in line and "the verdict is gymrobotics'" in line
+    assert r.evidence.measured[bk.LABELS["ogbench"]] == "no instance: no velocity block"
+    assert r.evidence.details["backends"]["ogbench"] == {"verdict": "no instance", "reason": "no velocity block"}
+    assert "No instance on ogbench: no velocity block." in r.evidence.explanation
+    assert bk.claim_registries(reg["Z.frames"]) == ["z_frames"]          # no OGBench registry
+    calls.clear()
+    reg = _no_instance_registry({"gymrobotics"}, {"ogbench": _ev(False)}, calls)
+    r = run_claim(reg["Z.frames"], Context(mode="all"))
+    assert calls == ["ogbench"] and r.verdict is Verdict.FAIL
+    assert bk.claim_registries(reg["Z.frames"]) == ["ogbench_z_frames"]
+
+
+def test_no_instance_anywhere_or_on_the_one_backend_asked_is_an_empty_premise():
+    reg = _no_instance_registry(set(bk.BACKENDS), {}, [])
+    r = run_claim(reg["Z.frames"], Context(mode="all"))
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "premise"
+    reg = _no_instance_registry({"ogbench"}, {"gymrobotics": _ev(True)}, [])
+    r = run_claim(reg["Z.frames"], Context(mode="all", backend="ogbench"))
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["reason"] == "ogbench: no velocity block"
+
+
+def test_t6_frame_claims_have_no_instance_on_ogbench():
+    """T6's frame statements: OGBench PointMaze's observation is (x, y) (read from the env),
+    so they have no instance there and no OGBench registry; gymnasium-robotics has one."""
+    import theorems
+    import theorems.t6_wasserstein as t6
+    reg = theorems.load_claims()
+    assert t6.frame_instance(Context(backend="gymrobotics")) is None
+    why = t6.frame_instance(Context(backend="ogbench"))
+    assert why is not None and why.startswith("OGBench PointMaze's observation is 2-D")
+    for cid in ("T6.rules.ordering", "T6.velocity_block", "T6.rules.success"):
+        c = reg[cid]
+        assert c.func.on_backends and c.func.instance is t6.frame_instance, cid
+        assert bk.claim_registries(c) == [c.registry], cid
+
+
+def test_the_report_shows_a_backend_without_an_instance():
+    from audits.report import _backends_table
+    reg = _no_instance_registry({"ogbench"}, {"gymrobotics": _ev(True)}, [])
+    r = run_claim(reg["Z.frames"], Context(mode="all"))
+    text = repr(_backends_table([r])[-1].rows[0])
+    assert "no instance" in text and "no velocity block" in text and "n/a (no instance)" in text

@@ -120,10 +120,10 @@ def test_t2_depth_pin_edit_fails(tmp_path):
 
 
 @pytest.mark.claim("T2.operating_point", expect="FAIL")
-def test_t2_operating_point_edit_fails(tmp_path):
+def test_t2_operating_point_edit_fails(tmp_path, pointmaze_ctx):
     def edit(v):
         v["two_rooms_200traj"]["deleted"] += 1
-    ctx = _ctx(tmp_path, "t2_operating_point", edit)
+    ctx = _ctx(tmp_path, "t2_operating_point", edit, cache_dir=pointmaze_ctx.cache_dir)   # PointMaze carriers
     _assert_fails_naming(run_claim(CLAIMS["T2.operating_point"], ctx), "$.values.two_rooms_200traj.deleted")
 
 

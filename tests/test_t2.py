@@ -116,13 +116,62 @@ def test_consistency_and_label_fail_on_wall_blind_graph(ctx):
     assert r.evidence.passed and r.evidence.control["discriminates"] is False
 
 
+@pytest.fixture(scope="module")
+def op_ctx(pointmaze_ctx):
+    """T2.operating_point reads the PointMaze gate carriers of both backends (issue 15)."""
+    return pointmaze_ctx
+
+
 @pytest.mark.claim("T2.operating_point", expect="FAIL")
 @pytest.mark.claim("T2.operating_point", expect="PASS")
-def test_operating_point_fails_when_the_carrier_changes(ctx, monkeypatch):
-    assert _verdict("T2.operating_point", ctx).verdict is Verdict.PASS
+def test_operating_point_fails_when_the_carrier_changes(op_ctx, monkeypatch):
+    """The synthetic carriers rebuilt with ratio 0.7 (gymnasium-robotics' registry holds them)
+    no longer re-derive: the second backend's FAIL fails the claim, OGBench's side PASSes."""
+    assert _verdict("T2.operating_point", op_ctx).verdict is Verdict.PASS
     real = t2.build_carrier
     monkeypatch.setattr(t2, "build_carrier", lambda trajs, **kw: real(trajs, **{**kw, "ratio": 0.7}))
-    assert _verdict("T2.operating_point", ctx).verdict is Verdict.FAIL
+    r = _verdict("T2.operating_point", op_ctx)
+    assert r.verdict is Verdict.FAIL
+    per = r.evidence.details["backends"]
+    assert per["gymrobotics"]["verdict"] == "FAIL" and per["ogbench"]["verdict"] == "PASS"
+
+
+@pytest.mark.claim("T2.operating_point", expect="FAIL")
+def test_operating_point_fails_on_a_changed_pointmaze_carrier(op_ctx, monkeypatch):
+    """A PointMaze gate carrier that claims one more deleted edge than its filter made (the
+    carrier read back with its counts edited): OGBench's side FAILs, naming the carrier."""
+    import dataclasses as dc
+    real = t2._pointmaze_operating_points
+
+    def edited(ctx):
+        out = real(ctx)
+        name = sorted(out)[0]
+        c = out[name]
+        out[name] = dc.replace(c, filter_stats=dc.replace(c.filter_stats, deleted=c.filter_stats.deleted + 1))
+        return out
+    monkeypatch.setattr(t2, "_pointmaze_operating_points", edited)
+    r = _verdict("T2.operating_point", op_ctx)
+    assert r.verdict is Verdict.FAIL
+    og = r.evidence.details["backends"]["ogbench"]
+    assert og["verdict"] == "FAIL" and "pointmaze/giant/1.deleted" in f"{og['measured']!r}", og["measured"]
+
+
+def test_operating_point_counts_the_pointmaze_carriers(op_ctx):
+    """Both backends' registries hold the 15 gate carriers; the pooled count is reported
+    beside the paper's 0 / 420 292; only gymnasium-robotics' holds the synthetic carriers."""
+    for name in ("t2_operating_point", "ogbench_t2_operating_point"):
+        v = t2.read_registry(name, registry_dir=op_ctx.registry_dir).values
+        pm = [n for n in v if n.startswith(t2.POINTMAZE)]
+        assert len(pm) == 15 and all(v[n]["reaches_goal"] for n in pm)
+        assert ("two_rooms_200traj" in v) == (name == "t2_operating_point")
+        pooled = t2.pointmaze_pooled(v)
+        assert pooled["carriers"] == 15 and pooled["candidates"] > 0
+        assert pooled["cp95"] == pytest.approx(cp_upper(pooled["deleted"], pooled["candidates"]))
+    r = _verdict("T2.operating_point", op_ctx)
+    for label, m in r.evidence.measured.items():
+        if label != "backends":
+            assert m["ours"]["PointMaze gate carriers (pooled)"]["carriers"] == 15
+    assert t2.pointmaze_pooled({"two_rooms": {"deleted": 0, "candidates": 5}}) is None
 
 
 def test_filter_budget_vacuous_at_k12_and_probe_rule():
@@ -217,7 +266,8 @@ def test_consistency_control_present_and_flips(ctx):
 
 
 @pytest.mark.claim("T2.operating_point", expect="PASS")
-def test_operating_point_control_present_and_flips(ctx):
+def test_operating_point_control_present_and_flips(op_ctx):
+    ctx = op_ctx
     r = _verdict("T2.operating_point", ctx)
     c = _control(r.evidence)
     assert r.verdict is Verdict.PASS and c["discriminates"] and c["result"]["unedited copy accepted"]

@@ -51,6 +51,7 @@ def test_constants_measured_and_fail_without_detrending(ctx):
     """The check's own condition holds on the data (evidence.passed), but its control shows
     it cannot discriminate (shuffled profiles pass it too): INCONCLUSIVE (cannot_discriminate,
     enforced by the harness). Without detrending it FAILs."""
+    ctx = bk.with_backend(ctx, "gymrobotics")        # gymnasium-robotics' numbers (OGBench: below)
     ok = _v("T3.constants", ctx)
     assert ok.evidence.passed and ok.verdict is Verdict.INCONCLUSIVE, ok.evidence.measured
     assert ok.evidence.inconclusive["category"] == "cannot_discriminate"
@@ -62,7 +63,8 @@ def test_constants_measured_and_fail_without_detrending(ctx):
     assert ctl is not None and ctl["discriminates"] is False
     passes, n = (int(x) for x in ctl["result"]["check passes on shuffled profiles"].split("/"))
     assert n == t3c.N_SHUFFLE and passes / n > t3c.CONTROL_RATE
-    assert ok.evidence.revised_after_data and "centred" in ok.evidence.revised_after_data["what"]
+    assert ok.evidence.revised_after_data and "centred" in ok.evidence.revised_after_data[0]["what"]
+    assert ok.evidence.details["untestable_tasks"] == []           # every segment ≥ ⌈σ⌉ bins here
     bad = _v("T3.constants", ctx, detrender=no_detrend)
     assert bad.verdict is Verdict.FAIL
 
@@ -75,18 +77,57 @@ def doubled_detrend(profile, sigma):
     return 2.0 * np.asarray(res, float), trend
 
 
+def halved_detrend(profile, sigma):
+    """The default detrending with the residual scaled ×½ (tracking easier everywhere)."""
+    from topogates.shells import detrend
+    res, trend = detrend(profile, sigma)
+    return 0.5 * np.asarray(res, float), trend
+
+
 @pytest.mark.claim("T3.constants", expect="PASS")
 def test_constants_control_can_discriminate(ctx):
     """The control flips when the tracking condition separates the data from shuffled
     profiles: with a residual on a doubled scale the check still passes on the data and
     fails on every shuffle, so the PASS stands."""
-    r = _v("T3.constants", ctx, detrender=doubled_detrend)
+    r = _v("T3.constants", bk.with_backend(ctx, "gymrobotics"), detrender=doubled_detrend)
     assert r.evidence.control["discriminates"] is True, r.evidence.control["result"]
     assert r.verdict is Verdict.PASS
 
 
+def test_tracking_needs_a_segment_as_long_as_the_detrending_window():
+    env = dict(std=0.1, raw_std=0.2, n=3)
+    assert t3c.tracks_envelope(env) is True and t3c.tracks_envelope(env, 4) is None
+    assert t3c.tracks_envelope(dict(env, n=4), 4) is True
+    assert t3c.tracks_envelope(dict(env, std=0.3), 2) is False
+    assert t3c.tracks_envelope(dict(std=None, raw_std=None, n=0), 4) is False   # no segment at all: fails
+    ro = type("RO", (), {"config": {"sigma_bins": 4.0}})()
+    assert t3c.min_segment_bins(ro) == 4
+
+
+@pytest.mark.claim("T3.constants", expect=("INCONCLUSIVE", "FAIL"))
+def test_constants_on_ogbench_have_an_untestable_task(ctx):
+    """On OGBench (the paper's environment, which decides) medium/5's envelope segment has
+    2 bins < ⌈σ⌉ = 4: tracking is not testable there, so the claim cannot PASS (premise),
+    also with a halved residual (tracking easier on every testable task); the
+    literal reading (no minimum) is reported and fails there. Without detrending the
+    testable tasks fail: FAIL."""
+    og = bk.with_backend(ctx, "ogbench")
+    r = _v("T3.constants", og)
+    assert r.verdict is Verdict.INCONCLUSIVE and r.evidence.inconclusive["category"] == "premise", r.evidence.measured
+    assert r.evidence.details["untestable_tasks"] == ["medium/5"]
+    assert r.evidence.details["tracks_envelope_no_minimum"] is False
+    assert r.evidence.measured["tracking (residual std < raw std)"]["medium/5"].startswith("untestable")
+    assert len(r.evidence.revised_after_data) == 2
+    h = _v("T3.constants", og, detrender=halved_detrend)          # tracking easier: medium/5 stays untestable
+    assert h.verdict is Verdict.INCONCLUSIVE and h.evidence.inconclusive["category"] == "premise"
+    assert _v("T3.constants", og, detrender=no_detrend).verdict is Verdict.FAIL
+    both = _v("T3.constants", ctx)                        # as verify runs it: OGBench decides
+    assert both.verdict is Verdict.INCONCLUSIVE and both.evidence.inconclusive["category"] == "premise"
+    assert set(both.evidence.details["backends"]) == {"ogbench", "gymrobotics"}
+
+
 def test_constants_control_is_deterministic_and_shuffles_only_values(ctx):
-    res = t3c._medium(ctx)
+    res = t3c._medium(bk.with_backend(ctx, "gymrobotics"))
     ros = {k: ro for k, (e, ro, D) in res.items()}
     a = t3c.tracking_control(ctx, ros, n_draws=20)
     assert a == t3c.tracking_control(ctx, ros, n_draws=20)

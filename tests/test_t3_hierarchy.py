@@ -5,7 +5,8 @@ sub-neck that only the recursion can see; a domain with none), of its helpers, a
 claim on PointMaze medium (the ``pointmaze_ctx`` fixture generates missing data) shown to
 FAIL on deliberately wrong hierarchies: one that ignores the rule (stops early / never
 stops), one whose certificates are computed on the wrong carrier, one whose pieces leave
-the segment."""
+the segment. The claim runs on both PointMaze backends (OGBench's, the paper's environment,
+decides): the last tests run it so and corrupt OGBench's registry."""
 from __future__ import annotations
 
 import copy
@@ -139,7 +140,10 @@ TASK = ("medium/1",)           # the cheapest task with a level-2 counterexample
 
 @pytest.fixture(scope="module")
 def ctx(pointmaze_ctx):
-    return pointmaze_ctx
+    """gymnasium-robotics only: the numbers these tests pin are that backend's (the claim
+    runs on both, theorems.backends; see the OGBench tests at the end)."""
+    from theorems.backends import with_backend
+    return with_backend(pointmaze_ctx, "gymrobotics")
 
 
 @pytest.fixture(scope="module")
@@ -345,3 +349,40 @@ def test_shell_separation_equals_the_sliced_oracle(fork):
             want = _sliced_separation(car, lo, hi, cls, eps)
             assert {k: got[k] for k in want} == want, (lo, hi, p_cls, eps)
             assert got["separated"] == (want["reach_after"] == 0 and want["reach_before"] > 0)
+
+
+# ------------------------------------------------------------------ both backends (issue 15)
+@pytest.fixture(scope="module")
+def both(pointmaze_ctx, live):
+    """The default claim on medium/1 on both backends (the gymnasium-robotics hierarchy is
+    memoised by ``live``)."""
+    return run_claim(CLAIMS["T3.hierarchy"], pointmaze_ctx, tasks=TASK)
+
+
+def test_both_backends_on_medium_1(both, live):
+    """OGBench's hierarchy on medium/1 re-derives and matches its frozen registry
+    (``ogbench_t3_hierarchy``); the gymnasium-robotics side is the ``live`` result; the
+    evidence names both and the verdict is OGBench's."""
+    per = both.evidence.details["backends"]
+    assert set(per) == {"ogbench", "gymrobotics"}
+    og = per["ogbench"]
+    assert og["measured"]["verification problems"] == 0 and not og["measured"]["registry drift"], og
+    assert og["verdict"].split()[0] != "FAIL", og
+    assert both.verdict.value == og["verdict"].split()[0]
+    assert per["gymrobotics"]["verdict"].split()[0] == live.verdict.value
+    assert "ogbench_t3_hierarchy" not in both.evidence.measured["backends"]   # the line names verdicts only
+
+
+@pytest.mark.claim("T3.hierarchy", expect="FAIL")
+def test_edited_ogbench_registry_fails_the_claim(pointmaze_ctx, both, tmp_path):
+    """A value of OGBench's frozen hierarchy edited (manifest refreshed): the paper's
+    environment's side FAILs naming the JSON path of ``ogbench_t3_hierarchy``, and so the claim."""
+    from theorems.rederive import edited_registry_copy
+    reg = edited_registry_copy(pointmaze_ctx.registry_dir, tmp_path / "registries", "ogbench_t3_hierarchy",
+                               lambda v: v["tasks"]["medium/1"]["routes"]["0"]["segments"][0].update(noise_C=9.0))
+    r = run_claim(CLAIMS["T3.hierarchy"], dataclasses.replace(pointmaze_ctx, registry_dir=reg), tasks=TASK)
+    assert r.verdict is Verdict.FAIL
+    og = r.evidence.details["backends"]["ogbench"]
+    assert og["verdict"] == "FAIL" and "noise_C: frozen 9.0" in f"{og['measured']!r} {og['explanation']}"
+    assert r.evidence.details["backends"]["gymrobotics"]["verdict"].split()[0] == both.evidence.details[
+        "backends"]["gymrobotics"]["verdict"].split()[0]

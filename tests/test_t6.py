@@ -5,11 +5,20 @@ import numpy as np
 import pytest
 
 import theorems
-from theorems.claims import Context, Verdict, run_claim
+from theorems.backends import with_backend
+from theorems.claims import Context, Verdict
+from theorems.claims import run_claim as _run_claim
 from theorems.t6_wasserstein import lipschitz_delta, monotone_violations
 from topogates.transport import assignment_w1, ground_cost, wasserstein1
 
 CLAIMS = theorems.load_claims()
+
+
+def run_claim(claim, ctx, **kw):
+    """The claim on gymnasium-robotics (the numbers these tests pin are that backend's; T6's
+    frame statements have no instance on OGBench's (x, y) observation, see the test
+    ``test_frame_claims_on_both_backends`` and tests/test_backends.py)."""
+    return _run_claim(claim, ctx if ctx.backend is not None else with_backend(ctx, "gymrobotics"), **kw)
 
 
 # ---------------------------------------------------------------- transport
@@ -560,3 +569,19 @@ def test_success_fails_on_an_edited_harder_rate_or_task(frozen_ctx, tmp_path):
     r = run_claim(CLAIMS["T6.rules.success"], Context(seed=0, mode="quick", registry_dir=reg, cache_dir=tmp_path,
                                                       quiet=True))
     assert r.verdict is Verdict.FAIL and "$.values.harder.task" in str(r.evidence.measured)
+
+
+@pytest.mark.claim("T6.rules.ordering", "T6.velocity_block", expect="PASS")
+def test_frame_claims_on_both_backends(corridor):
+    """Run as verify runs them (no backend asked): OGBench is reported as "no instance"
+    (its observation is (x, y)) and gymnasium-robotics' verdict and measurements are the
+    claim's, unchanged."""
+    ctx = Context(seed=0, mode="quick", quiet=True)
+    for cid in ("T6.rules.ordering", "T6.velocity_block"):
+        both = _run_claim(CLAIMS[cid], ctx, world=corridor)
+        gym = run_claim(CLAIMS[cid], ctx, world=corridor)
+        assert both.verdict is gym.verdict is Verdict.PASS, cid
+        per = both.evidence.details["backends"]
+        assert per["ogbench"]["verdict"] == "no instance" and "2-D (x, y)" in per["ogbench"]["reason"]
+        assert per["gymrobotics"]["measured"] == gym.evidence.measured
+        assert "the verdict is gymrobotics'" in both.evidence.measured["backends"]

@@ -18,7 +18,11 @@ backend, with ``ctx.backend`` set, and returns one :class:`~theorems.claims.Evid
   INCONCLUSIVE of the second backend is reported beside the verdict and does not decide it;
 * ``measured`` holds both backends' measurements side by side, each under its label, and a
   ``"backends"`` line that says whether their verdicts agree and, where they do not, both;
-* ``details["backends"]`` keeps each backend's verdict, tried, explanation and details.
+* ``details["backends"]`` keeps each backend's verdict, tried, explanation and details;
+* a statement with no instance on a backend (``on_backends(instance=...)``: decided from
+  the environment, e.g. an observation without the block the statement is about) is not
+  run there and reported as "no instance"; where that is the paper's environment, the
+  other backend's verdict decides, and the ``"backends"`` line says so.
 
 A check never falls back from one backend to the other. Every check and registry writer that
 imports ``ogbench`` declares it (:func:`requires`; :func:`on_backends` does so itself), and
@@ -76,8 +80,9 @@ def claim_registries(claim) -> list[str]:
     base = getattr(claim, "registry", None)
     if not base:
         return []
-    if getattr(getattr(claim, "func", None), "on_backends", False):
-        return [registry_name(base, b) for b in BACKENDS]
+    func = getattr(claim, "func", None)
+    if getattr(func, "on_backends", False):
+        return [registry_name(base, b) for b in getattr(func, "registry_on", BACKENDS)]
     return [base]
 
 
@@ -86,75 +91,121 @@ def with_backend(ctx, backend: str):
     return dataclasses.replace(ctx, backend=check_backend(backend))
 
 
-def combine(evidence: dict, kind: str):
-    """One Evidence from {backend: Evidence} (both backends, see the module docstring); the
-    verdict is :data:`PAPERS_ENV`'s, computed as ``run_claim`` would (controls enforced)."""
-    from theorems.claims import derive_verdict, enforce_control, to_jsonable
-    paper = evidence[PAPERS_ENV]
+def combine(evidence: dict, kind: str, absent: dict | None = None):
+    """One Evidence from {backend: Evidence} (see the module docstring), computed as
+    ``run_claim`` would (controls enforced). The verdict is :data:`PAPERS_ENV`'s; where the
+    statement has no instance there (``absent``: {backend: reason}, :func:`on_backends`'s
+    ``instance``), it is the other backend's, and the evidence says so."""
+    from theorems.claims import Evidence, derive_verdict, enforce_control, to_jsonable
+    absent = dict(absent or {})
+    if not evidence:     # no instance anywhere: the premise is empty on every backend
+        why = "; ".join(f"{b}: {r}" for b, r in absent.items())
+        return Evidence(passed=False, measured={LABELS[b]: f"no instance: {r}" for b, r in absent.items()},
+                        tried="not run: no backend has an instance of the statement",
+                        inconclusive={"category": "premise", "reason": why},
+                        details={"backends": {b: dict(verdict="no instance", reason=r) for b, r in absent.items()}})
+    decider = PAPERS_ENV if PAPERS_ENV in evidence else next(iter(evidence))
+    paper = evidence[decider]
     enforced = {b: enforce_control(kind, ev) for b, ev in evidence.items()}
     verdicts = {b: derive_verdict(ev) for b, ev in enforced.items()}
 
     def label(b):
+        if b in absent:
+            return "no instance"
         ev = enforced[b]
         v = verdicts[b].value
         return v + (f" ({ev.inconclusive['category']})" if v == "INCONCLUSIVE" and ev.inconclusive else "")
-    agree = len({label(b) for b in evidence}) == 1
-    line = ("agree: " if agree else "DISAGREE: ") + ", ".join(f"{b} {label(b)}" for b in evidence) \
-        + f"; the verdict is {PAPERS_ENV}'s (the paper's environment)"
-    measured = {LABELS[b]: ev.measured for b, ev in evidence.items()}
+    order = [b for b in BACKENDS if b in evidence or b in absent]
+    agree = not absent and len({label(b) for b in evidence}) == 1
+    why = ("the paper's environment" if decider == PAPERS_ENV else
+           f"the statement has no instance on {PAPERS_ENV}, the paper's environment")
+    line = ("agree: " if agree else "DISAGREE: " if not absent else "") \
+        + ", ".join(f"{b} {label(b)}" for b in order) + f"; the verdict is {decider}'s ({why})"
+    measured = {LABELS[b]: (evidence[b].measured if b in evidence else f"no instance: {absent[b]}") for b in order}
     measured["backends"] = line
     details = dict(paper.details)
-    details["backends"] = {b: dict(verdict=label(b), tried=ev.tried, explanation=ev.explanation,
-                                   measured=to_jsonable(ev.measured), details=to_jsonable(ev.details),
-                                   inconclusive=ev.inconclusive, control=ev.control,
-                                   skip_reason=ev.skip_reason)
-                           for b, ev in evidence.items()}
+    details["backends"] = {b: (dict(verdict=label(b), tried=ev.tried, explanation=ev.explanation,
+                                    measured=to_jsonable(ev.measured), details=to_jsonable(ev.details),
+                                    inconclusive=ev.inconclusive, control=ev.control,
+                                    skip_reason=ev.skip_reason)
+                               if (ev := evidence.get(b)) is not None else dict(verdict="no instance", reason=absent[b]))
+                           for b in order}
     inconclusive = paper.inconclusive
     if inconclusive is not None:
-        inconclusive = dict(inconclusive, reason=f"{PAPERS_ENV}: {inconclusive['reason']}")
-    skip = None if paper.skip_reason is None else f"{PAPERS_ENV}: {paper.skip_reason}"
+        inconclusive = dict(inconclusive, reason=f"{decider}: {inconclusive['reason']}")
+    skip = None if paper.skip_reason is None else f"{decider}: {paper.skip_reason}"
     expl = paper.explanation
-    failed = [b for b in evidence if b != PAPERS_ENV and verdicts[b].value == "FAIL"]
-    if failed and verdicts[PAPERS_ENV].value != "FAIL":
+    tried = "; ".join([f"{b}: {ev.tried}" for b, ev in evidence.items()] + [f"{b}: not run (no instance)" for b in absent])
+    if absent:
+        expl = (expl + " " if expl else "") + " ".join(
+            f"No instance on {b}: {r}." for b, r in absent.items())
+    failed = [b for b in evidence if b != decider and verdicts[b].value == "FAIL"]
+    if failed and verdicts[decider].value != "FAIL":
         expl = (expl + " " if expl else "") + (
-            f"The check FAILs on {', '.join(failed)}: a failed check is never hidden behind the "
-            f"paper's environment's {label(PAPERS_ENV)}. " + " ".join(evidence[b].explanation for b in failed))
+            f"The check FAILs on {', '.join(failed)}: a failed check is never hidden behind "
+            f"{decider}'s {label(decider)}. " + " ".join(evidence[b].explanation for b in failed))
         return dataclasses.replace(
             paper, passed=False, refuted=False, counterexample=None, inconclusive=None, skip_reason=None,
-            measured=measured, details=details, explanation=expl.strip(),
-            tried="; ".join(f"{b}: {ev.tried}" for b, ev in evidence.items()))
-    if not agree:
+            measured=measured, details=details, explanation=expl.strip(), tried=tried)
+    if len(evidence) > 1 and len({label(b) for b in evidence}) > 1:
         expl = (expl + " " if expl else "") + (
             "The two mechanisms disagree (" + ", ".join(f"{b} {label(b)}" for b in evidence)
-            + "); the verdict follows the paper's environment.")
+            + f"); the verdict follows {decider}.")
     return dataclasses.replace(
         paper, measured=measured, details=details, inconclusive=inconclusive, skip_reason=skip,
-        tried="; ".join(f"{b}: {ev.tried}" for b, ev in evidence.items()), explanation=expl)
+        tried=tried, explanation=expl)
 
 
-def on_backends(fn: Callable) -> Callable:
+def on_backends(fn: Callable | None = None, *, instance: Callable | None = None,
+                registry_on: tuple[str, ...] = BACKENDS) -> Callable:
     """Run the check ``fn(ctx, **kw)`` on every backend (the paper's first) and
     :func:`combine` the results; with ``ctx.backend`` set, or with an ``experiment``
-    keyword (whose ``backend`` decides), run it on that backend only. The claim's kind
-    (for the control rule) is set on the wrapper by ``@claim`` when the claim is
-    registered; the wrapper declares :data:`PACKAGE` (:func:`requires`)."""
+    keyword (whose ``backend`` decides), run it on that backend only.
+
+    ``instance(ctx) -> str | None`` (optional): why the statement has no instance on
+    ``ctx``'s backend (None: it has one), decided from the environment itself, never
+    from a result; such a backend is not run and does not decide the verdict (e.g. T6's
+    frame rules, stated for frames with a velocity block, on OGBench's (x, y) observation).
+    Asked for one backend only, a backend without an instance gives INCONCLUSIVE (premise).
+    ``registry_on``: the backends that have a registry of the claim (:func:`claim_registries`;
+    default all; a backend without an instance has none).
+
+    The claim's kind (for the control rule) is set on the wrapper by ``@claim`` when the
+    claim is registered; the wrapper declares :data:`PACKAGE` (:func:`requires`)."""
+    if fn is None:
+        return functools.partial(on_backends, instance=instance, registry_on=registry_on)
+
+    def reason(c):
+        return None if instance is None else instance(c)
+
     @functools.wraps(fn)
     def run(ctx, *args, **kw):
-        exp = kw.get("experiment")
-        if getattr(ctx, "backend", None) is not None:
-            return fn(ctx, *args, **kw)
-        if exp is not None:
-            return fn(with_backend(ctx, exp.backend), *args, **kw)
         from theorems.claims import Evidence, SkipClaim
-        evidence = {}
+        exp = kw.get("experiment")
+        one = getattr(ctx, "backend", None) is not None or exp is not None
+        if one:
+            c = ctx if getattr(ctx, "backend", None) is not None else with_backend(ctx, exp.backend)
+            r = reason(c)
+            if r is None:
+                return fn(c, *args, **kw)
+            return Evidence(passed=False, measured=f"no instance: {r}", tried="not run (no instance)",
+                            inconclusive={"category": "premise", "reason": f"{c.backend}: {r}"})
+        evidence, absent = {}, {}
         for b in BACKENDS:       # a SKIP of one backend (e.g. --quick without its cache) is that backend's
+            c = with_backend(ctx, b)
+            r = reason(c)
+            if r is not None:
+                absent[b] = r
+                continue
             try:
-                evidence[b] = fn(with_backend(ctx, b), *args, **kw)
+                evidence[b] = fn(c, *args, **kw)
             except SkipClaim as exc:
                 evidence[b] = Evidence.skip(str(exc) or "skipped")
-        return combine(evidence, run.claim_kind)
+        return combine(evidence, run.claim_kind, absent)
     run.claim_kind = "E"          # set by @claim (theorems.claims) to the claim's kind
     run.on_backends = True
+    run.instance = instance
+    run.registry_on = tuple(check_backend(b) for b in registry_on)
     return requires(PACKAGE)(run)
 
 

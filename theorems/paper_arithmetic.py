@@ -40,9 +40,7 @@ number; ``tests/test_audits.py`` checks every anchor is found.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
-import itertools
 import json
 import math
 import re
@@ -55,7 +53,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from theorems.claims import REPO_ROOT, SHARED_CLAIMS_MD, Evidence, claim, printed_tolerance, to_jsonable
+from theorems.claims import SHARED_CLAIMS_MD, Evidence, claim, printed_tolerance, to_jsonable
 
 __all__ = ["Item", "ItemResult", "ITEMS", "GROUPS", "ORACLES", "PRIMARY", "evaluate",
            "audit", "render_markdown", "paper_source", "main", "grimmer_sd", "t4_cdf",

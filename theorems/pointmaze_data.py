@@ -216,28 +216,40 @@ class Run:
         return self.exp.backend
 
 
-def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
-    """({(maze, task): D⁺ arrays}, {"maze/task": content hash}) of every cell of ``exp``;
-    the missing D⁺ are generated in one batch when ``allow_compute``, else SkipClaim."""
-    if exp.backend == PAPERS_ENV:
-        return _load_ogbench_dplus(ctx, exp, allow_compute=allow_compute)
-    out, sha, missing = {}, {}, []
+def _cached_dplus(ctx, exp: Experiment, name: str, generate, what: str, *, allow_compute: bool) -> dict:
+    """{(maze, task): CachedArrays} of every cell of ``exp`` under cache ``name`` (keyed by
+    the cell's oracle config), in ``exp.cells()`` order whatever was cached; the missing
+    ones are generated in one batch by ``generate(configs, workers=, log=)`` when
+    ``allow_compute``, else SkipClaim."""
+    from theorems.store import cached_arrays
+    hits, missing = {}, []
     for maze, task in exp.cells():
         cfg = exp.oracle(maze, task)
-        hit = probe(ctx, "pointmaze_dplus", cfg.as_dict())
+        hit = probe(ctx, name, cfg.as_dict())
         if hit is None:
             if not allow_compute:
-                _refuse("pointmaze_dplus", cfg.as_dict(), ctx)
+                _refuse(name, cfg.as_dict(), ctx)
             missing.append(cfg)
         else:
-            out[(maze, task)], sha[f"{maze}/{task}"] = hit.arrays, hit.sha256
+            hits[(maze, task)] = hit
     if missing:
-        ctx.log(f"generating D⁺ for {len(missing)} task(s) with the OGBench-style oracle")
-        from theorems.store import cached_arrays
-        for cfg, arrays in zip(missing, generate_many(missing, workers=exp.workers, log=ctx.log)):
-            cd = cached_arrays("pointmaze_dplus", cfg.as_dict(), lambda a=arrays: a, cache_dir=ctx.cache_dir)
-            out[(cfg.maze, cfg.task)], sha[f"{cfg.maze}/{cfg.task}"] = cd.arrays, cd.sha256
-    return out, sha
+        ctx.log(f"generating {what} for {len(missing)} task(s)")
+        for cfg, arrays in zip(missing, generate(missing, workers=exp.workers, log=ctx.log)):
+            hits[(cfg.maze, cfg.task)] = cached_arrays(name, cfg.as_dict(), lambda a=arrays: a,
+                                                       cache_dir=ctx.cache_dir)
+    return {c: hits[c] for c in exp.cells()}
+
+
+def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:
+    """({(maze, task): D⁺ arrays}, {"maze/task": content hash}) of every cell of ``exp``, in
+    ``exp.cells()`` order; the missing D⁺ are generated in one batch when ``allow_compute``,
+    else SkipClaim."""
+    if exp.backend == PAPERS_ENV:
+        return _load_ogbench_dplus(ctx, exp, allow_compute=allow_compute)
+    got = _cached_dplus(ctx, exp, "pointmaze_dplus", generate_many, "D⁺ with the OGBench-style oracle",
+                        allow_compute=allow_compute)
+    return ({c: cd.arrays for c, cd in got.items()},
+            {f"{m}/{t}": cd.sha256 for (m, t), cd in got.items()})
 
 
 def ogbench_to_frame(maze: str, d: dict) -> dict:
@@ -258,21 +270,8 @@ def _load_ogbench_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[d
     framed arrays are what the carriers are built on)."""
     from theorems.store import cached_arrays
     from topogates.envs.ogbench_env import generate_many as ogb_generate_many
-    native, missing = {}, []
-    for maze, task in exp.cells():
-        cfg = exp.oracle(maze, task)
-        hit = probe(ctx, "ogbench_dplus", cfg.as_dict())
-        if hit is None:
-            if not allow_compute:
-                _refuse("ogbench_dplus", cfg.as_dict(), ctx)
-            missing.append(cfg)
-        else:
-            native[(maze, task)] = hit
-    if missing:
-        ctx.log(f"generating OGBench D⁺ for {len(missing)} task(s) (OGBench's navigate oracle)")
-        for cfg, arrays in zip(missing, ogb_generate_many(missing, workers=exp.workers, log=ctx.log)):
-            native[(cfg.maze, cfg.task)] = cached_arrays("ogbench_dplus", cfg.as_dict(), lambda a=arrays: a,
-                                                         cache_dir=ctx.cache_dir)
+    native = _cached_dplus(ctx, exp, "ogbench_dplus", ogb_generate_many, "OGBench D⁺ (OGBench's navigate oracle)",
+                           allow_compute=allow_compute)
     out, sha = {}, {}
     for (maze, task), cd in native.items():
         key = dict(source="ogbench_dplus", data=cd.sha256, frame="pointmaze")

@@ -23,6 +23,7 @@ walks ``values`` from ``$``; :func:`values_path` adds the prefix).
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from theorems.claims import Evidence
@@ -186,7 +187,7 @@ def mismatch_evidence(diff: Diff, *, registry: str, how: str, tried: str | None 
                     details={**dict(details or {}), "registry_diff": diff.to_json()})
 
 
-def edited_registry_copy(src_dir, dst_dir, name: str, edit) -> "Path":
+def edited_registry_copy(src_dir, dst_dir, name: str, edit) -> Path:
     """The issue's attack, for tests: copy the registries ``src_dir`` to ``dst_dir``, apply
     ``edit(values)`` to registry ``name`` in place, write it back canonically and refresh
     its line of MANIFEST.sha256 (so the sha256 check passes). Returns ``dst_dir``."""

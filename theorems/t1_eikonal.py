@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.sparse as sp
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import connected_components, shortest_path
 

@@ -23,6 +23,7 @@ from scipy import stats
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
+from theorems.backends import SECOND, backend_of, on_backends, registry_name, requires, with_backend
 from theorems.claims import Evidence, claim, within
 from theorems.oracles import brute_force_filter
 from theorems.properties import run_property
@@ -990,11 +991,33 @@ def _operating_point_carriers():
     return out
 
 
-@registry_writer("t2_operating_point", description="deleted edges, connectivity, CP bounds on the project's carriers")
-def write_t2_operating_point(ctx):
+#: key prefix of the PointMaze carriers in the operating-point registries
+POINTMAZE = "pointmaze/"
+
+
+def _pointmaze_operating_points(ctx) -> dict:
+    """{"pointmaze/<maze>/<task>": carrier}: the position carriers of the gate experiment on
+    ``ctx``'s backend (``theorems.t3_gates.gate_data``: the carriers the T3 gates are read
+    on, def:graph k = 12, ratio 2.5; cached data only in --quick, else a SkipClaim). These
+    are the mechanism-dependent half of T2.operating_point: the paper's 0 / 420 292 is
+    counted on its own environment's carrier."""
+    import theorems.t3_gates as t3g
+    return {f"{POINTMAZE}{m}/{t}": D["carrier"] for (m, t), D in sorted(t3g.gate_data(ctx).items())}
+
+
+def _operating_point_values(ctx) -> tuple[dict, dict, dict]:
+    """(values, data hashes, config) of the operating-point registry of ``ctx``'s backend:
+    the project's synthetic carriers (backend-free, so on the gymnasium-robotics registry
+    only) and the backend's PointMaze carriers."""
+    from theorems.pointmaze_data import CARRIER_KW
+    from theorems.t3_gates import gate_experiment
+    carriers = {}
+    if backend_of(ctx) == SECOND:
+        carriers = {name: build_carrier(trajs, k=K, ratio=RATIO, allow_disconnected=True)
+                    for name, trajs in _operating_point_carriers().items()}
+    carriers.update(_pointmaze_operating_points(ctx))
     values, hashes = {}, {}
-    for name, trajs in _operating_point_carriers().items():
-        c = build_carrier(trajs, k=K, ratio=RATIO, allow_disconnected=True)
+    for name, c in carriers.items():
         fs = c.filter_stats
         ncomp = connected_components(c.graph, directed=False)[0]
         values[name] = dict(P=c.n_nodes, candidates=fs.candidates, deleted=fs.deleted,
@@ -1003,12 +1026,41 @@ def write_t2_operating_point(ctx):
                             cp95=cp_upper(fs.deleted, fs.candidates),
                             **filter_budget(c.n_nodes))
         hashes[name] = arrays_sha256({"states": c.states})
-    return RegistryPayload(values=values, config=dict(k=K, ratio=RATIO, carriers=sorted(values)),
-                           seeds=[7, 11], data_sha256=hashes,
+    config = dict(k=K, ratio=RATIO, carriers=sorted(values),
+                  pointmaze=dict(experiment=gate_experiment(ctx).key(), carrier=CARRIER_KW))
+    return values, hashes, config
+
+
+@registry_writer("t2_operating_point", description="deleted edges, connectivity, CP bounds on the project's carriers and on gymnasium-robotics PointMaze's gate carriers")
+def write_t2_operating_point(ctx):
+    values, hashes, config = _operating_point_values(ctx)
+    return RegistryPayload(values=values, config=config,
+                           seeds=[7, 11, 0] if backend_of(ctx) == SECOND else [0], data_sha256=hashes,
                            tolerances={"*.cp95": {"atol": 0.0, "rtol": 1e-9},
                                        "*.c_k": {"atol": 0.0, "rtol": 1e-12},
                                        "*.exponent": {"atol": 0.0, "rtol": 1e-12},
                                        "*.budget": {"atol": 0.0, "rtol": 1e-9}})
+
+
+@registry_writer("ogbench_t2_operating_point", description="deleted edges, connectivity, CP bounds on OGBench PointMaze's gate carriers (the paper's environment)")
+@requires("ogbench")
+def write_ogbench_t2_operating_point(ctx):
+    """``t2_operating_point`` on OGBench's PointMaze: its gate carriers only (the synthetic
+    carriers are backend-free and live in the gymnasium-robotics registry)."""
+    return write_t2_operating_point(with_backend(ctx, "ogbench"))
+
+
+def pointmaze_pooled(values: dict) -> dict | None:
+    """Deleted / candidate edges pooled over the PointMaze carriers of an operating-point
+    registry and the Clopper–Pearson 95 % upper bound of the pooled rate (the analogue of
+    the paper's 0 / 420 292 on one P = 6·10⁴ carrier); None without PointMaze carriers."""
+    pm = {n: v for n, v in values.items() if n.startswith(POINTMAZE)}
+    if not pm:
+        return None
+    d, c = sum(v["deleted"] for v in pm.values()), sum(v["candidates"] for v in pm.values())
+    return dict(carriers=len(pm), deleted=int(d), candidates=int(c), cp95=cp_upper(d, c),
+                max_P=max(v["P"] for v in pm.values()),
+                disconnected=sorted(n for n, v in pm.items() if v["components"] != 1))
 
 
 def _operating_point_accepts(frozen_values, fresh_json, tolerances, config_matches):
@@ -1063,19 +1115,28 @@ def operating_point_control(cmp) -> dict:
        reference=PAPER_T2["printed"], tolerance=operating_point_tol,
        tolerance_reason="half a unit in the last printed digit",
        node="app:regime", proof_uses=("lem:filter",))
+@on_backends
 def operating_point(ctx):
+    """On each backend (theorems.backends): the operating-point registry of that backend
+    (the synthetic carriers on gymnasium-robotics', the gate experiment's PointMaze
+    carriers on both) against its writer re-run; the paper's arithmetic from its own
+    inputs (backend-free) beside it."""
     from theorems.rederive import describe, mismatch_evidence
     from theorems.store import check_against_registry, to_registry_json
-    cmp = check_against_registry("t2_operating_point", ctx)   # the writer re-run (≈ 2 s), every mode
+    name = registry_name("t2_operating_point", backend_of(ctx))
+    cmp = check_against_registry(name, ctx)   # the writer re-run (carriers cached), every mode
     if not cmp.diff.ok:
         return dataclasses.replace(
-            mismatch_evidence(cmp.diff, registry="t2_operating_point",
+            mismatch_evidence(cmp.diff, registry=name,
                               how="the writer re-run on the project's carriers, whole registry compared"),
             control=_no_control("the frozen registry differs from its recomputation: the check has already "
                                 "rejected its input; a perturbed copy would tell nothing more"))
     control = operating_point_control(cmp)
     ours = {n: {k: v for k, v in d.items() if k in ("P", "candidates", "deleted", "components", "cp95", "c_k", "k_nonvacuous")}
-            for n, d in cmp.frozen.values.items()}
+            for n, d in cmp.frozen.values.items() if not n.startswith(POINTMAZE)}
+    pooled = pointmaze_pooled(cmp.frozen.values)
+    if pooled is not None:
+        ours["PointMaze gate carriers (pooled)"] = pooled
     # the paper's arithmetic from its own inputs
     re = dict(cp95=cp_upper(PAPER_T2["deleted"], PAPER_T2["edges"]),
               **{k: v for k, v in filter_budget(PAPER_T2["P"], PAPER_T2["k"]).items() if k != "c_k"},
@@ -1092,9 +1153,12 @@ def operating_point(ctx):
                                "differs from the frozen provenance (the values above still match)")},
                     reference=PAPER_T2["printed"], tolerance=operating_point_tol,
                     agrees=all(per.values()),
-                    tried=f"{len(ours)} carriers recomputed against the frozen registry; paper arithmetic from P=6e4, k=12, 0/420292",
+                    tried=f"{len(cmp.frozen.values)} carriers recomputed against the frozen registry; paper arithmetic from P=6e4, k=12, 0/420292",
                     control=control,
                     details={"paper_agreement": per,
+                             "pointmaze_carriers": {n: {k: v for k, v in d.items() if k in (
+                                 "P", "candidates", "deleted", "components", "reaches_goal", "cp95")}
+                                 for n, d in cmp.frozen.values.items() if n.startswith(POINTMAZE)},
                              "note": "k_nonvacuous: smallest k with c_k > 16, i.e. k > 16 ln P = "
                                      f"{16 * math.log(PAPER_T2['P']):.2f} at P = 6e4"})
 

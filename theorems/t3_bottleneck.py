@@ -19,7 +19,7 @@ from theorems.oracles import kneedle_convex_plain, kneedle_plain
 from theorems.properties import run_property
 from theorems.store import RegistryPayload, read_registry, registry_writer
 from topogates.persistence import kneedle_elbow, prominence, sublevel_persistence
-from topogates.shells import detrend, shell_edges, shell_profile
+from topogates.shells import detrend, shell_profile
 
 __all__ = ["persistence_exact", "detector_prominence", "gate_valley", "write_t3_elbow", "lem_elbow",
            "lem_elbow_strict", "rem_elbow_conservative", "coord_stab", "cascade", "noise_tail",

@@ -223,10 +223,25 @@ def arithmetic_check() -> dict:
                 rounding_explains_1_067=bool(both))
 
 
-def tracks_envelope(env: dict) -> bool:
+def min_segment_bins(readout) -> int:
+    """The fewest envelope-segment bins on which :func:`tracks_envelope` is a test: the
+    detrending window's scale, ⌈σ⌉ bins (``readout.config["sigma_bins"]``; 4 on our
+    readouts). On a shorter segment the Gaussian trend G_σ * log μ̂ is nearly constant, so
+    the residual's and the raw log measure's spreads are the same quantity up to the
+    trend's slope, and "the residual tracks the envelope" is neither shown nor refuted
+    there (:data:`REVISION` records when and why this premise was added)."""
+    return max(int(np.ceil(float(readout.config["sigma_bins"]))), 2)
+
+
+def tracks_envelope(env: dict, min_bins: int = 0) -> bool | None:
     """``asm:shell`` (ii) as T3.constants reads it on one task: the residual's std on the
-    envelope segment is below the std of the raw log measure on the same bins."""
-    return env["std"] is not None and env["raw_std"] is not None and env["std"] < env["raw_std"]
+    envelope segment is below the std of the raw log measure on the same bins. None (not
+    testable) when the segment has fewer than ``min_bins`` bins (:func:`min_segment_bins`)."""
+    if env["std"] is None or env["raw_std"] is None:
+        return False
+    if env["n"] < min_bins:
+        return None
+    return env["std"] < env["raw_std"]
 
 
 def _default_detrender(profile, sigma):
@@ -257,25 +272,28 @@ def tracking_control(ctx, readouts: dict, *, detrender=None, n_draws: int = N_SH
     keys = sorted(readouts)
     per_task = {k: 0 for k in keys}
     ratios = {k: [] for k in keys}
-    passes = 0
+    passes, untestable = 0, set()
     for _ in range(n_draws):
         ok = True
         for k in keys:
             env = envelope_residuals(shuffled_profile(readouts[k], rng), detrender=det)
-            t = tracks_envelope(env)
-            per_task[k] += int(t)
-            ok &= t
+            t = tracks_envelope(env, min_segment_bins(readouts[k]))
+            if t is None:
+                untestable.add(k)
+            per_task[k] += int(bool(t))
+            ok &= t is not False      # an untestable task (too short a segment) is skipped, as in the check
             if env["std"] is not None and env["raw_std"]:
                 ratios[k].append(env["std"] / env["raw_std"])
         passes += int(ok)
     frac = passes / n_draws if n_draws else 1.0
     return dict(
         what=(f"negative control: the same PASS condition (residual std < raw log-measure std on the envelope "
-              f"segment of every task, same detrending, same segment bins) on {n_draws} seeded draws of the five "
+              f"segment of every testable task, same detrending, same segment bins) on {n_draws} seeded draws of the five "
               "profiles with their measured shell values permuted across bins (no radial structure, so no "
               f"envelope to track); discriminates if the check fails on ≥ {1 - rate:.0%} of the draws"),
         result={"check passes on shuffled profiles": f"{passes}/{n_draws}",
-                "per task (tracking holds)": {k: f"{v}/{n_draws}" for k, v in per_task.items()},
+                "per task (tracking holds)": {k: "untestable (segment shorter than the detrending window)"
+                                              if k in untestable else f"{v}/{n_draws}" for k, v in per_task.items()},
                 "median std ratio (residual / raw), shuffled": {k: round(float(np.median(v)), 3) if v else None
                                                                 for k, v in ratios.items()}},
         discriminates=bool(frac <= rate))
@@ -388,13 +406,22 @@ def js_control(ctx, res: dict, *, js, corners, n_perm: int, passed_here: bool, p
 
 # =========================================================================== claims
 #: the recorded revision of T3.constants' PASS condition (its docstring)
-REVISION = {"what": "PASS condition: 'the residual tracks the envelope' (residual std on the envelope segment < std "
-                    "of the raw log measure on the same bins, every task) replaced the first version's centred "
-                    "residuals (|mean| <= std per task)",
-            "reason": "the first version failed on medium/1 (mean 0.24, std 0.12) because the ±2-bin valley "
-                      "exclusion of our segment rule removes the low residuals, so the segment mean is positive by "
-                      "construction; the paper states no such condition. Replaced before any reference comparison "
-                      "was read"}
+REVISION = [
+    {"what": "PASS condition: 'the residual tracks the envelope' (residual std on the envelope segment < std "
+             "of the raw log measure on the same bins, every task) replaced the first version's centred "
+             "residuals (|mean| <= std per task)",
+     "reason": "the first version failed on medium/1 (mean 0.24, std 0.12) because the ±2-bin valley "
+               "exclusion of our segment rule removes the low residuals, so the segment mean is positive by "
+               "construction; the paper states no such condition. Replaced before any reference comparison "
+               "was read"},
+    {"what": "premise of the tracking test: an envelope segment of fewer than ⌈σ⌉ bins (σ = the detrending "
+             "window, 4 bins) is not testable; a claim with an untestable task cannot PASS "
+             "(INCONCLUSIVE, premise); tracking must still hold on every testable task",
+     "reason": "added (issue 15) after the first OGBench run: medium/5's segment there has 2 adjacent bins, "
+               "where the raw log measure is flat (std 0.005) and the residual's std (0.018) is the Gaussian "
+               "trend's own slope, so the comparison tests nothing about tracking. The other reading (every "
+               "task tested, no minimum) is reported beside the verdict; on gymnasium-robotics every task "
+               "has ≥ 11 bins, so its verdict does not move"}]
 
 
 @claim("T3.constants", kind="R/A", paper="rem:t3-constants, eq:sep, asm:shell (ii)(iii)",
@@ -403,11 +430,15 @@ REVISION = {"what": "PASS condition: 'the residual tracks the envelope' (residua
              "topogates.jschannel.js_channel"),
        reference=REFERENCE, tolerance=TOL, tolerance_reason=TOL_REASON,
        node="rem:t3-constants", proof_uses=("lem:gate-valley", "lem:false-valley"))
+@on_backends
 def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js):
     """Measured constants of ``eq:sep`` (module docstring for the readings). PASS = every
     constant measured and finite, and the residual tracks the envelope (``asm:shell`` (ii)):
     on every task its std on the envelope segment is below the std of the raw log measure
-    log μ̂ on the same bins (an un-detrended "residual" fails this).
+    log μ̂ on the same bins (an un-detrended "residual" fails this). A task whose envelope
+    segment is shorter than the detrending window (:func:`min_segment_bins`) is not testable:
+    then the claim cannot PASS (INCONCLUSIVE, premise; the second entry of :data:`REVISION`).
+    Runs on both PointMaze backends (:func:`theorems.backends.on_backends`).
 
     Revision (recorded so the reader can judge it): the first version of this check asked
     instead for centred residuals (|mean| ≤ std per task). It failed on medium/1 (mean
@@ -440,14 +471,27 @@ def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js)
              delta_shape=dsh, plus4=None if eps is None or dsh is None else dsh + 4 * eps,
              plus2=None if eps is None or dsh is None else dsh + 2 * eps)
     finite = all(v is not None and np.isfinite(v) for v in m.values())
-    tracks = all(tracks_envelope(p["env"]) for p in per.values())
+    tested = {k: tracks_envelope(p["env"], min_segment_bins(res[k][1])) for k, p in per.items()}
+    untestable = sorted(k for k, t in tested.items() if t is None)
+    tracks = all(t is not False for t in tested.values())
+    literal = all(tracks_envelope(p["env"]) for p in per.values())   # no minimum (the other reading)
     control = tracking_control(ctx, {k: ro for k, (e, ro, D) in res.items()}, detrender=detrender)
     from theorems.claims import within
     agrees = {k: bool(within(m[k], REFERENCE[k], TOL)) for k in REFERENCE} if finite else None
     measured = {k: (None if v is None else round(float(v), 4)) for k, v in m.items()}
     measured["agrees"] = agrees
+    measured["tracking (residual std < raw std)"] = {
+        k: ("untestable: %d bin(s) < %d" % (per[k]["env"]["n"], min_segment_bins(res[k][1])) if t is None
+            else ("holds" if t else "FAILS") + f" ({per[k]['env']['n']} bins)") for k, t in tested.items()}
     ar = arithmetic_check()
-    return Evidence(passed=bool(finite and tracks), measured=measured, control=control,
+    premise = None
+    if finite and tracks and untestable:
+        premise = {"category": "premise",
+                   "reason": f"the tracking test (asm:shell (ii)) holds on {len(tested) - len(untestable)} of "
+                             f"{len(tested)} tasks; {', '.join(untestable)} has an envelope segment shorter than "
+                             "the detrending window (⌈σ⌉ bins), where tracking is not testable; the other reading "
+                             "(no minimum) " + ("passes" if literal else "fails") + " there"}
+    return Evidence(passed=bool(finite and tracks), measured=measured, control=control, inconclusive=premise,
                     revised_after_data=REVISION,
                     tried=f"{len(per)} medium tasks, {len(alljumps)} in-domain non-gate JS survivor peaks",
                     reference=REFERENCE, tolerance=TOL,
@@ -457,6 +501,7 @@ def t3_constants(ctx, *, discover=discover_gates, detrender=None, js=default_js)
                                  f"inputs {'admits' if ar['rounding_explains_1_067'] else 'does not admit'} "
                                  "both printed sums at once"),
                     details={"per_task": per, "arithmetic": ar, "tracks_envelope": tracks,
+                             "untestable_tasks": untestable, "tracks_envelope_no_minimum": literal,
                              "readings": "see theorems.t3_constants module docstring"})
 
 

@@ -49,11 +49,16 @@ Verdict (revised after issue #14; DESIGN.md "Verdicts"):
   (cannot_discriminate);
 * the paper's "observed depth ≤ 2" is a reference, reported as agrees / differs (agrees iff
   every route's depth ≤ 2 and no guard stop), never a verdict by itself.
+
+Both PointMaze backends (:func:`theorems.backends.on_backends`; issue 15): the same check on
+OGBench's gate data (``theorems.t3_gates.GATE_EXP_OGBENCH``, registry
+``ogbench_t3_hierarchy``, which decides) and on gymnasium-robotics' (``t3_hierarchy``).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from theorems.backends import backend_of, on_backends, registry_name, requires, with_backend
 from theorems.claims import Evidence, claim, to_jsonable
 from theorems.pointmaze_data import CARRIER_KW
 from theorems.store import RegistryPayload, read_registry, registry_writer
@@ -280,12 +285,12 @@ def _run(ctx, tasks, hierarchy, discover, max_depth):
     out = {}
     for key in tasks:
         maze, t = key.split("/")
-        memo = (str(ctx.cache_dir), key, max_depth)
+        memo = (str(ctx.cache_dir), backend_of(ctx), key, max_depth)
         if default and memo in _MEMO:
             out[key] = _MEMO[memo]
             continue
         D = data[(maze, int(t))]
-        ctx.log(f"T3.hierarchy: {key}")
+        ctx.log(f"T3.hierarchy ({backend_of(ctx)}): {key}")
         H, labels, trajs = task_hierarchy(D, hierarchy=hierarchy, discover=discover, max_depth=max_depth)
         out[key] = (H, labels, trajs, D)
         if default:
@@ -296,15 +301,28 @@ def _run(ctx, tasks, hierarchy, discover, max_depth):
 # =========================================================================== registry
 @registry_writer("t3_hierarchy", description="T3.hierarchy: recursive gate hierarchy on PointMaze medium (position carrier)")
 def write_t3_hierarchy(ctx):
+    from theorems.t3_gates import gate_experiment
     res = _run(ctx, TASKS, discover_hierarchy, discover_gates, MAX_DEPTH)
     values = {k: hierarchy_entry(H) for k, (H, _, _, _) in res.items()}
     any_H = next(iter(res.values()))[0]
     return RegistryPayload(values=dict(tasks=values),
-                           config=dict(tasks=list(TASKS), max_depth=MAX_DEPTH, carrier=CARRIER_KW,
+                           config=dict(experiment=gate_experiment(ctx).key(),
+                                       tasks=list(TASKS), max_depth=MAX_DEPTH, carrier=CARRIER_KW,
                                        hierarchy={k: v for k, v in any_H.config.items() if k != "build_kw"},
                                        discover="topogates.gates.discover_gates(defaults)"),
                            seeds=[SEED], data_sha256={k: D["sha"] for k, (_, _, _, D) in res.items()},
                            tolerances={})
+
+
+@registry_writer("ogbench_t3_hierarchy", description="T3.hierarchy on OGBench's PointMaze medium (the paper's environment; position carrier)")
+@requires("ogbench")
+def write_ogbench_t3_hierarchy(ctx):
+    """``t3_hierarchy`` on OGBench's PointMaze (the D⁺ and carriers of ``GATE_EXP_OGBENCH``)."""
+    return write_t3_hierarchy(with_backend(ctx, "ogbench"))
+
+
+def _registry(ctx) -> str:
+    return registry_name("t3_hierarchy", backend_of(ctx))
 
 
 def registry_diff(ctx, entries: dict):
@@ -312,7 +330,7 @@ def registry_diff(ctx, entries: dict):
     depths, segment readouts, noise levels, sub-gates and their certificates) for the tasks
     this run computed, under the registry's tolerances and float round-off."""
     from theorems.rederive import as_registry_json, compare_at, with_float_tol
-    doc = read_registry("t3_hierarchy", registry_dir=ctx.registry_dir)
+    doc = read_registry(_registry(ctx), registry_dir=ctx.registry_dir)
     return compare_at(doc.values, ("tasks",), as_registry_json(entries, doc.path),
                       with_float_tol(doc.tolerances))
 
@@ -320,7 +338,7 @@ def registry_diff(ctx, entries: dict):
 def _drift(ctx, values: dict) -> list:
     """Tasks whose live depth / counted sub-gates differ from the frozen registry."""
     try:
-        doc = read_registry("t3_hierarchy", registry_dir=ctx.registry_dir)
+        doc = read_registry(_registry(ctx), registry_dir=ctx.registry_dir)
     except Exception as e:  # noqa: BLE001 - a missing registry is reported, not fatal
         return [f"registry unreadable: {e}"]
 
@@ -431,6 +449,7 @@ NO_CHEAP_POSITIVE = {"what": "no cheap positive control for the re-derivation it
        tolerance_reason="the paper prints an observed bound (depth ≤ 2); agreement = every route's depth ≤ 2",
        depends=("T3.b.separation",),
        node="sec:method-recursion", proof_uses=("thm:t3-app",))
+@on_backends
 def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, tasks=None,
                  max_depth=MAX_DEPTH):
     if max_depth < 1:
@@ -473,7 +492,7 @@ def t3_hierarchy(ctx, *, hierarchy=discover_hierarchy, discover=discover_gates, 
         if not rdiff.ok:
             import dataclasses
             return dataclasses.replace(
-                mismatch_evidence(rdiff, registry="t3_hierarchy", how=how,
+                mismatch_evidence(rdiff, registry=_registry(ctx), how=how,
                                   tried=f"{len(per)} task(s) recomputed against the frozen registry"),
                 control=NO_CHEAP_POSITIVE)
         stored = stamp(rdiff, how=how) + ("" if len(per) == len(TASKS) else

@@ -89,7 +89,7 @@ from theorems.pointmaze_data import Experiment, build_carriers, load_dplus
 from theorems.stats import proportion_ci
 from theorems.store import RegistryPayload, checkpoint_cache, read_registry, registry_writer
 from topogates.envs.pointmaze import UNITS
-from topogates.gates import DEFAULT_READING, MARGINAL_READINGS, TIE_FACTOR, discover_gates, elbow_tied
+from topogates.gates import MARGINAL_READINGS, TIE_FACTOR, discover_gates, elbow_tied
 from topogates.numerics import key_from_info, numerics_key
 from topogates.shells import shell_assign
 

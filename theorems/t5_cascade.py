@@ -459,7 +459,7 @@ def t5_success(ctx, *, experiment=None, waypoints=lookahead_waypoints):
                         tried="nothing compared")
     run = live_run(ctx, live_exp, fresh=True, waypoints=waypoints)
     live = success_values(run)
-    from theorems.rederive import as_registry_json, compare_at, describe, merge
+    from theorems.rederive import as_registry_json, compare_at, merge
     cdiff = merge(*(compare_at(frozen.values, (part,), as_registry_json(live[part], frozen.path), REDERIVE_TOL)
                     for part in ("carriers", "data")))     # the live cells' carriers (both conditions), D⁺
     if not cdiff.ok:

@@ -30,6 +30,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy import stats
 
+from theorems.backends import SECOND, backend_of, on_backends
 from theorems.claims import Evidence, SkipClaim, claim, printed_tolerance, within
 from theorems.properties import run_property
 from theorems.stats import bootstrap_ci, holm_reject
@@ -129,6 +130,36 @@ STRIDE = {"all": 10, "quick": 40}               # every k-th planning step of th
 TABLE_SEED = 0                                  # fixed seed of the atom subsampling (recorded)
 ORDER_SLACK = 1.25                              # "≲": W1(synth) ≤ 1.25 · W1(retarget) (fixed in advance)
 VEL_DIMS, XY_DIMS = (2, 3), (0, 1)
+FRAME_DIM = 4                                   # a frame (x, y, vx, vy): topogates.frames
+
+
+def frame_instance(ctx) -> str | None:
+    """Whether the frame-selection statements (lem:rules, rem:t5-numeric's velocity block,
+    cor:rollout's ablation) have an instance on ``ctx``'s PointMaze backend
+    (:func:`theorems.backends.on_backends`'s ``instance``): None when the backend's
+    observation carries a velocity block beside (x, y), else the reason. Read from the
+    environment (OGBench: ``observation_space``), never from a result.
+
+    On OGBench's PointMaze the observation is (x, y) (a kinematic point: ``qpos += 0.2·a``,
+    the velocity reset every step), so a frame handed to a goal-conditioned executor is a
+    position: ``synth``, ``retarget`` and ``stand`` are then all δ at the node, ``loose``'s
+    alignment needs a frame velocity the observation does not have, and the velocity
+    block of ``T6.velocity_block`` is empty. The paper measures these statements on
+    AntMaze (29-D states); gymnasium-robotics' PointMaze (x, y, vx, vy) is the one of our
+    two mechanisms on which they are stated."""
+    if backend_of(ctx) == SECOND:
+        return None
+    from topogates.envs.ogbench_env import observation_dim
+    d = observation_dim(MAZE)
+    if d >= FRAME_DIM:
+        return None
+    return (f"OGBench PointMaze's observation is {d}-D (x, y), with no velocity or posture block: the rules "
+            "synth, retarget and stand coincide (δ at the node), loose's alignment needs a frame velocity, and "
+            "the statement is about that block (the paper's frames are 29-D AntMaze states)")
+
+
+#: T6's frame claims on both backends: OGBench has no instance (``frame_instance``) and no registry
+frames_on_backends = on_backends(instance=frame_instance, registry_on=(SECOND,))
 
 
 def pointmaze_world(ctx, stride: int) -> dict:
@@ -406,6 +437,7 @@ def _scaled_table(ctx, world: dict, scale: np.ndarray, coupling) -> dict:
        code=("topogates.frames.RULES", "topogates.frames.mu_path", "topogates.transport.wasserstein1"),
        registry="t6_interface", depends=("T6.bound",),
        node="lem:rules")
+@frames_on_backends
 def rules_ordering(ctx, *, world=None, rules=RULES, mu=mu_path, w1=wasserstein1, control_rule=rule_against_path):
     """Mean W1(ν_rule, μ_path) over the live planning steps in the order of lem:rules
     (:func:`ordering_relations`), the table matching the frozen ``t6_interface`` in mode
@@ -448,6 +480,7 @@ PAPER_VEL_TOL = {"atol": printed_tolerance("98.1")["atol"] / 100, "rtol": 0.0}
        tolerance_reason="98.1% printed to one decimal: half a unit in the last digit; the paper's states are 29-D AntMaze, ours 4-D PointMaze",
        depends=("T6.rules.ordering",),
        node="lem:rules")
+@frames_on_backends
 def velocity_block(ctx, *, world=None, coupling=optimal_coupling, velocity_dims=VEL_DIMS,
                    control_frames=None):
     """Share of Σ γ*‖Δ‖² carried by the velocity block under the loose rule's optimal W1
@@ -807,6 +840,7 @@ def judge_ordering(w1: dict, sr_by_executor: dict, *, monotone=monotone_violatio
        tolerance_reason="printed as integers: half a unit in the last digit",
        depends=("T6.rules.ordering", "T6.bound"),
        node="cor:rollout", proof_uses=("thm:t6", "lem:rules"))
+@frames_on_backends
 def rules_success(ctx, *, interface=interface_means, monotone=monotone_violations, runner=run_rule_episodes):
     """Frozen table: 5 GCBC executors (training seeds :data:`EXECUTOR_SEEDS`) × 4 rules ×
     α-paired episodes (the same resets under every rule and executor) on two conditions of

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from topogates.persistence import Bar, kneedle, sublevel_persistence
+from topogates.persistence import kneedle, sublevel_persistence
 from topogates.shells import detrend, shell_assign, shell_edges, shell_profile
 
 __all__ = ["Gate", "GateReadout", "TrivialZones", "discover_gates", "trivial_zone_radii",

@@ -384,6 +384,17 @@ def _env_facts(maze: str) -> tuple:
         env.close()
 
 
+@functools.lru_cache(maxsize=None)
+def observation_dim(maze: str) -> int:
+    """The size of the registered env's observation (``observation_space.shape``; 2 for
+    OGBench's PointMaze: x, y). One env per maze and process."""
+    env = make_env(_check_maze(maze))
+    try:
+        return int(np.prod(env.env.observation_space.shape))
+    finally:
+        env.close()
+
+
 def task_cells(maze: str, task: int) -> tuple[tuple[int, int], tuple[int, int]]:
     """(start cell, goal cell) of task ``task`` (1-based), read from the env's
     ``task_infos`` (one env per maze and process, cached)."""
