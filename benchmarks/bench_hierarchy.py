@@ -11,6 +11,11 @@ changing one floating-point operation:
 * the Sherman-Morrison updates run in place (the same operations in the same order);
 * ``topogates.shells.shell_profile`` memoises readouts that a verifier asks for again.
 
+Since the second step of #17 the shell measure calls a compiled kernel of the same algorithm
+(``topogates.compiled``, numba); it is timed here against the current ``mvee_fit`` and
+checked to agree within the certificate both stop on (|Δ log V| <= (k+1) tol / 2; it is
+not bit-identical: its small linear algebra is its own, not LAPACK's).
+
 The reference (:func:`reference`) is the same module on the public ``np.linalg`` /
 ``scipy.linalg`` calls (its own fallback path). The benchmark checks that every fit is
 bit-identical (volume, centre, A, shape, iterations) and reports the time ratio.
@@ -96,6 +101,23 @@ def bench(n_sets: int = 3000, seed: int = 0, chunk: int = 100) -> dict:
         new = [E.mvee_fit(p) for p in part]
         t_new += time.process_time() - t
         bad += sum(not same_fit(a, b) for a, b in zip(ref, new))
+    # the compiled kernel (topogates.compiled), the shell measure's default since issue #17's
+    # second step: against the current mvee_fit, within the certificate both stop on
+    from topogates import compiled as J
+    J.mvee_log_volume_jit(sets[0], 1e-6)              # compile / load the cache outside the clock
+    t_jit = 0.0
+    worst = 0.0
+    fallbacks = 0
+    for i in range(0, len(sets), chunk):
+        part = sets[i:i + chunk]
+        t = time.process_time()
+        got = [J.mvee_log_volume_jit(p, 1e-6) for p in part]
+        t_jit += time.process_time() - t
+        for p, (v, st) in zip(part, got):
+            if st != J.STATUS_OK:
+                fallbacks += 1
+                continue
+            worst = max(worst, abs(v - E.mvee_fit(p).log_volume) / (3 * 1e-6 / 2))
     # the readout memo: the same profile asked for twice (a verifier re-deriving a readout)
     rng = np.random.default_rng(seed + 1)
     xy = np.concatenate(sets[:64])
@@ -110,6 +132,8 @@ def bench(n_sets: int = 3000, seed: int = 0, chunk: int = 100) -> dict:
     t_hit = time.process_time() - t
     return dict(n=len(sets), ref_ms=1e3 * t_ref / len(sets), new_ms=1e3 * t_new / len(sets),
                 ratio=t_ref / t_new if t_new > 0 else float("inf"), mismatches=bad,
+                jit_ms=1e3 * t_jit / len(sets), jit_ratio=t_new / t_jit if t_jit > 0 else float("inf"),
+                jit_worst=worst, jit_fallbacks=fallbacks,
                 profile_s=t_miss, memo_hit_s=t_hit, memo_identical=bool(np.array_equal(p1, p2, equal_nan=True)))
 
 
@@ -121,9 +145,12 @@ def main(argv=None) -> int:
     r = bench(a.n, a.seed)
     print(f"MVEE on {r['n']} null-like 2-D shells: previous {r['ref_ms']:.3f} ms/fit, now {r['new_ms']:.3f} "
           f"ms/fit (CPU): {r['ratio']:.2f}x; bit-identical fits: {r['n'] - r['mismatches']}/{r['n']}")
+    print(f"compiled kernel (topogates.compiled): {r['jit_ms']:.4f} ms/fit (CPU): {r['jit_ratio']:.1f}x the "
+          f"current mvee_fit; worst |Δ log V| = {r['jit_worst']:.3g} of the certificate width (k+1) tol / 2; "
+          f"handed back to mvee_fit: {r['jit_fallbacks']}")
     print(f"64-shell profile: {r['profile_s'] * 1e3:.1f} ms computed, {r['memo_hit_s'] * 1e3:.2f} ms from the "
           f"readout memo (identical: {r['memo_identical']})")
-    return 0 if r["mismatches"] == 0 and r["memo_identical"] else 1
+    return 0 if r["mismatches"] == 0 and r["memo_identical"] and r["jit_worst"] <= 1.0 else 1
 
 
 if __name__ == "__main__":

@@ -149,7 +149,7 @@ def _cho_inverse(X: np.ndarray) -> np.ndarray:
     return x
 
 
-def _log_unit_ball_volume(d: int) -> float:
+def log_unit_ball_volume(d: int) -> float:
     r"""``log omega_d`` with ``omega_d = pi^{d/2} / Gamma(d/2 + 1)``."""
     return 0.5 * d * math.log(math.pi) - float(gammaln(0.5 * d + 1.0))
 
@@ -226,7 +226,7 @@ def _finalize(points: np.ndarray, center: np.ndarray, evals: np.ndarray, evecs: 
                     else log_det_exact + d * math.log(gamma))
     shape = (evecs * s) @ evecs.T
     A = (evecs / s) @ evecs.T
-    logvol = _log_unit_ball_volume(d) + 0.5 * logdet_shape
+    logvol = log_unit_ball_volume(d) + 0.5 * logdet_shape
     return A, 0.5 * (shape + shape.T), logvol
 
 
@@ -260,7 +260,7 @@ def _fit_point(p: np.ndarray) -> MVEEFit:
     c = p.mean(axis=0)
     shape = ABS_FLOOR * np.eye(d)
     A = np.eye(d) / ABS_FLOOR
-    logvol = _log_unit_ball_volume(d) + 0.5 * d * math.log(ABS_FLOOR)
+    logvol = log_unit_ball_volume(d) + 0.5 * d * math.log(ABS_FLOOR)
     return MVEEFit(c, A, shape, logvol, rank=0, method="point", n_points=n, n_candidates=n)
 
 
@@ -486,14 +486,14 @@ def _wa_ty(Z: np.ndarray, tol: float, max_iter: int, polish: bool, refresh: int 
 #: Smallest shell size for which the automatic convex-hull reduction pays for itself
 #: (measured crossover of Qhull time vs. Frank-Wolfe time saved; Qhull's cost grows
 #: steeply with dimension, so for k = 5, 6 it is only used when forced).
-_HULL_MIN_POINTS = {2: 1500, 3: 2500, 4: 10000}
+HULL_MIN_POINTS = {2: 1500, 3: 2500, 4: 10000}
 
 
 def _use_hull(k: int, n: int, hull) -> bool:
     if isinstance(hull, str):
         if hull != "auto":
             raise ValueError(f"hull must be 'auto', True or False, got {hull!r}")
-        return k in _HULL_MIN_POINTS and n >= _HULL_MIN_POINTS[k]
+        return k in HULL_MIN_POINTS and n >= HULL_MIN_POINTS[k]
     return bool(hull) and 2 <= k <= 6
 
 
@@ -738,5 +738,5 @@ def _khachiyan_plain(points, tol: float = 1e-6, max_iter: int = 10_000_000):
     gamma = float(np.max(np.einsum("ij,jk,ik->i", z, A, z)))
     A = A / gamma
     sign, ld = np.linalg.slogdet(A)
-    logvol = _log_unit_ball_volume(d) - 0.5 * ld
+    logvol = log_unit_ball_volume(d) - 0.5 * ld
     return c, 0.5 * (A + A.T), float(logvol), it

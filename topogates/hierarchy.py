@@ -77,6 +77,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from topogates import compiled as _rj
 from topogates.carrier import build_carrier
 from topogates.gates import discover_gates
 from topogates.persistence import kneedle, sublevel_persistence
@@ -324,19 +325,21 @@ def shell_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None, *
     outer = in_cls & (r >= radius_hi + eps * width)
     shell = in_cls & (r >= radius_lo) & (r < radius_hi) & ~goal
 
-    def reach(lab, keep):
-        gl = np.zeros(lab.max() + 1, bool)
-        gl[lab[goal]] = True
-        return int(np.sum(outer & keep & gl[lab]))
-    before = reach(_components(carrier.graph, in_cls, memo=True), in_cls)
+    # outer nodes in a component holding a goal node = those a search from the goal set
+    # reaches inside the kept nodes (topogates.compiled; the same counts as the
+    # connected-components formulation, _components, tested against a sliced-subgraph oracle)
+    e = _edge_lists(carrier.graph)
+    if e.get("sym") is None:
+        e["sym"] = _rj.symmetric_adjacency(P, u, v)
+    indptr, indices = e["sym"]
+    before = int(_rj.reach_count(indptr, indices, in_cls, goal, outer))
     keep = in_cls & ~shell
-    after = reach(_components(carrier.graph, keep), keep)
-    both = in_cls[u] & in_cls[v]
-    jump = both & (((r[u] >= radius_hi) & (r[v] < radius_lo)) | ((r[v] >= radius_hi) & (r[u] < radius_lo)))
-    longer = both & (w > width)
+    after = int(_rj.reach_count(indptr, indices, keep, goal, outer))
+    both, jump, longer = _rj.edge_counts(u, v, np.asarray(w, np.float64), np.asarray(r, np.float64), in_cls,
+                                         float(radius_lo), float(radius_hi), float(width))
     return dict(width=float(width), outer=int(outer.sum()), reach_before=before, reach_after=after,
-                separated=bool(after == 0 and before > 0), jump_edges=int(jump.sum()),
-                edges_longer_than_width=int(longer.sum()), class_edges=int(both.sum()))
+                separated=bool(after == 0 and before > 0), jump_edges=int(jump),
+                edges_longer_than_width=int(longer), class_edges=int(both))
 
 
 def band_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None) -> dict:

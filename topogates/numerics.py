@@ -16,6 +16,8 @@ is recorded as such)::
     ATEN_CPU_CAPABILITY   default   ATen's portable kernels: the same code on every x86-64 CPU
     MKL_CBWR              COMPATIBLE MKL's conditional numerical reproducibility, vendor-neutral path
     ONEDNN_MAX_CPU_ISA    SSE41     oneDNN's ISA cap (older name DNNL_MAX_CPU_ISA set too)
+    NUMBA_CPU_NAME        generic   numba (the compiled kernels, topogates.compiled) emits portable
+                                    x86-64 code, and its on-disk cache is valid on any CPU
     OMP_NUM_THREADS       1         one OpenMP thread: one reduction order
     MKL_NUM_THREADS       1
 
@@ -48,6 +50,7 @@ PINNED_ENV: dict[str, str] = {
     "MKL_CBWR": "COMPATIBLE",
     "ONEDNN_MAX_CPU_ISA": "SSE41",
     "DNNL_MAX_CPU_ISA": "SSE41",
+    "NUMBA_CPU_NAME": "generic",
 }
 #: thread counts pinned in both modes (a reduction's order depends on them)
 THREAD_ENV: dict[str, str] = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

@@ -33,16 +33,18 @@ docstring of the function that implements it):
   which equals ``G_sigma * log mu_hat`` wherever the kernel window is full and
   reproduces linear-in-log profiles exactly up to the ends.
 
-Only numpy and scipy are imported.
+Only numpy and scipy are imported, and numba for the compiled MVEE (``topogates.compiled``).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 
 import numpy as np
 
 from topogates.checks import as_points, to_int, to_positive_float
+from topogates import compiled as _jit
 from topogates.ellipsoid import ABS_FLOOR, CLIP, mvee_fit
 
 __all__ = ["shell_edges", "shell_assign", "shell_measure", "shell_profile", "detrend",
@@ -227,10 +229,13 @@ def shell_measure(points, measure: str = "mvee", *, tol: float = 1e-6, log: bool
     if measure == "cardinality":
         return math.log(p.shape[0]) if log else float(p.shape[0])
     if measure == "mvee":
-        val = mvee_fit(p, tol).log_volume
+        val = _mvee_log_volume(p, tol)
     else:
         val = gaussian_entropy(p)
     return float(val) if log else float(np.exp(val))
+
+
+_SHELL_MEASURE = shell_measure
 
 
 def shell_profile(radial, space, edges, *, measure: str = "mvee", min_pts: int = 8,
@@ -283,9 +288,15 @@ def shell_profile(radial, space, edges, *, measure: str = "mvee", min_pts: int =
     order = np.argsort(idx, kind="stable")
     counts = np.bincount(idx[inside], minlength=nb)
     starts = np.searchsorted(idx[order], np.arange(nb), side="left")
+    jit = measure == "mvee" and _JIT["on"] and shell_measure is _SHELL_MEASURE
+    if jit:  # every shell in one compiled call (topogates.compiled); min_pts is applied below
+        logv, status = _jit.profile_mvee_jit(sp, order, starts, counts, 1, tol)
     for b in range(nb):
         c = counts[b]
         if c < min_pts:
+            continue
+        if jit and status[b] == _jit.STATUS_OK:
+            out[b] = float(logv[b]) if log else float(np.exp(logv[b]))
             continue
         rows = order[starts[b]:starts[b] + c]
         out[b] = shell_measure(sp[rows], measure, tol=tol, log=log)
@@ -322,7 +333,39 @@ def _profile_key(r, sp, e, measure, min_pts, tol, log) -> tuple:
     for a in (r, sp, e):
         h.update(repr((a.shape, a.dtype.str)).encode())
         h.update(np.ascontiguousarray(a).tobytes())
-    return (h.digest(), measure, int(min_pts), float(tol), bool(log), id(shell_measure), id(mvee_fit))
+    return (h.digest(), measure, int(min_pts), float(tol), bool(log), id(shell_measure), id(mvee_fit),
+            bool(_JIT["on"]))
+
+
+#: the compiled MVEE (topogates.compiled) is the shell measure's default; ``reference_mvee()``
+#: switches to ``topogates.ellipsoid.mvee_fit`` (numpy / LAPACK) for equivalence tests
+_JIT = {"on": True}
+
+
+def _mvee_log_volume(p: np.ndarray, tol: float) -> float:
+    """log Vol_MVEE of a checked point array: the compiled kernel, or ``mvee_fit`` where the
+    kernel hands the shell back (``topogates.compiled``, ``STATUS_FALLBACK``) or under
+    :func:`reference_mvee`."""
+    if _JIT["on"]:
+        v, status = _jit.mvee_log_volume_jit(p, tol)
+        if status == _jit.STATUS_OK:
+            return v
+    return mvee_fit(p, tol).log_volume
+
+
+@contextlib.contextmanager
+def reference_mvee():
+    """Within the block, the shell measure uses ``topogates.ellipsoid.mvee_fit`` (the numpy /
+    LAPACK implementation) instead of the compiled kernel; memoised profiles are dropped on
+    entry and exit, so no result of one path is served to the other."""
+    saved = _JIT["on"]
+    _JIT["on"] = False
+    _clear_profiles()
+    try:
+        yield
+    finally:
+        _JIT["on"] = saved
+        _clear_profiles()
 
 
 # ----------------------------------------------------------------------------------
