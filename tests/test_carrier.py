@@ -341,3 +341,24 @@ def test_cell_bound_never_certifies_a_false_probe(seed, k, offset, layout):
     rx = rk_self[:, k - 1]                                 # probes at the samples themselves
     generous = cb.certify(pts, 3.0 * rx + 3.0 * np.median(rk_self[:, k]) + 1e-3)
     assert generous.mean() > 0.9
+
+
+def test_walls_in_one_pass_equal_the_per_wall_loop():
+    """``WalledDomain.crosses_wall`` / ``crossing_length`` clip every wall at once (issue 17):
+    bit for bit the per-wall Liang-Barsky loop, axis-parallel chords included."""
+    from topogates.envs.walled import _clip_interval, segment_crosses, vertical_walls
+    rng = np.random.default_rng(0)
+    for dom in (two_rooms(), vertical_walls(4.0, 2.0, [(1.0, 0.1, 0.3, 0.4), (2.5, 0.2, 1.2, 0.3)])):
+        p = rng.uniform(-0.5, [dom.width + 0.5, dom.height + 0.5], (5000, 2))
+        q = rng.uniform(-0.5, [dom.width + 0.5, dom.height + 0.5], (5000, 2))
+        q[:200, 0] = p[:200, 0]
+        q[200:400, 1] = p[200:400, 1]
+        hit, best, L = np.zeros(len(p), bool), np.zeros(len(p)), np.linalg.norm(q - p, axis=1)
+        for rect in dom.walls:
+            hit |= segment_crosses(p, q, rect)
+            t0, t1 = _clip_interval(p, q, rect)
+            best = np.maximum(best, np.clip(t1 - t0, 0.0, None) * L)
+        assert 0 < hit.mean() < 1
+        np.testing.assert_array_equal(dom.crosses_wall(p, q), hit)
+        np.testing.assert_array_equal(dom.crossing_length(p, q), best)
+        assert dom.crosses_wall(p[0], q[0]).shape == (1,)

@@ -238,3 +238,30 @@ def test_oracle_covers_both_routes_of_a_multi_route_task():
     via_left = sum(1 for v in visited if (3, 2) in v)      # the western corridor
     via_south = sum(1 for v in visited if (6, 3) in v)     # the southern corridor
     assert via_left > 0 and via_south > 0
+
+
+@pytest.mark.parametrize("maze,task,seed", [("medium", 1, 3), ("large", 3, 0), ("giant", 2, 7)])
+def test_lean_step_is_the_environments_step_bit_for_bit(maze, task, seed):
+    """``PointMaze.step`` (issue 17: the MuJoCo calls of ``PointMazeEnv.step`` without its
+    unread layers) against the environment's own ``env.step`` on two instances reset alike:
+    every observation byte and success flag equal over random, saturating (|a| up to 3, so
+    the action clip and the velocity clip both bind) and zero actions, to the goal and beyond."""
+    a_env, b_env = make_env(maze), make_env(maze)
+    try:
+        s, g = task_cells(maze, task)
+        oa, ga = a_env.reset(s, g, seed)
+        ob, gb = b_env.reset(s, g, seed)
+        assert oa.tobytes() == ob.tobytes() and ga.tobytes() == gb.tobytes()
+        rng = np.random.default_rng(seed)
+        acts = rng.uniform(-3.0, 3.0, (1500, 2))
+        acts[::50] = 0.0
+        for a in acts:
+            x, sx = a_env.step(a)
+            y, sy = b_env.step_reference(a)
+            assert x.tobytes() == y.tobytes() and sx == sy
+        assert a_env.data.qpos.tobytes() == b_env.data.qpos.tobytes()
+        with pytest.raises(ValueError, match="action"):
+            a_env.step(np.zeros(3))
+    finally:
+        a_env.close()
+        b_env.close()

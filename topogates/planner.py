@@ -32,6 +32,8 @@ Rollout arrays (:func:`rollout`, T control steps, T + 1 states)::
 """
 from __future__ import annotations
 
+import hashlib
+
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -297,14 +299,28 @@ def voronoi_pairs(points_xy: np.ndarray) -> np.ndarray:
     coordinates (``prop:threestate``), (E, 2) with a < b, unique. Duplicate points are
     merged by Qhull (QJ is not used), so coincident nodes yield no pair."""
     from scipy.spatial import Delaunay
-    pts = np.asarray(points_xy, float)
+    pts = np.ascontiguousarray(points_xy, dtype=float)
+    key = (pts.shape, hashlib.sha256(pts.tobytes()).digest())
+    hit = _VORONOI_MEMO.get(key)
+    if hit is not None:
+        return hit.copy()
     tri = Delaunay(pts)
     s = tri.simplices.astype(np.int64)
     a = np.concatenate([s[:, 0], s[:, 1], s[:, 0]])
     b = np.concatenate([s[:, 1], s[:, 2], s[:, 2]])
     n = np.int64(len(pts))
-    key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))   # one int64 key per pair (fast unique)
-    return np.column_stack([key // n, key % n])
+    pair = np.unique(np.minimum(a, b) * n + np.maximum(a, b))   # one int64 key per pair (fast unique)
+    out = np.column_stack([pair // n, pair % n])
+    if len(_VORONOI_MEMO) >= 64:
+        _VORONOI_MEMO.pop(next(iter(_VORONOI_MEMO)))
+    _VORONOI_MEMO[key] = out
+    return out.copy()
+
+
+#: Delaunay edge lists by the points' bytes (issue #17): the T5 δ-closure claims and their
+#: re-derivations triangulate the same carrier coordinates several times in one run; a pure
+#: function of the points, so an equal call gets a copy of the stored pairs (oldest out at 64)
+_VORONOI_MEMO: dict = {}
 
 
 def magnitude_prior(radial: np.ndarray, pairs: np.ndarray, tol: float) -> float:

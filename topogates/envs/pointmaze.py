@@ -29,6 +29,7 @@ that the XML landed there, and deletes the directory once MuJoCo has loaded the 
 """
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import tempfile
@@ -381,6 +382,17 @@ TEMPDIR_LOCK = threading.Lock()
 
 
 
+class _LazyMujoco:
+    """``mujoco``, imported on first use (this module is imported without MuJoCo too)."""
+
+    def __getattr__(self, name):
+        import mujoco
+        return getattr(mujoco, name)
+
+
+_mujoco = _LazyMujoco()
+
+
 def _point_maze_module():
     """gymnasium-robotics' point_maze module. Its package ``__init__`` prints a notice about
     the Adroit hand environments' rewards to stderr on first import (farama_notifications);
@@ -428,6 +440,7 @@ class PointMaze:
         finally:
             shutil.rmtree(private, ignore_errors=True)   # the model is in memory now
         self.env = env
+        self._pe = env.point_env
         self.goal = np.zeros(2)
 
     @property
@@ -449,6 +462,42 @@ class PointMaze:
         return np.asarray(obs["observation"], float).copy(), self.goal.copy()
 
     def step(self, action) -> tuple[np.ndarray, bool]:
+        """One ``PointMazeEnv.step``, without the layers that compute nothing we read (issue
+        #17): the same MuJoCo calls on the same model and data in the same order, so the
+        trajectory is the environment's bit for bit (``tests/test_pointmaze.py`` checks it
+        against ``env.step`` on random and saturating actions):
+
+        * ``PointEnv.step``: the action clipped to [-1, 1]; ``_clip_velocity``: qvel clipped
+          to [-5, 5] and ``set_state`` (qpos, qvel written back, then ``mj_forward``);
+        * ``do_simulation``: the action-shape check, ``ctrl[:] = action``,
+          ``mj_step(model, data, nstep=frame_skip)``, ``mj_rnePostConstraint``;
+        * observation ``[qpos, qvel]``; success = ‖xy − goal‖ ≤ 0.45, as
+          ``PointMazeEnv.step`` sets ``info["success"]``.
+
+        Left out: the obs dict copies, the sparse reward and the terminated / truncated
+        flags (not read), and ``update_goal`` (a no-op: ``continuing_task=False``).
+        ``step_reference`` is the environment's own step, for tests and benchmarks."""
+        pe = self._pe
+        m, d = pe.model, pe.data
+        # np.clip(x, lo, hi) is minimum(maximum(x, lo), hi), value for value (NaN included)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
+        qvel = np.minimum(np.maximum(d.qvel, -5.0), 5.0)
+        d.qpos[:] = np.copy(d.qpos)
+        d.qvel[:] = np.copy(qvel)
+        if m.na == 0:
+            d.act[:] = None
+        _mujoco.mj_forward(m, d)
+        if a.shape != (m.nu,):
+            raise ValueError(f"action: expected shape {(m.nu,)}, got {a.shape}")
+        d.ctrl[:] = a
+        _mujoco.mj_step(m, d, nstep=pe.frame_skip)
+        _mujoco.mj_rnePostConstraint(m, d)
+        obs = np.concatenate([d.qpos, d.qvel]).ravel()
+        dx = obs[:2] - self.env.goal
+        return obs, bool(math.sqrt(dx.dot(dx)) <= 0.45)   # = np.linalg.norm(dx): sqrt(x.dot(x))
+
+    def step_reference(self, action) -> tuple[np.ndarray, bool]:
+        """``PointMazeEnv.step`` itself (what :meth:`step` reproduces)."""
         obs, _, terminated, _, info = self.env.step(np.asarray(action, dtype=np.float64))
         return np.asarray(obs["observation"], float).copy(), bool(info["success"])
 

@@ -26,11 +26,20 @@ def segment_crosses(p: np.ndarray, q: np.ndarray, rect) -> np.ndarray:
 
 
 def _clip_interval(p, q, rect):
-    """Liang–Barsky parameters [t0, t1] of the chord p→q inside ``rect`` (t0 > t1: miss)."""
-    x0, y0, x1, y1 = rect
+    """Liang–Barsky parameters [t0, t1] of the chord p→q inside ``rect`` (t0 > t1: miss).
+    ``rect`` is one (x0, y0, x1, y1) or an (R, 4) array of them; then [t0, t1] are (N, R),
+    each column computed with exactly the operations of its rectangle alone."""
     d = q - p
-    t0 = np.zeros(len(p))
-    t1 = np.ones(len(p))
+    if np.ndim(rect) == 2:
+        rects = np.asarray(rect, float)
+        x0, y0, x1, y1 = (rects[:, i][None, :] for i in range(4))
+        d, p = d[:, :, None], p[:, :, None]
+        shape = (len(p), rects.shape[0])
+    else:
+        x0, y0, x1, y1 = rect
+        shape = (len(p),)
+    t0 = np.zeros(shape)
+    t1 = np.ones(shape)
     for axis, lo, hi in ((0, x0, x1), (1, y0, y1)):
         di, pi = d[:, axis], p[:, axis]
         par = np.abs(di) < 1e-15
@@ -94,19 +103,21 @@ class WalledDomain:
         (the ``lem:filter`` (iii) crossing interval |I|; 0 where the chord misses)."""
         p = np.atleast_2d(np.asarray(p, float))
         q = np.atleast_2d(np.asarray(q, float))
-        best = np.zeros(len(p))
         L = np.linalg.norm(q - p, axis=1)
-        for rect in self.walls:
-            t0, t1 = _clip_interval(p, q, rect)
-            best = np.maximum(best, np.clip(t1 - t0, 0.0, None) * L)
-        return best
+        if not self.walls:
+            return np.zeros(len(p))
+        # all walls at once (the max over walls is exact in any order)
+        t0, t1 = _clip_interval(p, q, np.asarray(self.walls, float))
+        return np.maximum(0.0, np.max(np.clip(t1 - t0, 0.0, None) * L[:, None], axis=1))
 
     def crosses_wall(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(N,) bool: the chord p→q meets some wall slab."""
-        out = np.zeros(len(np.atleast_2d(p)), dtype=bool)
-        for rect in self.walls:
-            out |= segment_crosses(p, q, rect)
-        return out
+        p = np.atleast_2d(np.asarray(p, float))
+        q = np.atleast_2d(np.asarray(q, float))
+        if not self.walls:
+            return np.zeros(len(p), dtype=bool)
+        t0, t1 = _clip_interval(p, q, np.asarray(self.walls, float))   # all walls in one pass
+        return np.any(t0 <= t1, axis=1)
 
     def trajectories(self, rng: np.random.Generator, n: int, *, step: float = 0.1,
                      noise: float = 0.3, dt: float = 0.1, max_steps: int = 5000):
