@@ -446,10 +446,15 @@ def _do_regenerate(args, store, ctx, registry) -> int:
 
 
 def _do_run(args, argv, runner, store, ctx, profile, registry, declared, rows, real_claims) -> int:
+    # registries that passed validation with these exact bytes are remembered in the data
+    # cache (theorems.store.VALIDATION_CACHE_VAR; --check always validates afresh)
+    os.environ.setdefault(store.VALIDATION_CACHE_VAR, str(Path(ctx.cache_dir) / "registry_validated"))
     check = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
     for e in check.errors:
         _err(f"registry: {e}")
-    results = runner.run_rows(rows, ctx, registry=registry, jobs=args.jobs)
+    results = runner.run_rows(rows, ctx, registry=registry, jobs=args.jobs,
+                              expected=runner.read_timings(ctx.cache_dir, ctx.mode))
+    runner.write_timings(ctx.cache_dir, results, mode=ctx.mode)
     out = sys.stderr if args.json == "-" else sys.stdout  # keep stdout pure JSON
     print(runner.render_table(results), file=out)
     print(file=out)

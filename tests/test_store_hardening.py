@@ -459,3 +459,35 @@ def test_committed_registries_come_from_a_clean_commit_in_history():
         if r.returncode != 0:
             bad.append(f"{path.name}: git_commit {commit[:10]} is not an ancestor of HEAD")
     assert not bad, "\n".join(bad)
+
+
+# --------------------------------------------------------------------------- validation memo (issue 17)
+def test_validation_is_remembered_by_content_and_a_changed_byte_is_validated_again(regdir, tmp_path,
+                                                                                   monkeypatch):
+    """A registry that passed validation is remembered in process and, with
+    TOPOGATES_VALIDATION_CACHE set (verify.py's claim runs), on disk; the key is the content
+    (both schemas, the document, the jsonschema version), so an edited document or schema is
+    validated again and its errors are reported; failures are never remembered."""
+    path = _write(regdir)
+    monkeypatch.setenv(store.VALIDATION_CACHE_VAR, str(tmp_path / "validated"))
+    store._VALIDATED.clear()
+    assert store.read_registry("toy", registry_dir=regdir).values["x"] == 0.5
+    assert len(list((tmp_path / "validated").rglob("*"))) == 2          # one shard dir, one pass file
+    calls = []
+    real = store._validate_document
+    monkeypatch.setattr(store, "_validate_document", lambda *a: calls.append(a) or real(*a))
+    store._VALIDATED.clear()                                            # a new process: disk only
+    store.read_registry("toy", registry_dir=regdir)
+    assert calls == []
+    doc = json.loads(path.read_text())
+    doc["values"]["x"] = "not a number"
+    errs = store.validate_document(doc, "toy", registry_dir=regdir, path=path)
+    assert errs and len(calls) == 1 and "$.values.x" in str(errs[0])
+    assert store.validate_document(doc, "toy", registry_dir=regdir, path=path) and len(calls) == 1  # in-process
+    store._VALIDATED.clear()
+    assert store.validate_document(doc, "toy", registry_dir=regdir, path=path) and len(calls) == 2  # not on disk
+    schema = regdir / "schemas" / "toy.schema.json"
+    schema.write_text(schema.read_text().replace('"x"', '"x_renamed"', 1))
+    store._VALIDATED.clear()
+    store.validate_document(json.loads(path.read_text()), "toy", registry_dir=regdir, path=path)
+    assert len(calls) == 3                                              # an edited schema: validated again

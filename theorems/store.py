@@ -340,10 +340,25 @@ def _project_module_file(modname: str, root: Path, packages: Iterable[str]) -> P
     return None
 
 
+#: parsed import sets, keyed by (file, its bytes' digest, module name, root, packages): every
+#: writer's code hash walks the same modules, and parsing them is most of the cost (issue #17);
+#: a file whose bytes change gets a new key
+_IMPORTS_MEMO: dict = {}
+
+
 def _imported_modules(path: Path, modname: str, root: Path, packages: tuple[str, ...]) -> set[str]:
     """Project modules named by the import statements of ``path`` (module ``modname``)."""
+    raw = Path(path).read_bytes()
+    key = (str(path), hashlib.sha256(raw).digest(), modname, str(root), tuple(packages))
+    hit = _IMPORTS_MEMO.get(key)
+    if hit is None:
+        hit = _IMPORTS_MEMO[key] = frozenset(_parse_imports(raw, path, modname, root, packages))
+    return set(hit)
+
+
+def _parse_imports(raw: bytes, path: Path, modname: str, root: Path, packages: tuple[str, ...]) -> set[str]:
     try:
-        tree = ast.parse(Path(path).read_bytes(), filename=str(path))
+        tree = ast.parse(raw, filename=str(path))
     except (SyntaxError, ValueError):
         return set()  # still hashed; a module that does not parse has no imports to follow
     is_pkg = Path(path).name == "__init__.py"
@@ -449,7 +464,28 @@ def _load_json(path: Path) -> Any:
         raise RegistryError(path, "$", f"invalid JSON: {exc}") from None
 
 
+#: checked schema validators by (path, schema bytes' digest), and the error lists of validated
+#: documents by (name, path, both schemas' digests, the document's canonical digest): a
+#: registry is read by several claims of one run, and validation is a pure function of the
+#: schema and the document (issue #17). Only in-process; a changed byte is a new key.
+_VALIDATORS: dict = {}
+_VALIDATED: dict = {}
+
+
 def _schema_validator(schema_path: Path):
+    try:
+        key = (str(schema_path), hashlib.sha256(Path(schema_path).read_bytes()).digest())
+    except OSError:
+        key = None
+    if key is not None and key in _VALIDATORS:
+        return _VALIDATORS[key]
+    v = _check_schema(schema_path)
+    if key is not None:
+        _VALIDATORS[key] = v
+    return v
+
+
+def _check_schema(schema_path: Path):
     from jsonschema import Draft202012Validator
     from jsonschema.exceptions import SchemaError
     schema = _load_json(schema_path)
@@ -470,6 +506,56 @@ def validate_document(doc: Any, name: str, *, registry_dir: Path | None = None,
     registry_dir = Path(registry_dir or DEFAULT_REGISTRY_DIR)
     path = Path(path) if path is not None else registry_dir / f"{name}.json"
     sdir = _schemas_dir(registry_dir)
+    key = _validation_key(doc, name, path, sdir)
+    if key is not None and key in _VALIDATED:
+        return list(_VALIDATED[key])
+    passed = _disk_pass(key)
+    if passed is not None and passed.is_file():
+        _VALIDATED[key] = ()
+        return []
+    errors = _validate_document(doc, name, path, sdir)
+    if key is not None:
+        _VALIDATED[key] = tuple(errors)
+    if passed is not None and not errors:
+        try:
+            passed.parent.mkdir(parents=True, exist_ok=True)
+            passed.write_bytes(b"")
+        except OSError:
+            pass  # a read-only cache only costs the next run a validation
+    return errors
+
+
+#: environment variable naming a directory where documents that passed validation are
+#: remembered across processes (one empty file per content key: the jsonschema version,
+#: both schemas' bytes, the document's canonical JSON, its name and path). verify.py sets it
+#: for claim runs (``<cache>/registry_validated``), never for ``--check``, which always
+#: validates; failures are never remembered.
+VALIDATION_CACHE_VAR = "TOPOGATES_VALIDATION_CACHE"
+
+
+def _disk_pass(key) -> Path | None:
+    root = os.environ.get(VALIDATION_CACHE_VAR)
+    if not root or key is None:
+        return None
+    try:
+        jsv = importlib.metadata.version("jsonschema")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
+        return None
+    h = hashlib.sha256(repr((jsv, key[0], key[1], key[2])).encode() + key[3]).hexdigest()
+    return Path(root) / h[:2] / h
+
+
+def _validation_key(doc, name: str, path: Path, sdir: Path):
+    try:
+        digests = tuple(hashlib.sha256(p.read_bytes()).digest()
+                        for p in (sdir / ENVELOPE_SCHEMA_NAME, sdir / f"{name}.schema.json"))
+        body = json.dumps(doc, sort_keys=True, ensure_ascii=False, allow_nan=True).encode()
+    except (OSError, TypeError, ValueError):
+        return None  # a missing schema or an unserialisable document: validate, do not memoise
+    return (name, str(path), digests, hashlib.sha256(body).digest())
+
+
+def _validate_document(doc: Any, name: str, path: Path, sdir: Path) -> list[RegistryError]:
     errors: list[RegistryError] = []
     for spath in (sdir / ENVELOPE_SCHEMA_NAME, sdir / f"{name}.schema.json"):
         if not spath.is_file():
