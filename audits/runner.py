@@ -26,7 +26,7 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence, TextIO
+from typing import Any, Iterable, Mapping, Sequence, TextIO
 
 from theorems.claims import (Claim, ClaimRegistry, Context, DeclaredClaim, Result, Verdict,
                              run_claim, select_ids, to_jsonable)
@@ -36,7 +36,8 @@ __all__ = ["Row", "plan", "ordered_ids", "run_rows", "progress_line", "render_ta
            "write_report", "list_rows", "render_list", "PatternError", "VERDICT_ORDER",
            "verdict_note", "write_text_atomic", "output_problem", "DEPENDENCIES",
            "RUN_DEPENDENCIES", "CHECK_DEPENDENCIES", "missing_dependency_line",
-           "dependency_problems", "dependency_hint", "required_modules"]
+           "dependency_problems", "dependency_hint", "required_modules", "read_timings", "write_timings",
+           "dispatch_order", "TIMINGS_NAME"]
 
 _log = logging.getLogger(__name__)
 
@@ -157,12 +158,65 @@ def progress_line(i: int, n: int, r: Result) -> str:
     return f"[{i:>{w}}/{n}] {r.id} {r.verdict.value} {_fmt_seconds(r.seconds)}  {tried}".rstrip()
 
 
+TIMINGS_NAME = "claim_seconds.json"
+
+
+def _timings_path(cache_dir: Path, mode: str) -> Path:
+    return Path(cache_dir) / (TIMINGS_NAME if mode == "all" else f"claim_seconds.{mode}.json")
+
+
+def read_timings(cache_dir: Path | None, mode: str = "all") -> dict[str, float]:
+    """{claim ID: seconds} of the last run of ``mode`` on this machine
+    (``<cache>/claim_seconds.json``; {} when missing or unreadable: it only orders the pool's
+    queue, never a result)."""
+    if cache_dir is None:
+        return {}
+    try:
+        raw = json.loads(_timings_path(cache_dir, mode).read_text(encoding="utf-8"))
+        return {str(k): float(v) for k, v in raw.items() if isinstance(v, (int, float))}
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def write_timings(cache_dir: Path | None, results: Sequence[Result], *, mode: str) -> None:
+    """Record this run's claim seconds beside the earlier ones (same mode only: quick-mode
+    seconds would misorder a full run). Best effort: a read-only cache is not an error."""
+    if cache_dir is None:
+        return
+    path = _timings_path(cache_dir, mode)
+    try:
+        old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+        if not isinstance(old, dict):
+            old = {}
+    except (OSError, ValueError):
+        old = {}
+    old.update({r.id: round(float(r.seconds), 3) for r in results
+                if r.claim is not None and r.verdict is not Verdict.TODO and not r.harness_error})
+    try:
+        write_text_atomic(path, json.dumps(old, indent=1, sort_keys=True) + "\n")
+    except OSError as exc:
+        _log.debug("claim timings not written (%s): %s", path, exc)
+
+
+def dispatch_order(todo: Sequence[Row], expected: Mapping[str, float] | None) -> list[Row]:
+    """The pool's queue: longest expected first (LPT), so a long claim does not start last
+    and run alone; claims without a timing keep their row order after the timed ones. Only
+    the order of work changes: every claim runs in its own worker call with its own seeds,
+    and results are reported in row order."""
+    if not expected:
+        return list(todo)
+    pos = {r.id: i for i, r in enumerate(todo)}
+    return sorted(todo, key=lambda r: (r.id not in expected, -expected.get(r.id, 0.0), pos[r.id]))
+
+
 def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs: int = 1,
-             progress: TextIO | None = None) -> list[Result]:
+             progress: TextIO | None = None, expected: Mapping[str, float] | None = None) -> list[Result]:
     """Run every implemented row; TODO for the others. Results keep the rows' order.
 
     A :func:`progress_line` per finished claim goes to ``progress`` when given, else to the
-    ``audits.runner`` logger at INFO."""
+    ``audits.runner`` logger at INFO. ``expected`` ({ID: seconds}, e.g. :func:`read_timings`)
+    orders the pool's queue longest first (:func:`dispatch_order`); serial runs keep the rows'
+    order."""
     todo = [r for r in rows if r.claim is not None]
     n = len(todo)
     done: dict[str, Result] = {}
@@ -189,7 +243,8 @@ def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs
         mp = multiprocessing.get_context("spawn")  # fork is unsafe with torch/threads
         with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp, initializer=_worker_logging,
                                     initargs=(_logging_levels(),)) as pool:
-            futs = {pool.submit(_worker, registry.source, row.id, ctx): row for row in todo}
+            futs = {pool.submit(_worker, registry.source, row.id, ctx): row
+                    for row in dispatch_order(todo, expected)}
             for fut in cf.as_completed(futs):
                 row = futs[fut]
                 try:
@@ -407,7 +462,7 @@ DEPENDENCIES = {"numpy": "numpy", "scipy": "scipy", "networkx": "networkx", "gud
                 "jsonschema": "jsonschema", "hypothesis": "hypothesis", "pandas": "pandas",
                 "kneed": "kneed", "ot": "POT", "torch": "torch==2.13.0", "mujoco": "mujoco",
                 "gymnasium_robotics": "gymnasium-robotics", "matplotlib": "matplotlib",
-                "ogbench": "ogbench==1.2.2", "dm_control": "dm_control==1.0.53"}
+                "ogbench": "ogbench==1.2.2", "dm_control": "dm_control==1.0.53", "numba": "numba==0.68.1"}
 #: imported lazily (inside checks, hypothesis properties, the registry check), so that a
 #: missing one would surface as a FAIL (a crashed hypothesis example) or a traceback:
 #: verify imports them before it runs (RUN_) or checks (CHECK_) anything

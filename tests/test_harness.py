@@ -925,3 +925,26 @@ def test_run_property_ignores_constants_of_imported_modules(ctx, monkeypatch):
     out = run()
     assert not out.passed and out.counterexample == magic   # hypothesis's default draws it
     P.CONSTANTS_CACHE.cache.clear()
+
+
+# ------------------------------------------------------------------ dispatch order (issue 17)
+def test_dispatch_order_is_longest_first_and_never_drops_a_claim(tmp_path):
+    from audits import runner as R
+    from theorems.claims import Result, Verdict
+    rows = [R.Row(i, object(), None) for i in ("a", "b", "c", "d")]
+    assert [r.id for r in R.dispatch_order(rows, None)] == ["a", "b", "c", "d"]
+    got = [r.id for r in R.dispatch_order(rows, {"c": 30.0, "a": 5.0, "x": 99.0})]
+    assert got == ["c", "a", "b", "d"]               # timed longest first, untimed in row order
+    assert R.read_timings(tmp_path) == {}
+    (tmp_path / R.TIMINGS_NAME).write_text("not json")
+    assert R.read_timings(tmp_path) == {}            # unreadable: ignored, never an error
+
+    @dataclass
+    class _C:
+        id: str
+    res = [Result(_C("a"), Verdict.PASS, None, 1.25), Result(_C("b"), Verdict.FAIL, None, 7.0)]
+    R.write_timings(tmp_path, res, mode="all")
+    assert R.read_timings(tmp_path) == {"a": 1.25, "b": 7.0}
+    R.write_timings(tmp_path, [Result(_C("a"), Verdict.PASS, None, 2.0)], mode="quick")
+    assert R.read_timings(tmp_path) == {"a": 1.25, "b": 7.0}   # quick seconds kept apart
+    assert R.read_timings(tmp_path, "quick") == {"a": 2.0}
