@@ -232,7 +232,7 @@ def test_no_instance_on_the_papers_environment_lets_the_other_decide():
     r = run_claim(reg["Z.frames"], Context(mode="all"))
     assert calls == ["gymrobotics"] and r.verdict is Verdict.REFUTED
     line = r.evidence.measured["backends"]
-    assert "ogbench no instance" in line and "the verdict is gymrobotics'" in line
+    assert "ogbench no instance" in line and "the verdict is that of gymrobotics" in line
     assert r.evidence.measured[bk.LABELS["ogbench"]] == "no instance: no velocity block"
     assert r.evidence.details["backends"]["ogbench"] == {"verdict": "no instance", "reason": "no velocity block"}
     assert "No instance on ogbench: no velocity block." in r.evidence.explanation

@@ -584,4 +584,4 @@ def test_frame_claims_on_both_backends(corridor):
         per = both.evidence.details["backends"]
         assert per["ogbench"]["verdict"] == "no instance" and "2-D (x, y)" in per["ogbench"]["reason"]
         assert per["gymrobotics"]["measured"] == gym.evidence.measured
-        assert "the verdict is gymrobotics'" in both.evidence.measured["backends"]
+        assert "the verdict is that of gymrobotics" in both.evidence.measured["backends"]

@@ -120,7 +120,7 @@ def combine(evidence: dict, kind: str, absent: dict | None = None):
     why = ("the paper's environment" if decider == PAPERS_ENV else
            f"the statement has no instance on {PAPERS_ENV}, the paper's environment")
     line = ("agree: " if agree else "DISAGREE: " if not absent else "") \
-        + ", ".join(f"{b} {label(b)}" for b in order) + f"; the verdict is {decider}'s ({why})"
+        + ", ".join(f"{b} {label(b)}" for b in order) + f"; the verdict is that of {decider} ({why})"
     measured = {LABELS[b]: (evidence[b].measured if b in evidence else f"no instance: {absent[b]}") for b in order}
     measured["backends"] = line
     details = dict(paper.details)
@@ -143,7 +143,7 @@ def combine(evidence: dict, kind: str, absent: dict | None = None):
     if failed and verdicts[decider].value != "FAIL":
         expl = (expl + " " if expl else "") + (
             f"The check FAILs on {', '.join(failed)}: a failed check is never hidden behind "
-            f"{decider}'s {label(decider)}. " + " ".join(evidence[b].explanation for b in failed))
+            f"the {label(decider)} of {decider}. " + " ".join(evidence[b].explanation for b in failed))
         return dataclasses.replace(
             paper, passed=False, refuted=False, counterexample=None, inconclusive=None, skip_reason=None,
             measured=measured, details=details, explanation=expl.strip(), tried=tried)

@@ -377,28 +377,24 @@ def make_env(maze: str, *, max_episode_steps: int | None = None) -> OGBenchPoint
 
 @functools.lru_cache(maxsize=None)
 def _env_facts(maze: str) -> tuple:
+    """(tasks, episode length, observation size) of one maze: one env per maze and process."""
     env = make_env(maze)
     try:
-        return env.tasks, env.max_episode_steps
+        return env.tasks, env.max_episode_steps, int(np.prod(env.env.observation_space.shape))
     finally:
         env.close()
 
 
-@functools.lru_cache(maxsize=None)
 def observation_dim(maze: str) -> int:
     """The size of the registered env's observation (``observation_space.shape``; 2 for
-    OGBench's PointMaze: x, y). One env per maze and process."""
-    env = make_env(_check_maze(maze))
-    try:
-        return int(np.prod(env.env.observation_space.shape))
-    finally:
-        env.close()
+    OGBench's PointMaze: x, y), read with the tasks (:func:`_env_facts`)."""
+    return _env_facts(_check_maze(maze))[2]
 
 
 def task_cells(maze: str, task: int) -> tuple[tuple[int, int], tuple[int, int]]:
     """(start cell, goal cell) of task ``task`` (1-based), read from the env's
     ``task_infos`` (one env per maze and process, cached)."""
-    tasks, _ = _env_facts(_check_maze(maze))
+    tasks = _env_facts(_check_maze(maze))[0]
     task = _check_task(task)
     if task > len(tasks):
         raise ValueError(f"task: {maze} has {len(tasks)} tasks, got {task}")
