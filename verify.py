@@ -90,7 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "directory is created there; inside the working directory always)")
     run = p.add_argument_group("how")
     run.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    run.add_argument("-j", "--jobs", type=int, default=1, help="parallel claims (processes)")
+    run.add_argument("-j", "--jobs", type=int, default=None,
+                     help="parallel claims (processes); default: one per core, at most "
+                          f"{AUTO_JOBS_MAX}, when {AUTO_JOBS_MIN_CLAIMS} or more claims run, else 1")
     run.add_argument("--profile", help="hypothesis profile: dev, ci, thorough "
                                        "(default: $HYPOTHESIS_PROFILE, else ci / dev for --quick)")
     run.add_argument("--max-examples", type=int, help="override every property's example count")
@@ -408,7 +410,7 @@ def _context(args, run_requested: bool):
     except Exception as exc:  # noqa: BLE001 - hypothesis InvalidArgument
         raise HarnessError(f"--profile {profile!r}: unknown hypothesis profile (known: dev, ci, "
                            f"thorough)") from exc
-    if args.jobs < 1 or args.seed < 0 or (args.max_examples is not None and args.max_examples < 1):
+    if (args.jobs is not None and args.jobs < 1) or args.seed < 0 or (args.max_examples is not None and args.max_examples < 1):
         raise HarnessError("-j, --seed and --max-examples must be positive (--seed may be 0)")
     kw = {k: v for k, v in (("registry_dir", args.registry_dir), ("cache_dir", args.cache_dir)) if v}
     ctx = Context(seed=args.seed, mode=mode, profile=profile, max_examples=args.max_examples,
@@ -445,6 +447,21 @@ def _do_regenerate(args, store, ctx, registry) -> int:
     return 0
 
 
+#: the default -j: a pool pays for its workers' start-up (each imports the harness, ~5 s)
+#: only over many claims, and every worker holds its own data (memory grows with -j)
+AUTO_JOBS_MAX = 4
+AUTO_JOBS_MIN_CLAIMS = 8
+
+
+def auto_jobs(n_claims: int) -> int:
+    """-j when not given: the machine's cores (at most AUTO_JOBS_MAX) for a run of at least
+    AUTO_JOBS_MIN_CLAIMS claims, else 1. Results do not depend on it (each claim runs with
+    its own seeds in its own call; results are reported in row order)."""
+    if n_claims < AUTO_JOBS_MIN_CLAIMS:
+        return 1
+    return max(1, min(os.cpu_count() or 1, AUTO_JOBS_MAX))
+
+
 def _do_run(args, argv, runner, store, ctx, profile, registry, declared, rows, real_claims) -> int:
     # registries that passed validation with these exact bytes are remembered in the data
     # cache (theorems.store.VALIDATION_CACHE_VAR; --check always validates afresh)
@@ -452,6 +469,8 @@ def _do_run(args, argv, runner, store, ctx, profile, registry, declared, rows, r
     check = store.check_all(ctx.registry_dir, claims=registry, writers=registry.writers)
     for e in check.errors:
         _err(f"registry: {e}")
+    if args.jobs is None:   # a registry without an importable source runs serially anyway
+        args.jobs = auto_jobs(sum(r.claim is not None for r in rows)) if registry.source is not None else 1
     results = runner.run_rows(rows, ctx, registry=registry, jobs=args.jobs,
                               expected=runner.read_timings(ctx.cache_dir, ctx.mode))
     runner.write_timings(ctx.cache_dir, results, mode=ctx.mode)

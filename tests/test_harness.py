@@ -948,3 +948,13 @@ def test_dispatch_order_is_longest_first_and_never_drops_a_claim(tmp_path):
     R.write_timings(tmp_path, [Result(_C("a"), Verdict.PASS, None, 2.0)], mode="quick")
     assert R.read_timings(tmp_path) == {"a": 1.25, "b": 7.0}   # quick seconds kept apart
     assert R.read_timings(tmp_path, "quick") == {"a": 2.0}
+
+
+def test_default_jobs_is_one_per_core_for_a_long_run_and_one_for_a_short_one(monkeypatch):
+    import verify as V
+    monkeypatch.setattr(V.os, "cpu_count", lambda: 2)
+    assert V.auto_jobs(71) == 2 and V.auto_jobs(V.AUTO_JOBS_MIN_CLAIMS - 1) == 1
+    monkeypatch.setattr(V.os, "cpu_count", lambda: 64)
+    assert V.auto_jobs(71) == V.AUTO_JOBS_MAX
+    monkeypatch.setattr(V.os, "cpu_count", lambda: None)
+    assert V.auto_jobs(71) == 1
