@@ -37,7 +37,7 @@ __all__ = ["Row", "plan", "ordered_ids", "run_rows", "progress_line", "render_ta
            "verdict_note", "write_text_atomic", "output_problem", "DEPENDENCIES",
            "RUN_DEPENDENCIES", "CHECK_DEPENDENCIES", "missing_dependency_line",
            "dependency_problems", "dependency_hint", "required_modules", "read_timings", "write_timings",
-           "dispatch_order", "TIMINGS_NAME"]
+           "dispatch_order", "priorities", "TIMINGS_NAME"]
 
 _log = logging.getLogger(__name__)
 
@@ -121,9 +121,16 @@ def _logging_levels() -> dict[str, int]:
     return {n: logging.getLogger(n or None).level for n in names}
 
 
-def _worker(source: str, cid: str, ctx: Context) -> tuple:
+def _worker(source: str, cid: str, ctx: Context, known: Sequence[tuple] = ()) -> tuple:
+    """Run one claim in a pool process. ``known``: the finished results of its ``depends``
+    (as this function returns them), remembered first so that a claim composing them
+    (``theorems.claims.result_of``) reads them instead of recomputing them."""
+    from theorems.claims import remember_result
     mod, _, attr = source.partition(":")
     reg = getattr(importlib.import_module(mod), attr)
+    for dep, verdict, ev, secs, err, herr in known:
+        if dep in reg:
+            remember_result(Result(reg[dep], verdict, ev, secs, err, herr), ctx)
     r = run_claim(reg[cid], ctx)
     return (cid, r.verdict, r.evidence, r.seconds, r.error, r.harness_error)
 
@@ -198,15 +205,33 @@ def write_timings(cache_dir: Path | None, results: Sequence[Result], *, mode: st
         _log.debug("claim timings not written (%s): %s", path, exc)
 
 
+def priorities(todo: Sequence[Row], expected: Mapping[str, float] | None) -> dict[str, float]:
+    """Scheduling priority of each claim: its expected seconds plus the longest chain of
+    claims waiting on it (``depends`` within the run), so long claims and the heads of long
+    chains start first (list scheduling, highest level first). Untimed claims count 0 s."""
+    expected = expected or {}
+    ids = {r.id for r in todo}
+    waiting: dict[str, list[str]] = {r.id: [] for r in todo}
+    for r in todo:
+        for d in r.claim.depends:
+            if d in ids and d != r.id:
+                waiting[d].append(r.id)
+    level: dict[str, float] = {}
+
+    def lv(i: str, stack: frozenset = frozenset()) -> float:
+        if i not in level:
+            nxt = [lv(j, stack | {i}) for j in waiting[i] if j not in stack]
+            level[i] = float(expected.get(i, 0.0)) + max(nxt, default=0.0)
+        return level[i]
+    return {r.id: lv(r.id) for r in todo}
+
+
 def dispatch_order(todo: Sequence[Row], expected: Mapping[str, float] | None) -> list[Row]:
-    """The pool's queue: longest expected first (LPT), so a long claim does not start last
-    and run alone; claims without a timing keep their row order after the timed ones. Only
-    the order of work changes: every claim runs in its own worker call with its own seeds,
-    and results are reported in row order."""
-    if not expected:
-        return list(todo)
+    """``todo`` by :func:`priorities`, highest first (row order among equals): the order in
+    which ready claims are handed to free workers."""
+    pr = priorities(todo, expected)
     pos = {r.id: i for i, r in enumerate(todo)}
-    return sorted(todo, key=lambda r: (r.id not in expected, -expected.get(r.id, 0.0), pos[r.id]))
+    return sorted(todo, key=lambda r: (-pr[r.id], pos[r.id]))
 
 
 def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs: int = 1,
@@ -214,9 +239,10 @@ def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs
     """Run every implemented row; TODO for the others. Results keep the rows' order.
 
     A :func:`progress_line` per finished claim goes to ``progress`` when given, else to the
-    ``audits.runner`` logger at INFO. ``expected`` ({ID: seconds}, e.g. :func:`read_timings`)
-    orders the pool's queue longest first (:func:`dispatch_order`); serial runs keep the rows'
-    order."""
+    ``audits.runner`` logger at INFO. In a pool, ``expected`` ({ID: seconds}, e.g.
+    :func:`read_timings`) orders the queue (:func:`priorities`), a claim starts once the
+    claims it ``depends`` on have finished and its worker is handed their results; serial
+    runs keep the rows' order (a claim reads the results computed before it in the process)."""
     todo = [r for r in rows if r.claim is not None]
     n = len(todo)
     done: dict[str, Result] = {}
@@ -241,19 +267,38 @@ def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs
             report(run_claim(row.claim, ctx))
     else:
         mp = multiprocessing.get_context("spawn")  # fork is unsafe with torch/threads
+        ids = {r.id for r in todo}
+        deps = {r.id: [d for d in r.claim.depends if d in ids and d != r.id] for r in todo}
+        queue = dispatch_order(todo, expected)
+        finished: dict[str, tuple] = {}     # worker tuples, handed to the claims depending on them
         with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp, initializer=_worker_logging,
                                     initargs=(_logging_levels(),)) as pool:
-            futs = {pool.submit(_worker, registry.source, row.id, ctx): row
-                    for row in dispatch_order(todo, expected)}
-            for fut in cf.as_completed(futs):
-                row = futs[fut]
-                try:
-                    cid, verdict, ev, secs, err, herr = fut.result()
-                    res = Result(row.claim, verdict, ev, secs, err, herr, row.declared)
-                except Exception as exc:  # noqa: BLE001 - a dead worker is a harness error
-                    res = Result(row.claim, Verdict.FAIL, None, 0.0,
-                                 f"worker failed: {type(exc).__name__}: {exc}", True, row.declared)
-                report(res)
+            running: dict = {}
+            while queue or running:
+                # a claim starts once its depends have finished, so that it reads their results
+                # (theorems.claims.result_of) instead of recomputing them; a dependency cycle
+                # never deadlocks (with nothing running, the first queued claim starts anyway)
+                while queue and len(running) < jobs:
+                    row = next((r for r in queue if all(d in finished for d in deps[r.id])),
+                               None if running else queue[0])
+                    if row is None:
+                        break
+                    queue.remove(row)
+                    known = [finished[d] for d in deps[row.id] if finished.get(d) is not None]
+                    running[pool.submit(_worker, registry.source, row.id, ctx, known)] = row
+                done_now, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                for fut in done_now:
+                    row = running.pop(fut)
+                    try:
+                        tup = fut.result()
+                        cid, verdict, ev, secs, err, herr = tup
+                        res = Result(row.claim, verdict, ev, secs, err, herr, row.declared)
+                        finished[row.id] = tup
+                    except Exception as exc:  # noqa: BLE001 - a dead worker is a harness error
+                        res = Result(row.claim, Verdict.FAIL, None, 0.0,
+                                     f"worker failed: {type(exc).__name__}: {exc}", True, row.declared)
+                        finished[row.id] = None   # its dependents start, and recompute it
+                    report(res)
     out = []
     for row in rows:
         if row.claim is None:

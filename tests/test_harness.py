@@ -931,10 +931,20 @@ def test_run_property_ignores_constants_of_imported_modules(ctx, monkeypatch):
 def test_dispatch_order_is_longest_first_and_never_drops_a_claim(tmp_path):
     from audits import runner as R
     from theorems.claims import Result, Verdict
-    rows = [R.Row(i, object(), None) for i in ("a", "b", "c", "d")]
+    @dataclass
+    class _K:
+        depends: tuple = ()
+    rows = [R.Row(i, _K(), None) for i in ("a", "b", "c", "d")]
     assert [r.id for r in R.dispatch_order(rows, None)] == ["a", "b", "c", "d"]
     got = [r.id for r in R.dispatch_order(rows, {"c": 30.0, "a": 5.0, "x": 99.0})]
     assert got == ["c", "a", "b", "d"]               # timed longest first, untimed in row order
+    # a chain's head inherits the chain's length: d (1 s) waits on b (2 s) -> b ranks 3 s
+    rows = [R.Row("a", _K(), None), R.Row("b", _K(), None), R.Row("d", _K(("b",)), None)]
+    pr = R.priorities(rows, {"a": 2.5, "b": 2.0, "d": 1.0})
+    assert pr == {"a": 2.5, "b": 3.0, "d": 1.0}
+    assert [r.id for r in R.dispatch_order(rows, {"a": 2.5, "b": 2.0, "d": 1.0})] == ["b", "a", "d"]
+    cyc = [R.Row("p", _K(("q",)), None), R.Row("q", _K(("p",)), None)]
+    assert set(R.priorities(cyc, {"p": 1.0, "q": 1.0})) == {"p", "q"}   # a cycle terminates
     assert R.read_timings(tmp_path) == {}
     (tmp_path / R.TIMINGS_NAME).write_text("not json")
     assert R.read_timings(tmp_path) == {}            # unreadable: ignored, never an error
@@ -958,3 +968,76 @@ def test_default_jobs_is_one_per_core_for_a_long_run_and_one_for_a_short_one(mon
     assert V.auto_jobs(71) == V.AUTO_JOBS_MAX
     monkeypatch.setattr(V.os, "cpu_count", lambda: None)
     assert V.auto_jobs(71) == 1
+
+
+def test_pool_hands_a_claim_the_results_of_its_depends(capsys, tmp_path, ctx, monkeypatch):
+    """-j 2: a claim that composes another's result (result_of) starts after it and reads the
+    result the other worker computed; the composed claim's check runs once in the whole run
+    (each run of it appends a line to a file)."""
+    mod = tmp_path / "toy_dep_mod.py"
+    log = tmp_path / "runs.txt"
+    mod.write_text(textwrap.dedent(f"""\
+        from theorems.claims import ClaimRegistry, Evidence, result_of
+        REG = ClaimRegistry(source="toy_dep_mod:REG")
+
+        @REG.claim("Z.dep.base", kind="E", paper="x", statement="base")
+        def base(ctx):
+            import os
+            with open({str(log)!r}, "a") as f:
+                f.write("base %d\\n" % os.getpid())
+            return Evidence(passed=True, measured=41, tried="1",
+                            control={{"what": "w", "result": "r", "discriminates": True}})
+
+        @REG.claim("Z.dep.top", kind="E", paper="x", statement="top", depends=("Z.dep.base",))
+        def top(ctx):
+            import os
+            with open({str(log)!r}, "a") as f:
+                f.write("top %d\\n" % os.getpid())
+            return Evidence(passed=True, measured=result_of("Z.dep.base", ctx).evidence.measured + 1,
+                            tried="1", control={{"what": "w", "result": "r", "discriminates": True}})
+
+        def _slow(ctx):
+            import os, time
+            with open({str(log)!r}, "a") as f:
+                f.write("slow %d\\n" % os.getpid())
+            time.sleep(3.0)
+            return Evidence(passed=True, measured=0, tried="1",
+                            control={{"what": "w", "result": "r", "discriminates": True}})
+        REG.claim("Z.dep.slow1", kind="E", paper="x", statement="slow 1")(_slow)
+        REG.claim("Z.dep.slow2", kind="E", paper="x", statement="slow 2")(_slow)
+        """))
+    # the queue (priorities from these timings): base and slow1 start; base ends at once and
+    # its worker takes slow2, so top (ready now) runs in the *other* worker once slow1 ends:
+    # it can only read base's result if the runner hands it over
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "claim_seconds.json").write_text(json.dumps(
+        {"Z.dep.base": 9.0, "Z.dep.slow1": 8.0, "Z.dep.slow2": 7.0, "Z.dep.top": 0.1}))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+    m = importlib.import_module("toy_dep_mod")
+    jpath = tmp_path / "dep.json"
+    code, out, err = _main(capsys, ["--all", "-j", "2", "--json", str(jpath), "--cache-dir", str(tmp_path / "c"),
+                                    "--registry-dir", str(ctx.registry_dir)], m.REG, [])
+    assert code == 0, err
+    res = {r["id"]: r for r in json.loads(jpath.read_text())["results"]}
+    assert res["Z.dep.top"]["measured"] == 42
+    runs = [line.split() for line in log.read_text().splitlines()]
+    assert [r[0] for r in runs].count("base") == 1
+    assert [r[0] for r in runs].index("top") > [r[0] for r in runs].index("base")   # started after it
+    # the hand-over itself, in a process that never ran base: the worker remembers the
+    # result it is given (a fabricated 100) and top composes it instead of running base
+    from audits import runner as R
+    from theorems import claims as C
+    from theorems.claims import Evidence, Verdict
+    monkeypatch.setattr(C, "_RESULT_MEMO", {})
+    log.write_text("")
+    wctx = Context(seed=0, mode="all", registry_dir=ctx.registry_dir, cache_dir=tmp_path / "c", quiet=True)
+    given = ("Z.dep.base", Verdict.PASS, Evidence(passed=True, measured=100, tried="1",
+                                                  control={"what": "w", "result": "r", "discriminates": True}),
+             0.0, None, False)
+    cid, verdict, ev, *_ = R._worker("toy_dep_mod:REG", "Z.dep.top", wctx, [given])
+    assert (cid, verdict, ev.measured) == ("Z.dep.top", Verdict.PASS, 101)
+    assert [line.split()[0] for line in log.read_text().splitlines()] == ["top"]
+    monkeypatch.setattr(C, "_RESULT_MEMO", {})
+    _, verdict, ev, *_ = R._worker("toy_dep_mod:REG", "Z.dep.top", wctx, [])
+    assert verdict is Verdict.FAIL and ev.measured is None   # without it, this process has no base result

@@ -719,6 +719,16 @@ def _run_claim(claim_or_id: Claim | str, ctx: Context | None, *,
 _RESULT_MEMO: dict = {}
 
 
+def remember_result(res: Result, ctx: Context) -> None:
+    """Make ``res`` the result :func:`result_of` returns for its claim under ``ctx``: the
+    runner hands a worker the results of a claim's ``depends`` that another worker computed
+    (an override-free ``run_claim`` under the same context; claims are deterministic, so it
+    is the result this process would compute)."""
+    if res.claim is None:
+        raise ValueError("remember_result: a result without its claim")
+    _RESULT_MEMO[(res.claim.id, _memo_key(ctx))] = res
+
+
 def _memo_key(ctx: Context) -> tuple:
     return (ctx.seed, ctx.mode, ctx.profile, ctx.max_examples, str(ctx.registry_dir),
             str(ctx.cache_dir), ctx.backend)
