@@ -76,6 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="validate registry schemas and the manifest only")
     act.add_argument("--regenerate", nargs="*", metavar="NAME", default=None,
                      help="recompute and rewrite registries (all when no NAME)")
+    act.add_argument("--full", action="store_true",
+                     help="the paper's full protocol (audits/full_protocol.py); only with --dry-run: "
+                          "its size and projected cost from a pilot on this machine, nothing else is run")
+    act.add_argument("--dry-run", action="store_true", help="with --full: print the size, run nothing")
     out = p.add_argument_group("output")
     out.add_argument("--json", nargs="?", const="-", metavar="FILE", default=None,
                      help="machine-readable results to FILE (with --list: JSON to stdout)")
@@ -170,6 +174,18 @@ def _flag_problem(args: argparse.Namespace) -> str | None:
     regen = args.regenerate is not None
     if args.quiet and args.verbose:
         return "-q and -v ask for less and more output; give one"
+    if args.dry_run and not args.full:
+        return "--dry-run belongs to --full (python verify.py --full --dry-run)"
+    if args.full:
+        other = [f for f, given in (("--all", args.all), ("--quick", args.quick), ("--only", bool(args.only)),
+                                    ("--list", args.list), ("--check", args.check), ("--regenerate", regen),
+                                    ("--json", args.json is not None), ("--report", args.report is not None),
+                                    ("--junit", args.junit is not None)) if given]
+        if other:
+            return f"--full --dry-run stands alone; it cannot be combined with {other[0]}"
+        if not args.dry_run:
+            return ("--full: running the paper's full protocol is not implemented; "
+                    "`python verify.py --full --dry-run` prints its size and projected cost")
     if args.all and args.quick:
         return "--all and --quick are two run modes; give one"
     if args.all and args.only:
@@ -271,6 +287,8 @@ def _dispatch(parser, args, argv, registry, declared) -> int:
     if problem:
         raise HarnessError(problem)
     _pin_numerics()
+    if args.full:
+        return _do_full_dry_run()
     runner, store = _harness_modules()
     _use_scheduler(args.scheduler)
     real_claims = registry is None  # README agreement is checked only for the real claims
@@ -444,6 +462,16 @@ def _do_regenerate(args, store, ctx, registry) -> int:
         print(f"wrote {path} sha256 {digest}")
     if not written:
         print("no registry writers registered; nothing regenerated")
+    return 0
+
+
+def _do_full_dry_run() -> int:
+    """``--full --dry-run``: the protocol's stages and sizes, a pilot of each loop on this
+    machine (progress on stderr), the projected core-hours (audits.full_protocol)."""
+    from audits import full_protocol as fp
+    _log.warning("--full --dry-run: a pilot of each loop the protocol runs (about a minute) ...")
+    p = fp.projection(fp.pilot(log=_log.warning), cores=os.cpu_count() or 1)
+    print(fp.render(p))
     return 0
 
 

@@ -568,3 +568,37 @@ def test_scheduler_without_the_cluster_extra_is_exit_2_naming_the_package(capsys
     _refused(code, err, "--scheduler local:2", "distributed", "pip install 'topogates[cluster]'")
     code, out, err = _main(capsys, ["--check", "--scheduler", "local", *base])   # local needs no dask
     assert code == 0, err
+
+
+# ------------------------------------------------------------------ --full --dry-run (issue 17)
+def test_full_protocol_size_and_projection_from_given_rates():
+    """The protocol's stages come from the harness's own constants; projection divides each
+    stage's env steps by its loop's rate; the navigate datasets are exact (episodes × steps)."""
+    from audits import full_protocol as fp
+    st_ = fp.stages()
+    loops = {s.loop for s in st_}
+    assert loops == {"gym oracle", "ogbench oracle", "diffdrive oracle", "gym planner", "ogbench planner"}
+    nav = [s for s in st_ if s.name.startswith("discovery")]
+    assert len(nav) == 3 and all(s.env_steps == 2 * 1000 * 1001 + 500 * 2001 for s in nav)
+    rates = {k: 1000.0 for k in loops}
+    p = fp.projection(rates, cores=2)
+    assert p["env_steps"] == sum(s.env_steps for s in st_)
+    assert abs(p["core_hours"] - p["env_steps"] / 1000.0 / 3600.0) < 1e-9
+    assert abs(p["wall_hours_cluster"] * fp.CLUSTER_CORES - p["core_hours"]) < 1e-9
+    text = fp.render(p)
+    assert "total" in text and f"{p['env_steps']:,}" in text and "64-core cluster" in text
+
+
+@pytest.mark.parametrize("argv,needle", [(["--full"], "not implemented"), (["--dry-run", "--all"], "belongs to --full"),
+                                         (["--full", "--dry-run", "--all"], "stands alone")])
+def test_full_flags_are_checked_before_anything_runs(argv, needle):
+    proc = subprocess.run([sys.executable, "verify.py", *argv], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+
+
+def test_full_dry_run_prints_the_protocol_size():
+    proc = subprocess.run([sys.executable, "verify.py", "--full", "--dry-run"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "core-hours of env stepping" in proc.stdout and "pilot:" in proc.stderr
+    assert "50,750" in proc.stdout      # episodes of the protocol (module docstring)
