@@ -328,6 +328,9 @@ def _pin_numerics() -> None:
         configure()
     except ValueError as exc:  # NumericsError: e.g. an unknown TOPOGATES_NUMERICS value
         raise HarnessError(str(exc)) from exc
+    except ModuleNotFoundError as exc:  # importing topogates needs numpy, scipy, numba ...
+        from audits.runner import missing_dependency_line
+        raise HarnessError(missing_dependency_line(exc.name or "?", str(exc))) from exc
 
 
 def _use_scheduler(spec) -> None:
