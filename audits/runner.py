@@ -511,7 +511,7 @@ DEPENDENCIES = {"numpy": "numpy", "scipy": "scipy", "networkx": "networkx", "gud
 #: imported lazily (inside checks, hypothesis properties, the registry check), so that a
 #: missing one would surface as a FAIL (a crashed hypothesis example) or a traceback:
 #: verify imports them before it runs (RUN_) or checks (CHECK_) anything
-RUN_DEPENDENCIES = ("gudhi", "ot", "jsonschema")
+RUN_DEPENDENCIES = ("gudhi", "ot", "jsonschema", "numba")
 CHECK_DEPENDENCIES = ("jsonschema",)
 
 

@@ -491,6 +491,7 @@ def test_a_dependency_missing_inside_a_check_names_the_pip_command(capsys, base,
 @pytest.mark.parametrize("module, argv, pip", [
     ("gudhi", ["--quick", "--only", "T3.persistence.exact"], "gudhi"),
     ("jsonschema", ["--check"], "jsonschema"),
+    ("numba", ["--quick", "--only", "T1.eta.range"], "numba==0.68.1"),
 ])
 def test_missing_dependency_real_cli(tmp_path, module, argv, pip):
     """The real script and claims, with the import made to fail in a subprocess.
@@ -501,6 +502,16 @@ def test_missing_dependency_real_cli(tmp_path, module, argv, pip):
                           text=True, timeout=300)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert f"pip install {pip}" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_check_needs_no_numba(tmp_path):
+    """``--check`` reads registries only: it runs with numba unimportable (the compiled
+    kernels import it on their first call, topogates.compiled), and exits 0."""
+    code = ("import sys; sys.modules['numba'] = None; import verify; "
+            f"sys.exit(verify.main(['--check', '--cache-dir', {str(tmp_path / 'cache')!r}]))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_every_refusal_is_one_harness_error_mapped_to_exit_2(monkeypatch, capsys):

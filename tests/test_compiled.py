@@ -7,6 +7,9 @@ Agreement is judged on the certificate both implementations stop on: each volume
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,3 +142,39 @@ def test_numerics_pins_numba_to_portable_code():
     if N.numerics_info(with_torch=False)["mode"] == "pinned":
         assert os.environ.get("NUMBA_CPU_NAME") == "generic"
     assert math.isfinite(J.LOG_BALL[2])
+
+
+def _py(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          cwd=Path(__file__).resolve().parents[1])
+
+
+def test_numba_is_imported_on_the_first_kernel_call_only():
+    """import topogates (and so shells, hierarchy, compiled) does not import numba; the first
+    kernel call does, and binds every kernel to a numba dispatcher at once."""
+    out = _py("import sys, numpy as np, topogates, topogates.hierarchy; from topogates import compiled as J; "
+              "print('numba' in sys.modules, J._compiled); "
+              "v, st = J.mvee_log_volume_jit(np.random.default_rng(0).standard_normal((40, 2)), 1e-6); "
+              "print('numba' in sys.modules, J._compiled, st, "
+              "all(type(getattr(J, n)).__name__ == 'CPUDispatcher' for n in J._KERNELS))")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "False", "True", "True", "0", "True"]
+
+
+def test_a_kernel_without_numba_names_it():
+    out = _py("import sys; sys.modules['numba'] = None; import numpy as np; from topogates import compiled as J; "
+              "J.reach_count(np.zeros(2, np.int64), np.zeros(0, np.int64), np.ones(1, bool), np.ones(1, bool), "
+              "np.ones(1, bool))")
+    assert out.returncode != 0
+    assert "ModuleNotFoundError" in out.stderr and "pip install numba==0.68.1" in out.stderr
+
+
+def test_stub_and_dispatcher_give_the_same_result():
+    """The lazy stub forwards to the dispatcher: a kernel called through a reference taken
+    before compilation returns what the compiled kernel returns."""
+    rng = np.random.default_rng(3)
+    P = rng.standard_normal((60, 2))
+    first = J.mvee_log_volume_jit(P, TOL)
+    assert J._compiled
+    assert J.mvee_log_volume_jit(P, TOL) == first
+    assert abs(first[0] - mvee_fit(P, TOL).log_volume) <= _bound(P)

@@ -29,8 +29,10 @@ What differs from ``mvee_fit``, and why it does not matter:
 * numba is compiled without ``fastmath`` (no reassociation, no FMA contraction) and with
   ``NUMBA_CPU_NAME=generic`` (``topogates.numerics``), and no BLAS is called: the
   iteration's arithmetic (+, -, *, /, sqrt, all correctly rounded) is the same on every
-  x86-64 CPU, where BLAS picks its kernels per CPU. Only the final ``log`` calls go to the
-  C library (glibc may pick an FMA variant: at most an ulp of the returned log-volume);
+  x86-64 CPU, where BLAS picks its kernels per CPU. Only the ``log`` calls go to the C
+  library (glibc may pick an FMA variant): the final log-volume's (at most an ulp of it)
+  and the Newton polish's ``log det`` acceptance test (``_slogdet``), where an ulp can
+  decide a near tie and so the path, never the certificate the result satisfies;
 * anything unusual is handed back to ``mvee_fit`` (``STATUS_FALLBACK``): ``n <= d``
   points, a shell for which ``mvee_fit`` would use the convex-hull reduction, a
   non-positive-definite moment matrix, a singular Newton system, a ``k >= 3``
@@ -50,13 +52,23 @@ the scipy computation's (``tests/test_t3_hierarchy.py``: the sliced-subgraph ora
 Both are pure functions of their arrays; numba is compiled without ``fastmath`` and with an
 on-disk cache (``__pycache__``), so the first call of a fresh checkout compiles (~30 s
 once), later processes load the machine code.
+
+**numba is imported on the first kernel call, not with the module** (:func:`_kernel`).
+``topogates`` imports ``shells`` and so this module; a lazy import keeps ``import
+topogates``, ``verify.py --check`` and everything that never measures a shell or a
+separation free of numba (and of its ~0.5 s import). The first call of any kernel imports
+numba and replaces every kernel of the module by its ``njit(cache=True)`` dispatcher at
+once, so kernels that call each other are compiled against dispatchers, exactly as under
+module-level decorators. Without numba that call raises ``ModuleNotFoundError`` naming it
+(``verify.py`` checks it first: ``audits.runner.RUN_DEPENDENCIES``); there is no silent
+fallback to ``mvee_fit``, whose values differ within the certificate.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
-from numba import njit
 
 from topogates.ellipsoid import ABS_FLOOR, CLIP, HULL_MIN_POINTS, JITTER, log_unit_ball_volume
 
@@ -70,9 +82,46 @@ _MAX_ITER = 200_000
 _HULL_MIN = np.array([HULL_MIN_POINTS.get(k, -1) for k in range(8)], dtype=np.int64)
 LOG_BALL = np.array([log_unit_ball_volume(d) if d > 0 else 0.0 for d in range(64)])
 
+#: the kernels' Python functions in definition order; ``_compiled`` is set once they are
+#: replaced by numba dispatchers (:func:`_compile_all`)
+_KERNELS: dict = {}
+_compiled = False
+
+
+def _kernel(func):
+    """Register ``func`` as a kernel: the module global is a stub until the first call of
+    any kernel, which compiles them all (:func:`_compile_all`) and calls the dispatcher."""
+    _KERNELS[func.__name__] = func
+
+    @functools.wraps(func)
+    def stub(*args):
+        _compile_all()
+        return globals()[func.__name__](*args)
+    stub.lazy_kernel = True
+    return stub
+
+
+def _compile_all() -> None:
+    """Import numba and bind every kernel name to ``njit(cache=True)`` of its function
+    (dispatchers compile per signature on their first call; callees resolve to the
+    dispatchers through the module globals)."""
+    global _compiled
+    if _compiled:
+        return
+    try:
+        from numba import njit
+    except ModuleNotFoundError as exc:
+        raise ModuleNotFoundError(
+            f"topogates.compiled: the compiled kernels need numba ({exc}); install it with "
+            "`pip install numba==0.68.1` (or `pip install -e .`)", name="numba") from exc
+    g = globals()
+    for name, func in _KERNELS.items():
+        g[name] = njit(cache=True)(func)
+    _compiled = True
+
 
 # ------------------------------------------------------------------ small dense linear algebra
-@njit(cache=True)
+@_kernel
 def _mm(A, B):
     """A @ B as plain loops (a fixed summation order; no BLAS, whose kernels differ per CPU)."""
     n, k = A.shape
@@ -86,7 +135,7 @@ def _mm(A, B):
     return out
 
 
-@njit(cache=True)
+@_kernel
 def _mv(A, x):
     n, k = A.shape
     out = np.zeros(n)
@@ -98,7 +147,7 @@ def _mv(A, x):
     return out
 
 
-@njit(cache=True)
+@_kernel
 def _jacobi_eigh(A):
     """Eigen-decomposition of a small symmetric matrix, ascending (cyclic Jacobi)."""
     n = A.shape[0]
@@ -147,7 +196,7 @@ def _jacobi_eigh(A):
     return w[order], V[:, order]
 
 
-@njit(cache=True)
+@_kernel
 def _chol_inverse(X):
     """(X^{-1}, ok) for a symmetric positive definite X (Cholesky); ok False otherwise."""
     n = X.shape[0]
@@ -183,7 +232,7 @@ def _chol_inverse(X):
     return M, True
 
 
-@njit(cache=True)
+@_kernel
 def _lu(A):
     """In-place-free LU with partial pivoting: (LU, perm, sign, ok); ok False on a zero pivot."""
     n = A.shape[0]
@@ -213,7 +262,7 @@ def _lu(A):
     return a, perm, sign, True
 
 
-@njit(cache=True)
+@_kernel
 def _lu_solve(a, perm, b):
     n = a.shape[0]
     x = np.empty(n)
@@ -232,7 +281,7 @@ def _lu_solve(a, perm, b):
     return x
 
 
-@njit(cache=True)
+@_kernel
 def _inv(A):
     """(A^{-1}, ok) by LU with partial pivoting; ok False on an exactly zero pivot (LAPACK's rule)."""
     n = A.shape[0]
@@ -248,7 +297,7 @@ def _inv(A):
     return out, True
 
 
-@njit(cache=True)
+@_kernel
 def _slogdet(A):
     a, _perm, sign, ok = _lu(A)
     if not ok:
@@ -263,7 +312,7 @@ def _slogdet(A):
 
 
 # ------------------------------------------------------------------ the iteration
-@njit(cache=True)
+@_kernel
 def _moment(Q, u):
     m, n1 = Q.shape
     X = np.zeros((n1, n1))
@@ -278,7 +327,7 @@ def _moment(Q, u):
     return X
 
 
-@njit(cache=True)
+@_kernel
 def _inverse_and_omega(Q, u):
     m, n1 = Q.shape
     X = _moment(Q, u)
@@ -299,13 +348,13 @@ def _inverse_and_omega(Q, u):
     return M, w, True
 
 
-@njit(cache=True)
+@_kernel
 def _log_det_X(Q, u):
     sign, ld = _slogdet(_moment(Q, u))
     return ld if sign > 0 else -np.inf
 
 
-@njit(cache=True)
+@_kernel
 def _newton_polish(Q, u, tol, max_steps=12):
     """Port of ``topogates.ellipsoid._newton_polish``; status FALLBACK where it would call lstsq."""
     n1 = Q.shape[1]
@@ -376,7 +425,7 @@ def _newton_polish(Q, u, tol, max_steps=12):
     return u, steps, f > f0, STATUS_OK
 
 
-@njit(cache=True)
+@_kernel
 def _wa_ty(Z, u, tol, max_iter):
     """Port of ``topogates.ellipsoid._wa_ty`` (polish on, refresh 256): (u, converged, status)."""
     m, k = Z.shape
@@ -477,7 +526,7 @@ def _wa_ty(Z, u, tol, max_iter):
             since_fresh = 0
 
 
-@njit(cache=True)
+@_kernel
 def _ky_init(Z):
     """Kumar-Yildirim start for k <= 2 (k = 2: the unit vector orthogonal to the first
     extreme difference, whose sign does not change the chosen pair); (u, ok)."""
@@ -498,12 +547,12 @@ def _ky_init(Z):
     return u, True
 
 
-@njit(cache=True)
+@_kernel
 def _point_logvol(d):
     return LOG_BALL[d] + 0.5 * d * math.log(ABS_FLOOR)
 
 
-@njit(cache=True)
+@_kernel
 def _logvol(p, tol, max_iter):
     """(log volume, status) of the MVEE of the rows of ``p`` (``mvee_fit``'s algorithm)."""
     n, d = p.shape
@@ -604,7 +653,7 @@ def _logvol(p, tol, max_iter):
     return LOG_BALL[d] + 0.5 * ls, STATUS_OK
 
 
-@njit(cache=True)
+@_kernel
 def _profile(sp, order, starts, counts, min_pts, tol, max_iter, out, status):
     for b in range(counts.size):
         c = counts[b]
@@ -646,7 +695,7 @@ def symmetric_adjacency(n: int, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarra
     return indptr, dst[order]
 
 
-@njit(cache=True)
+@_kernel
 def reach_count(indptr, indices, keep, goal, outer):
     """Number of nodes with ``outer`` reached from the goal nodes by paths inside ``keep``."""
     n = keep.size
@@ -673,7 +722,7 @@ def reach_count(indptr, indices, keep, goal, outer):
     return count
 
 
-@njit(cache=True)
+@_kernel
 def edge_counts(u, v, w, r, in_cls, lo, hi, width):
     """(class edges, edges jumping [lo, hi), class edges longer than ``width``)."""
     both = 0

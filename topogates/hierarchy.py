@@ -81,6 +81,7 @@ from topogates import compiled as _rj
 from topogates.carrier import build_carrier
 from topogates.gates import discover_gates
 from topogates.persistence import kneedle, sublevel_persistence
+from topogates import shells as _shells
 from topogates.shells import detrend, shell_profile
 
 __all__ = ["Segment", "RouteHierarchy", "Hierarchy", "discover_hierarchy", "state_radial",
@@ -100,13 +101,15 @@ _MEMO_MAX = 4096
 
 def _memo_key(name, carrier, X, readout, *extra):
     """Content key of a pure function of (radial, coordinates, trajectory ids, shells,
-    zones, readout config, extra arguments): the nulls and bootstraps are deterministic,
-    so a recomputation with equal inputs (e.g. by a verifier) may reuse the result."""
+    zones, readout config, extra arguments, and which MVEE the shell measure uses: the
+    compiled one or ``shells.reference_mvee()``'s): the nulls and bootstraps are
+    deterministic, so a recomputation with equal inputs (e.g. by a verifier) may reuse the
+    result, and no result of one MVEE path is served to the other."""
     zone = tuple(sorted(set(readout.zones["goal_bins"]) | set(readout.zones["start_bins"])))
     cfg = tuple((k, readout.config[k]) for k in ("measure", "sigma_bins", "min_pts", "domain"))
     return (name, hash(np.ascontiguousarray(carrier.radial).tobytes()), hash(np.ascontiguousarray(X).tobytes()),
             hash(np.ascontiguousarray(carrier.traj_id).tobytes()), readout.edges.tobytes(), zone, cfg,
-            repr(extra))
+            repr(extra), bool(_shells._JIT["on"]))
 
 
 def _remember(key, value):

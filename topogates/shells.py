@@ -33,7 +33,8 @@ docstring of the function that implements it):
   which equals ``G_sigma * log mu_hat`` wherever the kernel window is full and
   reproduces linear-in-log profiles exactly up to the ends.
 
-Only numpy and scipy are imported, and numba for the compiled MVEE (``topogates.compiled``).
+Only numpy and scipy are imported; the compiled MVEE (``topogates.compiled``) imports numba
+on its first call.
 """
 from __future__ import annotations
 
