@@ -262,6 +262,67 @@ def rollout(env, planner: Planner, start_cell, goal_cell, seed: int, horizon: in
                 success=bool(success), goal=np.asarray(goal, float))
 
 
+def rollout_lockstep(env, planner: Planner, start_cell, goal_cell, seeds, horizon: int) -> list[dict]:
+    """``[rollout(env, planner, start_cell, goal_cell, s, horizon) for s in seeds]``, bit for
+    bit (``tests/test_lockstep.py``), with the episodes stepped in lockstep
+    (:mod:`topogates.envs.lockstep`): one anchor query (cKDTree, per point as in
+    :meth:`Planner.target`) and one PD evaluation per control step for all running
+    episodes. Same argument checks as :func:`rollout`."""
+    from topogates.envs.lockstep import PointMazeBatch, pd_actions
+    seeds = [int(s) for s in seeds]
+    for s in seeds:
+        check_int("seed", s, 0)
+    check_int("horizon", horizon, 0)
+    n, T = len(seeds), int(horizon)
+    if n == 0:
+        return []
+    batch = PointMazeBatch(env)
+    obs, goal = batch.reset(start_cell, goal_cell, seeds)
+    P = planner.coords.shape[0]
+    dims, wts, table = planner._dims, planner.weights, planner.waypoint_table
+    states = np.empty((n, T + 1, obs.shape[1]))
+    states[:, 0] = obs
+    anchors = np.empty((n, T + 1), np.int64)
+    wps = np.empty((n, T), np.int64)
+    targets = np.empty((n, T, 2))
+    length = np.full(n, T + 1, np.int64)
+    success = np.zeros(n, bool)
+    rows = np.arange(n)
+    X = obs
+    gains = planner.config.gains
+    for t in range(T):
+        if not np.all(np.isfinite(X[:, dims])):
+            raise ValueError("observation: contains NaN or inf")
+        q = planner._tree.query(X[:, dims] * wts, k=1)[1].astype(np.int64)
+        if np.any(q >= P):
+            raise ValueError("observation: too far from every carrier node (its d_η distance "
+                             "overflows)")
+        w = table[q]
+        tgt = np.where((w < 0)[:, None], goal[rows], planner.xy[np.maximum(w, 0)])
+        anchors[rows, t] = q
+        wps[rows, t] = w
+        targets[rows, t] = tgt
+        X, done = batch.step(rows, pd_actions(X[:, :2], X[:, 2:], tgt, gains))
+        states[rows, t + 1] = X
+        if done.any():
+            length[rows[done]] = t + 2
+            success[rows[done]] = True
+            keep = ~done
+            rows, X = rows[keep], X[keep]
+            if rows.size == 0:
+                break
+    last = planner.anchor(states[np.arange(n), length - 1])
+    out = []
+    for k in range(n):
+        L = int(length[k])
+        anc = np.empty(L, np.int64)
+        anc[:L - 1] = anchors[k, :L - 1]
+        anc[L - 1] = last[k]
+        out.append(dict(states=states[k, :L].copy(), anchor=anc, waypoint=wps[k, :L - 1].copy(),
+                        target=targets[k, :L - 1].copy(), success=bool(success[k]), goal=goal[k].copy()))
+    return out
+
+
 def increments(radial: np.ndarray, anchors: np.ndarray) -> np.ndarray:
     """Δ_t = r(q(s_{t+1})) − r(q(s_t)) for one rollout's anchor sequence (T+1,) → (T,)."""
     r = np.asarray(radial, float)[np.asarray(anchors, np.int64)]
@@ -342,6 +403,6 @@ def rollout_batch(job) -> list[dict]:
     planner = Planner.from_arrays(arrays, PlannerConfig(**cfg))
     env = make_env(maze)
     try:
-        return [rollout(env, planner, start, goal, s, horizon) for s in seeds]
+        return rollout_lockstep(env, planner, start, goal, seeds, horizon)
     finally:
         env.close()

@@ -44,7 +44,7 @@ import numpy as np
 from topogates.envs.pointmaze import (HORIZONS, PD_GAINS, MazeGeometry, episode_seed, make_env,
                                       pd_action, run_jobs, task_cells)
 
-__all__ = ["OracleConfig", "oracle_episode", "generate", "generate_many", "split_trajectories"]
+__all__ = ["OracleConfig", "oracle_episode", "oracle_batch", "generate", "generate_many", "split_trajectories"]
 
 
 @dataclass(frozen=True)
@@ -123,13 +123,86 @@ def oracle_episode(env, geom: MazeGeometry, cfg: OracleConfig, index: int) -> di
                 start=states[0][:2].copy(), detour=detour)
 
 
+def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[dict]:
+    """Episodes ``indices`` of ``cfg`` in lockstep (:mod:`topogates.envs.lockstep`): the same
+    dicts as ``[oracle_episode(env, geom, cfg, i) for i in indices]``, bit for bit
+    (``tests/test_lockstep.py``), several times faster.
+
+    Per episode, everything before the loop is :func:`oracle_episode`'s, in its order (the
+    episode's generator draws the cell costs, the detour and the via cell); its per-step
+    noise ``standard_normal(2)`` is drawn up front as one ``standard_normal((T, 2))``, the
+    same stream (the generator is not used after the loop). The loop runs the scalar
+    code's arithmetic row-wise on the running episodes."""
+    from topogates.envs.lockstep import PointMazeBatch, cell_centers, cells_of, next_cells, pd_actions
+    indices = [int(i) for i in indices]
+    n = len(indices)
+    if n == 0:
+        return []
+    start_cell, goal_cell = task_cells(cfg.maze, cfg.task)
+    H, W = geom.shape
+    T = cfg.steps
+    seeds = [episode_seed("oracle", cfg.seed, cfg.maze, cfg.task, i) for i in indices]
+    batch = PointMazeBatch(env)
+    obs, goal = batch.reset(start_cell, goal_cell, seeds)
+    free = None
+    legs = np.zeros((n, 2, 2), np.int64)
+    last = np.zeros(n, np.int64)
+    detours = np.zeros(n, bool)
+    fields = np.empty((n, 2, H, W))
+    noise = np.empty((n, T, 2))
+    for k, seed in enumerate(seeds):
+        rng = np.random.default_rng(seed)
+        cost = np.exp(cfg.cost_noise * rng.standard_normal((H, W)))
+        lk = [tuple(goal_cell)]
+        detours[k] = bool(rng.random() < cfg.detour_prob)
+        if detours[k]:
+            if free is None:
+                free = [tuple(c) for c in geom.free_cells().tolist()
+                        if tuple(c) not in (tuple(start_cell), tuple(goal_cell))]
+            lk.insert(0, free[int(rng.integers(len(free)))])
+        for li, c in enumerate(lk):
+            legs[k, li] = c
+            fields[k, li] = geom.cell_distances(c, cost)
+        last[k] = len(lk) - 1
+        noise[k] = rng.standard_normal((T, 2))
+    states = np.empty((n, T + 1, 4))
+    states[:, 0] = obs
+    length = np.full(n, T + 1, np.int64)
+    success = np.zeros(n, bool)
+    leg = np.zeros(n, np.int64)
+    rows = np.arange(n)
+    X = obs.copy()
+    gains = cfg.gains
+    for t in range(T):
+        ci, cj = cells_of(geom, X)
+        at = (ci == legs[rows, leg, 0]) & (cj == legs[rows, leg, 1])
+        leg = leg + ((leg < last[rows]) & at)
+        final = (leg == last[rows]) & (ci == legs[rows, last[rows], 0]) & (cj == legs[rows, last[rows], 1])
+        bi, bj = next_cells(geom, ci, cj, fields[rows, leg])
+        sub = np.where(final[:, None], goal[rows], cell_centers(geom, bi, bj))
+        a = pd_actions(X[:, :2], X[:, 2:], sub, gains)
+        a = np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
+        X, done = batch.step(rows, a)
+        states[rows, t + 1] = X
+        if done.any():
+            length[rows[done]] = t + 2
+            success[rows[done]] = True
+            keep = ~done
+            rows, X, leg = rows[keep], X[keep], leg[keep]
+            if rows.size == 0:
+                break
+    return [dict(states=states[k, :length[k]].copy(), success=bool(success[k]), goal=goal[k].copy(),
+                 start=states[k, 0, :2].copy(), detour=bool(detours[k])) for k in range(n)]
+
+
 def _batch_job(args) -> list[dict]:
-    """Worker: episodes [lo, hi) of one config (module level: picklable under spawn)."""
+    """Worker: episodes [lo, hi) of one config (module level: picklable under spawn), in
+    lockstep (:func:`oracle_batch`; :func:`oracle_episode` is the per-episode reference)."""
     cfg_dict, lo, hi = args
     cfg = OracleConfig(**{**cfg_dict, "gains": tuple(cfg_dict["gains"]), "horizon": cfg_dict["horizon"]})
     env = make_env(cfg.maze)
     try:
-        return [oracle_episode(env, env.geometry, cfg, i) for i in range(lo, hi)]
+        return oracle_batch(env, env.geometry, cfg, range(lo, hi))
     finally:
         env.close()
 

@@ -1,0 +1,146 @@
+r"""gymnasium-robotics PointMaze episodes stepped in lockstep (issue #17, item 3).
+
+Why we write our own here. One control step of the OGBench-style oracle or of the planner
+costs ~100 µs of Python per episode (cell lookup, BFS subgoal, PD action, noise, the
+environment's step) against ~5.5 µs of ``mujoco.mj_step`` for this model: the data were
+made at ~10k steps/s, ~6% of the raw rate. gymnasium's vector environments step copies of
+the whole environment object and keep its per-step layers; ``mujoco.rollout`` needs the
+controls in advance (ours are closed-loop). Here N episodes of one maze share one model
+and keep one ``MjData`` each; per control step the controller runs once, in numpy, on
+the (N, ·) arrays of the running episodes, and only the MuJoCo call stays per episode.
+
+**The same trajectories, bit for bit** (``tests/test_lockstep.py``, against
+``gymnasium.make``'s environment and against the per-episode reference of each caller):
+
+* an episode's ``MjData`` is a ``mj_copyData`` of the environment's own data right
+  after ``PointMazeEnv.reset`` (the reset's noise, goal and ``mj_forward`` are the
+  environment's; a later reset of the template does not touch the copy);
+* a step is ``PointEnv.step``'s arithmetic: the action clipped to [−1, 1], qvel clipped
+  to [−5, 5] and written back, ``ctrl = action``, ``mj_step(nstep=frame_skip)``. The
+  environment's extra ``mj_forward`` (inside ``set_state``) and ``mj_rnePostConstraint``
+  only fill derived quantities that ``mj_step`` recomputes from qpos / qvel / ctrl and
+  the solver warm start, which ``mj_forward`` does not write: the trajectories are equal
+  with or without them (tested on wall-hitting episodes), so they are left out;
+* the controller's arithmetic is elementwise and in the same order as the scalar code
+  (IEEE +, −, ×, /, floor, hypot, comparisons), so each row equals the scalar result;
+* success is ``‖xy − goal‖ ≤ 0.45``; the environment computes the norm as
+  ``sqrt(dx · dx)`` (a BLAS dot); here ``sqrt(dx0² + dx1²)``, and where the two could
+  round to different sides of 0.45 (within 1e-9 of it) the environment's expression
+  decides.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from topogates.envs.pointmaze import MazeGeometry, PointMaze, _mujoco
+
+__all__ = ["PointMazeBatch", "pd_actions", "cells_of", "next_cells", "cell_centers"]
+
+#: PointMazeEnv's success radius and PointEnv's velocity clip
+SUCCESS_RADIUS = 0.45
+VEL_CLIP = 5.0
+#: success decisions closer than this to the radius use the environment's own expression
+_TIE = 1e-9
+
+
+class PointMazeBatch:
+    """N episodes of one :class:`~topogates.envs.pointmaze.PointMaze` in lockstep.
+
+    ``reset(start_cell, goal_cell, seeds)`` → (obs (N, 4), goal (N, 2)), each row what
+    ``env.reset(start_cell, goal_cell, seed)`` returns; ``step(rows, actions)`` advances the
+    episodes ``rows`` (indices into 0..N−1) by one control step each and returns their
+    (obs (n, 4), success (n,)), each row what ``env.step`` returns."""
+
+    def __init__(self, env: PointMaze):
+        self.env = env
+        self.model = env.model
+        self.frame_skip = int(env._pe.frame_skip)
+        self.data: list = []
+        self.goal = np.zeros((0, 2))
+
+    def reset(self, start_cell, goal_cell, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        m = self.model
+        obs, goals, data = [], [], []
+        for s in seeds:
+            o, g = self.env.reset(start_cell, goal_cell, seed=int(s))
+            d = _mujoco.MjData(m)
+            _mujoco.mj_copyData(d, m, self.env.data)
+            data.append(d)
+            obs.append(o)
+            goals.append(g)
+        self.data = data
+        self.goal = np.asarray(goals, float).reshape(-1, 2)
+        return np.asarray(obs, float).reshape(-1, 4), self.goal.copy()
+
+    def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rows = np.asarray(rows, np.int64)
+        a = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)
+        if a.shape != (rows.size, self.model.nu):
+            raise ValueError(f"actions: expected shape {(rows.size, self.model.nu)}, got {a.shape}")
+        m, nstep, step = self.model, self.frame_skip, _mujoco.mj_step
+        out = np.empty((rows.size, 4))
+        for j, k in enumerate(rows.tolist()):
+            d = self.data[k]
+            qv = d.qvel
+            np.minimum(np.maximum(qv, -VEL_CLIP), VEL_CLIP, out=qv)
+            d.ctrl[:] = a[j]
+            step(m, d, nstep=nstep)
+            out[j, :2] = d.qpos
+            out[j, 2:] = qv
+        dx = out[:, :2] - self.goal[rows]
+        dist = np.sqrt(dx[:, 0] * dx[:, 0] + dx[:, 1] * dx[:, 1])
+        success = dist <= SUCCESS_RADIUS
+        for j in np.flatnonzero(np.abs(dist - SUCCESS_RADIUS) < _TIE).tolist():
+            success[j] = math.sqrt(dx[j].dot(dx[j])) <= SUCCESS_RADIUS
+        return out, success
+
+
+# ----------------------------------------------------------------------------- controller
+def pd_actions(xy: np.ndarray, vel: np.ndarray, target: np.ndarray, gains) -> np.ndarray:
+    """Row-wise :func:`topogates.envs.pointmaze.pd_action`: u = kp (target − xy) − kd v,
+    divided by ‖u‖ (``np.hypot``) where ‖u‖ > 1."""
+    kp, kd = gains
+    u = kp * (target - xy) - kd * vel
+    n = np.hypot(u[:, 0], u[:, 1])
+    big = n > 1.0
+    u[big] = u[big] / n[big, None]
+    return u
+
+
+def cells_of(geom: MazeGeometry, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise ``geom.cell_of`` (floor convention, clipped to the map): (rows, cols)."""
+    H, W = geom.shape
+    i = np.floor(H / 2.0 - xy[:, 1]).astype(np.int64)
+    j = np.floor(xy[:, 0] + W / 2.0).astype(np.int64)
+    return np.minimum(np.maximum(i, 0), H - 1), np.minimum(np.maximum(j, 0), W - 1)
+
+
+def next_cells(geom: MazeGeometry, ci: np.ndarray, cj: np.ndarray, dist: np.ndarray):
+    """Row-wise ``geom.next_cell``: ``dist`` (n, H, W), one distance field per row; the
+    4-neighbours in OGBench's order, a neighbour replacing the best so far only when
+    strictly closer (the scalar loop's ties)."""
+    H, W = geom.shape
+    free = geom.maze_map == 0
+    r = np.arange(ci.size)
+    bi, bj = ci.copy(), cj.copy()
+    bd = dist[r, ci, cj]
+    for di, dj in ((-1, 0), (0, -1), (1, 0), (0, 1)):
+        ni, nj = ci + di, cj + dj
+        ok = (ni >= 0) & (ni < H) & (nj >= 0) & (nj < W)
+        nic, njc = np.minimum(np.maximum(ni, 0), H - 1), np.minimum(np.maximum(nj, 0), W - 1)
+        dn = dist[r, nic, njc]
+        better = ok & free[nic, njc] & (dn < bd)
+        bi = np.where(better, ni, bi)
+        bj = np.where(better, nj, bj)
+        bd = np.where(better, dn, bd)
+    return bi, bj
+
+
+def cell_centers(geom: MazeGeometry, ci: np.ndarray, cj: np.ndarray) -> np.ndarray:
+    """Row-wise ``geom.cell_center``: (n, 2) xy."""
+    H, W = geom.shape
+    i, j = ci.astype(float), cj.astype(float)
+    return np.stack([(j + 0.5) - W / 2, H / 2 - (i + 0.5)], axis=-1)
