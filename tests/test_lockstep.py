@@ -170,3 +170,58 @@ def test_vectorised_controller_rows_equal_the_scalar_code():
     bi, bj = next_cells(geom, free[:, 0], free[:, 1], np.broadcast_to(dist, (len(free),) + dist.shape))
     assert [tuple(c) for c in np.stack([bi, bj], 1).tolist()] == \
         [geom.next_cell(c, dist) for c in free.tolist()]
+
+
+# ----------------------------------------------------------------------------- OGBench's PointMaze
+@pytest.mark.parametrize("maze", ["medium", "giant"])
+def test_ogbench_batch_equals_the_registered_env_bit_for_bit(maze):
+    """Against OGBench's environment as ``gymnasium.make`` builds it (the wrapper's step is
+    ``env.step`` of the registered env): saturating actions into walls, success flags."""
+    og = pytest.importorskip("topogates.envs.ogbench_env")
+    env = og.make_env(maze, max_episode_steps=2000)
+    s, g = env.tasks[0]
+    seeds = [1, 7, 4242]
+    rng = np.random.default_rng(1)
+    acts = np.clip(rng.standard_normal((len(seeds), 400, 2)) * 2 + [0.5, 0.2], -1.5, 1.5)
+    ref = []
+    for k, seed in enumerate(seeds):
+        o, goal = env.reset(s, g, seed=seed)
+        traj, succ = [o], []
+        for a in acts[k]:
+            o, ok = env.step(a)
+            traj.append(o)
+            succ.append(ok)
+        ref.append((np.asarray(traj), np.asarray(succ), goal))
+    from topogates.envs.lockstep import OGBenchBatch
+    b = OGBenchBatch(env)
+    obs, goal = b.reset(s, g, seeds)
+    rows = np.arange(len(seeds))
+    got, got_s, contacts = [obs], [], 0
+    for t in range(400):
+        X, done = b.step(rows, acts[:, t])
+        contacts += sum(d.ncon for d in b.data)
+        got.append(X)
+        got_s.append(done)
+    got, got_s = np.stack(got, 1), np.stack(got_s, 1)
+    for k in range(len(seeds)):
+        assert np.array_equal(got[k], ref[k][0]) and np.array_equal(got_s[k], ref[k][1])
+        assert np.array_equal(goal[k], ref[k][2])
+    assert contacts > 0
+    env.close()
+
+
+@pytest.mark.parametrize("maze, task, kw", [("medium", 2, {}), ("large", 1, dict(cost_noise=0.3, detour_prob=0.5)),
+                                            ("giant", 3, dict(horizon=400))])
+def test_ogbench_oracle_batch_equals_the_per_episode_oracle(maze, task, kw):
+    og = pytest.importorskip("topogates.envs.ogbench_env")
+    cfg = og.OGBenchOracleConfig(maze, task, **kw)
+    env = og.make_env(maze, max_episode_steps=cfg.steps)
+    ref = [og.oracle_episode(env, cfg, i) for i in range(3, 15)]
+    new = og.oracle_batch(env, cfg, range(3, 15))
+    for a, b in zip(ref, new):
+        _same_episode(a, b)
+    if kw.get("detour_prob"):
+        assert any(e["detour"] for e in ref)
+    if kw.get("horizon"):
+        assert not all(e["success"] for e in ref)
+    env.close()

@@ -37,7 +37,7 @@ import numpy as np
 
 from topogates.envs.pointmaze import MazeGeometry, PointMaze, _mujoco
 
-__all__ = ["PointMazeBatch", "pd_actions", "cells_of", "next_cells", "cell_centers"]
+__all__ = ["PointMazeBatch", "OGBenchBatch", "unit_rows", "pd_actions", "cells_of", "next_cells", "cell_centers"]
 
 #: PointMazeEnv's success radius and PointEnv's velocity clip
 SUCCESS_RADIUS = 0.45
@@ -96,6 +96,70 @@ class PointMazeBatch:
         for j in np.flatnonzero(np.abs(dist - SUCCESS_RADIUS) < _TIE).tolist():
             success[j] = math.sqrt(dx[j].dot(dx[j])) <= SUCCESS_RADIUS
         return out, success
+
+
+class OGBenchBatch:
+    """N episodes of one :class:`~topogates.envs.ogbench_env.OGBenchPointMaze` in lockstep,
+    the interface of :class:`PointMazeBatch` with (n, 2) observations.
+
+    A step is the wrapper's ``np.clip(a, -1, 1)`` and OGBench's ``PointEnv.step``
+    (``ogbench/locomaze/point.py``): ``qpos ← qpos + 0.2 a``, ``qvel ← 0``,
+    ``mj_step(nstep=frame_skip)``, observation = qpos; success (``success_timing`` 'post')
+    ``‖xy − goal‖ ≤ goal_tol`` after the step, ties decided by the environment's
+    ``np.linalg.norm``. gymnasium's wrappers (time limit, order and passive checks) and
+    OGBench's info dict are left out: they compute nothing the trajectory reads."""
+
+    def __init__(self, env):
+        self.env = env
+        u = env.unwrapped
+        self.model = u.model
+        self.frame_skip = int(u.frame_skip)
+        self.radius = float(u._goal_tol)
+        self.data: list = []
+        self.goal = np.zeros((0, 2))
+
+    def reset(self, start_cell, goal_cell, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        m = self.model
+        obs, goals, data = [], [], []
+        for s in seeds:
+            o, g = self.env.reset(start_cell, goal_cell, seed=int(s))
+            d = _mujoco.MjData(m)
+            _mujoco.mj_copyData(d, m, self.env.data)
+            data.append(d)
+            obs.append(o)
+            goals.append(g)
+        self.data = data
+        self.goal = np.asarray(goals, float).reshape(-1, 2)
+        return np.asarray(obs, float).reshape(-1, 2), self.goal.copy()
+
+    def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rows = np.asarray(rows, np.int64)
+        a = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)   # = np.clip
+        if a.shape != (rows.size, self.model.nu):
+            raise ValueError(f"actions: expected shape {(rows.size, self.model.nu)}, got {a.shape}")
+        a = 0.2 * a
+        m, nstep, step = self.model, self.frame_skip, _mujoco.mj_step
+        out = np.empty((rows.size, 2))
+        for j, k in enumerate(rows.tolist()):
+            d = self.data[k]
+            qp = d.qpos
+            qp[:] = qp + a[j]
+            d.qvel[:] = 0.0
+            step(m, d, nstep=nstep)
+            out[j] = qp
+        dx = out - self.goal[rows]
+        dist = np.sqrt(dx[:, 0] * dx[:, 0] + dx[:, 1] * dx[:, 1])
+        success = dist <= self.radius
+        for j in np.flatnonzero(np.abs(dist - self.radius) < _TIE).tolist():
+            success[j] = bool(np.linalg.norm(dx[j]) <= self.radius)
+        return out, success
+
+
+def unit_rows(d: np.ndarray, eps: float = 0.0) -> np.ndarray:
+    """Row-wise ``d / (math.hypot(d0, d1) + eps)``: ``math.hypot`` per row (Python's own
+    algorithm, which need not round as libm's ``hypot`` does)."""
+    n = np.array([math.hypot(x, y) for x, y in d.tolist()]).reshape(-1)
+    return d / (n + eps)[:, None]
 
 
 # ----------------------------------------------------------------------------- controller

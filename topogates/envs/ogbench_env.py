@@ -98,7 +98,7 @@ from topogates.envs.pointmaze import (MAZES, TEMPDIR_LOCK, MazeGeometry, Units, 
 __all__ = ["BACKEND", "OGBENCH_VERSION", "ENV_IDS", "DATA_HORIZONS", "ACTION_SCALE", "UNITS",
            "OGBenchNotInstalledError", "require_ogbench", "OGBenchGeometry", "OGBenchPointMaze",
            "make_env", "task_cells", "eval_horizon", "kinematic_action", "oracle_direction",
-           "OGBenchOracleConfig", "oracle_episode", "generate", "generate_many",
+           "OGBenchOracleConfig", "oracle_episode", "oracle_batch", "generate", "generate_many",
            "planner_config", "rollout", "rollout_batch"]
 
 #: the backend's name: recorded in every config this module returns (cache keys)
@@ -510,13 +510,81 @@ def oracle_episode(env: OGBenchPointMaze, cfg: OGBenchOracleConfig, index: int) 
                 start=states[0][:2].copy(), detour=detour)
 
 
+def oracle_batch(env: OGBenchPointMaze, cfg: OGBenchOracleConfig, indices) -> list[dict]:
+    """Episodes ``indices`` of ``cfg`` in lockstep (:class:`topogates.envs.lockstep.OGBenchBatch`):
+    the dicts of ``[oracle_episode(env, cfg, i) for i in indices]``, bit for bit
+    (``tests/test_lockstep.py``). Per episode the pre-loop draws are
+    :func:`oracle_episode`'s, in its order, and its per-step ``standard_normal(2)`` is one
+    ``standard_normal((T, 2))`` drawn up front (the same stream)."""
+    from topogates.envs.lockstep import OGBenchBatch, unit_rows
+    indices = [int(i) for i in indices]
+    n = len(indices)
+    if n == 0:
+        return []
+    start_cell, goal_cell = env.tasks[cfg.task - 1]
+    geom = env.geometry
+    H, W = geom.shape
+    T = cfg.steps
+    seeds = [episode_seed("oracle", BACKEND, cfg.seed, cfg.maze, cfg.task, i) for i in indices]
+    batch = OGBenchBatch(env)
+    obs, goal = batch.reset(start_cell, goal_cell, seeds)
+    free = None
+    legs = np.zeros((n, 2, 2), np.int64)
+    last = np.zeros(n, np.int64)
+    detours = np.zeros(n, bool)
+    tables = np.empty((n, 2, H, W, 2))
+    noise = np.empty((n, T, 2))
+    for k, seed in enumerate(seeds):
+        rng = np.random.default_rng([seed, _ORACLE_STREAM])
+        cost = np.exp(cfg.cost_noise * rng.standard_normal((H, W)))
+        lk = [tuple(goal_cell)]
+        detours[k] = bool(rng.random() < cfg.detour_prob)
+        if detours[k]:
+            if free is None:
+                free = [tuple(c) for c in geom.free_cells().tolist()
+                        if tuple(c) not in (tuple(start_cell), tuple(goal_cell))]
+            lk.insert(0, free[int(rng.integers(len(free)))])
+        for li, c in enumerate(lk):
+            legs[k, li] = c
+            tables[k, li] = geom.subgoal_table(c, None if cfg.cost_noise == 0 else cost)
+        last[k] = len(lk) - 1
+        noise[k] = rng.standard_normal((T, 2))
+    states = np.empty((n, T + 1, 2))
+    states[:, 0] = obs
+    length = np.full(n, T + 1, np.int64)
+    success = np.zeros(n, bool)
+    leg = np.zeros(n, np.int64)
+    rows = np.arange(n)
+    X = obs.copy()
+    u, (ox, oy) = geom.unit, geom.offset
+    for t in range(T):
+        ci = np.minimum(np.maximum(np.floor((X[:, 1] + oy + 0.5 * u) / u).astype(np.int64), 0), H - 1)
+        cj = np.minimum(np.maximum(np.floor((X[:, 0] + ox + 0.5 * u) / u).astype(np.int64), 0), W - 1)
+        at = (ci == legs[rows, leg, 0]) & (cj == legs[rows, leg, 1])
+        leg = leg + ((leg < last[rows]) & at)
+        a = unit_rows(tables[rows, leg, ci, cj] - X, 1e-6)          # oracle_direction, row-wise
+        a = np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
+        X, done = batch.step(rows, a)
+        states[rows, t + 1] = X
+        if done.any():
+            length[rows[done]] = t + 2
+            success[rows[done]] = True
+            keep = ~done
+            rows, X, leg = rows[keep], X[keep], leg[keep]
+            if rows.size == 0:
+                break
+    return [dict(states=states[k, :length[k]].copy(), success=bool(success[k]), goal=goal[k].copy(),
+                 start=states[k, 0, :2].copy(), detour=bool(detours[k])) for k in range(n)]
+
+
 def _batch_job(args) -> list[dict]:
-    """Worker: episodes [lo, hi) of one config (module level: picklable under spawn)."""
+    """Worker: episodes [lo, hi) of one config (module level: picklable under spawn), in
+    lockstep (:func:`oracle_batch`; :func:`oracle_episode` is the per-episode reference)."""
     cfg_dict, lo, hi = args
     cfg = OGBenchOracleConfig.from_dict(cfg_dict)
     env = make_env(cfg.maze, max_episode_steps=cfg.steps)
     try:
-        return [oracle_episode(env, cfg, i) for i in range(lo, hi)]
+        return oracle_batch(env, cfg, range(lo, hi))
     finally:
         env.close()
 
