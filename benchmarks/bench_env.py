@@ -3,8 +3,12 @@
 Rates (single core, headless):
   raw      mujoco.mj_step(model, data) on the gymnasium-robotics PointMaze model
   env      topogates.envs.pointmaze.PointMaze.step (gymnasium-robotics step + obs dict)
-  oracle   the OGBench-style oracle's control loop (BFS subgoal + PD + noise + env step)
-  planner  the pure planner's control loop (d_η anchor query + waypoint + PD + env step)
+  oracle   the OGBench-style oracle's control loop (BFS subgoal + PD + noise + env step),
+           one episode at a time (topogates.envs.oracle.oracle_episode, the reference)
+  lockstep the same oracle, 40 episodes in lockstep (oracle_batch: what data generation
+           runs, topogates.envs.lockstep); issue 17's target: >= 50% of raw
+  planner  the pure planner's control loop (d_η anchor query + waypoint + PD + env step),
+           one episode at a time, and in lockstep (rollout_lockstep, 10 episodes)
   pool     oracle data generation with both cores (spawn pool), including start-up
 
 Reported as ratios to the raw rate measured in the same run (machine-independent);
@@ -35,9 +39,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from topogates.carrier import build_carrier  # noqa: E402
-from topogates.envs.oracle import OracleConfig, generate, oracle_episode, split_trajectories  # noqa: E402
+from topogates.envs.oracle import (OracleConfig, generate, oracle_batch, oracle_episode,  # noqa: E402
+                                   split_trajectories)
 from topogates.envs.pointmaze import make_env, task_cells  # noqa: E402
-from topogates.planner import Planner, PlannerConfig, rollout  # noqa: E402
+from topogates.planner import Planner, PlannerConfig, rollout, rollout_lockstep  # noqa: E402
 
 
 def rate(fn, n):
@@ -73,6 +78,9 @@ def main(n: int = 20000):
     t = time.perf_counter()
     steps = sum(len(oracle_episode(env, env.geometry, cfg, i)["states"]) - 1 for i in range(20))
     r_oracle = steps / (time.perf_counter() - t)
+    t = time.perf_counter()
+    steps = sum(len(e["states"]) - 1 for e in oracle_batch(env, env.geometry, cfg, range(40)))
+    r_lock = steps / (time.perf_counter() - t)
 
     data = generate(OracleConfig(maze="medium", task=1, n_success=60, batch=30), workers=1)
     c = build_carrier([tr[:, :2] for tr in split_trajectories(data["states"], data["lengths"])])
@@ -80,6 +88,9 @@ def main(n: int = 20000):
     t = time.perf_counter()
     steps = sum(len(rollout(env, pl, s, g, seed, 1000)["states"]) - 1 for seed in range(10))
     r_plan = steps / (time.perf_counter() - t)
+    t = time.perf_counter()
+    steps = sum(len(e["states"]) - 1 for e in rollout_lockstep(env, pl, s, g, range(10), 1000))
+    r_plan_lock = steps / (time.perf_counter() - t)
 
     t = time.perf_counter()
     big = generate(OracleConfig(maze="medium", task=1, n_success=160, batch=40), workers=2)
@@ -89,10 +100,15 @@ def main(n: int = 20000):
     print(f"raw mujoco.mj_step (same model):       {r_raw:12,.0f} steps/s")
     print(f"PointMaze.step:                        {r_env:12,.0f} steps/s  ({r_env / r_raw:6.1%} of raw; target >= 5%)")
     print(f"oracle control loop (1 core):          {r_oracle:12,.0f} steps/s  ({r_oracle / r_raw:6.1%} of raw)")
+    print(f"oracle, 40 episodes in lockstep:       {r_lock:12,.0f} steps/s  ({r_lock / r_raw:6.1%} of raw, "
+          f"{r_lock / r_oracle:4.1f}x one at a time; issue 17 target >= 50% of raw: "
+          f"{'met' if r_lock / r_raw >= 0.5 else 'NOT met'})")
     print(f"pure planner control loop (1 core):    {r_plan:12,.0f} steps/s  ({r_plan / r_env:6.1%} of env; target >= 25%)")
-    print(f"oracle data, 2-core spawn pool:        {r_pool:12,.0f} steps/s  ({r_pool / r_oracle:5.2f}x the 1-core loop, incl. start-up)")
+    print(f"pure planner, 10 episodes in lockstep: {r_plan_lock:12,.0f} steps/s  ({r_plan_lock / r_raw:6.1%} of raw, "
+          f"{r_plan_lock / r_plan:4.1f}x one at a time)")
+    print(f"oracle data, 2-core spawn pool:        {r_pool:12,.0f} steps/s  ({r_pool / r_lock:5.2f}x the 1-core lockstep loop, incl. start-up)")
     ok = r_env / r_raw >= 0.05 and r_plan / r_env >= 0.25
-    print("targets met" if ok else "TARGET MISSED")
+    print("targets met (issue 17's 50% of raw is reported above, not gated)" if ok else "TARGET MISSED")
     return 0 if ok else 1
 
 
@@ -147,6 +163,9 @@ def main_ogbench(n: int = 20000):
     t = time.perf_counter()
     steps = sum(len(oe.oracle_episode(env, cfg, i)["states"]) - 1 for i in range(20))
     r_oracle = steps / (time.perf_counter() - t)
+    t = time.perf_counter()
+    steps = sum(len(e["states"]) - 1 for e in oe.oracle_batch(env, cfg, range(40)))
+    r_lock = steps / (time.perf_counter() - t)
 
     data = oe.generate(oe.OGBenchOracleConfig(maze="medium", task=1, n_success=60, batch=30), workers=1)
     c = build_carrier(split_trajectories(data["states"], data["lengths"]))
@@ -163,6 +182,8 @@ def main_ogbench(n: int = 20000):
           f"{r_env / per_ctrl:6.1%} of raw/{frame_skip}; target >= 50%: "
           f"{'met' if r_env / per_ctrl >= 0.5 else 'NOT met'})")
     print(f"oracle control loop (1 core):          {r_oracle:12,.0f} steps/s  ({r_oracle / r_env:6.1%} of env)")
+    print(f"oracle, 40 episodes in lockstep:       {r_lock:12,.0f} steps/s  ({r_lock / per_ctrl:6.1%} of raw/{frame_skip}; "
+          f"issue 17 target >= 50%: {'met' if r_lock / per_ctrl >= 0.5 else 'NOT met'})")
     print(f"pure planner control loop (1 core):    {r_plan:12,.0f} steps/s  ({r_plan / r_env:6.1%} of env; target >= 25%)")
     ok = r_env / per_ctrl >= 0.5 and r_plan / r_env >= 0.25
     print("ogbench targets met" if ok else "OGBENCH TARGET MISSED")
