@@ -585,3 +585,34 @@ def test_frame_claims_on_both_backends(corridor):
         assert per["ogbench"]["verdict"] == "no instance" and "2-D (x, y)" in per["ogbench"]["reason"]
         assert per["gymrobotics"]["measured"] == gym.evidence.measured
         assert "the verdict is that of gymrobotics" in both.evidence.measured["backends"]
+
+
+def test_prefetched_executors_have_the_bytes_of_serially_trained_ones(tmp_path, monkeypatch):
+    """prefetch_executors trains the missing executors in worker processes (the fan-out
+    executor) and caches them under gcbc_executor's keys; each equals, weight for weight
+    and bit for bit, the executor trained in this process (tiny data and network)."""
+    import theorems.t5_cascade as t5m
+    import theorems.t6_wasserstein as t6m
+    from theorems.claims import Context
+    from topogates.executor import GCBCConfig, train_gcbc
+    rng = np.random.default_rng(0)
+    S = [rng.standard_normal((30, 4)) for _ in range(12)]
+    A = [np.tanh(rng.standard_normal((29, 2))) for _ in S]
+    tiny = dict(hidden=16, steps=40, batch=32)
+
+    def inputs(ctx, dplus, dsha, *, allow_compute, seed):
+        return S, A, GCBCConfig(**tiny, seed=seed), dict(tiny=True, seed=int(seed))
+    monkeypatch.setattr(t6m, "_executor_inputs", inputs)
+    monkeypatch.setattr(t5m, "load_dplus", lambda ctx, exp, allow_compute: ({}, {}))
+    ctx = Context(seed=0, mode="all", registry_dir=tmp_path / "reg", cache_dir=tmp_path / "cache", quiet=True)
+    assert t6m.prefetch_executors(ctx, (0, 1, 2)) == 3
+    assert t6m.prefetch_executors(ctx, (0, 1, 2)) == 0            # all cached now
+    for s in (0, 1, 2):
+        got = t6m.gcbc_executor(ctx, {}, {}, allow_compute=False, seed=s)     # cache only
+        ref = train_gcbc(S, A, GCBCConfig(**tiny, seed=s))
+        assert set(got["state"]) == set(ref["state"])
+        for k, v in ref["state"].items():
+            assert np.array_equal(got["state"][k], v), (s, k)
+        assert got["train_loss"] == ref["train_loss"]
+    other = train_gcbc(S, A, GCBCConfig(**tiny, seed=5))
+    assert not all(np.array_equal(other["state"][k], v) for k, v in ref["state"].items())

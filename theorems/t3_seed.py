@@ -209,6 +209,10 @@ def _readouts(ctx, tasks, discover=discover_gates, seeds=None) -> dict:
     under fixed numerics and checkpoints are content-keyed)."""
     carriers, _ = _carriers(ctx)
     nk = tuple(sorted(numerics_key().items()))
+    from theorems.training import prefetch_embeddings   # the retrains side by side (cold cache)
+    prefetch_embeddings(ctx, [(carriers[t], _config(s)) for t in tasks
+                              for s in (TASK_SEEDS[t] if seeds is None else seeds)
+                              if (str(ctx.cache_dir), nk, t, s) not in _MEMO])
     out = {}
     for t in tasks:
         rows = []

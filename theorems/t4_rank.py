@@ -677,6 +677,14 @@ def run_sweep(ctx, sw: Sweep, *, train_fn=None, analyse_fn=None, timings: bool =
     ``carriers``, when given, receives the carriers by configured size P (for the
     control of ``T4.b.recovery``)."""
     E = _emb()
+    if train_fn is None:      # the default training: every configuration's ψθ side by side first
+        from theorems.training import prefetch_embeddings
+        carriers = {} if carriers is None else carriers
+        for _, P, _, _ in sw.configs():
+            if P not in carriers:
+                carriers[P] = make_carrier(CarrierSpec(sw.source, sw.n_traj, P, sw.traj_seed), ctx)
+        prefetch_embeddings(ctx, [(carriers[P], replace(E.EmbeddingConfig(), seed=int(seed), max_steps=int(L)))
+                                  for _, P, seed, L in sw.configs()])
     train_fn = train_fn or train
     analyse_fn = analyse_fn or analyse
     rows = []

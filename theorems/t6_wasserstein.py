@@ -577,9 +577,9 @@ HARD_EPISODES = 50                                          # episodes per (exec
 SATURATION_SR = 98.0                                        # every rule ≥ 98 % there → cannot discriminate
 
 
-def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool, seed: int = 0) -> dict:
-    """The GCBC executor (training seed ``seed``) trained on D⁺ of every medium task (actions
-    by exact replay), cached by the D⁺ content hashes, the training config and the numerics."""
+def _executor_inputs(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool, seed: int):
+    """(states, actions, training config, cache key) of the GCBC executor of training seed
+    ``seed``: D⁺ of every medium task with its actions by exact replay."""
     from dataclasses import replace as _replace
     cfg_train = _replace(GCBC_CFG, seed=int(seed))
     from theorems import t5_cascade as t5
@@ -598,17 +598,65 @@ def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: boo
     from topogates.numerics import numerics_key
     key = dict(data={f"{MAZE}/{k}": dplus_sha[f"{MAZE}/{k}"] for k in POOL_TASKS}, gcbc=cfg_train.as_dict(),
                torch=version("torch"), numerics=numerics_key())
+    return S, A, cfg_train, key
+
+
+def _executor_arrays(out: dict) -> dict:
+    return {**{f"w:{k}": v for k, v in out["state"].items()},
+            "train_loss": np.array([out["train_loss"]]), "heldout_loss": np.array([out["heldout_loss"]])}
+
+
+def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: bool, seed: int = 0) -> dict:
+    """The GCBC executor (training seed ``seed``) trained on D⁺ of every medium task (actions
+    by exact replay), cached by the D⁺ content hashes, the training config and the numerics."""
+    S, A, cfg_train, key = _executor_inputs(ctx, world_dplus, dplus_sha, allow_compute=allow_compute, seed=seed)
 
     def train():
-        out = train_gcbc(S, A, cfg_train, log=ctx.log)
-        return {**{f"w:{k}": v for k, v in out["state"].items()},
-                "train_loss": np.array([out["train_loss"]]), "heldout_loss": np.array([out["heldout_loss"]])}
+        return _executor_arrays(train_gcbc(S, A, cfg_train, log=ctx.log))
     if not allow_compute:
         train = lambda: (_ for _ in ()).throw(SkipClaim("--quick: GCBC executor not cached"))  # noqa: E731
     cd = ctx.cached("t6_gcbc", key, train)
     return dict(state={k[2:]: v for k, v in cd.arrays.items() if k.startswith("w:")},
                 train_loss=float(cd.arrays["train_loss"][0]), heldout_loss=float(cd.arrays["heldout_loss"][0]),
                 sha=cd.sha256)
+
+
+def _train_executor_job(job) -> dict:
+    """Worker (module level, picklable): one ``train_gcbc`` from (states, actions, config)."""
+    S, A, cfg = job
+    return train_gcbc(S, A, GCBCConfig(**cfg))
+
+
+def prefetch_executors(ctx, seeds) -> int:
+    """Train the GCBC executors of ``seeds`` that are not cached yet side by side, one per
+    task on the fan-out executor (:func:`topogates.envs.pointmaze.run_jobs`: local processes,
+    or a Dask cluster), and cache them under :func:`gcbc_executor`'s keys, so that the
+    serial loops over executors find them cached. Returns how many were trained.
+
+    Exact: ``train_gcbc`` is a function of its arguments (seeded numpy and torch generators,
+    one thread, deterministic algorithms) under the numerics pinned by the environment,
+    which worker processes inherit (``topogates.numerics``), so an executor trained in a
+    worker has the bytes it has when trained here (``tests/test_t6.py``). The executors were
+    trained one after another, each ~3 min under the pinned kernels: the longest serial
+    chain of a cold run (issue 17)."""
+    if ctx.quick:
+        return 0
+    from theorems import t5_cascade as t5
+    from theorems.pointmaze_data import probe
+    from topogates.envs.pointmaze import run_jobs
+    dplus, dsha = t5.load_dplus(ctx, t5.LIVE, allow_compute=True)
+    todo = []
+    for s in seeds:
+        S, A, cfg, key = _executor_inputs(ctx, dplus, dsha, allow_compute=True, seed=s)
+        if probe(ctx, "t6_gcbc", key) is None:
+            todo.append((S, A, cfg, key))
+    if len(todo) < 2:
+        return 0
+    ctx.log(f"training {len(todo)} GCBC executors side by side (seeds {[c.seed for _, _, c, _ in todo]})")
+    res = run_jobs(_train_executor_job, [(S, A, cfg.as_dict()) for S, A, cfg, _ in todo])
+    for (_, _, _, key), out in zip(todo, res):
+        ctx.cached("t6_gcbc", key, lambda out=out: _executor_arrays(out))
+    return len(todo)
 
 
 def bfs_path_stats(maze_map, start, goal) -> dict:
@@ -724,6 +772,7 @@ def _condition_rules(per_ex: dict) -> dict:
 def write_t6_success(ctx):
     import time
     t0 = time.perf_counter()
+    prefetch_executors(ctx, EXECUTOR_SEEDS)
     per_ex = {s: run_rule_episodes(ctx, SUCCESS_SEEDS, SUCCESS_EPISODES, executor_seed=s) for s in EXECUTOR_SEEDS}
     t1 = time.perf_counter()
     sel = harder_task()

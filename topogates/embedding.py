@@ -90,7 +90,7 @@ __all__ = [
     "potential", "radial_loss", "isometry_loss", "rectification_loss",
     # the map and its training
     "EmbeddingConfig", "RectificationMLP", "TrainReport", "TrainedEmbedding", "CheckpointCache",
-    "build_mlp", "train_embedding", "carrier_hash", "embed",
+    "build_mlp", "train_embedding", "carrier_hash", "checkpoint_key", "embed",
     # Jacobians (def:jac), their bound (lem:jac-bound), the effective subspace (app:impl)
     "jacobians", "jacobian_bound", "effective_space",
 ]
@@ -303,6 +303,12 @@ def carrier_hash(carrier) -> str:
                            "data": g.data, "radial": carrier.radial,
                            "goal_nodes": carrier.goal_nodes, "traj_id": carrier.traj_id,
                            "time_index": carrier.time_index})
+
+
+def checkpoint_key(carrier, config: EmbeddingConfig) -> str:
+    """The key :func:`train_embedding` stores ``carrier``'s ψθ under by default (carrier
+    content, config, torch version, numerics)."""
+    return _default_key(carrier_hash(carrier), config)
 
 
 def _default_key(chash: str, config: EmbeddingConfig) -> str:

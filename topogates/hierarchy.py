@@ -109,7 +109,7 @@ def _memo_key(name, carrier, X, readout, *extra):
     cfg = tuple((k, readout.config[k]) for k in ("measure", "sigma_bins", "min_pts", "domain"))
     return (name, hash(np.ascontiguousarray(carrier.radial).tobytes()), hash(np.ascontiguousarray(X).tobytes()),
             hash(np.ascontiguousarray(carrier.traj_id).tobytes()), readout.edges.tobytes(), zone, cfg,
-            repr(extra), bool(_shells._JIT["on"]))
+            repr(extra), _shells.compiled_mvee())
 
 
 def _remember(key, value):

@@ -49,7 +49,7 @@ from topogates import compiled as _jit
 from topogates.ellipsoid import ABS_FLOOR, CLIP, mvee_fit
 
 __all__ = ["shell_edges", "shell_assign", "shell_measure", "shell_profile", "detrend",
-           "gaussian_entropy", "as_radial", "as_space", "as_edges"]
+           "gaussian_entropy", "as_radial", "as_space", "as_edges", "reference_mvee", "compiled_mvee"]
 
 MEASURES = ("mvee", "entropy", "cardinality")
 
@@ -341,6 +341,11 @@ def _profile_key(r, sp, e, measure, min_pts, tol, log) -> tuple:
 #: the compiled MVEE (topogates.compiled) is the shell measure's default; ``reference_mvee()``
 #: switches to ``topogates.ellipsoid.mvee_fit`` (numpy / LAPACK) for equivalence tests
 _JIT = {"on": True}
+
+
+def compiled_mvee() -> bool:
+    """Whether the shell measure uses the compiled MVEE now (False inside :func:`reference_mvee`)."""
+    return bool(_JIT["on"])
 
 
 def _mvee_log_volume(p: np.ndarray, tol: float) -> float:

@@ -35,7 +35,18 @@ from typing import Sequence
 
 import numpy as np
 
-from topogates.envs.pointmaze import MazeGeometry, PointMaze, _mujoco
+from topogates.envs.pointmaze import MazeGeometry, PointMaze
+
+
+class _LazyMujoco:
+    """``mujoco``, imported on first use."""
+
+    def __getattr__(self, name):
+        import mujoco
+        return getattr(mujoco, name)
+
+
+_mujoco = _LazyMujoco()
 
 __all__ = ["PointMazeBatch", "OGBenchBatch", "unit_rows", "pd_actions", "cells_of", "next_cells", "cell_centers"]
 
