@@ -24,6 +24,19 @@ def _same_episode(a: dict, b: dict):
         assert np.array_equal(va, vb), k
 
 
+def _step_all(batch, obs, acts):
+    """Every row of ``batch`` stepped through ``acts`` (rows, T, 2): the (rows, T + 1, ·)
+    observations, the (rows, T) success flags, and the contacts summed over all steps."""
+    rows = np.arange(acts.shape[0])
+    got, got_s, contacts = [obs], [], 0
+    for t in range(acts.shape[1]):
+        X, done = batch.step(rows, acts[:, t])
+        contacts += sum(d.ncon for d in batch.data)
+        got.append(X)
+        got_s.append(done)
+    return np.stack(got, 1), np.stack(got_s, 1), contacts
+
+
 def _gym_env(maze: str, tmp_path, monkeypatch):
     import tempfile
     import gymnasium as gym
@@ -56,21 +69,14 @@ def test_batch_equals_gymnasium_make_bit_for_bit_on_wall_hitting_episodes(maze, 
             traj.append(o["observation"].copy())
             succ.append(bool(info["success"]))
         ref.append((np.asarray(traj), np.asarray(succ), o["desired_goal"].copy()))
-    rows = np.arange(len(seeds))
-    got, got_s = [obs], []
-    contacts = 0
-    for t in range(600):
-        X, done = batch.step(rows, acts[:, t])
-        contacts += sum(d.ncon for d in batch.data)
-        got.append(X)
-        got_s.append(done)
-    got, got_s = np.stack(got, 1), np.stack(got_s, 1)
+    got, got_s, contacts = _step_all(batch, obs, acts)
     for k in range(len(seeds)):
         assert np.array_equal(got[k], ref[k][0]), f"seed {seeds[k]}: trajectories differ"
         assert np.array_equal(got_s[k], ref[k][1])
         assert np.array_equal(goal[k], ref[k][2])
     assert contacts > 0, "the test should hit walls"
-    assert np.abs(got[:, :, 2:]).max() == 5.0 or np.abs(got[:, 1:, 2:]).max() > 4.0
+    # a speed above 5 after a step is clipped at the next one: the velocity clip is exercised
+    assert np.abs(got[:, :-1, 2:]).max() > 5.0, "the test should exercise the velocity clip"
     genv.close()
     ours.close()
 
@@ -195,14 +201,7 @@ def test_ogbench_batch_equals_the_registered_env_bit_for_bit(maze):
     from topogates.envs.lockstep import OGBenchBatch
     b = OGBenchBatch(env)
     obs, goal = b.reset(s, g, seeds)
-    rows = np.arange(len(seeds))
-    got, got_s, contacts = [obs], [], 0
-    for t in range(400):
-        X, done = b.step(rows, acts[:, t])
-        contacts += sum(d.ncon for d in b.data)
-        got.append(X)
-        got_s.append(done)
-    got, got_s = np.stack(got, 1), np.stack(got_s, 1)
+    got, got_s, contacts = _step_all(b, obs, acts)
     for k in range(len(seeds)):
         assert np.array_equal(got[k], ref[k][0]) and np.array_equal(got_s[k], ref[k][1])
         assert np.array_equal(goal[k], ref[k][2])
