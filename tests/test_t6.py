@@ -307,6 +307,26 @@ def test_her_pairs_are_future_states_within_hmax():
         assert futs, "w is not s_{t+Δ} with Δ ∈ [1, H_max]"
 
 
+def test_her_sampler_equals_the_reference_bit_for_bit():
+    """HERPairs (flattened arrays, used by train_gcbc) draws what her_pairs draws: the same
+    rng stream and the same rows, on uneven trajectory lengths; a sampler that indexes the
+    states by the actions' offsets is caught."""
+    from topogates.executor import HERPairs, her_pairs
+    rng = np.random.default_rng(3)
+    S = [rng.normal(size=(n + 1, 4)) for n in (3, 17, 1, 40, 9)]
+    A = [rng.normal(size=(len(s) - 1, 2)) for s in S]
+    pairs = HERPairs(S, A)
+    r1, r2 = np.random.default_rng(7), np.random.default_rng(7)
+    for n in (1, 64, 513):
+        for got, want in zip(pairs.sample(6, r1, n), her_pairs(S, A, 6, r2, n)):
+            assert got.dtype == want.dtype and np.array_equal(got, want)
+    assert r1.random() == r2.random()
+    bad = HERPairs(S, A)
+    bad.s_off = bad.a_off            # the classic slip: states indexed by the actions offsets
+    got = bad.sample(6, np.random.default_rng(7), 64)
+    assert not np.array_equal(got[0], her_pairs(S, A, 6, np.random.default_rng(7), 64)[0])
+
+
 def test_gcbc_is_deterministic_and_numpy_policy_matches_torch():
     import torch
     from topogates.executor import GCBCConfig, GCBCPolicy, _mlp, train_gcbc

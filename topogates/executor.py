@@ -21,8 +21,8 @@ import numpy as np
 from topogates.envs.oracle import OracleConfig, oracle_episode, split_trajectories
 from topogates.envs.pointmaze import make_env, run_jobs
 
-__all__ = ["GCBCConfig", "replay_actions", "her_pairs", "train_gcbc", "GCBCPolicy", "rule_rollout",
-           "rule_rollout_batch"]
+__all__ = ["GCBCConfig", "replay_actions", "HERPairs", "her_pairs", "train_gcbc", "GCBCPolicy",
+           "rule_rollout", "rule_rollout_batch"]
 
 
 class _Recorder:
@@ -85,8 +85,34 @@ class GCBCConfig:
         return asdict(self)
 
 
+class HERPairs:
+    """HER sampling from fixed trajectories: the arrays flattened once, so a batch is three
+    fancy-indexing gathers instead of 3n Python-level row lookups and ``np.stack`` (written here
+    because it is the hot loop of :func:`train_gcbc`: about 2 ms of a 15 ms step). The same
+    random draws in the same order as :func:`her_pairs`, and the same rows: equal bit for bit
+    (``tests/test_t6.py``)."""
+
+    def __init__(self, states_list, actions_list):
+        self.lens = np.array([len(a) for a in actions_list])
+        self.p = self.lens / self.lens.sum()
+        self.s_off = np.concatenate([[0], np.cumsum([len(s) for s in states_list])[:-1]]).astype(np.int64)
+        self.a_off = np.concatenate([[0], np.cumsum(self.lens)[:-1]]).astype(np.int64)
+        self.S = np.concatenate([np.asarray(s) for s in states_list])
+        self.A = np.concatenate([np.asarray(a) for a in actions_list])
+
+    def sample(self, h_max: int, rng: np.random.Generator, n: int):
+        """n HER samples (s_t, w = s_{t+Δ}, a_t), Δ ~ U{1..H_max} clipped at the trajectory end."""
+        lens = self.lens
+        tr = rng.choice(len(lens), size=n, p=self.p)
+        t = (rng.random(n) * lens[tr]).astype(np.int64)
+        d = rng.integers(1, h_max + 1, size=n)
+        tw = np.minimum(t + d, lens[tr])           # states have len(actions) + 1 entries
+        return self.S[self.s_off[tr] + t], self.S[self.s_off[tr] + tw], self.A[self.a_off[tr] + t]
+
+
 def her_pairs(states_list, actions_list, h_max: int, rng: np.random.Generator, n: int):
-    """n HER samples (s_t, w = s_{t+Δ}, a_t), Δ ~ U{1..H_max} clipped at the trajectory end."""
+    """n HER samples (s_t, w = s_{t+Δ}, a_t), Δ ~ U{1..H_max} clipped at the trajectory end
+    (the reference; :class:`HERPairs` draws the same samples from flattened arrays)."""
     lens = np.array([len(a) for a in actions_list])
     tr = rng.choice(len(lens), size=n, p=lens / lens.sum())
     t = (rng.random(n) * lens[tr]).astype(np.int64)
@@ -125,11 +151,12 @@ def train_gcbc(states_list, actions_list, cfg: GCBCConfig = GCBCConfig(), log=No
             torch.manual_seed(cfg.seed)
             net = _mlp(cfg).double()
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-        Sh, Wh, Ah = her_pairs(ho_s, ho_a, cfg.h_max, np.random.default_rng(cfg.seed + 1), 20000)
+        Sh, Wh, Ah = HERPairs(ho_s, ho_a).sample(cfg.h_max, np.random.default_rng(cfg.seed + 1), 20000)
         xh, ah = torch.from_numpy(np.c_[Sh, Wh]), torch.from_numpy(Ah)
         losses = []
+        pairs = HERPairs(tr_s, tr_a)
         for step in range(cfg.steps):
-            S, W, A = her_pairs(tr_s, tr_a, cfg.h_max, rng, cfg.batch)
+            S, W, A = pairs.sample(cfg.h_max, rng, cfg.batch)
             x, a = torch.from_numpy(np.c_[S, W]), torch.from_numpy(A)
             loss = ((net(x) - a) ** 2).sum(-1).mean()
             opt.zero_grad()

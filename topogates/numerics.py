@@ -14,12 +14,27 @@ What :func:`configure` sets (``os.environ.setdefault``: a value the user exporte
 is recorded as such)::
 
     ATEN_CPU_CAPABILITY   default   ATen's portable kernels: the same code on every x86-64 CPU
-    MKL_CBWR              COMPATIBLE MKL's conditional numerical reproducibility, vendor-neutral path
+    MKL_CBWR              AVX2      MKL's conditional numerical reproducibility on its AVX2 branch:
+                                    the same code on every CPU with AVX2 and FMA3 (AVX2 and
+                                    AVX-512 machines, Intel and AMD); COMPATIBLE on a CPU without
+                                    them (see "Why AVX2" below)
     ONEDNN_MAX_CPU_ISA    SSE41     oneDNN's ISA cap (older name DNNL_MAX_CPU_ISA set too)
     NUMBA_CPU_NAME        generic   numba (the compiled kernels, topogates.compiled) emits portable
                                     x86-64 code, and its on-disk cache is valid on any CPU
     OMP_NUM_THREADS       1         one OpenMP thread: one reduction order
     MKL_NUM_THREADS       1
+
+Why AVX2 and not COMPATIBLE (the pin before registries of December 2026). MKL's CNR branches are fixed code
+paths: with ``MKL_CBWR=AVX2`` an AVX-512 machine runs the same AVX2/FMA3 code, with the same
+cache blocking and reduction order, as an AVX2 one, which is the portability the harness needs
+(two x86-64 machines of this decade). ``COMPATIBLE`` (SSE2) is portable to any x86-64 CPU
+but made every training step 1.7-2.5x slower (measured on this 2-core machine, one thread: a
+float64 GCBC step of ``topogates.executor`` 38 against 15 ms, 400 steps of ψθ on a 25k-node
+carrier 8.1 against 4.7 s), and training is most of a cold ``verify.py --all``. On a CPU
+without AVX2 or FMA3, MKL cannot take that branch, so :func:`configure` pins ``COMPATIBLE``
+there instead (:func:`pinned_env`); the numerics key then says so, and such a machine's
+weights are compared at the verdict level like any other configuration's. ATen stays on its
+portable ``default`` kernels: ``avx2`` saved only 13% of a GCBC step.
 
 ``TOPOGATES_NUMERICS=host`` leaves the kernel choice to the host (threads stay pinned): the
 second configuration of the two-configuration test (``tests/test_numerics.py``), which
@@ -41,13 +56,13 @@ import os
 import sys
 from typing import Any
 
-__all__ = ["PINNED_ENV", "MODE_VAR", "configure", "apply_torch", "numerics_info",
-           "numerics_key", "key_from_info", "NumericsError"]
+__all__ = ["PINNED_ENV", "MKL_FALLBACK", "pinned_env", "cpu_has_avx2_fma", "MODE_VAR", "configure", "apply_torch",
+           "numerics_info", "numerics_key", "key_from_info", "NumericsError"]
 
 #: environment pinned before torch is imported (see the module docstring)
 PINNED_ENV: dict[str, str] = {
     "ATEN_CPU_CAPABILITY": "default",
-    "MKL_CBWR": "COMPATIBLE",
+    "MKL_CBWR": "AVX2",                 # COMPATIBLE where the CPU lacks AVX2/FMA3 (pinned_env)
     "ONEDNN_MAX_CPU_ISA": "SSE41",
     "DNNL_MAX_CPU_ISA": "SSE41",
     "NUMBA_CPU_NAME": "generic",
@@ -62,6 +77,32 @@ _state: dict[str, Any] = {"configured": False, "mode": None, "user_set": [], "la
 
 class NumericsError(ValueError):
     """An invalid numerics configuration (e.g. an unknown TOPOGATES_NUMERICS value)."""
+
+
+#: MKL's branch on a CPU without AVX2/FMA3 (module docstring)
+MKL_FALLBACK = "COMPATIBLE"
+
+
+def cpu_has_avx2_fma() -> bool:
+    """AVX2 and FMA3, as numpy's runtime CPU dispatch detected them (False when unknown or
+    not x86: then the portable branch is pinned)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as feats
+    except ImportError:  # numpy < 2
+        try:
+            from numpy.core._multiarray_umath import __cpu_features__ as feats
+        except ImportError:
+            return False
+    return bool(feats.get("AVX2")) and bool(feats.get("FMA3"))
+
+
+def pinned_env(*, avx2: bool | None = None) -> dict[str, str]:
+    """The pinned variables for this CPU (``avx2``: override the detection, for tests):
+    :data:`PINNED_ENV`, with ``MKL_CBWR`` = :data:`MKL_FALLBACK` on a CPU without AVX2/FMA3."""
+    env = dict(PINNED_ENV)
+    if not (cpu_has_avx2_fma() if avx2 is None else avx2):
+        env["MKL_CBWR"] = MKL_FALLBACK
+    return env
 
 
 def _mode() -> str:
@@ -83,7 +124,7 @@ def configure() -> dict:
         _state["late"] = "torch" in sys.modules
         want = dict(THREAD_ENV)
         if mode == "pinned":
-            want.update(PINNED_ENV)
+            want.update(pinned_env())
         user = []
         for k, v in want.items():
             if k in os.environ and os.environ[k] != v:
