@@ -268,7 +268,7 @@ def rollout_lockstep(env, planner: Planner, start_cell, goal_cell, seeds, horizo
     (:mod:`topogates.envs.lockstep`): one anchor query (cKDTree, per point as in
     :meth:`Planner.target`) and one PD evaluation per control step for all running
     episodes. Same argument checks as :func:`rollout`."""
-    from topogates.envs.lockstep import PointMazeBatch, pd_actions
+    from topogates.envs.lockstep import PointMazeBatch, pd_actions, run_lockstep
     seeds = [int(s) for s in seeds]
     for s in seeds:
         check_int("seed", s, 0)
@@ -280,17 +280,12 @@ def rollout_lockstep(env, planner: Planner, start_cell, goal_cell, seeds, horizo
     obs, goal = batch.reset(start_cell, goal_cell, seeds)
     P = planner.coords.shape[0]
     dims, wts, table = planner._dims, planner.weights, planner.waypoint_table
-    states = np.empty((n, T + 1, obs.shape[1]))
-    states[:, 0] = obs
     anchors = np.empty((n, T + 1), np.int64)
     wps = np.empty((n, T), np.int64)
     targets = np.empty((n, T, 2))
-    length = np.full(n, T + 1, np.int64)
-    success = np.zeros(n, bool)
-    rows = np.arange(n)
-    X = obs
     gains = planner.config.gains
-    for t in range(T):
+
+    def control(t, rows, X):
         if not np.all(np.isfinite(X[:, dims])):
             raise ValueError("observation: contains NaN or inf")
         q = planner._tree.query(X[:, dims] * wts, k=1)[1].astype(np.int64)
@@ -302,15 +297,8 @@ def rollout_lockstep(env, planner: Planner, start_cell, goal_cell, seeds, horizo
         anchors[rows, t] = q
         wps[rows, t] = w
         targets[rows, t] = tgt
-        X, done = batch.step(rows, pd_actions(X[:, :2], X[:, 2:], tgt, gains))
-        states[rows, t + 1] = X
-        if done.any():
-            length[rows[done]] = t + 2
-            success[rows[done]] = True
-            keep = ~done
-            rows, X = rows[keep], X[keep]
-            if rows.size == 0:
-                break
+        return pd_actions(X[:, :2], X[:, 2:], tgt, gains)
+    states, length, success = run_lockstep(batch, obs, T, control)
     last = planner.anchor(states[np.arange(n), length - 1])
     out = []
     for k in range(n):

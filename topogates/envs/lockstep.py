@@ -48,7 +48,7 @@ class _LazyMujoco:
 
 _mujoco = _LazyMujoco()
 
-__all__ = ["PointMazeBatch", "OGBenchBatch", "unit_rows", "pd_actions", "cells_of", "next_cells", "cell_centers"]
+__all__ = ["PointMazeBatch", "OGBenchBatch", "run_lockstep", "unit_rows", "pd_actions", "cells_of", "next_cells", "cell_centers"]
 
 #: PointMazeEnv's success radius and PointEnv's velocity clip
 SUCCESS_RADIUS = 0.45
@@ -57,18 +57,19 @@ VEL_CLIP = 5.0
 _TIE = 1e-9
 
 
-class PointMazeBatch:
-    """N episodes of one :class:`~topogates.envs.pointmaze.PointMaze` in lockstep.
+class _Batch:
+    """What both backends' batches share: one ``MjData`` per episode, each a
+    ``mj_copyData`` of the environment's own data right after its own reset, and the success
+    decision ``‖xy − goal‖ ≤ radius`` with ties (within :data:`_TIE`) decided by the
+    environment's own norm. A subclass sets ``model``, ``frame_skip``, ``radius``, ``obs_dim``
+    and ``_env_norm`` and writes ``step``."""
+    obs_dim: int = 0
+    radius: float = 0.0
 
-    ``reset(start_cell, goal_cell, seeds)`` → (obs (N, 4), goal (N, 2)), each row what
-    ``env.reset(start_cell, goal_cell, seed)`` returns; ``step(rows, actions)`` advances the
-    episodes ``rows`` (indices into 0..N−1) by one control step each and returns their
-    (obs (n, 4), success (n,)), each row what ``env.step`` returns."""
-
-    def __init__(self, env: PointMaze):
+    def __init__(self, env, model, frame_skip: int):
         self.env = env
-        self.model = env.model
-        self.frame_skip = int(env._pe.frame_skip)
+        self.model = model
+        self.frame_skip = int(frame_skip)
         self.data: list = []
         self.goal = np.zeros((0, 2))
 
@@ -84,13 +85,48 @@ class PointMazeBatch:
             goals.append(g)
         self.data = data
         self.goal = np.asarray(goals, float).reshape(-1, 2)
-        return np.asarray(obs, float).reshape(-1, 4), self.goal.copy()
+        return np.asarray(obs, float).reshape(-1, self.obs_dim), self.goal.copy()
 
-    def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _actions(self, rows, actions) -> tuple[np.ndarray, np.ndarray]:
+        """(rows as int64, the actions clipped to [−1, 1] = ``np.clip``), shape-checked."""
         rows = np.asarray(rows, np.int64)
         a = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)
         if a.shape != (rows.size, self.model.nu):
             raise ValueError(f"actions: expected shape {(rows.size, self.model.nu)}, got {a.shape}")
+        return rows, a
+
+    @staticmethod
+    def _env_norm(dx: np.ndarray) -> float:
+        raise NotImplementedError
+
+    def _success(self, xy: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        dx = xy - self.goal[rows]
+        dist = np.sqrt(dx[:, 0] * dx[:, 0] + dx[:, 1] * dx[:, 1])
+        success = dist <= self.radius
+        for j in np.flatnonzero(np.abs(dist - self.radius) < _TIE).tolist():
+            success[j] = self._env_norm(dx[j]) <= self.radius
+        return success
+
+
+class PointMazeBatch(_Batch):
+    """N episodes of one :class:`~topogates.envs.pointmaze.PointMaze` in lockstep.
+
+    ``reset(start_cell, goal_cell, seeds)`` → (obs (N, 4), goal (N, 2)), each row what
+    ``env.reset(start_cell, goal_cell, seed)`` returns; ``step(rows, actions)`` advances the
+    episodes ``rows`` (indices into 0..N−1) by one control step each and returns their
+    (obs (n, 4), success (n,)), each row what ``env.step`` returns."""
+    obs_dim = 4
+    radius = SUCCESS_RADIUS
+
+    def __init__(self, env: PointMaze):
+        super().__init__(env, env.model, env.frame_skip)
+
+    @staticmethod
+    def _env_norm(dx: np.ndarray) -> float:
+        return math.sqrt(dx.dot(dx))            # PointMazeEnv's np.linalg.norm: sqrt(x.dot(x))
+
+    def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rows, a = self._actions(rows, actions)
         m, nstep, step = self.model, self.frame_skip, _mujoco.mj_step
         out = np.empty((rows.size, 4))
         for j, k in enumerate(rows.tolist()):
@@ -101,15 +137,10 @@ class PointMazeBatch:
             step(m, d, nstep=nstep)
             out[j, :2] = d.qpos
             out[j, 2:] = qv
-        dx = out[:, :2] - self.goal[rows]
-        dist = np.sqrt(dx[:, 0] * dx[:, 0] + dx[:, 1] * dx[:, 1])
-        success = dist <= SUCCESS_RADIUS
-        for j in np.flatnonzero(np.abs(dist - SUCCESS_RADIUS) < _TIE).tolist():
-            success[j] = math.sqrt(dx[j].dot(dx[j])) <= SUCCESS_RADIUS
-        return out, success
+        return out, self._success(out[:, :2], rows)
 
 
-class OGBenchBatch:
+class OGBenchBatch(_Batch):
     """N episodes of one :class:`~topogates.envs.ogbench_env.OGBenchPointMaze` in lockstep,
     the interface of :class:`PointMazeBatch` with (n, 2) observations.
 
@@ -119,35 +150,18 @@ class OGBenchBatch:
     ``‖xy − goal‖ ≤ goal_tol`` after the step, ties decided by the environment's
     ``np.linalg.norm``. gymnasium's wrappers (time limit, order and passive checks) and
     OGBench's info dict are left out: they compute nothing the trajectory reads."""
+    obs_dim = 2
 
     def __init__(self, env):
-        self.env = env
-        u = env.unwrapped
-        self.model = u.model
-        self.frame_skip = int(u.frame_skip)
-        self.radius = float(u._goal_tol)
-        self.data: list = []
-        self.goal = np.zeros((0, 2))
+        super().__init__(env, env.model, env.unwrapped.frame_skip)
+        self.radius = env.success_radius
 
-    def reset(self, start_cell, goal_cell, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
-        m = self.model
-        obs, goals, data = [], [], []
-        for s in seeds:
-            o, g = self.env.reset(start_cell, goal_cell, seed=int(s))
-            d = _mujoco.MjData(m)
-            _mujoco.mj_copyData(d, m, self.env.data)
-            data.append(d)
-            obs.append(o)
-            goals.append(g)
-        self.data = data
-        self.goal = np.asarray(goals, float).reshape(-1, 2)
-        return np.asarray(obs, float).reshape(-1, 2), self.goal.copy()
+    @staticmethod
+    def _env_norm(dx: np.ndarray) -> float:
+        return float(np.linalg.norm(dx))
 
     def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        rows = np.asarray(rows, np.int64)
-        a = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)   # = np.clip
-        if a.shape != (rows.size, self.model.nu):
-            raise ValueError(f"actions: expected shape {(rows.size, self.model.nu)}, got {a.shape}")
+        rows, a = self._actions(rows, actions)
         a = 0.2 * a
         m, nstep, step = self.model, self.frame_skip, _mujoco.mj_step
         out = np.empty((rows.size, 2))
@@ -158,12 +172,34 @@ class OGBenchBatch:
             d.qvel[:] = 0.0
             step(m, d, nstep=nstep)
             out[j] = qp
-        dx = out - self.goal[rows]
-        dist = np.sqrt(dx[:, 0] * dx[:, 0] + dx[:, 1] * dx[:, 1])
-        success = dist <= self.radius
-        for j in np.flatnonzero(np.abs(dist - self.radius) < _TIE).tolist():
-            success[j] = bool(np.linalg.norm(dx[j]) <= self.radius)
-        return out, success
+        return out, self._success(out, rows)
+
+
+def run_lockstep(batch: _Batch, obs: np.ndarray, horizon: int, control) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The loop every lockstep caller runs (the oracles of both backends, the planner):
+    ``control(t, rows, X)`` → the actions (n, nu) of the running episodes ``rows`` (indices
+    into 0..N−1, ascending) at observations ``X``; a controller keeps per-episode state in
+    length-N arrays indexed by ``rows``. An episode stops at its first success. Returns
+    (states (N, T+1, obs_dim) filled up to each length, length (N,), success (N,)): the
+    per-episode loop's ``states[:length]`` and success, row for row."""
+    n, T = obs.shape[0], int(horizon)
+    states = np.empty((n, T + 1, obs.shape[1]))
+    states[:, 0] = obs
+    length = np.full(n, T + 1, np.int64)
+    success = np.zeros(n, bool)
+    rows = np.arange(n)
+    X = obs
+    for t in range(T):
+        X, done = batch.step(rows, control(t, rows, X))
+        states[rows, t + 1] = X
+        if done.any():
+            length[rows[done]] = t + 2
+            success[rows[done]] = True
+            keep = ~done
+            rows, X = rows[keep], X[keep]
+            if rows.size == 0:
+                break
+    return states, length, success
 
 
 def unit_rows(d: np.ndarray, eps: float = 0.0) -> np.ndarray:

@@ -516,7 +516,7 @@ def oracle_batch(env: OGBenchPointMaze, cfg: OGBenchOracleConfig, indices) -> li
     (``tests/test_lockstep.py``). Per episode the pre-loop draws are
     :func:`oracle_episode`'s, in its order, and its per-step ``standard_normal(2)`` is one
     ``standard_normal((T, 2))`` drawn up front (the same stream)."""
-    from topogates.envs.lockstep import OGBenchBatch, unit_rows
+    from topogates.envs.lockstep import OGBenchBatch, run_lockstep, unit_rows
     indices = [int(i) for i in indices]
     n = len(indices)
     if n == 0:
@@ -549,30 +549,19 @@ def oracle_batch(env: OGBenchPointMaze, cfg: OGBenchOracleConfig, indices) -> li
             tables[k, li] = geom.subgoal_table(c, None if cfg.cost_noise == 0 else cost)
         last[k] = len(lk) - 1
         noise[k] = rng.standard_normal((T, 2))
-    states = np.empty((n, T + 1, 2))
-    states[:, 0] = obs
-    length = np.full(n, T + 1, np.int64)
-    success = np.zeros(n, bool)
     leg = np.zeros(n, np.int64)
-    rows = np.arange(n)
-    X = obs.copy()
     u, (ox, oy) = geom.unit, geom.offset
-    for t in range(T):
+
+    def control(t, rows, X):
         ci = np.minimum(np.maximum(np.floor((X[:, 1] + oy + 0.5 * u) / u).astype(np.int64), 0), H - 1)
         cj = np.minimum(np.maximum(np.floor((X[:, 0] + ox + 0.5 * u) / u).astype(np.int64), 0), W - 1)
-        at = (ci == legs[rows, leg, 0]) & (cj == legs[rows, leg, 1])
-        leg = leg + ((leg < last[rows]) & at)
-        a = unit_rows(tables[rows, leg, ci, cj] - X, 1e-6)          # oracle_direction, row-wise
-        a = np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
-        X, done = batch.step(rows, a)
-        states[rows, t + 1] = X
-        if done.any():
-            length[rows[done]] = t + 2
-            success[rows[done]] = True
-            keep = ~done
-            rows, X, leg = rows[keep], X[keep], leg[keep]
-            if rows.size == 0:
-                break
+        lg = leg[rows]
+        at = (ci == legs[rows, lg, 0]) & (cj == legs[rows, lg, 1])
+        lg = lg + ((lg < last[rows]) & at)
+        leg[rows] = lg
+        a = unit_rows(tables[rows, lg, ci, cj] - X, 1e-6)          # oracle_direction, row-wise
+        return np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
+    states, length, success = run_lockstep(batch, obs, T, control)
     return [dict(states=states[k, :length[k]].copy(), success=bool(success[k]), goal=goal[k].copy(),
                  start=states[k, 0, :2].copy(), detour=bool(detours[k])) for k in range(n)]
 

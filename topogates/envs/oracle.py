@@ -133,7 +133,7 @@ def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[di
     noise ``standard_normal(2)`` is drawn up front as one ``standard_normal((T, 2))``, the
     same stream (the generator is not used after the loop). The loop runs the scalar
     code's arithmetic row-wise on the running episodes."""
-    from topogates.envs.lockstep import PointMazeBatch, cell_centers, cells_of, next_cells, pd_actions
+    from topogates.envs.lockstep import PointMazeBatch, cell_centers, cells_of, next_cells, pd_actions, run_lockstep
     indices = [int(i) for i in indices]
     n = len(indices)
     if n == 0:
@@ -165,32 +165,21 @@ def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[di
             fields[k, li] = geom.cell_distances(c, cost)
         last[k] = len(lk) - 1
         noise[k] = rng.standard_normal((T, 2))
-    states = np.empty((n, T + 1, 4))
-    states[:, 0] = obs
-    length = np.full(n, T + 1, np.int64)
-    success = np.zeros(n, bool)
     leg = np.zeros(n, np.int64)
-    rows = np.arange(n)
-    X = obs.copy()
     gains = cfg.gains
-    for t in range(T):
+
+    def control(t, rows, X):
         ci, cj = cells_of(geom, X)
-        at = (ci == legs[rows, leg, 0]) & (cj == legs[rows, leg, 1])
-        leg = leg + ((leg < last[rows]) & at)
-        final = (leg == last[rows]) & (ci == legs[rows, last[rows], 0]) & (cj == legs[rows, last[rows], 1])
-        bi, bj = next_cells(geom, ci, cj, fields[rows, leg])
+        lg = leg[rows]
+        at = (ci == legs[rows, lg, 0]) & (cj == legs[rows, lg, 1])
+        lg = lg + ((lg < last[rows]) & at)
+        leg[rows] = lg
+        final = (lg == last[rows]) & (ci == legs[rows, last[rows], 0]) & (cj == legs[rows, last[rows], 1])
+        bi, bj = next_cells(geom, ci, cj, fields[rows, lg])
         sub = np.where(final[:, None], goal[rows], cell_centers(geom, bi, bj))
         a = pd_actions(X[:, :2], X[:, 2:], sub, gains)
-        a = np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
-        X, done = batch.step(rows, a)
-        states[rows, t + 1] = X
-        if done.any():
-            length[rows[done]] = t + 2
-            success[rows[done]] = True
-            keep = ~done
-            rows, X, leg = rows[keep], X[keep], leg[keep]
-            if rows.size == 0:
-                break
+        return np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
+    states, length, success = run_lockstep(batch, obs, T, control)
     return [dict(states=states[k, :length[k]].copy(), success=bool(success[k]), goal=goal[k].copy(),
                  start=states[k, 0, :2].copy(), detour=bool(detours[k])) for k in range(n)]
 

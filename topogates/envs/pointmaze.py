@@ -451,6 +451,11 @@ class PointMaze:
     def data(self):
         return self.env.point_env.data
 
+    @property
+    def frame_skip(self) -> int:
+        """MuJoCo steps per control step (``PointEnv.frame_skip``)."""
+        return int(self._pe.frame_skip)
+
     def reset(self, start_cell, goal_cell, seed: int) -> tuple[np.ndarray, np.ndarray]:
         for name, c in (("start_cell", start_cell), ("goal_cell", goal_cell)):
             if not self.geometry.is_free_cell(c):
