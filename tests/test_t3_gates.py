@@ -248,6 +248,33 @@ def test_cheeger_fails_on_wrong_spectrum(ctx):
     assert r.verdict == Verdict.FAIL
 
 
+def test_level_cuts_equal_the_mask_reference_bit_for_bit():
+    """LevelCuts (sorted counts; cheeger_witness's level and sweep cuts) gives exactly the
+    mask form's conductance and cut at every threshold: ties (a threshold equal to node
+    values), both ends, a rank coordinate, and a coordinate with inf (the reference path).
+    A counting slip (side='right': ≤ t instead of < t) is caught on the ties."""
+    rng = np.random.default_rng(5)
+    n = 300
+    row, col = np.triu_indices(n, 1)
+    keep = rng.random(row.size) < 0.03
+    row, col = row[keep], col[keep]
+    deg = np.bincount(np.r_[row, col], minlength=n).astype(float)
+    vol = deg.sum()
+    x = np.round(rng.random(n) * 20) / 4                      # many ties
+    ts = np.r_[np.unique(x), x.min() - 1, x.max() + 1, rng.random(40) * 6]
+    for coord in (x, np.argsort(np.argsort(x, kind="stable")).astype(float)):
+        cuts = t3g.LevelCuts(row, col, coord, deg, vol)
+        assert cuts.exact
+        for t in np.r_[ts, np.arange(n + 1)]:
+            assert cuts(t) == t3g.level_cut(row, col, coord, deg, vol, t)
+    xi = x.copy(); xi[3] = np.inf
+    cuts = t3g.LevelCuts(row, col, xi, deg, vol)
+    assert not cuts.exact and all(cuts(t) == t3g.level_cut(row, col, xi, deg, vol, t) for t in ts)
+    bad = t3g.LevelCuts(row, col, x, deg, vol)
+    wrong = [float(np.searchsorted(bad.lo, t, "right") - np.searchsorted(bad.hi, t, "right")) for t in np.unique(x)]
+    assert wrong != [t3g.level_cut(row, col, x, deg, vol, t)[1] for t in np.unique(x)]
+
+
 def toy_witness(lam2, gate_rhs, null_phi):
     """A witness dict as ``cheeger_witness`` returns it, from given numbers."""
     def witness(carrier, readout):

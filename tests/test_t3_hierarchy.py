@@ -349,6 +349,15 @@ def test_shell_separation_equals_the_sliced_oracle(fork):
             want = _sliced_separation(car, lo, hi, cls, eps)
             assert {k: got[k] for k in want} == want, (lo, hi, p_cls, eps)
             assert got["separated"] == (want["reach_after"] == 0 and want["reach_before"] > 0)
+    # the class search is remembered per graph: a carrier sharing the graph object with other
+    # goal nodes must not read the last class's reached set (same class mask, new goals)
+    lo, hi = 0.2 * float(r.max()), 0.35 * float(r.max())
+    assert shell_separation(car, lo, hi, cls)["reach_before"] == _sliced_separation(car, lo, hi, cls, 0.0)["reach_before"]
+    far = np.flatnonzero(np.isfinite(car.radial) & (car.radial > 0.8 * r.max()))[:5]
+    other = dataclasses.replace(car, goal_nodes=far)
+    assert other.graph is car.graph
+    got, want = shell_separation(other, lo, hi, cls), _sliced_separation(other, lo, hi, cls, 0.0)
+    assert {k: got[k] for k in want} == want
 
 
 # ------------------------------------------------------------------ both backends (issue 15)

@@ -59,7 +59,7 @@ __all__ = ["marginal_sensitivity", "sensitivity_text", "oracle_entry", "covered_
            "layout_ab", "loop_cells", "route_classes", "must_pass_cells", "gate_chains", "detection",
            "separation", "cheeger_witness", "task_readout", "zero_coverage_cells", "necks",
            "null_percentile", "null_control", "cell_graph", "gate_data", "gate_entries", "GATE_EXP", "GATE_EXP_OGBENCH", "gate_experiment",
-           "MIN_CLASS", "DWELL", "NULL_PERCENTILE", "DISCRIMINATES_AT"]
+           "level_cut", "LevelCuts", "MIN_CLASS", "DWELL", "NULL_PERCENTILE", "DISCRIMINATES_AT"]
 
 DWELL = 5            # states a trajectory must spend in a loop cell for it to count
 MIN_CLASS = 10       # trajectories of a major route class / nodes of a class in a shell
@@ -613,6 +613,47 @@ def null_control(null, *, pct: float = NULL_PERCENTILE) -> dict:
 
 
 # =========================================================================== clause (c)
+def level_cut(row, col, x, deg, vol_all, t) -> tuple[float, float]:
+    """(conductance, cut edges) of S = {x < t}: cut = |E(S, S̄)| over the edge list (row, col),
+    conductance = cut / min(vol S, vol S̄) (∞ when that is 0). The reference for
+    :class:`LevelCuts`."""
+    mask = x < t
+    cut = float(np.sum(mask[row] != mask[col]))
+    vs = float(deg[mask].sum())
+    den = min(vs, vol_all - vs)
+    return (cut / den if den > 0 else np.inf), cut
+
+
+class LevelCuts:
+    """:func:`level_cut` for many thresholds t of one coordinate x, each in O(log n) after one
+    sort (written here: clause (c) evaluates ~250 level and sweep cuts per 4·10⁴-node carrier,
+    and the mask form cost 4 s a run). An edge crosses {x < t} iff min(x_u, x_v) < t ≤
+    max(x_u, x_v), so cut = #{lo < t} − #{hi < t}; vol S = the prefix sum of the degrees in
+    x order. Cut and volumes are integer counts (unweighted graph, integer degrees), exact in
+    float64 in any summation order, so the conductances equal the reference's bit for bit
+    (``tests/test_t3_gates.py``). A coordinate with a non-finite value (where min/max and the
+    mask disagree) is handled by the reference."""
+
+    def __init__(self, row, col, x, deg, vol_all):
+        self.args = (row, col, x, deg, vol_all)
+        self.exact = bool(np.all(np.isfinite(x))) and bool(np.all(deg == np.round(deg)))
+        if self.exact:
+            xu, xv = x[row], x[col]
+            self.lo, self.hi = np.sort(np.minimum(xu, xv)), np.sort(np.maximum(xu, xv))
+            o = np.argsort(x, kind="stable")
+            self.xs = x[o]
+            self.cvol = np.concatenate([[0.0], np.cumsum(deg[o])])
+        self.vol_all = float(vol_all)
+
+    def __call__(self, t) -> tuple[float, float]:
+        if not self.exact:
+            return level_cut(*self.args, t)
+        cut = float(np.searchsorted(self.lo, t, "left") - np.searchsorted(self.hi, t, "left"))
+        vs = float(self.cvol[np.searchsorted(self.xs, t, "left")])
+        den = min(vs, self.vol_all - vs)
+        return (cut / den if den > 0 else np.inf), cut
+
+
 def cheeger_witness(carrier, readout, *, eig=None) -> dict:
     """Clause (c) in edge-cut form on the (unweighted) carrier graph, largest component.
 
@@ -648,29 +689,25 @@ def cheeger_witness(carrier, readout, *, eig=None) -> dict:
     else:
         lam2, f = eig(N)
     coo = sp.triu(A, 1).tocoo()
-
-    def conductance(mask):
-        cut = float(np.sum(mask[coo.row] != mask[coo.col]))
-        vs = float(deg[mask].sum())
-        den = min(vs, vol_all - vs)
-        return (cut / den if den > 0 else np.inf), cut
     order = np.argsort(f)
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
-    sweep = min(conductance(rank <= k)[0] for k in np.linspace(0, order.size - 2, 200).astype(int))
-    radial_cuts = min(conductance(r < rho)[0] for rho in readout.edges[1:-1])
+    by_rank = LevelCuts(coo.row, coo.col, rank.astype(float), deg, vol_all)
+    by_r = LevelCuts(coo.row, coo.col, r, deg, vol_all)
+    sweep = min(by_rank(k + 1)[0] for k in np.linspace(0, order.size - 2, 200).astype(int))   # rank <= k
+    radial_cuts = min(by_r(rho)[0] for rho in readout.edges[1:-1])
     skip = {int(g.bin) for g in readout.gates} | {int(v) for v in readout.zones["goal_bins"]} \
         | {int(v) for v in readout.zones["start_bins"]}
     null = []
     for i in range(1, len(readout.edges) - 1):
         if i not in skip:
-            phi = conductance(r < readout.edges[i])[0]
+            phi = by_r(readout.edges[i])[0]
             if np.isfinite(phi):
                 null.append(dict(bin=i, conductance=float(phi)))
     null_phi = [x["conductance"] for x in null]
     gates = []
     for g in readout.load_bearing:
-        h_g, w0 = conductance(r < g.radius_lo)
+        h_g, w0 = by_r(g.radius_lo)
         gates.append(dict(bin=g.bin, w0_edges=int(w0), rhs=float(h_g),
                           percentile=null_percentile(float(h_g), null_phi),
                           rank=1 + int(sum(v < h_g for v in null_phi))))

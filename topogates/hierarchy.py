@@ -335,7 +335,17 @@ def shell_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None, *
     if e.get("sym") is None:
         e["sym"] = _rj.symmetric_adjacency(P, u, v)
     indptr, indices = e["sym"]
-    before = int(_rj.reach_count(indptr, indices, in_cls, goal, outer))
+    # "before" searches inside the class subgraph, which is the same for every shell of a
+    # route class: one search per class (the last class asked for is remembered on the
+    # graph's edge lists with its goal set, like _components' memo), then a count per shell (exact:
+    # compiled.reach_mask)
+    hit = e.get("reach")
+    if hit is not None and np.array_equal(hit[0], in_cls) and np.array_equal(hit[1], goal):
+        reached = hit[2]
+    else:
+        reached = _rj.reach_mask(indptr, indices, in_cls, goal)
+        e["reach"] = (in_cls.copy(), goal.copy(), reached)
+    before = int(np.count_nonzero(reached & outer))
     keep = in_cls & ~shell
     after = int(_rj.reach_count(indptr, indices, keep, goal, outer))
     both, jump, longer = _rj.edge_counts(u, v, np.asarray(w, np.float64), np.asarray(r, np.float64), in_cls,
