@@ -130,8 +130,13 @@ def test_a_wrong_lockstep_controller_is_caught(monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def tiny_planners():
-    d = generate(OracleConfig(maze="medium", task=3, n_success=24, batch=12), workers=1)
+def tiny_dplus():
+    return generate(OracleConfig(maze="medium", task=3, n_success=24, batch=12), workers=1)
+
+
+@pytest.fixture(scope="module")
+def tiny_planners(tiny_dplus):
+    d = tiny_dplus
     trajs = split_trajectories(d["states"], d["lengths"])
     out = {}
     for name, dims in (("position", (0, 1)), ("state", (0, 1, 2, 3))):
@@ -157,6 +162,60 @@ def test_planner_lockstep_equals_per_episode_rollouts(tiny_planners, name):
     _same_episode(z, rollout(env, pl, s, g, seeds[0], 0))
     with pytest.raises(ValueError, match="horizon"):
         rollout_lockstep(env, pl, s, g, seeds, -1)
+
+
+def _random_policy_state(seed: int, hidden: int = 32) -> dict:
+    """A GCBC state dict (the layout of executor._mlp: 8 → hidden → hidden → 2) with random
+    weights: the rollouts need a policy, not a trained one."""
+    rng = np.random.default_rng(seed)
+    dims = [(hidden, 8), (hidden, hidden), (2, hidden)]
+    st = {}
+    for i, (o, k) in zip((0, 2, 4), dims):
+        st[f"{i}.weight"] = rng.normal(scale=1.0 / np.sqrt(k), size=(o, k))
+        st[f"{i}.bias"] = rng.normal(scale=0.1, size=o)
+    return st
+
+
+@pytest.mark.parametrize("rule", ["off", "loose", "tight", "synth", "retarget", "stand"])
+def test_rule_rollouts_in_lockstep_equal_the_per_episode_rollouts(tiny_planners, tiny_dplus, rule):
+    """T6's GCBC rule rollouts (executor.rule_rollout_lockstep, used by rule_rollout_batch)
+    against executor.rule_rollout, episode by episode: success, steps and fallbacks, for every
+    rule, under two policies: a GCBCPolicy with random weights (the class T6 runs; it
+    reaches no goal) and a PD controller toward the drawn frame's position (it does, in
+    108–129 steps: with a horizon of 118, successes at different steps and timeouts mix in
+    one batch)."""
+    from topogates.executor import GCBCPolicy, rule_rollout, rule_rollout_lockstep
+    from topogates.frames import FramePool, RuleConfig
+    pl = tiny_planners["position"]
+    pool = FramePool(tiny_dplus["states"], tiny_dplus["lengths"])
+    gains = pl.config.gains
+    env = make_env("medium")
+    s, g = task_cells("medium", 3)
+    seeds = [episode_seed("t6_rules", 0, "medium", 3, e) for e in range(6)]
+    cfg = RuleConfig()
+    for policy, horizon in ((GCBCPolicy(_random_policy_state(1)), 250),
+                            (lambda o, w: pd_action(o[:2], o[2:], w[:2], gains), 118)):
+        ref = [rule_rollout(env, pl, policy, pool, rule, cfg, s, g, sd, horizon) for sd in seeds]
+        new = rule_rollout_lockstep(env, pl, policy, pool, rule, cfg, s, g, seeds, horizon)
+        assert new == ref
+    assert {e["success"] for e in ref} == {True, False}, "successes and timeouts in one batch"
+    assert rule_rollout_lockstep(env, pl, policy, pool, rule, cfg, s, g, [], 10) == []
+    assert rule_rollout_lockstep(env, pl, policy, pool, rule, cfg, s, g, seeds[:2], 0) == \
+        [rule_rollout(env, pl, policy, pool, rule, cfg, s, g, sd, 0) for sd in seeds[:2]]
+
+
+def test_rule_rollouts_in_lockstep_differ_with_another_policy(tiny_planners, tiny_dplus):
+    """The comparison above can fail: a policy with other weights changes the episodes."""
+    from topogates.executor import GCBCPolicy, rule_rollout_lockstep
+    from topogates.frames import FramePool, RuleConfig
+    pl = tiny_planners["position"]
+    pool = FramePool(tiny_dplus["states"], tiny_dplus["lengths"])
+    env = make_env("medium")
+    s, g = task_cells("medium", 3)
+    seeds = [episode_seed("t6_rules", 0, "medium", 3, e) for e in range(6)]
+    a = rule_rollout_lockstep(env, pl, GCBCPolicy(_random_policy_state(1)), pool, "tight", RuleConfig(), s, g, seeds, 250)
+    b = rule_rollout_lockstep(env, pl, GCBCPolicy(_random_policy_state(2)), pool, "tight", RuleConfig(), s, g, seeds, 250)
+    assert a != b
 
 
 def test_vectorised_controller_rows_equal_the_scalar_code():

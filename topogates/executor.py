@@ -22,7 +22,7 @@ from topogates.envs.oracle import OracleConfig, oracle_episode, split_trajectori
 from topogates.envs.pointmaze import make_env, run_jobs
 
 __all__ = ["GCBCConfig", "replay_actions", "HERPairs", "her_pairs", "train_gcbc", "GCBCPolicy",
-           "rule_rollout", "rule_rollout_batch"]
+           "rule_rollout", "rule_rollout_lockstep", "rule_rollout_batch"]
 
 
 class _Recorder:
@@ -218,6 +218,55 @@ def rule_rollout(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, s
     return dict(success=bool(success), steps=len(states) - 1, fallbacks=fallbacks)
 
 
+def rule_rollout_lockstep(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, seeds,
+                          horizon: int) -> list[dict]:
+    """``[rule_rollout(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, s, horizon)
+    for s in seeds]``, bit for bit (``tests/test_lockstep.py``), with the episodes stepped in
+    lockstep (:func:`topogates.envs.lockstep.run_lockstep`): one anchor query for all running
+    episodes per control step (what :func:`topogates.planner.rollout_lockstep` does), and the
+    environment's step batched. What stays per episode is what must: the rule's frame draw
+    (its own generator, at a waypoint change) and the policy's forward pass (``W @ h`` on one
+    vector: a batched ``W @ H`` is a BLAS gemm, which need not round as the gemv does)."""
+    from topogates.envs.lockstep import PointMazeBatch, run_lockstep
+    from topogates.frames import RULES, path_direction
+    seeds = [int(s) for s in seeds]
+    n = len(seeds)
+    if n == 0:
+        return []
+    rngs = [np.random.default_rng(s) for s in seeds]
+    batch = PointMazeBatch(env)
+    obs, goal = batch.reset(start_cell, goal_cell, seeds)
+    P = planner.coords.shape[0]
+    dims, wts, table = planner._dims, planner.weights, planner.waypoint_table
+    last = [None] * n
+    frames = [None] * n
+    fallbacks = [0] * n
+
+    def control(t, rows, X):
+        if not np.all(np.isfinite(X[:, dims])):
+            raise ValueError("observation: contains NaN or inf")
+        q = planner._tree.query(X[:, dims] * wts, k=1)[1]
+        if np.any(q >= P):
+            raise ValueError("observation: too far from every carrier node (its d_η distance "
+                             "overflows)")
+        ws = table[q].tolist()
+        acts = np.empty((rows.size, 2))
+        for j, k in enumerate(rows.tolist()):
+            o, w = X[j], int(ws[j])
+            if w != last[k] or frames[k] is None:
+                node_xy = np.asarray(goal[k], float) if w < 0 else planner.xy[w]
+                atoms = RULES[rule](pool, o, node_xy, path_direction(o[:2], node_xy), cfg)
+                if len(atoms) == 0:
+                    atoms = RULES["stand"](pool, o, node_xy, None, cfg)
+                    fallbacks[k] += 1
+                frames[k] = atoms[int(rngs[k].integers(len(atoms)))]
+                last[k] = w
+            acts[j] = np.clip(policy(o, frames[k]), -1.0, 1.0)
+        return acts
+    _, length, success = run_lockstep(batch, obs, int(horizon), control)
+    return [dict(success=bool(success[k]), steps=int(length[k]) - 1, fallbacks=fallbacks[k]) for k in range(n)]
+
+
 def rule_rollout_batch(job) -> list[dict]:
     """Worker (module level, picklable): episodes of one (rule, seed group)."""
     from topogates.frames import FramePool, RuleConfig
@@ -230,7 +279,8 @@ def rule_rollout_batch(job) -> list[dict]:
     policy = GCBCPolicy(pol_state)
     env = make_env(maze)
     try:
-        return [rule_rollout(env, planner, policy, pool, rule, RuleConfig(**rule_cfg), start, goal, s, horizon)
-                for s in seeds]
+        # in lockstep; rule_rollout is the per-episode reference (equal bit for bit, tested)
+        return rule_rollout_lockstep(env, planner, policy, pool, rule, RuleConfig(**rule_cfg), start, goal,
+                                     seeds, horizon)
     finally:
         env.close()
