@@ -140,3 +140,57 @@ def test_claim_reports_fail_with_a_broken_rule(tmp_path):
     broken = lambda st, **kw: dict(passed=False, ceiling=[], reverse=[])   # noqa: E731
     r = run_claim("X.transfer.frozen", _ctx(tmp_path), rollouts=_tables({("direct", 4): 0.5}), rule=broken)
     assert r.verdict is Verdict.FAIL
+
+
+# ------------------------------------------------------------------ the rollouts, in lockstep
+@pytest.fixture(scope="module")
+def maze_source():
+    """A small source carrier in the medium maze (24 oracle successes of task 3, position) and
+    a chain of three of its nodes along the route."""
+    from topogates.carrier import build_carrier
+    from topogates.envs.oracle import OracleConfig, generate, split_trajectories
+    d = generate(OracleConfig(maze="medium", task=3, n_success=24, batch=12), workers=1)
+    c = build_carrier([t[:, :2] for t in split_trajectories(d["states"], d["lengths"])])
+    order = np.argsort(-c.radial)
+    chain = c.xy[order[[len(order) // 5, len(order) // 2, 4 * len(order) // 5]]]
+    return _src(c), chain
+
+
+@pytest.mark.parametrize("reading", list(X.READINGS))
+def test_ball_rollouts_in_lockstep_equal_the_per_episode_rollouts(maze_source, reading):
+    """deploy_lockstep (what _job runs for the gymnasium-robotics ball) equals deploy_episode
+    episode by episode, on both pointer readings, with successes and timeouts in one batch;
+    a fresh pointer equals a newly built one."""
+    from topogates.envs.pointmaze import episode_seed, make_env
+    src, chain = maze_source
+    env = make_env("medium")
+    seeds = [episode_seed("transfer", "medium", 3, s, 0) for s in range(6)]
+    tmpl = X.ProgressPointer("medium", chain, np.zeros(2), src, reading=reading)
+    for horizon in (400, 60):
+        ref = [X.deploy_episode(env, "gymrobotics", "medium", 3, chain, src, sd, horizon, reading) for sd in seeds]
+        assert X.deploy_lockstep(env, "medium", 3, tmpl, seeds, horizon) == ref
+        assert [X.deploy_episode(env, "gymrobotics", "medium", 3, chain, src, sd, horizon, reading, pointer=tmpl)
+                for sd in seeds] == ref
+    assert {e["success"] for e in ref} | {e["success"] for e in
+            [X.deploy_episode(env, "gymrobotics", "medium", 3, chain, src, sd, 400, reading) for sd in seeds]} \
+        == {True, False}
+    assert X.deploy_lockstep(env, "medium", 3, tmpl, [], 10) == []
+
+
+def test_a_fresh_pointer_equals_a_new_one_on_the_differential_drive(maze_source):
+    """The robot's episodes run per episode from a shared pointer (fresh per episode): the same
+    outcome as a pointer built for the episode; a shared pointer on another chain (the
+    first keypoint only) gives another outcome, so the comparison can fail."""
+    from topogates.envs.diffdrive import make_env
+    from topogates.envs.pointmaze import episode_seed
+    src, chain = maze_source
+    env = make_env("medium")
+    tmpl = X.ProgressPointer("medium", chain, np.zeros(2), src, reading="reach")
+    other = X.ProgressPointer("medium", chain[:1], np.zeros(2), src, reading="reach")
+    for s in range(2):
+        sd = episode_seed("transfer", "medium", 3, s, 0)
+        ref = X.deploy_episode(env, "diffdrive", "medium", 3, chain, src, sd, 300)
+        assert X.deploy_episode(env, "diffdrive", "medium", 3, chain, src, sd, 300, pointer=tmpl) == ref
+        assert X.deploy_episode(env, "diffdrive", "medium", 3, chain, src, sd, 300, pointer=other) != ref
+    p = tmpl.fresh(np.ones(2))
+    assert p.j == 0 and p.tree is tmpl.tree and np.array_equal(p.goal, np.ones(2)) and tmpl.goal[0] == 0.0

@@ -67,7 +67,7 @@ from theorems.transfer_gates import MAZES, METHODS, RADIUS, TARGETS, TASKS, froz
 from topogates.envs.pointmaze import MazeGeometry, episode_seed, run_jobs, task_cells
 
 __all__ = ["METHODS", "TARGETS", "PROTOCOL", "READINGS", "ProgressPointer",
-           "from_common", "to_common", "deploy_episode", "holm", "transfer_stats", "transfer_rule",
+           "from_common", "to_common", "deploy_episode", "deploy_lockstep", "holm", "transfer_stats", "transfer_rule",
            "PAPER_TRANSFER"]
 
 COVERAGE = ("random", "kmeans", "fps", "betweenness", "spectral")
@@ -125,6 +125,16 @@ class ProgressPointer:
         self.radius, self.j = radius, 0
         self._fields: dict = {}
 
+    def fresh(self, goal_xy) -> "ProgressPointer":
+        """A pointer at the start of the same chain with another goal: the KD-tree, the
+        ordered chain and the BFS fields (functions of the chain and the maze only) are
+        shared, so an episode does not rebuild the tree on the source carrier (tens of ms);
+        equal to ``ProgressPointer(maze, chain_xy, goal_xy, src, radius, reading)`` (tested)."""
+        new = object.__new__(ProgressPointer)
+        new.__dict__.update(self.__dict__)
+        new.goal, new.j = np.asarray(goal_xy, float), 0
+        return new
+
     def r(self, xy) -> np.ndarray:
         return self.radial[self.tree.query(np.atleast_2d(xy) * self.weights, k=1)[1]]
 
@@ -159,14 +169,17 @@ class ProgressPointer:
 
 
 def deploy_episode(env, target: str, maze: str, task: int, chain_xy, src: dict, seed: int,
-                   horizon: int = HORIZON, reading: str = "reach") -> dict:
+                   horizon: int = HORIZON, reading: str = "reach", *, pointer=None) -> dict:
     """One episode of ``target`` driven through :class:`ProgressPointer`; returns success,
-    steps and the pointer's final position in the chain."""
+    steps and the pointer's final position in the chain. ``pointer``: a pointer on the same
+    chain, source and reading to start from (:meth:`ProgressPointer.fresh`); default: built
+    here."""
     s_cell, g_cell = task_cells(maze, task)
     obs, goal = env.reset(s_cell, g_cell, seed=seed)
     native = target != "gymrobotics"
     goal_c = to_common(maze, goal) if native else np.asarray(goal, float)
-    ptr = ProgressPointer(maze, chain_xy, goal_c, src, reading=reading)
+    ptr = (ProgressPointer(maze, chain_xy, goal_c, src, reading=reading) if pointer is None
+           else pointer.fresh(goal_c))
     act = _controller(target, maze)
     success, t = False, 0
     for t in range(1, horizon + 1):
@@ -201,19 +214,49 @@ def _make_env(target: str, maze: str):
     return make_env(maze)
 
 
+def deploy_lockstep(env, maze: str, task: int, pointer: ProgressPointer, seeds, horizon: int = HORIZON) -> list:
+    """``[deploy_episode(env, "gymrobotics", maze, task, ·, ·, s, horizon, pointer.reading,
+    pointer=pointer) for s in seeds]``, bit for bit (``tests/test_x_transfer.py``), with the
+    gymnasium-robotics ball's episodes stepped in lockstep
+    (:func:`topogates.envs.lockstep.run_lockstep`): the pointers stay per episode, the PD
+    action is row-wise (:func:`topogates.envs.lockstep.pd_actions`) and the env step batched.
+    (The differential drive is stepped per episode: its step is MuJoCo-bound.)"""
+    from topogates.envs.lockstep import PointMazeBatch, pd_actions, run_lockstep
+    from topogates.envs.pointmaze import PD_GAINS
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        return []
+    s_cell, g_cell = task_cells(maze, task)
+    batch = PointMazeBatch(env)
+    obs, goal = batch.reset(s_cell, g_cell, seeds)
+    ptrs = [pointer.fresh(goal[k]) for k in range(len(seeds))]
+
+    def control(t, rows, X):
+        sub = np.array([ptrs[k].subgoal(X[j, :2]) for j, k in enumerate(rows.tolist())], float).reshape(-1, 2)
+        return pd_actions(X[:, :2], X[:, 2:4], sub, PD_GAINS)
+    _, length, success = run_lockstep(batch, obs, int(horizon), control)
+    return [dict(success=bool(success[k]), steps=int(length[k]) - 1, pointer=int(ptrs[k].j),
+                 chain=len(ptrs[k].chain)) for k in range(len(seeds))]
+
+
 def _job(args) -> list:
-    """Worker: every (task, seed, episode) of one (target, maze, method, pointer reading)."""
+    """Worker: every (task, seed, episode) of one (target, maze, method, pointer reading).
+    One pointer per task, :meth:`ProgressPointer.fresh` per episode; the ball's episodes of
+    a task in lockstep (:func:`deploy_lockstep`); :func:`deploy_episode` is the reference."""
     target, maze, method, reading, chains, src = args
     env = _make_env(target, maze)
     try:
         out = []
         for task in TASKS:
-            for s in SEEDS:
-                for e in range(READINGS[reading]):
-                    seed = episode_seed("transfer", maze, task, s, e)       # α-paired: no method, no target
-                    out.append(dict(task=task, seed=s, episode=e,
-                                    **deploy_episode(env, target, maze, task, chains[task], src[task], seed,
-                                                     reading=reading)))
+            template = ProgressPointer(maze, chains[task], np.zeros(2), src[task], reading=reading)
+            keys = [(s, e) for s in SEEDS for e in range(READINGS[reading])]
+            seeds = [episode_seed("transfer", maze, task, s, e) for s, e in keys]   # α-paired: no method, no target
+            if target == "gymrobotics":
+                eps = deploy_lockstep(env, maze, task, template, seeds)
+            else:
+                eps = [deploy_episode(env, target, maze, task, chains[task], src[task], seed, reading=reading,
+                                      pointer=template) for seed in seeds]
+            out += [dict(task=task, seed=s, episode=e, **ep) for (s, e), ep in zip(keys, eps)]
         return out
     finally:
         env.close()
