@@ -1,6 +1,6 @@
 """topogates.numerics: the pinned kernel environment, and the two-configuration test of
 issue #13: the torch-dependent claims give the same verdicts under ATen's portable kernels
-(``ATEN_CPU_CAPABILITY=default``, MKL_CBWR=AVX2: the pinned default, as recorded in
+(``ATEN_CPU_CAPABILITY=default``, MKL_CBWR=COMPATIBLE: the pinned default, as recorded in
 the committed verdict snapshot) and under the host's best kernels (``TOPOGATES_NUMERICS=host``,
 run here)."""
 from __future__ import annotations
@@ -34,8 +34,7 @@ def test_importing_topogates_pins_the_kernels_before_torch():
     info = json.loads(_run("import json, topogates, torch; from topogates.numerics import numerics_info; "
                            "print(json.dumps(numerics_info()))"))
     assert info["mode"] == "pinned" and not info["late"]
-    assert info["env"]["ATEN_CPU_CAPABILITY"] == "default"
-    assert info["env"]["MKL_CBWR"] == N.pinned_env()["MKL_CBWR"] == ("AVX2" if N.cpu_has_avx2_fma() else "COMPATIBLE")
+    assert info["env"]["ATEN_CPU_CAPABILITY"] == "default" and info["env"]["MKL_CBWR"] == "COMPATIBLE"
     assert info["cpu_capability"] == "DEFAULT"        # torch honoured the pin
     assert info["torch_threads"] == 1
 
@@ -49,19 +48,33 @@ def test_host_mode_keeps_the_host_kernels_and_pins_threads():
 
 def test_a_user_setting_wins_and_is_recorded():
     info = json.loads(_run("import json, topogates; from topogates.numerics import numerics_info; "
-                           "print(json.dumps(numerics_info()))", MKL_CBWR="SSE4_2"))
-    assert info["env"]["MKL_CBWR"] == "SSE4_2" and info["user_set"] == ["MKL_CBWR"]
+                           "print(json.dumps(numerics_info()))", MKL_CBWR="AVX2"))
+    assert info["env"]["MKL_CBWR"] == "AVX2" and info["user_set"] == ["MKL_CBWR"]
 
 
-def test_mkl_branch_is_avx2_only_where_the_cpu_has_it():
-    """MKL_CBWR=AVX2 is a fixed code path on every AVX2+FMA3 CPU; a CPU without them gets the
-    portable COMPATIBLE branch (a request MKL could not honour would be recorded as AVX2 while
-    another path ran, and the numerics key would lie)."""
-    assert N.pinned_env(avx2=True)["MKL_CBWR"] == "AVX2"
-    assert N.pinned_env(avx2=False)["MKL_CBWR"] == N.MKL_FALLBACK == "COMPATIBLE"
-    assert {k: v for k, v in N.pinned_env(avx2=False).items() if k != "MKL_CBWR"} == \
-        {k: v for k, v in N.PINNED_ENV.items() if k != "MKL_CBWR"}
-    assert N.pinned_env()["MKL_CBWR"] == ("AVX2" if N.cpu_has_avx2_fma() else "COMPATIBLE")
+def test_the_pinned_mkl_branch_is_the_one_mkl_runs():
+    """MKL is asked for COMPATIBLE and runs COMPATIBLE (read back from MKL; None only where it
+    cannot be read), so the numerics key's MKL_CBWR is the plain variable."""
+    info = json.loads(_run("import json, topogates, torch; from topogates.numerics import numerics_info, "
+                           "numerics_key; print(json.dumps([numerics_info(), numerics_key()]))"))
+    assert info[0]["mkl_branch"] in ("COMPATIBLE", None)
+    assert info[1]["MKL_CBWR"] == "COMPATIBLE"
+
+
+def test_an_mkl_branch_mkl_does_not_honour_enters_the_key():
+    """MKL runs a named branch (AVX2, ...) on Intel CPUs only and AUTO elsewhere: the key then
+    says so, so AVX2-on-AMD weights never pass for AVX2-on-Intel ones (same variable)."""
+    assert N.key_from_info({"env": {"MKL_CBWR": "AVX2"}, "mkl_branch": "AUTO"})["MKL_CBWR"] == "AVX2 (runs AUTO)"
+    assert N.key_from_info({"env": {"MKL_CBWR": "AVX2"}, "mkl_branch": "AVX2"})["MKL_CBWR"] == "AVX2"
+    assert N.key_from_info({"env": {"MKL_CBWR": "BRANCH=AVX2,STRICT"}, "mkl_branch": "AVX2"})["MKL_CBWR"] == \
+        "BRANCH=AVX2,STRICT"
+    assert N.key_from_info({"env": {"MKL_CBWR": "AVX2"}})["MKL_CBWR"] == "AVX2"          # older provenance
+    assert N.key_from_info({"env": {"MKL_CBWR": None}, "mkl_branch": "AUTO"})["MKL_CBWR"] is None
+    info, key = json.loads(_run("import json, topogates, torch; from topogates.numerics import numerics_info, "
+                                "numerics_key; print(json.dumps([numerics_info(), numerics_key()]))",
+                                MKL_CBWR="AVX2"))
+    ran = info["mkl_branch"]
+    assert key["MKL_CBWR"] == ("AVX2" if ran in (None, "AVX2") else f"AVX2 (runs {ran})")
 
 
 def test_torch_imported_first_is_reported_late():
@@ -120,7 +133,7 @@ def _snapshot(prefixes) -> dict:
 @pytest.mark.slow
 def test_torch_claims_give_the_same_verdicts_under_two_kernel_configurations(pointmaze_ctx, tmp_path):
     """The two configurations differ in every pinned variable (CPU capability DEFAULT vs the
-    host's best, MKL_CBWR AVX2 vs unset), so their trained weights differ; the verdicts,
+    host's best, MKL_CBWR COMPATIBLE vs unset), so their trained weights differ; the verdicts,
     which compare what the claims are about, must not.
 
     The pinned configuration's verdicts are the committed snapshot (audits/verdicts.json,

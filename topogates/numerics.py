@@ -14,27 +14,21 @@ What :func:`configure` sets (``os.environ.setdefault``: a value the user exporte
 is recorded as such)::
 
     ATEN_CPU_CAPABILITY   default   ATen's portable kernels: the same code on every x86-64 CPU
-    MKL_CBWR              AVX2      MKL's conditional numerical reproducibility on its AVX2 branch:
-                                    the same code on every CPU with AVX2 and FMA3 (AVX2 and
-                                    AVX-512 machines, Intel and AMD); COMPATIBLE on a CPU without
-                                    them (see "Why AVX2" below)
+    MKL_CBWR              COMPATIBLE MKL's conditional numerical reproducibility, vendor-neutral path
     ONEDNN_MAX_CPU_ISA    SSE41     oneDNN's ISA cap (older name DNNL_MAX_CPU_ISA set too)
     NUMBA_CPU_NAME        generic   numba (the compiled kernels, topogates.compiled) emits portable
                                     x86-64 code, and its on-disk cache is valid on any CPU
     OMP_NUM_THREADS       1         one OpenMP thread: one reduction order
     MKL_NUM_THREADS       1
 
-Why AVX2 and not COMPATIBLE (the pin before registries of December 2026). MKL's CNR branches are fixed code
-paths: with ``MKL_CBWR=AVX2`` an AVX-512 machine runs the same AVX2/FMA3 code, with the same
-cache blocking and reduction order, as an AVX2 one, which is the portability the harness needs
-(two x86-64 machines of this decade). ``COMPATIBLE`` (SSE2) is portable to any x86-64 CPU
-but made every training step 1.7-2.5x slower (measured on this 2-core machine, one thread: a
-float64 GCBC step of ``topogates.executor`` 38 against 15 ms, 400 steps of ψθ on a 25k-node
-carrier 8.1 against 4.7 s), and training is most of a cold ``verify.py --all``. On a CPU
-without AVX2 or FMA3, MKL cannot take that branch, so :func:`configure` pins ``COMPATIBLE``
-there instead (:func:`pinned_env`); the numerics key then says so, and such a machine's
-weights are compared at the verdict level like any other configuration's. ATen stays on its
-portable ``default`` kernels: ``avx2`` saved only 13% of a GCBC step.
+Why COMPATIBLE and not AVX2 (measured, December 2026). ``MKL_CBWR=AVX2`` trains 1.7-2.5x
+faster on this machine, but MKL honours a named branch on Intel CPUs only: on a non-Intel
+CPU (this AMD EPYC) it runs its ``AUTO`` branch instead, which dispatches by ISA, so the
+weights would depend on the CPU vendor and generation while the variable said "AVX2". The
+branch in force is read back from MKL (:func:`mkl_branch`: ``COMPATIBLE`` here under the pin,
+``AUTO`` under ``MKL_CBWR=AVX2``), recorded by :func:`numerics_info`, and enters the numerics
+key whenever it is not the branch the variable asked for (:func:`key_from_info`), so an
+override MKL did not honour never passes for another machine's numerics.
 
 ``TOPOGATES_NUMERICS=host`` leaves the kernel choice to the host (threads stay pinned): the
 second configuration of the two-configuration test (``tests/test_numerics.py``), which
@@ -56,13 +50,13 @@ import os
 import sys
 from typing import Any
 
-__all__ = ["PINNED_ENV", "MKL_FALLBACK", "pinned_env", "cpu_has_avx2_fma", "MODE_VAR", "configure", "apply_torch",
-           "numerics_info", "numerics_key", "key_from_info", "NumericsError"]
+__all__ = ["PINNED_ENV", "MODE_VAR", "configure", "mkl_branch", "apply_torch", "numerics_info",
+           "numerics_key", "key_from_info", "NumericsError"]
 
 #: environment pinned before torch is imported (see the module docstring)
 PINNED_ENV: dict[str, str] = {
     "ATEN_CPU_CAPABILITY": "default",
-    "MKL_CBWR": "AVX2",                 # COMPATIBLE where the CPU lacks AVX2/FMA3 (pinned_env)
+    "MKL_CBWR": "COMPATIBLE",
     "ONEDNN_MAX_CPU_ISA": "SSE41",
     "DNNL_MAX_CPU_ISA": "SSE41",
     "NUMBA_CPU_NAME": "generic",
@@ -77,32 +71,6 @@ _state: dict[str, Any] = {"configured": False, "mode": None, "user_set": [], "la
 
 class NumericsError(ValueError):
     """An invalid numerics configuration (e.g. an unknown TOPOGATES_NUMERICS value)."""
-
-
-#: MKL's branch on a CPU without AVX2/FMA3 (module docstring)
-MKL_FALLBACK = "COMPATIBLE"
-
-
-def cpu_has_avx2_fma() -> bool:
-    """AVX2 and FMA3, as numpy's runtime CPU dispatch detected them (False when unknown or
-    not x86: then the portable branch is pinned)."""
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as feats
-    except ImportError:  # numpy < 2
-        try:
-            from numpy.core._multiarray_umath import __cpu_features__ as feats
-        except ImportError:
-            return False
-    return bool(feats.get("AVX2")) and bool(feats.get("FMA3"))
-
-
-def pinned_env(*, avx2: bool | None = None) -> dict[str, str]:
-    """The pinned variables for this CPU (``avx2``: override the detection, for tests):
-    :data:`PINNED_ENV`, with ``MKL_CBWR`` = :data:`MKL_FALLBACK` on a CPU without AVX2/FMA3."""
-    env = dict(PINNED_ENV)
-    if not (cpu_has_avx2_fma() if avx2 is None else avx2):
-        env["MKL_CBWR"] = MKL_FALLBACK
-    return env
 
 
 def _mode() -> str:
@@ -124,7 +92,7 @@ def configure() -> dict:
         _state["late"] = "torch" in sys.modules
         want = dict(THREAD_ENV)
         if mode == "pinned":
-            want.update(pinned_env())
+            want.update(PINNED_ENV)
         user = []
         for k, v in want.items():
             if k in os.environ and os.environ[k] != v:
@@ -141,6 +109,32 @@ def apply_torch() -> None:
     torch.set_num_threads(1)
 
 
+#: MKL's CNR branch codes (mkl_cbwr.h) → names as ``MKL_CBWR`` spells them
+_MKL_BRANCHES = {0: "OFF", 1: "BRANCH_OFF", 2: "AUTO", 3: "COMPATIBLE", 4: "SSE2", 6: "SSSE3",
+                 7: "SSE4_1", 8: "SSE4_2", 9: "AVX", 10: "AVX2", 11: "AVX512_MIC", 12: "AVX512",
+                 13: "AVX512_MIC_E1", 14: "AVX512_E1"}
+
+
+def mkl_branch() -> str | None:
+    """The CNR branch MKL runs under, read back from MKL (``mkl_cbwr_get(MKL_CBWR_BRANCH)``,
+    through the ``mkl_serv_cbwr_get`` service symbol that torch's statically linked MKL
+    exports); None when it cannot be read (torch not imported, another BLAS, no such symbol).
+    Why: MKL runs a named branch on Intel CPUs only and ``AUTO`` elsewhere (module docstring),
+    so the variable alone does not say which code ran."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return None
+    try:
+        import ctypes
+        lib = ctypes.CDLL(os.path.join(os.path.dirname(torch.__file__), "lib", "libtorch_cpu.so"))
+        get = lib.mkl_serv_cbwr_get
+    except (OSError, AttributeError):
+        return None
+    get.restype, get.argtypes = ctypes.c_int, [ctypes.c_int]
+    code = int(get(1))                                   # MKL_CBWR_BRANCH
+    return _MKL_BRANCHES.get(code, str(code))
+
+
 def _torch_info() -> dict:
     if "torch" not in sys.modules:
         try:
@@ -152,7 +146,8 @@ def _torch_info() -> dict:
     blas = "mkl" if "BLAS_INFO=mkl" in cfg else ("openblas" if "BLAS_INFO=open" in cfg else "other")
     return {"torch": torch.__version__, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "torch_blas": blas, "torch_threads": int(torch.get_num_threads()),
-            "deterministic": bool(torch.are_deterministic_algorithms_enabled())}
+            "deterministic": bool(torch.are_deterministic_algorithms_enabled()),
+            "mkl_branch": mkl_branch() if blas == "mkl" else None}
 
 
 def _numpy_blas() -> str | None:
@@ -194,7 +189,20 @@ def key_from_info(info: dict) -> dict:
     """:func:`numerics_key` of a recorded :func:`numerics_info` (e.g. a registry's provenance)."""
     info = dict(info or {})
     return {"cpu_capability": info.get("cpu_capability"), "torch_blas": info.get("torch_blas"),
-            "MKL_CBWR": (info.get("env") or {}).get("MKL_CBWR"), "machine": info.get("machine")}
+            "MKL_CBWR": _mkl_key(info), "machine": info.get("machine")}
+
+
+def _mkl_key(info: dict) -> str | None:
+    """``MKL_CBWR`` as asked for, with the branch MKL actually ran appended when that is
+    another one (``"AVX2 (runs AUTO)"`` on a non-Intel CPU); the variable alone when the
+    branch was not recorded (older provenance) or the variable is unset (MKL's own choice)."""
+    asked = (info.get("env") or {}).get("MKL_CBWR")
+    ran = info.get("mkl_branch")
+    if asked is None or ran is None:
+        return asked
+    name = asked.split(",")[0].strip().upper()
+    name = name.split("=", 1)[1].strip() if name.startswith("BRANCH=") else name
+    return asked if name == ran else f"{asked} (runs {ran})"
 
 
 def _machine() -> str:
