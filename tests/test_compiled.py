@@ -163,8 +163,7 @@ def test_numba_is_imported_on_the_first_kernel_call_only():
 
 def test_a_kernel_without_numba_names_it():
     out = _py("import sys; sys.modules['numba'] = None; import numpy as np; from topogates import compiled as J; "
-              "J.reach_count(np.zeros(2, np.int64), np.zeros(0, np.int64), np.ones(1, bool), np.ones(1, bool), "
-              "np.ones(1, bool))")
+              "J.reach_mask(np.zeros(2, np.int64), np.zeros(0, np.int64), np.ones(1, bool), np.ones(1, bool))")
     assert out.returncode != 0
     assert "ModuleNotFoundError" in out.stderr and "pip install numba==0.68.1" in out.stderr
 

@@ -73,7 +73,7 @@ import numpy as np
 from topogates.ellipsoid import ABS_FLOOR, CLIP, HULL_MIN_POINTS, JITTER, log_unit_ball_volume
 
 __all__ = ["mvee_log_volume_jit", "profile_mvee_jit", "STATUS_OK", "STATUS_FALLBACK", "LOG_BALL",
-           "reach_count", "reach_mask", "edge_counts", "symmetric_adjacency"]
+           "reach_mask", "edge_counts", "symmetric_adjacency"]
 
 STATUS_OK = 0
 STATUS_FALLBACK = 1
@@ -696,37 +696,10 @@ def symmetric_adjacency(n: int, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarra
 
 
 @_kernel
-def reach_count(indptr, indices, keep, goal, outer):
-    """Number of nodes with ``outer`` reached from the goal nodes by paths inside ``keep``."""
-    n = keep.size
-    seen = np.zeros(n, np.bool_)
-    stack = np.empty(n, np.int64)
-    top = 0
-    for g in range(n):
-        if goal[g] and keep[g]:
-            seen[g] = True
-            stack[top] = g
-            top += 1
-    count = 0
-    while top > 0:
-        top -= 1
-        x = stack[top]
-        if outer[x]:
-            count += 1
-        for e in range(indptr[x], indptr[x + 1]):
-            y = indices[e]
-            if keep[y] and not seen[y]:
-                seen[y] = True
-                stack[top] = y
-                top += 1
-    return count
-
-
-@_kernel
 def reach_mask(indptr, indices, keep, goal):
-    """The nodes reached from the goal nodes by paths inside ``keep`` (a bool mask):
-    :func:`reach_count` of any ``outer`` is ``(reach_mask(...) & outer).sum()`` (each reached
-    node is visited once), so one search serves every shell of a route class."""
+    """The nodes reached from the goal nodes by paths inside ``keep`` (a bool mask); the
+    separation test counts ``(reach_mask(...) & outer).sum()``, so one search of the class
+    subgraph serves every shell of a route class."""
     n = keep.size
     seen = np.zeros(n, np.bool_)
     stack = np.empty(n, np.int64)

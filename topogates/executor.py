@@ -236,20 +236,13 @@ def rule_rollout_lockstep(env, planner, policy, pool, rule, cfg, start_cell, goa
     rngs = [np.random.default_rng(s) for s in seeds]
     batch = PointMazeBatch(env)
     obs, goal = batch.reset(start_cell, goal_cell, seeds)
-    P = planner.coords.shape[0]
-    dims, wts, table = planner._dims, planner.weights, planner.waypoint_table
+    table = planner.waypoint_table
     last = [None] * n
     frames = [None] * n
     fallbacks = [0] * n
 
     def control(t, rows, X):
-        if not np.all(np.isfinite(X[:, dims])):
-            raise ValueError("observation: contains NaN or inf")
-        q = planner._tree.query(X[:, dims] * wts, k=1)[1]
-        if np.any(q >= P):
-            raise ValueError("observation: too far from every carrier node (its d_η distance "
-                             "overflows)")
-        ws = table[q].tolist()
+        ws = table[planner.anchor(X)].tolist()        # Planner.target's q, row by row
         acts = np.empty((rows.size, 2))
         for j, k in enumerate(rows.tolist()):
             o, w = X[j], int(ws[j])

@@ -347,7 +347,7 @@ def shell_separation(carrier, radius_lo: float, radius_hi: float, in_cls=None, *
         e["reach"] = (in_cls.copy(), goal.copy(), reached)
     before = int(np.count_nonzero(reached & outer))
     keep = in_cls & ~shell
-    after = int(_rj.reach_count(indptr, indices, keep, goal, outer))
+    after = int(np.count_nonzero(_rj.reach_mask(indptr, indices, keep, goal) & outer))
     both, jump, longer = _rj.edge_counts(u, v, np.asarray(w, np.float64), np.asarray(r, np.float64), in_cls,
                                          float(radius_lo), float(radius_hi), float(width))
     return dict(width=float(width), outer=int(outer.sum()), reach_before=before, reach_after=after,
