@@ -128,11 +128,11 @@ def _worker(source: str, cid: str, ctx: Context, known: Sequence[tuple] = ()) ->
     from theorems.claims import remember_result
     mod, _, attr = source.partition(":")
     reg = getattr(importlib.import_module(mod), attr)
-    for dep, verdict, ev, secs, err, herr in known:
+    for dep, verdict, ev, secs, err, herr, st in known:
         if dep in reg:
-            remember_result(Result(reg[dep], verdict, ev, secs, err, herr), ctx)
+            remember_result(Result(reg[dep], verdict, ev, secs, err, herr, stages=st), ctx)
     r = run_claim(reg[cid], ctx)
-    return (cid, r.verdict, r.evidence, r.seconds, r.error, r.harness_error)
+    return (cid, r.verdict, r.evidence, r.seconds, r.error, r.harness_error, r.stages)
 
 
 def _fmt_seconds(s: float) -> str:
@@ -291,8 +291,8 @@ def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs
                     row = running.pop(fut)
                     try:
                         tup = fut.result()
-                        cid, verdict, ev, secs, err, herr = tup
-                        res = Result(row.claim, verdict, ev, secs, err, herr, row.declared)
+                        cid, verdict, ev, secs, err, herr, st = tup
+                        res = Result(row.claim, verdict, ev, secs, err, herr, row.declared, st)
                         finished[row.id] = tup
                     except Exception as exc:  # noqa: BLE001 - a dead worker is a harness error
                         res = Result(row.claim, Verdict.FAIL, None, 0.0,
@@ -306,7 +306,7 @@ def run_rows(rows: Sequence[Row], ctx: Context, *, registry: ClaimRegistry, jobs
         else:
             r = done[row.id]
             out.append(Result(r.claim, r.verdict, r.evidence, r.seconds, r.error,
-                              r.harness_error, row.declared))
+                              r.harness_error, row.declared, r.stages))
     return out
 
 
@@ -389,6 +389,29 @@ def summary_lines(results: Sequence[Result]) -> list[str]:
         miss = f"; missing: {', '.join(c['missing'])}" if c["missing"] else ""
         out.append(f"controls (empirical/registry claims): {c['discriminates']} of {c['checked']} "
                    f"discriminate, {c['blind']} do not, {len(c['missing'])} missing{miss}")
+    st = stage_totals(results)
+    if st:
+        total = sum(st.values())
+        out.append(f"claim time {total:.0f} s by stage: " + ", ".join(
+            f"{k} {v:.0f} s" for k, v in st.items()))
+    return out
+
+
+def stage_totals(results: Sequence[Result]) -> dict:
+    """Claim seconds summed over ``results`` by stage (``Result.stages``,
+    :mod:`topogates.stages`), plus ``claim``: the rest of the claims' seconds (their own
+    checking). {} when no result carries a profile. Stages of claims that ran in parallel
+    overlap in wall time: the sum is CPU-side claim time, not the run's wall time."""
+    from topogates.stages import STAGES
+    prof = [r for r in results if r.stages is not None]
+    if not prof:
+        return {}
+    out = {k: 0.0 for k in STAGES}
+    for r in prof:
+        for k, v in r.stages.items():
+            out[k] += float(v)
+    out = {k: v for k, v in out.items() if v > 0}
+    out["claim"] = max(0.0, sum(float(r.seconds) for r in prof) - sum(out.values()))
     return out
 
 

@@ -11,12 +11,13 @@ inherited; the harness pins its numerics itself on import):
 
 From each verify run's ``--json`` file: a per-claim profile (seconds per claim, sorted,
 share of the run's wall time, claims above 15 % flagged) and what of a per-stage profile
-can be had honestly: claim seconds summed by theorem group (T1 ... T6, X), the wall time
-outside the claims (start-up, registry check, rendering; serial runs only), and the
-cache-miss lines ("computing NAME ...") of the run's log, counted by data set. A split
-into data generation, carriers, embedding, shells and claims is NOT measured: verify.py
-has no per-stage timers (a claim's seconds include whatever data it generated), and this
-script says so instead of estimating it.
+per-stage profile: claim seconds by stage (each result's ``stages``, the exclusive wall times
+of :mod:`topogates.stages`: data generation, rollouts, carriers, embedding, executors, gates,
+shells, and the rest, the claims' own checking), by theorem group (T1 ... T6, X), the wall
+time outside the claims (start-up, registry check, rendering; serial runs only), and the
+cache-miss lines ("computing NAME ...") of the run's log, counted by data set. Stage
+seconds are claim-side wall time: with -j 2 two claims' stages overlap, and a fan-out's
+wall time counts once under its stage however many processes ran it.
 
 Targets (issue 17, quiet 2-core machine): warm <= 60 s, cold <= 3 min, --quick <= 20 s,
 pytest <= 3 min, no single claim > 15 % of the warm run; CI (.ci/run, <= 8 min) is not
@@ -59,11 +60,10 @@ TARGETS = (  # (key, label, limit in seconds)
 )
 CLAIM_SHARE_LIMIT = 0.15
 CI_LINE = "not measured (run ../shared/tools/ci-dry-run)"
-STAGE_NOTE = ("per-stage split (data generation, carriers, embedding, shells, claims): not "
-              "measured -- verify.py has no per-stage timers; a claim's seconds include the data, "
-              "carriers, embeddings and shells it computed. Shown instead: claim seconds by "
-              "theorem group, wall time outside the claims, and the cache-miss ('computing ...') "
-              "lines of the log, counted (their durations are not logged).")
+STAGE_NOTE = ("per stage: claim seconds by stage (topogates.stages, exclusive wall time in the "
+              "claim processes; 'claim' is the claims' own checking). With -j 2 two claims run at "
+              "once, so stage seconds add up to the claim time, not to the wall time; a fan-out "
+              "(both cores) counts its wall time once.")
 OWNED_FLAGS = ("--json", "--cache-dir")
 
 
@@ -175,6 +175,22 @@ def group_profile(claims: list[dict], wall: float) -> dict:
     return out
 
 
+def stage_profile(results: list[dict], claim_sum: float) -> dict | None:
+    """{stage: {"seconds", "share"}} summed over the results' ``stages`` (share of the claim
+    time), with ``claim`` = the rest of the profiled claims' seconds; None when no result
+    carries a profile (a verify.py before stage timers)."""
+    prof = [r for r in results if isinstance(r.get("stages"), dict)]
+    if not prof:
+        return None
+    tot: dict[str, float] = defaultdict(float)
+    for r in prof:
+        for k, v in r["stages"].items():
+            tot[k] += float(v)
+    tot["claim"] = max(0.0, sum(float(r.get("seconds") or 0.0) for r in prof) - sum(tot.values()))
+    return {k: {"seconds": round(v, 3), "share": v / claim_sum if claim_sum > 0 else 0.0}
+            for k, v in sorted(tot.items(), key=lambda kv: -kv[1])}
+
+
 def cache_misses(lines) -> dict:
     c = Counter()
     for _, s in lines:
@@ -220,6 +236,7 @@ def run_verify(run: str, extra: list[str], *, env: dict, progress_every: float) 
         "verdicts": (doc.get("summary") or {}).get("verdicts"),
         "claims": claims, "claim_seconds_sum": round(claim_sum, 3),
         "outside_claims_s": round(wall - claim_sum, 3) if jobs == 1 else None,
+        "stages": stage_profile(results, claim_sum),
         "groups": group_profile(claims, wall), "cache_misses": cache_misses(lines),
         "problems": problems, "verify_args": extra,
     })
@@ -313,7 +330,14 @@ def print_verify_profile(name: str, r: dict, top: int) -> None:
         print(f"      ... {len(rest)} more claims, {sum(c['seconds'] for c in rest):.1f} s together")
     flagged = [c["id"] for c in r["claims"] if c["flag"]]
     print(f"  claims > {CLAIM_SHARE_LIMIT:.0%} of the run: {', '.join(flagged) if flagged else 'none'}")
-    print("  per stage:")
+    st = r.get("stages")
+    if st:
+        print(f"  per stage ({r['claim_seconds_sum']:.1f} s of claim time; share = of the claim time):")
+        for k, v in st.items():
+            print(f"    {k:<12} {v['seconds']:8.1f} s  {v['share']:6.1%}")
+    else:
+        print("  per stage: not measured (no stage profile in the results)")
+    print("  per theorem group:")
     for g, v in r["groups"].items():
         print(f"    claims {g:<6} {v['seconds']:8.1f} s  {v['share']:6.1%}  ({v['claims']} claims)")
     if r["outside_claims_s"] is not None:

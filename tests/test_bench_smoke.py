@@ -43,7 +43,9 @@ def test_bench_verify_runs_tiny_warm_and_quick_runs_and_prints_every_target(tmp_
                      text, re.M), text
     assert re.search(r"^machine: \d+ cores .*; python 3\.\d+\.\d+; numerics \w+", text, re.M), text
     assert re.search(r"^\s+T1\.eta\.range\s+[\d.]+ s\s+[\d.]+%\s+PASS$", text, re.M), text
-    assert "per-stage split (data generation, carriers, embedding, shells, claims): not measured" in text
+    assert re.search(r"^  per stage \([\d.]+ s of claim time; share = of the claim time\):$\n"
+                     r"^    claim +[\d.]+ s", text, re.M), text
+    assert "per stage: claim seconds by stage (topogates.stages" in text
     assert re.search(r"quick: +\d+ s elapsed", p.stderr) and "quick: done in" in p.stderr, p.stderr
 
     doc = json.loads(out.read_text())
@@ -57,6 +59,8 @@ def test_bench_verify_runs_tiny_warm_and_quick_runs_and_prints_every_target(tmp_
     c = q["claims"][0]
     assert 0 <= c["seconds"] <= q["wall_s"] and abs(c["share"] - c["seconds"] / q["wall_s"]) < 1e-9
     assert set(q["groups"]) == {"T1"} and q["cache_misses"] == {}
+    assert "claim" in q["stages"] and abs(sum(v["seconds"] for v in q["stages"].values())
+                                          - q["claim_seconds_sum"]) < 0.01
     assert q["outside_claims_s"] == round(q["wall_s"] - q["claim_seconds_sum"], 3)
     st = {t["run"]: t for t in doc["targets"]}
     assert set(st) == {"warm", "cold", "quick", "tests", "claim_share", "ci"}

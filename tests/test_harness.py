@@ -1034,7 +1034,7 @@ def test_pool_hands_a_claim_the_results_of_its_depends(capsys, tmp_path, ctx, mo
     wctx = Context(seed=0, mode="all", registry_dir=ctx.registry_dir, cache_dir=tmp_path / "c", quiet=True)
     given = ("Z.dep.base", Verdict.PASS, Evidence(passed=True, measured=100, tried="1",
                                                   control={"what": "w", "result": "r", "discriminates": True}),
-             0.0, None, False)
+             0.0, None, False, None)
     cid, verdict, ev, *_ = R._worker("toy_dep_mod:REG", "Z.dep.top", wctx, [given])
     assert (cid, verdict, ev.measured) == ("Z.dep.top", Verdict.PASS, 101)
     assert [line.split()[0] for line in log.read_text().splitlines()] == ["top"]

@@ -552,6 +552,9 @@ class Result:
     error: str | None = None           # "ExcType: message" when the check raised
     harness_error: bool = False        # bad registry / missing dependency -> exit 2
     declared: "DeclaredClaim | None" = None
+    #: seconds by stage of this run (``topogates.stages.profile``: data, rollouts, carriers,
+    #: embedding, executors, gates, shells; exclusive wall time); None when not run here
+    stages: dict | None = None
 
     @property
     def id(self) -> str:
@@ -599,6 +602,7 @@ class Result:
             "revised_after_data": e.revised_after_data if e else None,
             "details": e.details if e else {}, "seconds": round(self.seconds, 3),
             "error": self.error, "harness_error": self.harness_error,
+            **({"stages": dict(self.stages)} if self.stages is not None else {}),
         })
 
 
@@ -635,6 +639,10 @@ def observe_runs() -> Iterator[list["Result"]]:
         _OBSERVERS.remove(seen.append)
 
 
+#: nesting depth of :func:`run_claim` in this process (the stage profile is per outermost claim)
+_RUN_DEPTH = 0
+
+
 def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
               registry: ClaimRegistry | None = None, **overrides: Any) -> Result:
     """Run one claim's check and derive its verdict; never raises for a failing check.
@@ -644,7 +652,17 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
     FAIL with a traceback summary in ``evidence.details``; RegistryError and
     ModuleNotFoundError additionally set ``harness_error`` (verify exits 2).
     """
-    res = _run_claim(claim_or_id, ctx, registry=registry, **overrides)
+    global _RUN_DEPTH
+    from topogates import stages
+    if _RUN_DEPTH == 0:          # a claim composing other claims keeps one profile
+        stages.reset()
+    _RUN_DEPTH += 1
+    try:
+        res = _run_claim(claim_or_id, ctx, registry=registry, **overrides)
+    finally:
+        _RUN_DEPTH -= 1
+    if _RUN_DEPTH == 0:
+        res = dataclasses.replace(res, stages={k: round(v, 3) for k, v in stages.profile().items()})
     for notify in list(_OBSERVERS):
         notify(res)
     return res

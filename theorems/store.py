@@ -52,7 +52,8 @@ that compute no registry value: ``theorems/__init__.py`` (lazy claim loading),
 ``theorems/claims.py`` (claim registry, Context, verdicts), ``theorems/store.py`` (this
 file) and ``theorems/rederive.py`` (the claims' frozen-vs-recomputed comparison helpers:
 imported by most theorem modules, called only from claims, never by a writer; counting it
-would mark every registry stale on an edit of a diff message). Nothing else is excluded:
+would mark every registry stale on an edit of a diff message), and ``topogates/stages.py``
+(the per-stage timers: wall time only, no value). Nothing else is excluded:
 ``theorems/properties.py`` runs the counterexample searches whose results registries pin
 (t3_elbow), ``theorems/oracles.py`` and ``theorems/strategies.py`` compute or generate
 inputs, ``topogates/numerics.py`` decides the kernels. Caveat: ``theorems/claims.py`` holds
@@ -137,7 +138,7 @@ PENDING_DIR = ".pending"
 CODE_ROOT = REPO_ROOT
 CODE_PACKAGES: tuple[str, ...] = ("topogates", "theorems")
 CODE_EXCLUDED: tuple[str, ...] = ("theorems/__init__.py", "theorems/claims.py", "theorems/store.py",
-                                   "theorems/rederive.py")
+                                   "theorems/rederive.py", "topogates/stages.py")
 
 
 def _display(path: Path) -> str:

@@ -38,6 +38,7 @@ from theorems.store import RegistryPayload, arrays_sha256, compare, read_registr
 from topogates.executor import GCBCConfig, replay_actions, rule_rollout_batch, train_gcbc
 from topogates.frames import RULES, FramePool, RuleConfig, mu_path, path_direction
 from topogates.transport import coupling_square_by_dim, ground_cost, optimal_coupling, wasserstein1
+from topogates.stages import timed
 
 __all__ = ["t6_bound", "write_t6_interface", "rules_ordering", "velocity_block", "write_t6_success",
            "rules_success", "lipschitz_delta", "RULE_CFG", "TABLE_SEED", "interface_table",
@@ -621,6 +622,7 @@ def gcbc_executor(ctx, world_dplus: dict, dplus_sha: dict, *, allow_compute: boo
                 sha=cd.sha256)
 
 
+@timed("executors")
 def _train_executor_job(job) -> dict:
     """Worker (module level, picklable): one ``train_gcbc`` from (states, actions, config)."""
     S, A, cfg = job

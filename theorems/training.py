@@ -21,6 +21,7 @@ remote worker needs no access to the cache directory.
 from __future__ import annotations
 
 from typing import Iterable
+from topogates.stages import timed
 
 __all__ = ["prefetch_embeddings", "check_worker_numerics"]
 
@@ -49,6 +50,7 @@ def check_worker_numerics(expected: dict) -> None:
                            "one machine type, or without --scheduler)")
 
 
+@timed("embedding")
 def _embedding_job(job) -> tuple[str, bytes]:
     """Worker (module level, picklable): (key, checkpoint bytes) of one ψθ training."""
     carrier, cfg, expected = job

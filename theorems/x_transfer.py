@@ -65,6 +65,7 @@ from theorems.stats import holm_adjusted, proportion_ci
 from theorems.store import cached_arrays, read_registry
 from theorems.transfer_gates import MAZES, METHODS, RADIUS, TARGETS, TASKS, frozen_values
 from topogates.envs.pointmaze import MazeGeometry, episode_seed, run_jobs, task_cells
+from topogates.stages import timed
 
 __all__ = ["METHODS", "TARGETS", "PROTOCOL", "READINGS", "ProgressPointer",
            "from_common", "to_common", "deploy_episode", "deploy_lockstep", "holm", "transfer_stats", "transfer_rule",
@@ -239,6 +240,7 @@ def deploy_lockstep(env, maze: str, task: int, pointer: ProgressPointer, seeds, 
                  chain=len(ptrs[k].chain)) for k in range(len(seeds))]
 
 
+@timed("rollouts")
 def _job(args) -> list:
     """Worker: every (task, seed, episode) of one (target, maze, method, pointer reading).
     One pointer per task, :meth:`ProgressPointer.fresh` per episode; the ball's episodes of

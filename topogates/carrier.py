@@ -45,6 +45,7 @@ from scipy.spatial import cKDTree
 
 from topogates.checks import MAX_EXTENT, check_bool, check_coords, check_extent, check_index_array, check_int, check_real, check_real_dtype, is_int
 from topogates.metric import as_trajectories, rectitude, transport_weights
+from topogates.stages import timed
 
 __all__ = ["Carrier", "FilterStats", "build_carrier", "radial_coordinate", "XY_PROBES",
            "knn_candidates", "dual_filter", "MAX_EXTENT"]
@@ -528,6 +529,7 @@ def _real_trajectories(trajectories, name="trajectories"):
     return trajectories
 
 
+@timed("carriers")
 def build_carrier(trajectories: Sequence[np.ndarray], *, xy_dims=(0, 1), k: int = 12,
                   sigma: float = 0.5, ratio: float = 2.5, max_nodes: int = 40000,
                   seed: int = 0, allow_disconnected: bool = False,

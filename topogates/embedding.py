@@ -84,6 +84,7 @@ import numpy as np
 import torch
 
 from topogates.spectral import ESTIMATORS, activity_spectrum, m_eff_estimates
+from topogates.stages import timed
 
 __all__ = [
     # objective (def:embedding, lem:latent, cor:compat)
@@ -389,6 +390,7 @@ def _load_checkpoint(cache: CheckpointCache, key: str, chash: str, D: int, confi
         return None
 
 
+@timed("embedding")
 def train_embedding(carrier, config: EmbeddingConfig = EmbeddingConfig(), *,
                     cache: CheckpointCache | None = None, key: str | None = None,
                     log: Callable[[str], None] | None = None) -> TrainedEmbedding:

@@ -20,6 +20,7 @@ import numpy as np
 
 from topogates.envs.oracle import OracleConfig, oracle_episode, split_trajectories
 from topogates.envs.pointmaze import make_env, run_jobs
+from topogates.stages import timed
 
 __all__ = ["GCBCConfig", "replay_actions", "HERPairs", "her_pairs", "train_gcbc", "GCBCPolicy",
            "rule_rollout", "rule_rollout_lockstep", "rule_rollout_batch"]
@@ -40,6 +41,7 @@ class _Recorder:
         return self._env.step(action)
 
 
+@timed("data")
 def _replay_job(args) -> list[np.ndarray]:
     cfg_dict, indices = args
     cfg = OracleConfig(**{**cfg_dict, "gains": tuple(cfg_dict["gains"])})
@@ -134,6 +136,7 @@ def _mlp(cfg: GCBCConfig):
     return nn.Sequential(*mods)
 
 
+@timed("executors")
 def train_gcbc(states_list, actions_list, cfg: GCBCConfig = GCBCConfig(), log=None) -> dict:
     """Train π; returns dict(state (name → array), train_loss, heldout_loss)."""
     import torch
@@ -189,6 +192,7 @@ class GCBCPolicy:
         return h
 
 
+@timed("rollouts")
 def rule_rollout(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, seed: int,
                  horizon: int) -> dict:
     """One episode: planner waypoint node → subgoal frame w ~ ν_rule(·|s) → a = π(s, w).
@@ -218,6 +222,7 @@ def rule_rollout(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, s
     return dict(success=bool(success), steps=len(states) - 1, fallbacks=fallbacks)
 
 
+@timed("rollouts")
 def rule_rollout_lockstep(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, seeds,
                           horizon: int) -> list[dict]:
     """``[rule_rollout(env, planner, policy, pool, rule, cfg, start_cell, goal_cell, s, horizon)
@@ -260,6 +265,7 @@ def rule_rollout_lockstep(env, planner, policy, pool, rule, cfg, start_cell, goa
     return [dict(success=bool(success[k]), steps=int(length[k]) - 1, fallbacks=fallbacks[k]) for k in range(n)]
 
 
+@timed("rollouts")
 def rule_rollout_batch(job) -> list[dict]:
     """Worker (module level, picklable): episodes of one (rule, seed group)."""
     from topogates.frames import FramePool, RuleConfig

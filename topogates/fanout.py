@@ -186,5 +186,11 @@ def current():
 def map_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], *, workers: int | None = None,
              log: Callable[[str], None] | None = None) -> list:
     """``[fn(job) for job in jobs]`` on the current executor, in job order. ``workers``
-    caps the local pool (ignored by a Dask cluster, whose size is the cluster's)."""
-    return current().map(fn, list(jobs), workers=workers, log=log)
+    caps the local pool (ignored by a Dask cluster, whose size is the cluster's). The
+    wall time counts as the stage of ``fn`` (:func:`topogates.stages.stage_of`), if any."""
+    from topogates.stages import stage, stage_of
+    name = stage_of(fn)
+    if name is None:
+        return current().map(fn, list(jobs), workers=workers, log=log)
+    with stage(name):
+        return current().map(fn, list(jobs), workers=workers, log=log)

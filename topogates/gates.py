@@ -16,6 +16,7 @@ import numpy as np
 
 from topogates.persistence import kneedle, sublevel_persistence
 from topogates.shells import detrend, shell_assign, shell_edges, shell_profile
+from topogates.stages import timed
 
 __all__ = ["Gate", "GateReadout", "TrivialZones", "discover_gates", "trivial_zone_radii",
            "elbow_tied", "MARGINAL_RULES", "TIE_FACTOR", "MARGINAL_READINGS", "DEFAULT_READING",
@@ -212,6 +213,7 @@ def trivial_zone_radii(carrier, edges: np.ndarray, profile: np.ndarray, zones: T
                 rho_start=rho_start)
 
 
+@timed("gates")
 def discover_gates(carrier, *, bins: int = 64, measure: str = "mvee", sigma_bins: float = 4.0,
                    min_pts: int = 8, space=None, zones: TrivialZones | None = None,
                    domain: str = "log", marginal_rule: str = "tie",

@@ -42,6 +42,7 @@ from scipy.spatial import cKDTree
 from topogates.checks import (check_coords, check_index_array, check_int, check_real,
                               check_real_dtype, is_int)
 from topogates.envs.pointmaze import PD_GAINS, UNITS, pd_action
+from topogates.stages import timed
 
 __all__ = ["PlannerConfig", "Planner", "lookahead_waypoints", "rollout", "increments",
            "three_state", "stall_events", "nonincrease_rate", "voronoi_pairs",
@@ -237,6 +238,7 @@ class Planner:
         return (np.asarray(goal_xy, float) if w < 0 else self.xy[w]), q, w
 
 
+@timed("rollouts")
 def rollout(env, planner: Planner, start_cell, goal_cell, seed: int, horizon: int) -> dict:
     """One episode of the pure planner (layout in the module docstring). ``seed`` and
     ``horizon``: integers >= 0 (ValueError naming them; a float is refused, not truncated)."""
@@ -262,6 +264,7 @@ def rollout(env, planner: Planner, start_cell, goal_cell, seed: int, horizon: in
                 success=bool(success), goal=np.asarray(goal, float))
 
 
+@timed("rollouts")
 def rollout_lockstep(env, planner: Planner, start_cell, goal_cell, seeds, horizon: int) -> list[dict]:
     """``[rollout(env, planner, start_cell, goal_cell, s, horizon) for s in seeds]``, bit for
     bit (``tests/test_lockstep.py``), with the episodes stepped in lockstep
@@ -380,6 +383,7 @@ def magnitude_prior(radial: np.ndarray, pairs: np.ndarray, tol: float) -> float:
     return float(np.mean(d > tol)) if d.size else float("nan")
 
 
+@timed("rollouts")
 def rollout_batch(job) -> list[dict]:
     """Worker for :func:`topogates.envs.pointmaze.run_jobs`: a list of episodes of one
     (maze, task, planner). ``job`` = (planner arrays, PlannerConfig fields, maze, start cell,

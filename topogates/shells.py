@@ -47,6 +47,7 @@ import numpy as np
 from topogates.checks import as_points, to_int, to_positive_float
 from topogates import compiled as _jit
 from topogates.ellipsoid import ABS_FLOOR, CLIP, mvee_fit
+from topogates.stages import timed
 
 __all__ = ["shell_edges", "shell_assign", "shell_measure", "shell_profile", "detrend",
            "gaussian_entropy", "as_radial", "as_space", "as_edges", "reference_mvee", "compiled_mvee"]
@@ -239,6 +240,7 @@ def shell_measure(points, measure: str = "mvee", *, tol: float = 1e-6, log: bool
 _SHELL_MEASURE = shell_measure
 
 
+@timed("shells")
 def shell_profile(radial, space, edges, *, measure: str = "mvee", min_pts: int = 8,
                   tol: float = 1e-6, log: bool = False, memo: bool = True) -> np.ndarray:
     r"""Shell-measure profile :math:`\hat\mu(\rho_b)`, ``b = 0..bins-1`` (``eq:shell-measure``).

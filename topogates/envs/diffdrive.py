@@ -110,6 +110,7 @@ from topogates.envs.ogbench_env import (ACTION_SCALE, DATA_HORIZONS, UNITS, OGBe
                                         oracle_direction)
 from topogates.envs.pointmaze import TASKS, episode_seed, run_jobs
 from topogates.envs.pointmaze import task_cells as _table_task_cells
+from topogates.stages import timed
 
 __all__ = ["BACKEND", "MAZE_NAMES", "ROBOT", "TIMESTEP", "N_SUBSTEPS", "CONTROL_DT", "V_MAX",
            "UNITS", "DATA_HORIZONS", "EVAL_HORIZON", "mjcf", "DiffDriveMaze", "make_env",
@@ -466,6 +467,7 @@ def oracle_episode(env: DiffDriveMaze, cfg: DiffDriveOracleConfig, index: int) -
                 start=out[0, :2].copy(), detour=detour)
 
 
+@timed("data")
 def _batch_job(args) -> list[dict]:
     """Worker: episodes [lo, hi) of one config (module level: picklable under spawn)."""
     cfg_dict, lo, hi = args
@@ -474,11 +476,13 @@ def _batch_job(args) -> list[dict]:
     return [oracle_episode(env, cfg, i) for i in range(lo, hi)]
 
 
+@timed("data")
 def generate(cfg: DiffDriveOracleConfig, *, workers: int | None = None, log=None) -> dict[str, np.ndarray]:
     """D⁺ of one (maze, task): ``cfg.n_success`` successful trajectories (layout above)."""
     return generate_many([cfg], workers=workers, log=log)[0]
 
 
+@timed("data")
 def generate_many(cfgs: Sequence[DiffDriveOracleConfig], *, workers: int | None = None,
                   log=None) -> list[dict[str, np.ndarray]]:
     """D⁺ of several configs, batched as :func:`ogbench_env.generate_many` (rounds of

@@ -64,6 +64,7 @@ import scipy.sparse as sp
 from topogates.carrier import radial_coordinate
 from topogates.persistence import Bar, kneedle_elbow, sublevel_persistence
 from topogates.shells import detrend, shell_assign, shell_edges, shell_profile
+from topogates.stages import timed
 
 __all__ = ["GridLayout", "e1_layout", "LAYOUT_VARIANTS", "REGIMES", "E1_SEED", "SWAP_SEED",
            "bfs_distance", "mechanism_mask", "rollout", "generate_regime",
@@ -279,6 +280,7 @@ def rollout(allowed: np.ndarray, start, targets: Sequence, rng: np.random.Genera
     return np.asarray(path, dtype=np.int64), k == len(fields)
 
 
+@timed("data")
 def generate_regime(layout: GridLayout, regime: str, *, n: int = 200, seed: int = E1_SEED,
                     noise: float = 0.25):
     """``n`` start → goal trajectories of regime M, A, B or BLK (``tab:e1``).

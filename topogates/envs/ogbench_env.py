@@ -94,6 +94,7 @@ import numpy as np
 
 from topogates.envs.pointmaze import (MAZES, TEMPDIR_LOCK, MazeGeometry, Units, episode_seed,
                                       run_jobs)
+from topogates.stages import timed
 
 __all__ = ["BACKEND", "OGBENCH_VERSION", "ENV_IDS", "DATA_HORIZONS", "ACTION_SCALE", "UNITS",
            "OGBenchNotInstalledError", "require_ogbench", "OGBenchGeometry", "OGBenchPointMaze",
@@ -566,6 +567,7 @@ def oracle_batch(env: OGBenchPointMaze, cfg: OGBenchOracleConfig, indices) -> li
                  start=states[k, 0, :2].copy(), detour=bool(detours[k])) for k in range(n)]
 
 
+@timed("data")
 def _batch_job(args) -> list[dict]:
     """Worker: episodes [lo, hi) of one config (module level: picklable under spawn), in
     lockstep (:func:`oracle_batch`; :func:`oracle_episode` is the per-episode reference)."""
@@ -578,11 +580,13 @@ def _batch_job(args) -> list[dict]:
         env.close()
 
 
+@timed("data")
 def generate(cfg: OGBenchOracleConfig, *, workers: int | None = None, log=None) -> dict[str, np.ndarray]:
     """D⁺ of one (maze, task): ``cfg.n_success`` successful trajectories (layout above)."""
     return generate_many([cfg], workers=workers, log=log)[0]
 
 
+@timed("data")
 def generate_many(cfgs: Sequence[OGBenchOracleConfig], *, workers: int | None = None,
                   log=None) -> list[dict[str, np.ndarray]]:
     """D⁺ of several configs; the batching of :func:`topogates.envs.oracle.generate_many`
@@ -659,6 +663,7 @@ def planner_config(**overrides):
     return PlannerConfig(**kw)
 
 
+@timed("rollouts")
 def rollout(env: OGBenchPointMaze, planner, start_cell, goal_cell, seed: int, horizon: int,
             *, frame: bool = False) -> dict:
     """One pure-planner episode (``def:planner``: anchor, ℓ-waypoint, docking) with the
@@ -697,6 +702,7 @@ def rollout(env: OGBenchPointMaze, planner, start_cell, goal_cell, seed: int, ho
                 success=bool(success), goal=np.asarray(goal_p, float))
 
 
+@timed("rollouts")
 def rollout_batch(job) -> list[dict]:
     """Worker for :func:`~topogates.envs.pointmaze.run_jobs`, the job layout of
     :func:`topogates.planner.rollout_batch`: (planner arrays, PlannerConfig fields, maze,

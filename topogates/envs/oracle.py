@@ -43,6 +43,7 @@ import numpy as np
 
 from topogates.envs.pointmaze import (HORIZONS, PD_GAINS, MazeGeometry, episode_seed, make_env,
                                       pd_action, run_jobs, task_cells)
+from topogates.stages import timed
 
 __all__ = ["OracleConfig", "oracle_episode", "oracle_batch", "generate", "generate_many", "split_trajectories"]
 
@@ -184,6 +185,7 @@ def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[di
                  start=states[k, 0, :2].copy(), detour=bool(detours[k])) for k in range(n)]
 
 
+@timed("data")
 def _batch_job(args) -> list[dict]:
     """Worker: episodes [lo, hi) of one config (module level: picklable under spawn), in
     lockstep (:func:`oracle_batch`; :func:`oracle_episode` is the per-episode reference)."""
@@ -196,11 +198,13 @@ def _batch_job(args) -> list[dict]:
         env.close()
 
 
+@timed("data")
 def generate(cfg: OracleConfig, *, workers: int | None = None, log=None) -> dict[str, np.ndarray]:
     """D⁺ of one (maze, task): ``cfg.n_success`` successful trajectories (layout above)."""
     return generate_many([cfg], workers=workers, log=log)[0]
 
 
+@timed("data")
 def generate_many(cfgs, *, workers: int | None = None, log=None) -> list[dict[str, np.ndarray]]:
     """D⁺ of several configs, all batches of a round in one process pool (both cores).
 
