@@ -237,6 +237,32 @@ def test_vectorised_controller_rows_equal_the_scalar_code():
         [geom.next_cell(c, dist) for c in free.tolist()]
 
 
+@pytest.mark.parametrize("maze", ["medium", "giant"])
+def test_next_cell_table_equals_next_cells_at_every_cell(maze):
+    """The oracle's lookup table against the per-step comparison it replaces: every cell
+    (walls too, where the fields are inf), fields with random costs, a goal's own field
+    (ties of equal neighbours) and a field with non-finite entries, leading dims (n, legs)."""
+    from topogates.envs.lockstep import next_cell_table
+    geom = make_env(maze).geometry
+    H, W = geom.shape
+    rng = np.random.default_rng(3)
+    free = geom.free_cells()
+    fields = np.stack([np.stack([geom.cell_distances(tuple(free[rng.integers(len(free))]),
+                                                     np.exp(0.3 * rng.standard_normal((H, W)))),
+                                 geom.cell_distances(tuple(free[k]))]) for k in range(3)])
+    fields[2, 1, rng.integers(H), rng.integers(W)] = np.nan
+    bi, bj = next_cell_table(geom, fields)
+    assert bi.shape == bj.shape == fields.shape
+    ci, cj = np.meshgrid(np.arange(H), np.arange(W), indexing="ij")
+    ci, cj = ci.ravel(), cj.ravel()
+    for k in range(fields.shape[0]):
+        for leg in range(2):
+            ri, rj = next_cells(geom, ci, cj, np.broadcast_to(fields[k, leg], (ci.size, H, W)))
+            assert np.array_equal(bi[k, leg].ravel(), ri) and np.array_equal(bj[k, leg].ravel(), rj)
+    with pytest.raises(ValueError, match="dist: expected"):
+        next_cell_table(geom, fields[..., :-1])
+
+
 # ----------------------------------------------------------------------------- OGBench's PointMaze
 @pytest.mark.parametrize("maze", ["medium", "giant"])
 def test_ogbench_batch_equals_the_registered_env_bit_for_bit(maze):

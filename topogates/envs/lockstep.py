@@ -7,7 +7,10 @@ made at ~10k steps/s, ~6% of the raw rate. gymnasium's vector environments step 
 the whole environment object and keep its per-step layers; ``mujoco.rollout`` needs the
 controls in advance (ours are closed-loop). Here N episodes of one maze share one model
 and keep one ``MjData`` each; per control step the controller runs once, in numpy, on
-the (N, ·) arrays of the running episodes, and only the MuJoCo call stays per episode.
+the (N, ·) arrays of the running episodes, and only the MuJoCo calls stay per episode:
+``mj_setState`` (the step's inputs, computed for all rows at once), ``mj_step`` and
+``mj_getState`` (the observation, straight into its output row). The batch keeps the
+episodes' qpos / qvel as (N, ·) arrays, equal to what their ``MjData`` hold between steps.
 
 **The same trajectories, bit for bit** (``tests/test_lockstep.py``, against
 ``gymnasium.make``'s environment and against the per-episode reference of each caller):
@@ -48,7 +51,8 @@ class _LazyMujoco:
 
 _mujoco = _LazyMujoco()
 
-__all__ = ["PointMazeBatch", "OGBenchBatch", "run_lockstep", "unit_rows", "pd_actions", "cells_of", "next_cells", "cell_centers"]
+__all__ = ["PointMazeBatch", "OGBenchBatch", "run_lockstep", "unit_rows", "pd_actions", "cells_of", "next_cells", "next_cell_table",
+           "cell_centers"]
 
 #: PointMazeEnv's success radius and PointEnv's velocity clip
 SUCCESS_RADIUS = 0.45
@@ -85,6 +89,9 @@ class _Batch:
             goals.append(g)
         self.data = data
         self.goal = np.asarray(goals, float).reshape(-1, 2)
+        # the episodes' qpos / qvel as their MjData hold them between steps (step keeps them)
+        self.qpos = np.array([d.qpos for d in data], dtype=np.float64).reshape(len(data), m.nq)
+        self.qvel = np.array([d.qvel for d in data], dtype=np.float64).reshape(len(data), m.nv)
         return np.asarray(obs, float).reshape(-1, self.obs_dim), self.goal.copy()
 
     def _actions(self, rows, actions) -> tuple[np.ndarray, np.ndarray]:
@@ -126,17 +133,21 @@ class PointMazeBatch(_Batch):
         return math.sqrt(dx.dot(dx))            # PointMazeEnv's np.linalg.norm: sqrt(x.dot(x))
 
     def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``PointEnv.step`` per row: qvel clipped and written back, ``ctrl = action``,
+        ``mj_step(nstep=frame_skip)``. The clip runs on the (n, nv) array of the episodes'
+        qvel (:attr:`qvel`, what their MjData hold), elementwise as on each MjData; per
+        episode only three C calls remain: ``mj_setState`` (qvel and ctrl, one copy),
+        ``mj_step``, ``mj_getState`` (qpos and qvel, into the output row)."""
         rows, a = self._actions(rows, actions)
-        m, nstep, step = self.model, self.frame_skip, _mujoco.mj_step
-        out = np.empty((rows.size, 4))
-        for j, k in enumerate(rows.tolist()):
-            d = self.data[k]
-            qv = d.qvel
-            np.minimum(np.maximum(qv, -VEL_CLIP), VEL_CLIP, out=qv)
-            d.ctrl[:] = a[j]
-            step(m, d, nstep=nstep)
-            out[j, :2] = d.qpos
-            out[j, 2:] = qv
+        m, nstep = self.model, self.frame_skip
+        nq, nv = m.nq, m.nv
+        inp = np.empty((rows.size, nv + m.nu))            # mjtState order: QVEL, then CTRL
+        np.minimum(np.maximum(self.qvel[rows], -VEL_CLIP), VEL_CLIP, out=inp[:, :nv])
+        inp[:, nv:] = a
+        out = np.empty((rows.size, nq + nv))              # QPOS, then QVEL: the observation
+        _step_rows(m, self.data, rows, inp, out, nstep, _SPEC["qvel_ctrl"], _SPEC["qpos_qvel"])
+        self.qpos[rows] = out[:, :nq]
+        self.qvel[rows] = out[:, nq:]
         return out, self._success(out[:, :2], rows)
 
 
@@ -161,18 +172,48 @@ class OGBenchBatch(_Batch):
         return float(np.linalg.norm(dx))
 
     def step(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``PointEnv.step`` per row: ``qpos ← qpos + 0.2 a`` (on the (n, nq) array of the
+        episodes' qpos, :attr:`qpos`, elementwise as on each MjData), ``qvel ← 0``,
+        ``mj_step``; per episode ``mj_setState`` (qpos and qvel), ``mj_step``,
+        ``mj_getState`` (qpos, the observation)."""
         rows, a = self._actions(rows, actions)
         a = 0.2 * a
-        m, nstep, step = self.model, self.frame_skip, _mujoco.mj_step
-        out = np.empty((rows.size, 2))
-        for j, k in enumerate(rows.tolist()):
-            d = self.data[k]
-            qp = d.qpos
-            qp[:] = qp + a[j]
-            d.qvel[:] = 0.0
-            step(m, d, nstep=nstep)
-            out[j] = qp
+        m, nstep = self.model, self.frame_skip
+        nq, nv = m.nq, m.nv
+        inp = np.zeros((rows.size, nq + nv))               # mjtState order: QPOS, then QVEL = 0
+        np.add(self.qpos[rows], a, out=inp[:, :nq])
+        out = np.empty((rows.size, nq))
+        _step_rows(m, self.data, rows, inp, out, nstep, _SPEC["qpos_qvel"], _SPEC["qpos"])
+        self.qpos[rows] = out
         return out, self._success(out, rows)
+
+
+#: the mjtState specs of the state copies (built on first use: mujoco is imported lazily)
+class _Specs(dict):
+    def __missing__(self, key):
+        st = _mujoco.mjtState
+        spec = {"qpos": st.mjSTATE_QPOS, "qpos_qvel": st.mjSTATE_QPOS | st.mjSTATE_QVEL,
+                "qvel_ctrl": st.mjSTATE_QVEL | st.mjSTATE_CTRL}[key]
+        self[key] = int(spec)
+        return self[key]
+
+
+_SPEC = _Specs()
+
+
+def _step_rows(m, data: list, rows: np.ndarray, inp: np.ndarray, out: np.ndarray, nstep: int,
+               spec_in: int, spec_out: int) -> None:
+    """For each row j: ``mj_setState(data[rows[j]], inp[j], spec_in)``, ``mj_step(nstep)``,
+    ``mj_getState(.., out[j], spec_out)``. A state copy is the bytes of the fields it names
+    (``mj_setState`` / ``mj_getState`` copy, they compute nothing), so this is the
+    assignment to ``d.qvel`` / ``d.ctrl`` / ``d.qpos`` it replaces, at a third of its Python
+    cost."""
+    set_state, get_state, step = _mujoco.mj_setState, _mujoco.mj_getState, _mujoco.mj_step
+    for j, k in enumerate(rows.tolist()):
+        d = data[k]
+        set_state(m, d, inp[j], spec_in)
+        step(m, d, nstep)
+        get_state(m, d, out[j], spec_out)
 
 
 def run_lockstep(batch: _Batch, obs: np.ndarray, horizon: int, control) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,6 +284,33 @@ def next_cells(geom: MazeGeometry, ci: np.ndarray, cj: np.ndarray, dist: np.ndar
         ok = (ni >= 0) & (ni < H) & (nj >= 0) & (nj < W)
         nic, njc = np.minimum(np.maximum(ni, 0), H - 1), np.minimum(np.maximum(nj, 0), W - 1)
         dn = dist[r, nic, njc]
+        better = ok & free[nic, njc] & (dn < bd)
+        bi = np.where(better, ni, bi)
+        bj = np.where(better, nj, bj)
+        bd = np.where(better, dn, bd)
+    return bi, bj
+
+
+def next_cell_table(geom: MazeGeometry, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`next_cells` of every cell at once: ``dist`` (..., H, W), distance fields →
+    (bi, bj), each (..., H, W), the next cell from each cell under each field. A controller
+    whose fields are fixed for the episode looks its next cell up (one gather per step)
+    instead of comparing four neighbours per step; the comparisons are :func:`next_cells`'s,
+    in its order, made once per cell, so a lookup equals the per-step result (tested)."""
+    H, W = geom.shape
+    dist = np.asarray(dist, dtype=np.float64)
+    if dist.shape[-2:] != (H, W):
+        raise ValueError(f"dist: expected (..., {H}, {W}), got {dist.shape}")
+    free = geom.maze_map == 0
+    ci, cj = np.meshgrid(np.arange(H), np.arange(W), indexing="ij")
+    bi = np.broadcast_to(ci, dist.shape).copy()
+    bj = np.broadcast_to(cj, dist.shape).copy()
+    bd = dist.copy()
+    for di, dj in ((-1, 0), (0, -1), (1, 0), (0, 1)):
+        ni, nj = ci + di, cj + dj
+        ok = (ni >= 0) & (ni < H) & (nj >= 0) & (nj < W)
+        nic, njc = np.minimum(np.maximum(ni, 0), H - 1), np.minimum(np.maximum(nj, 0), W - 1)
+        dn = dist[..., nic, njc]
         better = ok & free[nic, njc] & (dn < bd)
         bi = np.where(better, ni, bi)
         bj = np.where(better, nj, bj)

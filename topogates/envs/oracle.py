@@ -134,7 +134,7 @@ def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[di
     noise ``standard_normal(2)`` is drawn up front as one ``standard_normal((T, 2))``, the
     same stream (the generator is not used after the loop). The loop runs the scalar
     code's arithmetic row-wise on the running episodes."""
-    from topogates.envs.lockstep import PointMazeBatch, cell_centers, cells_of, next_cells, pd_actions, run_lockstep
+    from topogates.envs.lockstep import PointMazeBatch, cell_centers, cells_of, next_cell_table, pd_actions, run_lockstep
     indices = [int(i) for i in indices]
     n = len(indices)
     if n == 0:
@@ -168,6 +168,11 @@ def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[di
         noise[k] = rng.standard_normal((T, 2))
     leg = np.zeros(n, np.int64)
     gains = cfg.gains
+    # the next cell from every cell under every leg's field, and every cell's centre: the
+    # fields are fixed for the episode, so the per-step BFS subgoal is a lookup
+    nbi, nbj = next_cell_table(geom, fields)
+    gi, gj = np.meshgrid(np.arange(H), np.arange(W), indexing="ij")
+    centers = cell_centers(geom, gi.ravel(), gj.ravel()).reshape(H, W, 2)
 
     def control(t, rows, X):
         ci, cj = cells_of(geom, X)
@@ -176,8 +181,8 @@ def oracle_batch(env, geom: MazeGeometry, cfg: OracleConfig, indices) -> list[di
         lg = lg + ((lg < last[rows]) & at)
         leg[rows] = lg
         final = (lg == last[rows]) & (ci == legs[rows, last[rows], 0]) & (cj == legs[rows, last[rows], 1])
-        bi, bj = next_cells(geom, ci, cj, fields[rows, lg])
-        sub = np.where(final[:, None], goal[rows], cell_centers(geom, bi, bj))
+        bi, bj = nbi[rows, lg, ci, cj], nbj[rows, lg, ci, cj]
+        sub = np.where(final[:, None], goal[rows], centers[bi, bj])
         a = pd_actions(X[:, :2], X[:, 2:], sub, gains)
         return np.minimum(np.maximum(a + cfg.action_noise * noise[rows, t], -1.0), 1.0)   # = np.clip
     states, length, success = run_lockstep(batch, obs, T, control)
