@@ -77,9 +77,13 @@ def build_parser() -> argparse.ArgumentParser:
     act.add_argument("--regenerate", nargs="*", metavar="NAME", default=None,
                      help="recompute and rewrite registries (all when no NAME)")
     act.add_argument("--full", action="store_true",
-                     help="the paper's full protocol (audits/full_protocol.py); only with --dry-run: "
-                          "its size and projected cost from a pilot on this machine, nothing else is run")
+                     help="the paper's full protocol (audits/full_protocol.py): runs its evaluation stage "
+                          "(5 seeds × 50 episodes per task, both backends) into registries/full/, after "
+                          "printing its size; with --dry-run only the size and projected cost of every stage")
     act.add_argument("--dry-run", action="store_true", help="with --full: print the size, run nothing")
+    act.add_argument("--mazes", metavar="M[,M]", default=None,
+                     help="with --full: only these mazes (medium, large, giant)")
+    act.add_argument("--tasks", metavar="T[,T]", default=None, help="with --full: only these tasks (1-5)")
     out = p.add_argument_group("output")
     out.add_argument("--json", nargs="?", const="-", metavar="FILE", default=None,
                      help="machine-readable results to FILE (with --list: JSON to stdout)")
@@ -176,16 +180,19 @@ def _flag_problem(args: argparse.Namespace) -> str | None:
         return "-q and -v ask for less and more output; give one"
     if args.dry_run and not args.full:
         return "--dry-run belongs to --full (python verify.py --full --dry-run)"
+    subset = [f for f, v in (("--mazes", args.mazes), ("--tasks", args.tasks)) if v is not None]
+    if subset and not args.full:
+        return f"{subset[0]} selects what --full runs (python verify.py --full {subset[0]} ...)"
     if args.full:
         other = [f for f, given in (("--all", args.all), ("--quick", args.quick), ("--only", bool(args.only)),
                                     ("--list", args.list), ("--check", args.check), ("--regenerate", regen),
                                     ("--json", args.json is not None), ("--report", args.report is not None),
                                     ("--junit", args.junit is not None)) if given]
         if other:
-            return f"--full --dry-run stands alone; it cannot be combined with {other[0]}"
-        if not args.dry_run:
-            return ("--full: running the paper's full protocol is not implemented; "
-                    "`python verify.py --full --dry-run` prints its size and projected cost")
+            return f"--full stands alone; it cannot be combined with {other[0]}"
+        if args.dry_run and subset:
+            return (f"--full --dry-run prints the whole protocol; {subset[0]} selects what --full runs "
+                    f"(leave out --dry-run)")
     if args.all and args.quick:
         return "--all and --quick are two run modes; give one"
     if args.all and args.only:
@@ -288,7 +295,7 @@ def _dispatch(parser, args, argv, registry, declared) -> int:
         raise HarnessError(problem)
     _pin_numerics()
     if args.full:
-        return _do_full_dry_run()
+        return _do_full_dry_run() if args.dry_run else _do_full_run(args)
     runner, store = _harness_modules()
     _use_scheduler(args.scheduler)
     real_claims = registry is None  # README agreement is checked only for the real claims
@@ -475,6 +482,51 @@ def _do_full_dry_run() -> int:
     _log.warning("--full --dry-run: a pilot of each loop the protocol runs (about a minute) ...")
     p = fp.projection(fp.pilot(log=_log.warning), cores=os.cpu_count() or 1)
     print(fp.render(p))
+    return 0
+
+
+def _do_full_run(args) -> int:
+    """``--full``: the evaluation stage of the paper's protocol into ``registries/full/``
+    (``--registry-dir`` elsewhere, never the committed registries), on the fan-out executor
+    (``--scheduler``); its size first (audits.full_protocol.run)."""
+    from audits import full_protocol as fp
+    runner, store = _harness_modules()
+    from theorems.claims import Context
+    rdir = Path(args.registry_dir) if args.registry_dir else Path(store.DEFAULT_REGISTRY_DIR) / fp.FULL_DIR
+    if rdir.resolve() == Path(store.DEFAULT_REGISTRY_DIR).resolve():
+        raise HarnessError(f"--registry-dir {rdir}: the committed registries; --full writes its own "
+                           f"directory (default registries/{fp.FULL_DIR}/)")
+
+    def items(flag, text):
+        if text is None:
+            return None
+        vals = [v.strip() for v in text.split(",") if v.strip()]
+        if not vals:
+            raise HarnessError(f"{flag}: give at least one value")
+        return vals
+    mazes = items("--mazes", args.mazes)
+    tasks = items("--tasks", args.tasks)
+    if tasks is not None:
+        bad = [t for t in tasks if not t.isdigit()]
+        if bad:
+            raise HarnessError(f"--tasks: {bad[0]!r} is not a task number (1-5)")
+        tasks = [int(t) for t in tasks]
+    try:
+        fp.paper_experiments(mazes, tasks)
+    except ValueError as exc:
+        raise HarnessError(str(exc)) from exc
+    missing = runner.dependency_problems(runner.RUN_DEPENDENCIES + fp.RUN_MODULES)
+    if missing:
+        raise HarnessError("", lines=tuple(missing))
+    _use_scheduler(args.scheduler)
+    kw = {"cache_dir": args.cache_dir} if args.cache_dir else {}
+    ctx = Context(seed=0, mode="regenerate", registry_dir=rdir, quiet=args.quiet, **kw)
+    try:
+        written = fp.run(ctx, mazes=mazes, tasks=tasks, cores=os.cpu_count() or 1)
+    except (store.RegistryError, ValueError) as exc:
+        raise HarnessError(f"--full: {exc}") from exc
+    for name, path, digest in written:
+        print(f"wrote {path} sha256 {digest}")
     return 0
 
 

@@ -24,21 +24,42 @@ runs (the three oracles, the two planners), timed in this process; core-hours = 
 rate. A cluster of N cores divides the core-hours by N at best (every episode is an
 independent job of ``topogates.fanout``; the merge is by job order).
 
-Only ``--dry-run`` exists: running the full protocol (separate registries under
-``registries/full/``) is not implemented, and ``verify.py --full`` without ``--dry-run``
-says so (exit 2).
+``verify.py --full`` (without ``--dry-run``) **runs** the protocol's evaluation stage
+(:func:`run`): the ``pointmaze_success`` registries of both backends (OGBench's PointMaze,
+the paper's environment, and gymnasium-robotics') at 5 seed groups × 50 episodes on every
+task, through the frozen registries' own writer body (``theorems.t5_cascade.success_payload``)
+with the paper's experiment (:func:`paper_experiments`), on the fan-out executor
+(``--scheduler`` runs it on a Dask cluster), into their own directory ``registries/full/``
+(:data:`FULL_DIR`, with its own schema copies and manifest), so ``verify.py --all`` stays
+small and never reads them. It prints its size and projected core-hours (from the pilot)
+before it starts. ``--mazes`` / ``--tasks`` run a subset (the registry's experiment config
+records what ran). The D⁺ and carriers are the frozen runs' (200 successes per task, data
+seed 0: the same cache entries); only the evaluation rollouts are the paper's size.
+
+Not run by ``--full`` yet, projected only: the navigate-size discovery data (OGBench's
+navigate datasets are random-goal data, not the task-conditioned D⁺ the harness discovers
+on) and the transfer stage (its rollouts are a live claim's cache, not a registry).
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
-__all__ = ["Stage", "stages", "pilot", "projection", "render", "CLUSTER_CORES"]
+__all__ = ["Stage", "stages", "pilot", "projection", "render", "CLUSTER_CORES", "FULL_DIR",
+           "RUN_REGISTRIES", "paper_experiments", "run_size", "render_run", "run"]
 
 CLUSTER_CORES = 64
 MAZES = ("medium", "large", "giant")
 SEEDS, EPISODES = 5, 50           # tab:transfer: 5 seeds × 50 episodes
 NAVIGATE = {"medium": (1000, 1001), "large": (1000, 1001), "giant": (500, 2001)}   # episodes, steps
+#: what ``--full`` imports beyond the harness's run dependencies (both PointMaze backends)
+RUN_MODULES = ("mujoco", "gymnasium_robotics", "ogbench")
+#: where ``verify.py --full`` writes (beside, never inside, the committed registries)
+FULL_DIR = "full"
+#: what ``--full`` runs: (registry, backend, pilot loop), the paper's environment first
+RUN_REGISTRIES = (("ogbench_pointmaze_success", "ogbench", "ogbench planner"),
+                  ("pointmaze_success", "gymrobotics", "gym planner"))
 
 
 @dataclass(frozen=True)
@@ -171,5 +192,101 @@ def render(p: dict) -> str:
               "env steps are upper bounds (every evaluation / transfer episode at its horizon); the navigate "
               "datasets are exact",
               "not projected: " + "; ".join(p["not_projected"]),
-              "running it is not implemented: only --dry-run exists"]
+              "python verify.py --full runs the evaluation stage (registries/full/); the other stages "
+              "are projected only"]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- running (--full)
+def paper_experiments(mazes=None, tasks=None) -> dict:
+    """{registry: Experiment} of :data:`RUN_REGISTRIES`: each backend's frozen experiment
+    (``theorems.t5_cascade``'s ``FULL`` / ``FULL_OGBENCH``: its D⁺, carriers, planners and
+    conditions) with the paper's evaluation size, :data:`SEEDS` seed groups ×
+    :data:`EPISODES` episodes, on ``mazes`` / ``tasks`` (default all). ValueError names a
+    maze or task that does not exist."""
+    import dataclasses
+    from theorems import t5_cascade as t5
+    out = {}
+    for name, backend, _ in RUN_REGISTRIES:
+        full = t5.experiments(backend, t5)[0]
+        ms = tuple(full.mazes) if mazes is None else tuple(mazes)
+        ts = tuple(full.tasks) if tasks is None else tuple(int(t) for t in tasks)
+        bad = [m for m in ms if m not in full.mazes]
+        if bad or not ms:
+            raise ValueError(f"--mazes: unknown maze {bad[0]!r}; known: {', '.join(full.mazes)}" if bad
+                             else "--mazes: give at least one maze")
+        bad = [t for t in ts if t not in full.tasks]
+        if bad or not ts:
+            raise ValueError(f"--tasks: unknown task {bad[0]!r}; known: {', '.join(map(str, full.tasks))}" if bad
+                             else "--tasks: give at least one task")
+        out[name] = dataclasses.replace(full, mazes=tuple(m for m in full.mazes if m in ms),
+                                        tasks=tuple(t for t in full.tasks if t in ts),
+                                        seeds=tuple(range(SEEDS)), episodes=EPISODES)
+    return out
+
+
+def run_size(exps: dict, rates: dict) -> dict:
+    """Episodes, env steps (upper bound: every episode at its horizon) and core-hours at the
+    pilot's rates of what :func:`run` runs for ``exps``."""
+    loops = {name: loop for name, _, loop in RUN_REGISTRIES}
+    rows = []
+    for name, exp in exps.items():
+        per_cell = len(exp.seeds) * exp.episodes
+        eps = len(exp.conditions) * len(exp.mazes) * len(exp.tasks) * per_cell
+        steps = sum(len(exp.conditions) * len(exp.tasks) * per_cell * exp.steps(m) for m in exp.mazes)
+        rows.append(dict(registry=name, backend=exp.backend, mazes=list(exp.mazes), tasks=list(exp.tasks),
+                         conditions=list(exp.conditions), seeds=len(exp.seeds), episodes_per_seed=exp.episodes,
+                         episodes=eps, env_steps=steps, rate=rates[loops[name]],
+                         core_hours=steps / rates[loops[name]] / 3600.0))
+    total = sum(r["core_hours"] for r in rows)
+    return dict(rows=rows, episodes=sum(r["episodes"] for r in rows),
+                env_steps=sum(r["env_steps"] for r in rows), core_hours=total)
+
+
+def render_run(size: dict, cores: int) -> str:
+    lines = ["python verify.py --full: the evaluation stage of the paper's protocol, into registries/full/"]
+    for r in size["rows"]:
+        lines.append(f"  {r['registry']} ({r['backend']}): {', '.join(r['conditions'])} × "
+                     f"{'/'.join(r['mazes'])} × tasks {','.join(map(str, r['tasks']))} × {r['seeds']} seeds × "
+                     f"{r['episodes_per_seed']} episodes = {r['episodes']:,} episodes, at most "
+                     f"{r['env_steps']:,} env steps, {r['core_hours']:.2f} core-h at {r['rate']:,.0f} steps/s")
+    lines.append(f"  total {size['episodes']:,} episodes, at most {size['env_steps']:,} env steps: "
+                 f"{size['core_hours']:.2f} core-hours of env stepping, about "
+                 f"{size['core_hours'] / max(cores, 1) * 60:.0f} min on {cores} cores "
+                 f"(plus D⁺ and carriers where not cached)")
+    lines.append("  not run (projected only, python verify.py --full --dry-run): navigate-size discovery "
+                 "data, transfer")
+    return "\n".join(lines)
+
+
+def run(ctx, *, mazes=None, tasks=None, out=print, progress=None, rates: dict | None = None,
+        cores: int = 2) -> list:
+    """Run the evaluation stage of the paper's protocol (module docstring) and write its
+    registries into ``ctx.registry_dir`` (``registries/full/``): [(name, path, sha256)].
+    Prints (``out``) its size first (``rates``: the pilot's, measured here when not given;
+    ``progress``, default ``ctx.log``, gets the pilot's and the stages' lines). The
+    writer body and the provenance are the frozen registries' (``theorems.store``: config,
+    seeds, data hashes, the writer's code hashes); the schemas are copied beside them."""
+    from theorems import store, t5_cascade as t5
+    from theorems.backends import with_backend
+    exps = paper_experiments(mazes, tasks)
+    if Path(ctx.registry_dir).resolve() == Path(store.DEFAULT_REGISTRY_DIR).resolve():
+        raise ValueError(f"--registry-dir {ctx.registry_dir}: the committed registries; --full writes "
+                         f"its own directory (default {store.DEFAULT_REGISTRY_DIR / FULL_DIR})")
+    progress = ctx.log if progress is None else progress
+    if rates is None:
+        rates = pilot(log=progress)
+    out(render_run(run_size(exps, rates), cores))
+    store.copy_schemas(list(exps), ctx.registry_dir)
+    out = []
+    code = store.writer_code_sha256(t5.write_pointmaze_success)
+    for name, exp in exps.items():
+        progress(f"--full: {name}: {exp.backend}, {len(exp.mazes) * len(exp.tasks)} tasks × {len(exp.seeds)} seeds × "
+            f"{exp.episodes} episodes")
+        payload = t5.success_payload(with_backend(ctx, exp.backend), exp)
+        prov = store.make_provenance(config=payload.config, seeds=payload.seeds,
+                                     data_sha256=payload.data_sha256, code_sha256=code)
+        path = store.write_registry(name, payload.values, prov, payload.tolerances,
+                                    registry_dir=ctx.registry_dir, schema_version=payload.schema_version)
+        out.append((name, path, store.file_sha256(path)))
+    return out

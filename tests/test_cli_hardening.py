@@ -600,8 +600,16 @@ def test_full_protocol_size_and_projection_from_given_rates():
     assert "total" in text and f"{p['env_steps']:,}" in text and "64-core cluster" in text
 
 
-@pytest.mark.parametrize("argv,needle", [(["--full"], "not implemented"), (["--dry-run", "--all"], "belongs to --full"),
-                                         (["--full", "--dry-run", "--all"], "stands alone")])
+@pytest.mark.parametrize("argv,needle", [
+    (["--dry-run", "--all"], "belongs to --full"), (["--full", "--dry-run", "--all"], "stands alone"),
+    (["--full", "--all"], "--full stands alone; it cannot be combined with --all"),
+    (["--mazes", "medium"], "--mazes selects what --full runs"),
+    (["--full", "--dry-run", "--tasks", "1"], "--full --dry-run prints the whole protocol"),
+    (["--full", "--tasks", "9"], "--tasks: unknown task 9; known: 1, 2, 3, 4, 5"),
+    (["--full", "--tasks", "x"], "--tasks: 'x' is not a task number"),
+    (["--full", "--mazes", "huge"], "--mazes: unknown maze 'huge'; known: medium, large, giant"),
+    (["--full", "--mazes", ","], "--mazes: give at least one value"),
+    (["--full", "--registry-dir", "registries"], "the committed registries; --full writes its own directory")])
 def test_full_flags_are_checked_before_anything_runs(argv, needle):
     proc = subprocess.run([sys.executable, "verify.py", *argv], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and needle in proc.stderr, proc.stderr

@@ -123,7 +123,7 @@ __all__ = [
     "stale_registries", "StaleRegistry", "numerics_provenance",
     "LOCK_NAME", "PENDING_DIR", "CODE_ROOT", "CODE_PACKAGES", "CODE_EXCLUDED",
     "to_registry_json", "git_state", "make_writer_decorator",
-    "BlobCache", "checkpoint_cache",
+    "BlobCache", "checkpoint_cache", "copy_schemas",
 ]
 
 DEFAULT_REGISTRY_DIR = REPO_ROOT / "registries"
@@ -848,6 +848,27 @@ def write_registry(name: str, values: Mapping[str, Any], provenance: Mapping[str
              for p in (sdir / ENVELOPE_SCHEMA_NAME, sdir / f"{name}.schema.json")}
     _commit(registry_dir, name, "registry", path.name, {path.name: data}, bless)
     return path
+
+
+def copy_schemas(names: Iterable[str], registry_dir: Path, *,
+                 source_dir: Path | None = None) -> list[Path]:
+    """Give a registry directory kept apart from the committed one (``registries/full/`` of
+    ``verify.py --full``) the envelope schema and the schemas of ``names``, byte for byte
+    those of ``source_dir`` (default the committed registries): :func:`write_registry`
+    validates against them and its manifest hashes them. Atomic per file; a file that
+    already holds those bytes is left as it is. Returns the schema paths."""
+    src = _schemas_dir(Path(source_dir or DEFAULT_REGISTRY_DIR))
+    dst = _schemas_dir(Path(registry_dir))
+    if src.resolve() == dst.resolve():
+        raise ValueError(f"copy_schemas: {registry_dir} is the source directory itself")
+    out = []
+    for fname in (ENVELOPE_SCHEMA_NAME, *(f"{n}.schema.json" for n in names)):
+        data = (src / fname).read_bytes()
+        target = dst / fname
+        if not (target.is_file() and target.read_bytes() == data):
+            _atomic_write(target, data)
+        out.append(target)
+    return out
 
 
 def write_data_file(relpath: str, data: bytes, *, registry_dir: Path | None = None) -> Path:

@@ -54,7 +54,7 @@ from topogates.envs.pointmaze import UNITS, MazeGeometry
 from topogates.planner import (increments, lookahead_waypoints, magnitude_prior, nonincrease_rate,
                                stall_events, three_state, voronoi_pairs)
 
-__all__ = ["write_pointmaze_success", "t5_success", "t1_descent", "write_delta_closure",
+__all__ = ["write_pointmaze_success", "success_payload", "t5_success", "t1_descent", "write_delta_closure",
            "delta_threestate", "delta_closure", "delta_rivals", "delta_per_traj", "delta_wallcross",
            "write_anchoring", "p_anchor", "net_progress", "lem_advance", "lem_martingale",
            "PRIMARY", "ALPHA", "TOL", "CLOSURE_BAND", "netprog_upper", "eq_t5_cells",
@@ -240,9 +240,6 @@ SUCCESS_TOLERANCES = {
     "tasks.*.eps_term": {"atol": 0.1}, "tasks.*.horizon_needed": {"rtol": 0.1},
 }
 
-FROZEN_SEEDS = dict(data_seed=FULL.data_seed, eval_seed_groups=list(FULL.seeds),
-                    carrier_seed=CARRIER_KW["seed"])
-
 
 def _reg(ctx, base: str) -> str:
     """Registry ``base`` of the backend ``ctx`` runs on (theorems.backends.registry_name)."""
@@ -265,10 +262,16 @@ def _payload(values, run: Run, tolerances) -> RegistryPayload:
                            config=dict(experiment=run.exp.key(), carrier=CARRIER_KW,
                                        planner={c: run.exp.planner(c).as_dict() for c in run.exp.conditions},
                                        units=UNITS.as_dict(), alpha=ALPHA),
-                           seeds=FROZEN_SEEDS,
+                           seeds=_seeds(run.exp),
                            data_sha256={**{f"dplus/{k}": v for k, v in run.dplus_sha.items()},
                                         "rollouts": run.rollout_sha},
                            tolerances=_full_tol(tolerances))
+
+
+def _seeds(exp: Experiment) -> dict:
+    """The provenance seeds of a run of ``exp``: its D⁺ seed, evaluation seed groups and the
+    carrier seed."""
+    return dict(data_seed=exp.data_seed, eval_seed_groups=list(exp.seeds), carrier_seed=CARRIER_KW["seed"])
 
 
 def _full_tol(tol: dict) -> dict:
@@ -278,7 +281,14 @@ def _full_tol(tol: dict) -> dict:
 
 @registry_writer("pointmaze_success", description="T5.success / T1.empirical.descent: planner rollouts on gymnasium-robotics PointMaze (OGBench layouts)")
 def write_pointmaze_success(ctx):
-    run = load_run(ctx, _full(ctx), allow_compute=True)
+    return success_payload(ctx, _full(ctx))
+
+
+def success_payload(ctx, exp: Experiment) -> RegistryPayload:
+    """The ``pointmaze_success`` payload of a run of ``exp`` on ``ctx``'s backend: the frozen
+    registry's (``exp`` = ``FULL`` / ``FULL_OGBENCH``) and the paper protocol's of
+    ``verify.py --full`` (``audits.full_protocol``: 5 seed groups × 50 episodes), one code path."""
+    run = load_run(ctx, exp, allow_compute=True)
     return _payload(success_values(run), run, SUCCESS_TOLERANCES)
 
 
