@@ -238,10 +238,11 @@ def test_vectorised_controller_rows_equal_the_scalar_code():
 
 
 @pytest.mark.parametrize("maze", ["medium", "giant"])
-def test_next_cell_table_equals_next_cells_at_every_cell(maze):
-    """The oracle's lookup table against the per-step comparison it replaces: every cell
-    (walls too, where the fields are inf), fields with random costs, a goal's own field
-    (ties of equal neighbours) and a field with non-finite entries, leading dims (n, legs)."""
+def test_next_cell_table_equals_the_scalar_next_cell_at_every_cell(maze):
+    """The oracle's lookup table against the scalar ``MazeGeometry.next_cell`` it replaces
+    (and :func:`next_cells`, its per-row form): every cell (walls too, where the fields are
+    inf), fields with random costs, a goal's own field (ties of equal neighbours) and a field
+    with a nan entry, leading dims (n, legs)."""
     from topogates.envs.lockstep import next_cell_table
     geom = make_env(maze).geometry
     H, W = geom.shape
@@ -257,6 +258,9 @@ def test_next_cell_table_equals_next_cells_at_every_cell(maze):
     ci, cj = ci.ravel(), cj.ravel()
     for k in range(fields.shape[0]):
         for leg in range(2):
+            want = [geom.next_cell((i, j), fields[k, leg]) for i, j in zip(ci.tolist(), cj.tolist())]
+            assert [tuple(c) for c in np.stack([bi[k, leg].ravel(), bj[k, leg].ravel()], 1).tolist()] == \
+                [tuple(int(x) for x in c) for c in want]
             ri, rj = next_cells(geom, ci, cj, np.broadcast_to(fields[k, leg], (ci.size, H, W)))
             assert np.array_equal(bi[k, leg].ravel(), ri) and np.array_equal(bj[k, leg].ravel(), rj)
     with pytest.raises(ValueError, match="dist: expected"):

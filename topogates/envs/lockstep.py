@@ -273,30 +273,20 @@ def cells_of(geom: MazeGeometry, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def next_cells(geom: MazeGeometry, ci: np.ndarray, cj: np.ndarray, dist: np.ndarray):
     """Row-wise ``geom.next_cell``: ``dist`` (n, H, W), one distance field per row; the
     4-neighbours in OGBench's order, a neighbour replacing the best so far only when
-    strictly closer (the scalar loop's ties)."""
-    H, W = geom.shape
-    free = geom.maze_map == 0
-    r = np.arange(ci.size)
-    bi, bj = ci.copy(), cj.copy()
-    bd = dist[r, ci, cj]
-    for di, dj in ((-1, 0), (0, -1), (1, 0), (0, 1)):
-        ni, nj = ci + di, cj + dj
-        ok = (ni >= 0) & (ni < H) & (nj >= 0) & (nj < W)
-        nic, njc = np.minimum(np.maximum(ni, 0), H - 1), np.minimum(np.maximum(nj, 0), W - 1)
-        dn = dist[r, nic, njc]
-        better = ok & free[nic, njc] & (dn < bd)
-        bi = np.where(better, ni, bi)
-        bj = np.where(better, nj, bj)
-        bd = np.where(better, dn, bd)
-    return bi, bj
+    strictly closer (the scalar loop's ties). The row's entry of :func:`next_cell_table`."""
+    bi, bj = next_cell_table(geom, dist)
+    r = np.arange(np.asarray(ci).size)
+    return bi[r, ci, cj], bj[r, ci, cj]
 
 
 def next_cell_table(geom: MazeGeometry, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`next_cells` of every cell at once: ``dist`` (..., H, W), distance fields →
-    (bi, bj), each (..., H, W), the next cell from each cell under each field. A controller
-    whose fields are fixed for the episode looks its next cell up (one gather per step)
-    instead of comparing four neighbours per step; the comparisons are :func:`next_cells`'s,
-    in its order, made once per cell, so a lookup equals the per-step result (tested)."""
+    """``geom.next_cell`` of every cell at once: ``dist`` (..., H, W), distance fields →
+    (bi, bj), each (..., H, W), the next cell from each cell under each field: the
+    4-neighbours in OGBench's order, a neighbour replacing the best so far only when
+    strictly closer (the scalar loop's ties), compared elementwise for all cells. A
+    controller whose fields are fixed for the episode looks its next cell up (one gather per
+    step) instead of comparing four neighbours per step (tested against ``geom.next_cell``
+    at every cell)."""
     H, W = geom.shape
     dist = np.asarray(dist, dtype=np.float64)
     if dist.shape[-2:] != (H, W):
