@@ -153,7 +153,8 @@ def verify_cmd(run: str, extra: list[str], json_path: Path, cache_dir: Path | No
 
 
 def claim_profile(results: list[dict], wall: float) -> list[dict]:
-    rows = [{"id": r["id"], "verdict": r["verdict"], "seconds": float(r.get("seconds") or 0.0)}
+    rows = [{"id": r["id"], "verdict": r["verdict"], "seconds": float(r.get("seconds") or 0.0),
+             **({"stages": r["stages"]} if isinstance(r.get("stages"), dict) else {})}
             for r in results if r.get("verdict") != "TODO"]
     rows.sort(key=lambda r: (-r["seconds"], r["id"]))
     for r in rows:
@@ -323,8 +324,10 @@ def print_verify_profile(name: str, r: dict, top: int) -> None:
     print(f"  per claim ({len(r['claims'])} claims, {r['claim_seconds_sum']:.1f} s of claim time; "
           f"share = of the run's wall time; * > {CLAIM_SHARE_LIMIT:.0%}):")
     for c in r["claims"][:top]:
+        st = c.get("stages") or {}
+        big = ", ".join(f"{k} {v:.0f}" for k, v in sorted(st.items(), key=lambda kv: -kv[1]) if v >= 1.0)
         print(f"    {'*' if c['flag'] else ' '} {c['id']:<28} {c['seconds']:8.1f} s  "
-              f"{c['share']:6.1%}  {c['verdict']}")
+              f"{c['share']:6.1%}  {c['verdict']}" + (f"  ({big})" if big else ""))
     rest = r["claims"][top:]
     if rest:
         print(f"      ... {len(rest)} more claims, {sum(c['seconds'] for c in rest):.1f} s together")
