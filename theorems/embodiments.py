@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from theorems.claims import SkipClaim
-from theorems.pointmaze_data import Experiment, build_carriers, load_dplus, ogbench_to_frame, probe
+from theorems.pointmaze_data import Experiment, build_carriers, generate_missing, load_dplus, ogbench_to_frame, probe
 from theorems.store import cached_arrays, config_hash
 from topogates.envs.oracle import split_trajectories
 from topogates.envs.pointmaze import MazeGeometry, task_cells
@@ -91,10 +91,8 @@ def _native_dplus(ctx, embodiment: str, cells, allow_compute: bool) -> dict:
         else:
             missing.append(cfg)
     if missing:
-        ctx.log(f"generating {embodiment} D⁺ for {len(missing)} task(s) ({N_SUCCESS} successes each)")
-        for cfg, arrays in zip(missing, _generator(embodiment)(missing, log=ctx.log)):
-            out[(cfg.maze, cfg.task)] = cached_arrays(name, cfg.as_dict(), lambda a=arrays: a,
-                                                      cache_dir=ctx.cache_dir)
+        out.update(generate_missing(ctx, name, missing, _generator(embodiment),
+                                    f"{embodiment} D⁺ ({N_SUCCESS} successes each)"))
     return out
 
 

@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -75,7 +76,7 @@ from theorems.backends import BACKENDS, PAPERS_ENV, SECOND
 __all__ = ["CONDITIONS", "CARRIER_KW", "MAZE_ORDER", "COND_ORDER", "Experiment", "FULL", "LIVE",
            "FULL_OGBENCH", "LIVE_OGBENCH", "experiments", "BACKEND_CONDITIONS", "ogbench_to_frame",
            "probe", "Run", "load_dplus", "carrier_arrays", "carrier_from_arrays", "build_carriers",
-           "load_run", "QUICK_TASKS", "live_run"]
+           "load_run", "QUICK_TASKS", "live_run", "generate_missing"]
 
 CONDITIONS = {"position": (0, 1), "state": (0, 1, 2, 3)}   # observation dims per condition
 #: the conditions a backend can run (OGBench's observation is (x, y) only)
@@ -233,11 +234,33 @@ def _cached_dplus(ctx, exp: Experiment, name: str, generate, what: str, *, allow
         else:
             hits[(maze, task)] = hit
     if missing:
-        ctx.log(f"generating {what} for {len(missing)} task(s)")
-        for cfg, arrays in zip(missing, generate(missing, workers=exp.workers, log=ctx.log)):
-            hits[(cfg.maze, cfg.task)] = cached_arrays(name, cfg.as_dict(), lambda a=arrays: a,
-                                                       cache_dir=ctx.cache_dir)
+        hits.update(generate_missing(ctx, name, missing, generate, what, workers=exp.workers))
     return {c: hits[c] for c in exp.cells()}
+
+
+def generate_missing(ctx, name: str, missing: list, generate, what: str, *, workers=None) -> dict:
+    """{(maze, task): CachedData} of the oracle configs ``missing`` (not cached when the caller
+    probed), generated in one batched ``generate(configs, workers=, log=)`` call and cached
+    under ``name``. The batch runs under the cache's generation lock
+    (:func:`theorems.store.generation_lock`) and the configs are probed again once it is
+    held: two claim processes of a cold run that need the same D⁺ generate it once, the
+    second reads it (bit for bit what it would have generated)."""
+    from theorems.store import cached_arrays, generation_lock
+    out = {}
+    with generation_lock(Path(ctx.cache_dir) / name / ".generate.lock", log=ctx.log, what=what):
+        todo = []
+        for cfg in missing:
+            hit = probe(ctx, name, cfg.as_dict())
+            if hit is None:
+                todo.append(cfg)
+            else:
+                out[(cfg.maze, cfg.task)] = hit
+        if todo:
+            ctx.log(f"generating {what} for {len(todo)} task(s)")
+            for cfg, arrays in zip(todo, generate(todo, workers=workers, log=ctx.log)):
+                out[(cfg.maze, cfg.task)] = cached_arrays(name, cfg.as_dict(), lambda a=arrays: a,
+                                                          cache_dir=ctx.cache_dir)
+    return out
 
 
 def load_dplus(ctx, exp: Experiment, *, allow_compute: bool) -> tuple[dict, dict]:

@@ -123,7 +123,7 @@ __all__ = [
     "stale_registries", "StaleRegistry", "numerics_provenance",
     "LOCK_NAME", "PENDING_DIR", "CODE_ROOT", "CODE_PACKAGES", "CODE_EXCLUDED",
     "to_registry_json", "git_state", "make_writer_decorator",
-    "BlobCache", "checkpoint_cache", "copy_schemas",
+    "BlobCache", "checkpoint_cache", "copy_schemas", "generation_lock",
 ]
 
 DEFAULT_REGISTRY_DIR = REPO_ROOT / "registries"
@@ -1469,27 +1469,78 @@ class CachedData:
     hit: bool             # loaded from the cache (True) or computed now (False)
 
 
+@contextlib.contextmanager
+def generation_lock(path: Path, *, log: Callable[[str], None] | None = None, what: str = ""):
+    """Hold an exclusive advisory lock on the file ``path`` (created if missing) while
+    computing something another process may be about to compute too: two claims of a cold
+    run that need the same D⁺, carrier or rollouts in two claim processes. The second waits,
+    then finds the result cached, instead of computing it a second time beside the first
+    (which, with both fanning out to both cores, made both take twice as long). ``fcntl.flock``:
+    the kernel releases the lock when the holder's file is closed or its process dies, so a
+    killed run never leaves a stale lock. Where ``fcntl`` does not exist (Windows) this is a
+    no-op: duplicated work, never a different result (the computations are deterministic).
+    Written here rather than with a lock package: twelve lines of the standard library."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if log:
+                log(f"waiting for another process computing {what or path.name}")
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _cache_entry(npz: Path, side: Path, key: str, log) -> CachedData | None:
+    """The entry if present and its content hash matches its sidecar, else None."""
+    if not (npz.is_file() and side.is_file()):
+        return None
+    try:
+        meta = json.loads(side.read_text())
+        with np.load(npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        digest = arrays_sha256(arrays)
+        if meta.get("sha256") == digest and meta.get("config_hash") == key:
+            return CachedData(arrays, digest, npz, key, True)
+        if log:
+            log(f"cache {npz}: content hash mismatch, recomputing")
+    except Exception as exc:  # noqa: BLE001 - a broken cache entry is recomputed
+        if log:
+            log(f"cache {npz}: unreadable ({exc}), recomputing")
+    return None
+
+
 def cached_arrays(name: str, config: Mapping[str, Any], compute: Callable[[], Mapping[str, Any]],
                   *, cache_dir: Path, log: Callable[[str], None] | None = None) -> CachedData:
     """The one data cache: ``<cache_dir>/<name>/<config hash>.npz`` (+ ``.json`` sidecar
     with the config and content hash). ``compute()`` returns named arrays; a cache
-    entry whose content hash does not match its sidecar is recomputed, never trusted."""
+    entry whose content hash does not match its sidecar is recomputed, never trusted.
+    A miss is computed under the entry's :func:`generation_lock` (``.<hash>.lock`` beside
+    it), and the cache is read again once the lock is held: of two processes missing the
+    same entry, one computes it and the other reads it."""
     key = config_hash(config)
     d = Path(cache_dir) / name
     npz, side = d / f"{key[:20]}.npz", d / f"{key[:20]}.json"
-    if npz.is_file() and side.is_file():
-        try:
-            meta = json.loads(side.read_text())
-            with np.load(npz, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-            digest = arrays_sha256(arrays)
-            if meta.get("sha256") == digest and meta.get("config_hash") == key:
-                return CachedData(arrays, digest, npz, key, True)
-            if log:
-                log(f"cache {npz}: content hash mismatch, recomputing")
-        except Exception as exc:  # noqa: BLE001 - a broken cache entry is recomputed
-            if log:
-                log(f"cache {npz}: unreadable ({exc}), recomputing")
+    hit = _cache_entry(npz, side, key, log)
+    if hit is not None:
+        return hit
+    with generation_lock(d / f".{key[:20]}.lock", log=log, what=f"{name} (config {key[:12]})"):
+        hit = _cache_entry(npz, side, key, None)
+        if hit is not None:
+            return hit
+        return _compute_entry(name, config, compute, key, npz, side, log)
+
+
+def _compute_entry(name, config, compute, key, npz, side, log) -> CachedData:
     if log:
         log(f"computing {name} (config {key[:12]})")
     arrays = {k: np.asarray(v) for k, v in dict(compute()).items()}
