@@ -30,12 +30,16 @@ def test_two_missers_of_one_entry_compute_it_once_and_read_the_same_bytes(tmp_pa
     def run(tag):
         out[tag] = store.cached_arrays("thing", {"k": 1}, compute(tag), cache_dir=tmp_path,
                                        log=logs.append)
+    from topogates import stages
     a = threading.Thread(target=run, args=("a",))
     a.start()
     time.sleep(0.2)
+    stages.reset()
     run("b")
+    waited = stages.profile().get("waiting", 0.0)
     a.join()
     assert calls == ["a"]
+    assert 0.2 <= waited <= 0.6        # b's wait counts as waiting, the work is a's
     assert not out["a"].hit and out["b"].hit and out["a"].sha256 == out["b"].sha256
     assert np.array_equal(out["b"].arrays["x"], np.arange(5.0))
     assert any(line.startswith("waiting for another process computing thing") for line in logs)

@@ -553,7 +553,7 @@ class Result:
     harness_error: bool = False        # bad registry / missing dependency -> exit 2
     declared: "DeclaredClaim | None" = None
     #: seconds by stage of this run (``topogates.stages.profile``: data, rollouts, carriers,
-    #: embedding, executors, gates, shells; exclusive wall time); None when not run here
+    #: embedding, executors, gates, shells, waiting; exclusive wall time); None when not run here
     stages: dict | None = None
 
     @property

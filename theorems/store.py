@@ -1494,7 +1494,9 @@ def generation_lock(path: Path, *, log: Callable[[str], None] | None = None, wha
         except BlockingIOError:
             if log:
                 log(f"waiting for another process computing {what or path.name}")
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            from topogates.stages import stage
+            with stage("waiting"):           # the time is the other process's work
+                fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)

@@ -18,7 +18,9 @@ caller's).
 Stages (:data:`STAGES`): ``data`` (MuJoCo / grid D⁺ generation), ``rollouts`` (planner,
 executor and transfer rollouts), ``carriers`` (``build_carrier``), ``embedding`` (ψθ
 training, or loading a checkpoint), ``executors`` (GCBC training), ``gates``
-(``discover_gates`` outside its shells), ``shells`` (shell persistence profiles).
+(``discover_gates`` outside its shells), ``shells`` (shell persistence profiles),
+``waiting`` (for another claim process computing the same data,
+``theorems.store.generation_lock``: the other claim's stage has the work).
 
 Timing only: nothing here changes a result, so this module is left out of the registries'
 code hashes (``theorems.store.CODE_EXCLUDED``); an edit here never stales a registry.
@@ -37,7 +39,7 @@ from typing import Callable, Iterator
 
 __all__ = ["STAGES", "stage", "timed", "stage_of", "profile", "reset"]
 
-STAGES = ("data", "rollouts", "carriers", "embedding", "executors", "gates", "shells")
+STAGES = ("data", "rollouts", "carriers", "embedding", "executors", "gates", "shells", "waiting")
 
 _totals: dict[str, float] = {}
 _lock = threading.Lock()
