@@ -661,8 +661,8 @@ def run_claim(claim_or_id: Claim | str, ctx: Context | None = None, *,
         res = _run_claim(claim_or_id, ctx, registry=registry, **overrides)
     finally:
         _RUN_DEPTH -= 1
-    if _RUN_DEPTH == 0:
-        res = dataclasses.replace(res, stages={k: round(v, 3) for k, v in stages.profile().items()})
+    if _RUN_DEPTH == 0:      # in place: the memo of result_of holds this very object
+        res.stages = {k: round(v, 3) for k, v in stages.profile().items()}
     for notify in list(_OBSERVERS):
         notify(res)
     return res
