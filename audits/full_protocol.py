@@ -243,8 +243,8 @@ def run_size(exps: dict, rates: dict) -> dict:
                 env_steps=sum(r["env_steps"] for r in rows), core_hours=total)
 
 
-def render_run(size: dict, cores: int) -> str:
-    lines = ["python verify.py --full: the evaluation stage of the paper's protocol, into registries/full/"]
+def render_run(size: dict, cores: int, registry_dir="registries/full") -> str:
+    lines = [f"python verify.py --full: the evaluation stage of the paper's protocol, into {registry_dir}"]
     for r in size["rows"]:
         lines.append(f"  {r['registry']} ({r['backend']}): {', '.join(r['conditions'])} × "
                      f"{'/'.join(r['mazes'])} × tasks {','.join(map(str, r['tasks']))} × {r['seeds']} seeds × "
@@ -276,7 +276,7 @@ def run(ctx, *, mazes=None, tasks=None, out=print, progress=None, rates: dict | 
     progress = ctx.log if progress is None else progress
     if rates is None:
         rates = pilot(log=progress)
-    out(render_run(run_size(exps, rates), cores))
+    out(render_run(run_size(exps, rates), cores, ctx.registry_dir))
     store.copy_schemas(list(exps), ctx.registry_dir)
     out = []
     code = store.writer_code_sha256(t5.write_pointmaze_success)

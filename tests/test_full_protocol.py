@@ -67,6 +67,7 @@ def test_a_small_full_run_writes_valid_registries_apart_from_the_committed_ones(
     written = fp.run(ctx, mazes=["medium"], tasks=[1], out=printed.append, rates=RATES)
     assert [n for n, _, _ in written] == ["ogbench_pointmaze_success", "pointmaze_success"]
     assert "2 episodes" in printed[0] and "medium × tasks 1 × 1 seeds" in printed[0]
+    assert printed[0].splitlines()[0].endswith(f"into {full}")
     man = _manifest(full)
     for name, path, digest in written:
         doc = store.read_registry(name, registry_dir=full)          # validates schema + manifest
