@@ -493,9 +493,6 @@ def _do_full_run(args) -> int:
     runner, store = _harness_modules()
     from theorems.claims import Context
     rdir = Path(args.registry_dir) if args.registry_dir else Path(store.DEFAULT_REGISTRY_DIR) / fp.FULL_DIR
-    if rdir.resolve() == Path(store.DEFAULT_REGISTRY_DIR).resolve():
-        raise HarnessError(f"--registry-dir {rdir}: the committed registries; --full writes its own "
-                           f"directory (default registries/{fp.FULL_DIR}/)")
 
     def items(flag, text):
         if text is None:
